@@ -1,0 +1,1 @@
+//! bus (skeleton; see docs/architecture.md for what it owns).

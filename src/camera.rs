@@ -1,0 +1,1 @@
+//! camera (skeleton; see docs/architecture.md for what it owns).

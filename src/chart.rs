@@ -1,0 +1,1 @@
+//! chart (skeleton; see docs/architecture.md for what it owns).

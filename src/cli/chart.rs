@@ -1,0 +1,9 @@
+//! `gonio chart`: Chart a run. Thin: parses arguments and calls the library.
+//! (Skeleton: not built yet.)
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`gonio chart` is not built yet")
+}

@@ -1,0 +1,9 @@
+//! `gonio fit`: Fit a material to a run. Thin: parses arguments and calls the library.
+//! (Skeleton: not built yet.)
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`gonio fit` is not built yet")
+}

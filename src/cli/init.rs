@@ -1,0 +1,9 @@
+//! `gonio init`: Write the default rig config. Thin: parses arguments and calls the library.
+//! (Skeleton: not built yet.)
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`gonio init` is not built yet")
+}

@@ -1,0 +1,9 @@
+//! `gonio remote`: Daemon client verbs. Thin: parses arguments and calls the library.
+//! (Skeleton: not built yet.)
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`gonio remote` is not built yet")
+}

@@ -1,0 +1,1 @@
+//! client (skeleton; see docs/architecture.md for what it owns).

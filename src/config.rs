@@ -1,0 +1,1 @@
+//! config (skeleton; see docs/architecture.md for what it owns).

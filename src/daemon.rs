@@ -1,0 +1,1 @@
+//! daemon (skeleton; see docs/architecture.md for what it owns).

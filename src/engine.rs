@@ -1,0 +1,1 @@
+//! engine (skeleton; see docs/architecture.md for what it owns).

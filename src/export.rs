@@ -1,0 +1,1 @@
+//! export (skeleton; see docs/architecture.md for what it owns).

@@ -1,0 +1,1 @@
+//! fit (skeleton; see docs/architecture.md for what it owns).

@@ -1,0 +1,1 @@
+//! kinematics (skeleton; see docs/architecture.md for what it owns).

@@ -1,0 +1,73 @@
+//! The `gonio` binary: parses the command line and dispatches to `gonio::cli`.
+
+use clap::{Parser, Subcommand};
+use gonio::cli;
+
+/// Controller for gonioreflectometers: drives light and camera arms on a Dynamixel
+/// Protocol 2.0 bus (or the built-in simulated rig) and measures BRDF tables.
+#[derive(Parser)]
+#[command(name = "gonio", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write the default rig config (commented TOML).
+    Init(cli::init::Args),
+    /// Broadcast-ping a bus and list every device.
+    Scan(cli::scan::Args),
+    /// Evaluate a material's BRDF at directions from a CSV.
+    Eval(cli::eval::Args),
+    /// Serve the simulated rig on a pseudo-terminal.
+    Sim(cli::sim::Args),
+    /// Make a sampling plan, or show one.
+    Plan(cli::plan::Args),
+    /// Capture a plan into a run file, in the foreground.
+    Capture(cli::capture::Args),
+    /// Run the daemon that owns the rig and serves the HTTP API.
+    Daemon(cli::daemon::Args),
+    /// Run the whole pipeline on the built-in simulated rig.
+    Demo(cli::demo::Args),
+    /// Export a run as CSV, MERL or JSON.
+    Export(cli::export::Args),
+    /// Fit a material to a run.
+    Fit(cli::fit::Args),
+    /// Draw PNG charts of a run.
+    Chart(cli::chart::Args),
+    /// Chart rig time against accuracy for sampling strategies.
+    Tradeoff(cli::tradeoff::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("GONIO_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Init(a) => cli::init::run(a),
+        Command::Scan(a) => cli::scan::run(a),
+        Command::Eval(a) => cli::eval::run(a),
+        Command::Sim(a) => cli::sim::run(a),
+        Command::Plan(a) => cli::plan::run(a),
+        Command::Capture(a) => cli::capture::run(a),
+        Command::Daemon(a) => cli::daemon::run(a),
+        Command::Demo(a) => cli::demo::run(a),
+        Command::Export(a) => cli::export::run(a),
+        Command::Fit(a) => cli::fit::run(a),
+        Command::Chart(a) => cli::chart::run(a),
+        Command::Tradeoff(a) => cli::tradeoff::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gonio: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! measure (skeleton; see docs/architecture.md for what it owns).

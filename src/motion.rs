@@ -1,0 +1,1 @@
+//! motion (skeleton; see docs/architecture.md for what it owns).

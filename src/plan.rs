@@ -1,0 +1,1 @@
+//! plan (skeleton; see docs/architecture.md for what it owns).

@@ -1,0 +1,1 @@
+//! rig (skeleton; see docs/architecture.md for what it owns).

@@ -1,0 +1,1 @@
+//! store (skeleton; see docs/architecture.md for what it owns).
