@@ -1,1 +1,0 @@
-//! config (skeleton; see docs/architecture.md for what it owns).

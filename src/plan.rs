@@ -1,1 +1,0 @@
-//! plan (skeleton; see docs/architecture.md for what it owns).

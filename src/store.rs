@@ -1,1 +1,0 @@
-//! store (skeleton; see docs/architecture.md for what it owns).
