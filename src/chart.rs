@@ -1,1 +1,0 @@
-//! chart (skeleton; see docs/architecture.md for what it owns).

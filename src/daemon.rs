@@ -1,1 +1,0 @@
-//! daemon (skeleton; see docs/architecture.md for what it owns).

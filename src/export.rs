@@ -1,1 +1,0 @@
-//! export (skeleton; see docs/architecture.md for what it owns).
