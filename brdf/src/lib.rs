@@ -1,4 +1,23 @@
-//! gonio-brdf: BRDF models, coordinates, measured tables and the MERL format.
-//! (Skeleton; the brdf work fills it in.)
+//! gonio-brdf: the lecture's BRDF terms and models (Cook–Torrance exact, classic and Walter
+//! normalizations, conductors), the `Material` type and its presets, sample-frame coordinates
+//! and MERL-format measured tables. Knows nothing of tokio, the rig or the protocol.
+//!
+//! Every function takes radians and unit `glam::DVec3` vectors in the sample frame (z = normal,
+//! DESIGN.md §2) and returns f in 1/sr.
 
 pub mod coords;
+pub mod fresnel;
+pub mod material;
+pub mod merl;
+pub mod microfacet;
+pub mod models;
+pub mod presets;
+pub mod table;
+
+pub use fresnel::{f0_conductor, f0_dielectric, fresnel, fresnel_conductor, schlick};
+pub use material::{Material, MaterialError, TermValue};
+pub use microfacet::{beckmann, beckmann_normalized, geometry, HalfVector, HORIZON_COS};
+pub use models::{
+    Brdf, Conductor, CookTorrance, Diffuse, FresnelKind, Lambert, Normalization, Term,
+};
+pub use table::{MeasuredTable, TableError};

@@ -1,0 +1,292 @@
+//! `Material`: the one serde type (TOML or JSON, DESIGN.md §3) that the simulator renders, the
+//! fitter writes and `gonio eval` evaluates — parsing, range validation with errors naming the
+//! field, "PRESET|FILE" resolution and per-term evaluation. The presets' values are in
+//! `presets`; the physics is in `models`.
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::models::{Brdf, Conductor, CookTorrance, Lambert, Term};
+use crate::presets;
+
+/// A material: a model name and its parameters.
+///
+/// As a file (TOML shown; JSON has the same keys), `model` selects the variant:
+///
+/// ```toml
+/// model = "cook-torrance"   # "lambert" | "cook-torrance" | "conductor"
+/// kd = [0.20, 0.08, 0.05]   # diffuse albedo, RGB, [0, 1]
+/// ks = [0.60, 0.60, 0.60]   # specular weight, RGB, [0, 100]
+/// roughness = 0.25          # Beckmann m, [0.001, 1]
+/// ior = 1.5                 # real index, (0, 10]
+/// normalization = "classic" # or "walter"             (default classic)
+/// diffuse = "lambert"       # or "fresnel-weighted"   (default lambert)
+/// fresnel = "exact"         # or "schlick"            (default exact)
+/// ```
+///
+/// `lambert` takes only `kd`; `conductor` takes `roughness`, `eta` and `k` (RGB complex index
+/// n + ik, n in (0, 10], k in [0, 100]), optional `ks` (default [1, 1, 1]), `normalization`
+/// and `fresnel`. Unknown keys are errors. A file may also be a document with the material
+/// under a top-level `material` key (the fitter's `fit.json`: `{"material": {…}, "fit": {…}}`);
+/// the document's other keys are ignored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "kebab-case")]
+pub enum Material {
+    Lambert(Lambert),
+    CookTorrance(CookTorrance),
+    Conductor(Conductor),
+}
+
+/// What can go wrong reading, validating or using a material.
+#[derive(Debug, thiserror::Error)]
+pub enum MaterialError {
+    #[error("cannot read material file {}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("material {origin}: {message}")]
+    Parse { origin: String, message: String },
+    #[error("material {origin}: `{field}` = {value} is out of range; allowed {allowed}")]
+    OutOfRange { origin: String, field: String, value: f64, allowed: &'static str },
+    #[error("unknown material preset `{name}`; presets are: {}", presets::names().join(", "))]
+    UnknownPreset { name: String },
+    #[error(
+        "`{spec}` is neither a material preset ({}) nor a readable file: {source}",
+        presets::names().join(", ")
+    )]
+    Unresolved { spec: String, source: std::io::Error },
+    #[error("a `{model}` material has no {term:?} term (only microfacet models do)")]
+    NoTerm { model: &'static str, term: Term },
+}
+
+/// The value of one term at one direction pair ([`Material::term`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TermValue {
+    /// One value (dielectric F, and D and G of every microfacet model).
+    One(f64),
+    /// One value per channel (a conductor's F).
+    Rgb([f64; 3]),
+}
+
+impl TermValue {
+    /// The values as a slice (length 1 or 3).
+    pub fn as_slice(&self) -> &[f64] {
+        match self {
+            TermValue::One(v) => std::slice::from_ref(v),
+            TermValue::Rgb(v) => v,
+        }
+    }
+}
+
+/// Top-level document holding a material under `material` (other keys ignored).
+#[derive(Deserialize)]
+struct Document {
+    material: Material,
+}
+
+type Range = (f64, f64, bool, &'static str); // (lo, hi, lo inclusive, text)
+const UNIT: Range = (0.0, 1.0, true, "[0, 1]");
+const WEIGHT: Range = (0.0, 100.0, true, "[0, 100]");
+const ROUGHNESS: Range = (1e-3, 1.0, true, "[0.001, 1]");
+const INDEX: Range = (0.0, 10.0, false, "(0, 10]");
+const EXTINCTION: Range = (0.0, 100.0, true, "[0, 100]");
+
+impl Material {
+    /// Parses TOML (bare material or a document with a `material` key) and validates it.
+    pub fn from_toml_str(s: &str) -> Result<Self, MaterialError> {
+        Self::from_toml_with_origin(s, "(TOML text)")
+    }
+
+    /// Parses JSON (bare material or a document with a `material` key) and validates it.
+    pub fn from_json_str(s: &str) -> Result<Self, MaterialError> {
+        Self::from_json_with_origin(s, "(JSON text)")
+    }
+
+    /// Reads a material file: JSON if the name ends in `.json` (or, with another extension,
+    /// the text starts with `{`), else TOML. Errors name the file.
+    pub fn from_path(path: impl AsRef<Path>) -> Result<Self, MaterialError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| MaterialError::Io { path: path.to_path_buf(), source })?;
+        let origin = path.display().to_string();
+        let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        let json = match ext.as_deref() {
+            Some("json") => true,
+            Some("toml") => false,
+            _ => text.trim_start().starts_with('{'),
+        };
+        if json {
+            Self::from_json_with_origin(&text, &origin)
+        } else {
+            Self::from_toml_with_origin(&text, &origin)
+        }
+    }
+
+    /// A named preset (see [`Material::preset_names`] and the `presets` module docs).
+    pub fn preset(name: &str) -> Result<Self, MaterialError> {
+        presets::get(name).ok_or_else(|| MaterialError::UnknownPreset { name: name.to_string() })
+    }
+
+    /// Names of the presets, in documentation order.
+    pub fn preset_names() -> Vec<&'static str> {
+        presets::names()
+    }
+
+    /// "PRESET|FILE": a preset if `spec` names one, else the material file at that path.
+    pub fn resolve(spec: &str) -> Result<Self, MaterialError> {
+        if let Some(m) = presets::get(spec) {
+            return Ok(m);
+        }
+        let path = Path::new(spec);
+        match std::fs::metadata(path) {
+            Ok(_) => Self::from_path(path),
+            Err(source) => Err(MaterialError::Unresolved { spec: spec.to_string(), source }),
+        }
+    }
+
+    /// The `model` key's value.
+    pub fn model_name(&self) -> &'static str {
+        match self {
+            Material::Lambert(_) => "lambert",
+            Material::CookTorrance(_) => "cook-torrance",
+            Material::Conductor(_) => "conductor",
+        }
+    }
+
+    /// Checks every parameter against its documented range; the error names the first field
+    /// out of range (`origin` says where the material came from).
+    pub fn validate(&self, origin: &str) -> Result<(), MaterialError> {
+        let check = |field: &str, value: f64, (lo, hi, lo_incl, text): Range| {
+            let above = if lo_incl { value >= lo } else { value > lo };
+            if above && value <= hi {
+                Ok(())
+            } else {
+                Err(MaterialError::OutOfRange {
+                    origin: origin.to_string(),
+                    field: field.to_string(),
+                    value,
+                    allowed: text,
+                })
+            }
+        };
+        let rgb = |field: &str, v: &[f64; 3], r: Range| {
+            v.iter().enumerate().try_for_each(|(i, &x)| check(&format!("{field}[{i}]"), x, r))
+        };
+        match self {
+            Material::Lambert(l) => rgb("kd", &l.kd, UNIT),
+            Material::CookTorrance(c) => {
+                rgb("kd", &c.kd, UNIT)?;
+                rgb("ks", &c.ks, WEIGHT)?;
+                check("roughness", c.roughness, ROUGHNESS)?;
+                check("ior", c.ior, INDEX)
+            }
+            Material::Conductor(c) => {
+                rgb("ks", &c.ks, WEIGHT)?;
+                check("roughness", c.roughness, ROUGHNESS)?;
+                rgb("eta", &c.eta, INDEX)?;
+                rgb("k", &c.k, EXTINCTION)
+            }
+        }
+    }
+
+    /// One lecture term at a direction pair (see [`Term`]: D is the raw Beckmann form whatever
+    /// the normalization). Pairs at or below the horizon give 0. Lambert has no terms.
+    pub fn term(&self, term: Term, wi: DVec3, wo: DVec3) -> Result<TermValue, MaterialError> {
+        match self {
+            Material::Lambert(_) => Err(MaterialError::NoTerm { model: "lambert", term }),
+            Material::CookTorrance(c) => Ok(TermValue::One(c.term(term, wi, wo).unwrap_or(0.0))),
+            Material::Conductor(c) => Ok(match term {
+                Term::F => TermValue::Rgb(c.term(term, wi, wo).unwrap_or([0.0; 3])),
+                _ => TermValue::One(c.term(term, wi, wo).map_or(0.0, |v| v[0])),
+            }),
+        }
+    }
+
+    /// Column names of [`Material::term`]'s values: `F`, `D` or `G`, or `F_r, F_g, F_b` for a
+    /// conductor's F.
+    pub fn term_columns(&self, term: Term) -> Result<&'static [&'static str], MaterialError> {
+        match (self, term) {
+            (Material::Lambert(_), _) => Err(MaterialError::NoTerm { model: "lambert", term }),
+            (Material::Conductor(_), Term::F) => Ok(&["F_r", "F_g", "F_b"]),
+            (_, Term::F) => Ok(&["F"]),
+            (_, Term::D) => Ok(&["D"]),
+            (_, Term::G) => Ok(&["G"]),
+        }
+    }
+
+    /// The material as TOML text (what `from_toml_str` reads back).
+    pub fn to_toml_string(&self) -> Result<String, MaterialError> {
+        toml::to_string(self).map_err(|e| MaterialError::Parse {
+            origin: "(serializing)".into(),
+            message: e.to_string(),
+        })
+    }
+
+    fn from_toml_with_origin(s: &str, origin: &str) -> Result<Self, MaterialError> {
+        let perr = |e: toml::de::Error| MaterialError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        };
+        let table: toml::Table = toml::from_str(s).map_err(perr)?;
+        let m = if table.contains_key("material") && !table.contains_key("model") {
+            toml::from_str::<Document>(s).map_err(perr)?.material
+        } else {
+            toml::from_str::<Material>(s).map_err(perr)?
+        };
+        m.validate(origin)?;
+        Ok(m)
+    }
+
+    fn from_json_with_origin(s: &str, origin: &str) -> Result<Self, MaterialError> {
+        let perr = |e: serde_json::Error| MaterialError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        };
+        let value: serde_json::Value = serde_json::from_str(s).map_err(perr)?;
+        let is_doc = value.get("material").is_some() && value.get("model").is_none();
+        let m = if is_doc {
+            serde_json::from_str::<Document>(s).map_err(perr)?.material
+        } else {
+            serde_json::from_str::<Material>(s).map_err(perr)?
+        };
+        m.validate(origin)?;
+        Ok(m)
+    }
+}
+
+impl Brdf for Material {
+    #[inline]
+    fn eval(&self, wi: DVec3, wo: DVec3) -> [f64; 3] {
+        match self {
+            Material::Lambert(m) => m.eval(wi, wo),
+            Material::CookTorrance(m) => m.eval(wi, wo),
+            Material::Conductor(m) => m.eval(wi, wo),
+        }
+    }
+
+    fn eval_batch(&self, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
+        match self {
+            Material::Lambert(m) => m.eval_batch(wi, wo, out),
+            Material::CookTorrance(m) => m.eval_batch(wi, wo, out),
+            Material::Conductor(m) => m.eval_batch(wi, wo, out),
+        }
+    }
+}
+
+impl From<Lambert> for Material {
+    fn from(m: Lambert) -> Self {
+        Material::Lambert(m)
+    }
+}
+
+impl From<CookTorrance> for Material {
+    fn from(m: CookTorrance) -> Self {
+        Material::CookTorrance(m)
+    }
+}
+
+impl From<Conductor> for Material {
+    fn from(m: Conductor) -> Self {
+        Material::Conductor(m)
+    }
+}

@@ -1,0 +1,60 @@
+//! The named material presets (`Material::preset`, "PRESET|FILE" on the command line and in
+//! `[sim] material`). Only their values live here; the type is `material`'s.
+//!
+//! | name | model | parameters |
+//! |---|---|---|
+//! | `white-reference` | lambert | kd = 0.99 (Spectralon-like white standard) |
+//! | `grey-card` | lambert | kd = 0.18 (18 % grey card) |
+//! | `red-plastic` | cook-torrance, classic | kd = (0.50, 0.05, 0.04), ks = 0.5, m = 0.2, n = 1.5 |
+//! | `glossy-black` | cook-torrance, classic | kd = 0.02, ks = 1.0, m = 0.08, n = 1.5 |
+//! | `blue-satin` | cook-torrance, walter, fresnel-weighted diffuse | kd = (0.05, 0.10, 0.45), ks = 0.9, m = 0.3, n = 1.45 |
+//! | `gold` | conductor, classic | ks = 1, m = 0.2, n + ik = (0.14 + 3.697i, 0.43 + 2.455i, 1.38 + 1.914i) |
+//!
+//! Gold's complex index is Johnson & Christy (1972) at 659, 549 and 451 nm (R, G, B), giving
+//! normal-incidence reflectances of about 0.963, 0.787 and 0.408.
+
+use crate::material::Material;
+use crate::models::{Conductor, CookTorrance, Diffuse, FresnelKind, Lambert, Normalization};
+
+const NAMES: [&str; 6] =
+    ["white-reference", "grey-card", "red-plastic", "glossy-black", "blue-satin", "gold"];
+
+/// Preset names in documentation order.
+pub fn names() -> Vec<&'static str> {
+    NAMES.to_vec()
+}
+
+/// The preset called `name`, if there is one.
+pub fn get(name: &str) -> Option<Material> {
+    let dielectric = |kd, ks, roughness, ior| CookTorrance {
+        kd,
+        ks,
+        roughness,
+        ior,
+        normalization: Normalization::Classic,
+        diffuse: Diffuse::Lambert,
+        fresnel: FresnelKind::Exact,
+    };
+    Some(match name {
+        "white-reference" => Lambert { kd: [0.99; 3] }.into(),
+        "grey-card" => Lambert { kd: [0.18; 3] }.into(),
+        "red-plastic" => dielectric([0.50, 0.05, 0.04], [0.5; 3], 0.2, 1.5).into(),
+        "glossy-black" => dielectric([0.02; 3], [1.0; 3], 0.08, 1.5).into(),
+        "blue-satin" => CookTorrance {
+            normalization: Normalization::Walter,
+            diffuse: Diffuse::FresnelWeighted,
+            ..dielectric([0.05, 0.10, 0.45], [0.9; 3], 0.3, 1.45)
+        }
+        .into(),
+        "gold" => Conductor {
+            ks: [1.0; 3],
+            roughness: 0.2,
+            eta: [0.14, 0.43, 1.38],
+            k: [3.697, 2.455, 1.914],
+            normalization: Normalization::Classic,
+            fresnel: FresnelKind::Exact,
+        }
+        .into(),
+        _ => return None,
+    })
+}
