@@ -66,12 +66,8 @@ impl<'a> FastStatus<'a> {
     }
 
     /// Blocks of a Fast Sync Read of `len` bytes from `count` devices.
-    pub fn sync_blocks(
-        &self,
-        len: u16,
-        count: usize,
-    ) -> FastBlocks<'a, core::iter::Take<core::iter::Repeat<u16>>> {
-        self.blocks(core::iter::repeat(len).take(count))
+    pub fn sync_blocks(&self, len: u16, count: usize) -> FastBlocks<'a, core::iter::RepeatN<u16>> {
+        self.blocks(core::iter::repeat_n(len, count))
     }
 }
 

@@ -24,25 +24,11 @@
 //! The shared addresses (ID 7, Baud 8, Return Delay 9, Status Return Level 68, Registered
 //! Instruction 69, Hardware Error Status 70) match the X series so one handler serves both.
 
-use super::{Access::*, Area::*, ControlTable, Field, Unit};
+use super::{row as f, Access::*, Area::*, ControlTable, Field, Unit};
 use crate::status::ErrorNumber;
 
 /// The light controller's model number.
 pub const MODEL: u16 = 0x6A10;
-
-const fn f(
-    name: &'static str,
-    addr: u16,
-    size: u8,
-    access: super::Access,
-    area: super::Area,
-    default: i64,
-    min: i64,
-    max: i64,
-    unit: Unit,
-) -> Field {
-    Field { name, addr, size, access, area, default, min, max, unit }
-}
 
 pub const MODEL_NUMBER: Field = f("Model Number", 0, 2, R, Eeprom, 0, 0, 65535, Unit::None);
 pub const FIRMWARE_VERSION: Field = f("Firmware Version", 6, 1, R, Eeprom, 0, 0, 255, Unit::None);

@@ -122,6 +122,22 @@ impl Field {
     }
 }
 
+/// One table row as a `Field` (the tables list rows in the e-manual's column order).
+#[allow(clippy::too_many_arguments)] // ok: a table row has nine columns
+pub(crate) const fn row(
+    name: &'static str,
+    addr: u16,
+    size: u8,
+    access: Access,
+    area: Area,
+    default: i64,
+    min: i64,
+    max: i64,
+    unit: Unit,
+) -> Field {
+    Field { name, addr, size, access, area, default, min, max, unit }
+}
+
 /// Model-specific write rules beyond each field's range (e.g. Data Limit for a Goal Position
 /// outside the position limits): `(memory, addr, data)` of a write that already passed the
 /// per-field checks.

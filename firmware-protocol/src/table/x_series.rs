@@ -2,22 +2,8 @@
 //! shared by the XM430-W350, XM430-W210 and XL430-W250 models, and its Data Limit rules.
 //! Owns the layout and rules; servo behaviour (motion, alerts) is the simulator's.
 
-use super::{written_value, Access::*, Area::*, ControlTable, Field, Unit};
+use super::{row as f, written_value, Access::*, Area::*, ControlTable, Field, Unit};
 use crate::status::ErrorNumber;
-
-const fn f(
-    name: &'static str,
-    addr: u16,
-    size: u8,
-    access: super::Access,
-    area: super::Area,
-    default: i64,
-    min: i64,
-    max: i64,
-    unit: Unit,
-) -> Field {
-    Field { name, addr, size, access, area, default, min, max, unit }
-}
 
 pub const MODEL_NUMBER: Field = f("Model Number", 0, 2, R, Eeprom, 0, 0, 65535, Unit::None);
 pub const FIRMWARE_VERSION: Field = f("Firmware Version", 6, 1, R, Eeprom, 0, 0, 255, Unit::None);
