@@ -32,6 +32,34 @@ impl<'a> FastStatus<'a> {
         FastStatus { packet }
     }
 
+    /// Checks a whole received Fast reply (header, ID 0xFE, INST 0x55, Length, packet CRC), for
+    /// callers that kept the bytes of a packet the decoder produced.
+    pub fn parse(packet: &'a [u8]) -> Result<Self, DecodeError> {
+        if packet.len() < FIRST_BLOCK + 2 || packet[..4] != HEADER {
+            return Err(DecodeError::BlockLayout {
+                expected: FIRST_BLOCK + 2,
+                actual: packet.len(),
+            });
+        }
+        if packet[4] != BROADCAST_ID || packet[7] != STATUS_INST {
+            return Err(DecodeError::BadId(packet[4]));
+        }
+        let len = u16::from_le_bytes([packet[5], packet[6]]);
+        if PREFIX_LEN + len as usize != packet.len() {
+            return Err(DecodeError::BlockLayout {
+                expected: PREFIX_LEN + len as usize,
+                actual: packet.len(),
+            });
+        }
+        let n = packet.len();
+        let computed = crc::crc16(&packet[..n - 2]);
+        let received = u16::from_le_bytes([packet[n - 2], packet[n - 1]]);
+        if computed != received {
+            return Err(DecodeError::Crc { id: BROADCAST_ID, computed, received });
+        }
+        Ok(FastStatus { packet })
+    }
+
     /// The whole packet as received.
     pub fn bytes(&self) -> &'a [u8] {
         self.packet

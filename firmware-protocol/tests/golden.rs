@@ -226,6 +226,12 @@ fn fast_sync_read_status_vector() {
     let n = asm.finish().unwrap();
     assert_eq!(buf[..n], wire[..]);
     let got = fast_blocks(&wire, &[4, 4, 4]);
+    let parsed = gonio_protocol::FastStatus::parse(&wire).expect("parse kept bytes");
+    assert_eq!(parsed.sync_blocks(4, 3).filter(|b| b.is_ok()).count(), 3);
+    let mut bad = wire.clone();
+    bad[10] ^= 4;
+    assert!(gonio_protocol::FastStatus::parse(&bad).is_err());
+    assert!(gonio_protocol::FastStatus::parse(&wire[..9]).is_err());
     let want: Vec<_> = [(3u8, 166u32), (7, 2079), (4, 1023)]
         .iter()
         .map(|&(i, v)| (i, 0, v.to_le_bytes().to_vec()))

@@ -1,1 +1,0 @@
-//! bus (skeleton; see docs/architecture.md for what it owns).
