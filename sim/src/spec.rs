@@ -1,0 +1,291 @@
+//! `RigSpec`: everything the simulator needs to build a rig — axes (servo ID, coordinate, gear,
+//! zero, sign, drive imperfections), the light controller, geometry, sensor, noise, faults, seed
+//! and baud — with `RigSpec::default_rig()` = DESIGN.md §4. Owns validation of a spec; the
+//! root crate converts its own config into one (`gonio::sim_spec`).
+
+use gonio_brdf::Material;
+use serde::{Deserialize, Serialize};
+
+use crate::error::SimError;
+use crate::faults::FaultSpec;
+
+/// What an axis sets (DESIGN.md §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coordinate {
+    /// Light polar angle θi (signed: negative = far side of the normal).
+    ThetaI,
+    /// Light azimuth φi.
+    PhiI,
+    /// Camera polar angle θo (signed).
+    ThetaO,
+    /// Camera azimuth φo about the sample normal.
+    PhiO,
+    /// Sample rotation about its normal (a sample turntable).
+    SamplePhi,
+}
+
+/// One servo axis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisSpec {
+    /// Servo ID on the bus (0–252).
+    pub id: u8,
+    /// Name used in fault specs and messages (e.g. `camera_turntable`).
+    pub name: String,
+    pub coordinate: Coordinate,
+    /// Motor turns per arm turn (3 = a 3:1 belt).
+    #[serde(default = "one")]
+    pub gear_ratio: f64,
+    /// Motor position (ticks, power-on frame) at which the arm angle is 0.
+    #[serde(default)]
+    pub zero_ticks: i32,
+    /// +1 or −1: arm angle = sign · (ticks − zero) · 360°/4096 / gear ratio.
+    #[serde(default = "one")]
+    pub sign: f64,
+    /// Operating Mode at power-on: 3 position, 4 extended position.
+    #[serde(default = "three")]
+    pub operating_mode: u8,
+    /// Arm angle at power-on, degrees (where the arm rests).
+    #[serde(default)]
+    pub initial_deg: f64,
+    /// Play between motor and arm, degrees at the arm (0 = none).
+    #[serde(default)]
+    pub backlash_deg: f64,
+    /// Standard deviation of where a move stops, motor ticks (0 = exact).
+    #[serde(default)]
+    pub repeatability_ticks: f64,
+    /// Min/Max Position Limit (52/48) at power-on, ticks; default 0…4095.
+    #[serde(default)]
+    pub position_limits: Option<(i32, i32)>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn three() -> u8 {
+    3
+}
+
+/// The light controller.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LightSpec {
+    /// Bus ID of the light controller.
+    pub id: u8,
+    /// Radiant intensity of the point source at full intensity, W/sr.
+    pub intensity_w_sr: f64,
+}
+
+impl Default for LightSpec {
+    fn default() -> Self {
+        LightSpec { id: 10, intensity_w_sr: 1.0 }
+    }
+}
+
+/// Where things are.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeometrySpec {
+    /// Sample centre to light source, mm.
+    pub light_distance_mm: f64,
+    /// Sample centre to camera pinhole, mm.
+    pub camera_distance_mm: f64,
+    /// Side of the square patch the region of interest covers, mm.
+    pub sample_size_mm: f64,
+    /// The nearer of light and camera blocks the other when its centre is closer than this to
+    /// the other's line of sight to the sample, mm.
+    pub occlusion_radius_mm: f64,
+}
+
+impl Default for GeometrySpec {
+    fn default() -> Self {
+        GeometrySpec {
+            light_distance_mm: 500.0,
+            camera_distance_mm: 400.0,
+            sample_size_mm: 10.0,
+            occlusion_radius_mm: 30.0,
+        }
+    }
+}
+
+/// The camera's linear sensor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSpec {
+    /// The region of interest is `roi_px` × `roi_px` pixels over the patch.
+    pub roi_px: u32,
+    /// Response g: DN per (W·m⁻²·sr⁻¹ of radiance) per second of exposure.
+    pub gain: f64,
+    /// Conversion gain, electrons per DN (sets the shot noise).
+    pub electrons_per_dn: f64,
+    /// Full-well capacity, electrons.
+    pub full_well_e: f64,
+    /// Read noise, electrons RMS.
+    pub read_noise_e: f64,
+    /// Dark offset (black level), DN.
+    pub dark_offset_dn: f64,
+    /// Readout time added to every exposure on the clock, ms.
+    pub readout_ms: f64,
+}
+
+impl Default for SensorSpec {
+    fn default() -> Self {
+        SensorSpec {
+            roi_px: 32,
+            gain: 1.5e5,
+            electrons_per_dn: 5.0,
+            full_well_e: 20_000.0,
+            read_noise_e: 3.0,
+            dark_offset_dn: 64.0,
+            readout_ms: 20.0,
+        }
+    }
+}
+
+/// A whole simulated rig.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RigSpec {
+    /// Bus baud rate (bits/s); every device starts at it. Transmission takes 10 bits a byte.
+    pub baud: u32,
+    pub axes: Vec<AxisSpec>,
+    pub light: LightSpec,
+    pub geometry: GeometrySpec,
+    pub sensor: SensorSpec,
+    /// The material mounted at start.
+    pub material: Material,
+    /// Sensor shot and read noise on (quantization and saturation are always on).
+    pub noise: bool,
+    pub faults: FaultSpec,
+    /// Seed of every random stream (noise, drive errors, faults).
+    pub seed: u64,
+}
+
+impl Default for RigSpec {
+    fn default() -> Self {
+        Self::default_rig()
+    }
+}
+
+/// The default rig's material: the lecture's plastic.
+pub const DEFAULT_MATERIAL: &str = "red-plastic";
+
+impl RigSpec {
+    /// DESIGN.md §4: light arm ID 1 (θi, −85…85°, 3:1, extended mode), camera arm ID 2 (θo,
+    /// 0…85°, 3:1), camera turntable ID 3 (φo, 1:1, extended mode), light controller ID 10,
+    /// 1 Mbps.
+    pub fn default_rig() -> Self {
+        let axis = |id, name: &str, coordinate, gear_ratio, zero_ticks, operating_mode| AxisSpec {
+            id,
+            name: name.to_string(),
+            coordinate,
+            gear_ratio,
+            zero_ticks,
+            sign: 1.0,
+            operating_mode,
+            initial_deg: 0.0,
+            backlash_deg: 0.0,
+            repeatability_ticks: 0.0,
+            position_limits: None,
+        };
+        let material = Material::preset(DEFAULT_MATERIAL)
+            .unwrap_or(Material::Lambert(gonio_brdf::Lambert { kd: [0.5; 3] }));
+        RigSpec {
+            baud: 1_000_000,
+            axes: vec![
+                axis(1, "light_arm", Coordinate::ThetaI, 3.0, 2048, 4),
+                axis(2, "camera_arm", Coordinate::ThetaO, 3.0, 1024, 3),
+                axis(3, "camera_turntable", Coordinate::PhiO, 1.0, 0, 4),
+            ],
+            light: LightSpec::default(),
+            geometry: GeometrySpec::default(),
+            sensor: SensorSpec::default(),
+            material,
+            noise: true,
+            faults: FaultSpec::default(),
+            seed: 1,
+        }
+    }
+
+    /// The axis named `name`.
+    pub fn axis(&self, name: &str) -> Option<&AxisSpec> {
+        self.axes.iter().find(|a| a.name == name)
+    }
+
+    /// Checks IDs, ratios, distances and the sensor; the error names the field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |field: String, why: &str| Err(SimError::Spec(format!("{field}: {why}")));
+        if self.baud == 0 {
+            return bad("baud".into(), "must be > 0");
+        }
+        let mut ids = vec![self.light.id];
+        for (k, a) in self.axes.iter().enumerate() {
+            let f = |n: &str| format!("axes[{k}] ({}).{n}", a.name);
+            if a.id > gonio_protocol::MAX_DEVICE_ID {
+                return bad(f("id"), "must be 0–252");
+            }
+            if ids.contains(&a.id) {
+                return bad(f("id"), "is used by another device");
+            }
+            ids.push(a.id);
+            if !(a.gear_ratio.is_finite() && a.gear_ratio > 0.0) {
+                return bad(f("gear_ratio"), "must be finite and > 0");
+            }
+            if a.sign != 1.0 && a.sign != -1.0 {
+                return bad(f("sign"), "must be 1 or -1");
+            }
+            if a.operating_mode != 3 && a.operating_mode != 4 {
+                return bad(f("operating_mode"), "must be 3 (position) or 4 (extended position)");
+            }
+            for (n, v) in [("initial_deg", a.initial_deg), ("backlash_deg", a.backlash_deg)] {
+                if !v.is_finite() || (n == "backlash_deg" && v < 0.0) {
+                    return bad(f(n), "must be finite (and ≥ 0 for backlash)");
+                }
+            }
+            if !(a.repeatability_ticks.is_finite() && a.repeatability_ticks >= 0.0) {
+                return bad(f("repeatability_ticks"), "must be finite and ≥ 0");
+            }
+            if let Some((lo, hi)) = a.position_limits {
+                if !(0..=4095).contains(&lo) || !(0..=4095).contains(&hi) || lo > hi {
+                    return bad(f("position_limits"), "must be 0 ≤ min ≤ max ≤ 4095");
+                }
+            }
+        }
+        if self.light.id > gonio_protocol::MAX_DEVICE_ID {
+            return bad("light.id".into(), "must be 0–252");
+        }
+        let pos = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::Spec(format!("{field}: must be finite and > 0 (got {v})")))
+            }
+        };
+        let g = &self.geometry;
+        pos("geometry.light_distance_mm", g.light_distance_mm)?;
+        pos("geometry.camera_distance_mm", g.camera_distance_mm)?;
+        pos("geometry.sample_size_mm", g.sample_size_mm)?;
+        if !(g.occlusion_radius_mm.is_finite() && g.occlusion_radius_mm >= 0.0) {
+            return bad("geometry.occlusion_radius_mm".into(), "must be finite and ≥ 0");
+        }
+        let s = &self.sensor;
+        if s.roi_px == 0 || s.roi_px > 1024 {
+            return bad("sensor.roi_px".into(), "must be 1–1024");
+        }
+        pos("sensor.gain", s.gain)?;
+        pos("sensor.electrons_per_dn", s.electrons_per_dn)?;
+        pos("sensor.full_well_e", s.full_well_e)?;
+        if !(s.read_noise_e >= 0.0 && s.dark_offset_dn >= 0.0 && s.readout_ms >= 0.0)
+            || !(s.read_noise_e + s.dark_offset_dn + s.readout_ms).is_finite()
+        {
+            return bad("sensor".into(), "read_noise_e, dark_offset_dn, readout_ms must be ≥ 0");
+        }
+        if !(self.light.intensity_w_sr.is_finite() && self.light.intensity_w_sr >= 0.0) {
+            return bad("light.intensity_w_sr".into(), "must be finite and ≥ 0");
+        }
+        self.material.validate("rig spec").map_err(|e| SimError::Spec(e.to_string()))?;
+        self.faults.validate_axes(self.axes.iter().map(|a| a.name.as_str()))?;
+        Ok(())
+    }
+}

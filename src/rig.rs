@@ -1,1 +1,0 @@
-//! rig (skeleton; see docs/architecture.md for what it owns).
