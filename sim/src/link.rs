@@ -39,7 +39,10 @@ where
     let wr: Writer<S> = Arc::new(AsyncMutex::new(wr));
     let mut dec = Decoder::<MAX_PACKET>::new();
     let mut buf = vec![0u8; 4096];
+    // Wire end of the last received byte on the bus's timeline, and on the host's own (the
+    // gap rule judges the host's sending, not when the line let the bytes through).
     let mut rx_end = f64::NEG_INFINITY;
+    let mut host_end = f64::NEG_INFINITY;
     loop {
         let n = tokio::select! {
             r = rd.read(&mut buf) => match r {
@@ -53,12 +56,13 @@ where
             let mut st = shared.lock();
             let bus = &mut st.bus;
             let byte_s = bus.byte_time();
-            if dec.is_mid_packet() && arrival - rx_end > BYTE_GAP_S {
+            if dec.is_mid_packet() && arrival - host_end > BYTE_GAP_S {
                 dec.clear();
                 bus.stats.gap_drops += 1;
             }
             let start = arrival.max(rx_end).max(bus.busy_until);
             rx_end = start + n as f64 * byte_s;
+            host_end = arrival + n as f64 * byte_s;
             let mut outs = Vec::new();
             let mut instructions = 0u64;
             let mut input: &[u8] = &buf[..n];
