@@ -21,7 +21,7 @@ pub enum SimDevice {
 }
 
 impl SimDevice {
-    fn dev(&mut self) -> &mut dyn Device {
+    pub(crate) fn dev(&mut self) -> &mut dyn Device {
         match self {
             SimDevice::Servo(s) => s,
             SimDevice::Light(l) => l,
@@ -110,7 +110,10 @@ impl Bus {
     pub fn set_faults(&mut self, faults: FaultSpec) {
         for d in &mut self.devices {
             if let SimDevice::Servo(s) = d {
-                let n = faults.overload.as_ref().filter(|o| o.axis == s.axis().name);
+                let n = faults
+                    .overload
+                    .as_ref()
+                    .filter(|o| crate::faults::same_axis(&o.axis, &s.axis().name));
                 s.arm_overload(n.map(|o| o.after_moves));
             }
         }

@@ -126,7 +126,7 @@ impl FaultSpec {
         self.check()?;
         if let Some(o) = &self.overload {
             let names: Vec<&str> = axes.into_iter().collect();
-            if !names.contains(&o.axis.as_str()) {
+            if !names.iter().any(|n| same_axis(n, &o.axis)) {
                 return Err(FaultParseError {
                     item: format!("overload={}@{}", o.axis, o.after_moves),
                     reason: format!("no axis named `{}` (axes: {})", o.axis, names.join(", ")),
@@ -136,6 +136,14 @@ impl FaultSpec {
         }
         Ok(())
     }
+}
+
+/// Axis names match with `-` and `_` taken as the same (`camera_turntable` = `camera-turntable`).
+pub fn same_axis(a: &str, b: &str) -> bool {
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .all(|(x, y)| x == y || (x == b'-' || x == b'_') && (y == b'-' || y == b'_'))
 }
 
 impl FromStr for FaultSpec {

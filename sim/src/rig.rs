@@ -214,6 +214,11 @@ impl SimRig {
             spec.light.intensity_w_sr,
         )));
         devices.sort_by_key(|d| d.id());
+        let rdt = (spec.return_delay_us / 2.0).round() as u8; // 2 µs units; validated ≤ 508 µs
+        for d in &mut devices {
+            d.dev().memory_mut().bytes_mut()
+                [gonio_protocol::table::addr::RETURN_DELAY_TIME as usize] = rdt;
+        }
         let bus = Bus::new(devices, spec.baud, baud_code, spec.faults.clone(), spec.seed);
         let label = spec.material.model_name().to_string();
         let state = RigState {

@@ -31,7 +31,8 @@ pub enum Coordinate {
 pub struct AxisSpec {
     /// Servo ID on the bus (0–252).
     pub id: u8,
-    /// Name used in fault specs and messages (e.g. `camera_turntable`).
+    /// Name used in fault specs and messages (e.g. `camera-turntable`; in fault specs `-` and
+    /// `_` are the same).
     pub name: String,
     pub coordinate: Coordinate,
     /// Motor turns per arm turn (3 = a 3:1 belt).
@@ -103,7 +104,7 @@ impl Default for GeometrySpec {
         GeometrySpec {
             light_distance_mm: 500.0,
             camera_distance_mm: 400.0,
-            sample_size_mm: 10.0,
+            sample_size_mm: 20.0,
             occlusion_radius_mm: 30.0,
         }
     }
@@ -149,6 +150,8 @@ impl Default for SensorSpec {
 pub struct RigSpec {
     /// Bus baud rate (bits/s); every device starts at it. Transmission takes 10 bits a byte.
     pub baud: u32,
+    /// Every device's Return Delay Time at power-on, µs (2 µs steps, 0–508; factory 500).
+    pub return_delay_us: f64,
     pub axes: Vec<AxisSpec>,
     pub light: LightSpec,
     pub geometry: GeometrySpec,
@@ -172,9 +175,10 @@ impl Default for RigSpec {
 pub const DEFAULT_MATERIAL: &str = "red-plastic";
 
 impl RigSpec {
-    /// DESIGN.md §4: light arm ID 1 (θi, −85…85°, 3:1, extended mode), camera arm ID 2 (θo,
-    /// 0…85°, 3:1), camera turntable ID 3 (φo, 1:1, extended mode), light controller ID 10,
-    /// 1 Mbps.
+    /// DESIGN.md §4, matching `gonio init`'s default config: light arm ID 1 (θi, −85…85°, 3:1,
+    /// extended mode, zero tick 0), camera arm ID 2 (θo, 0…85°, 3:1, position mode, zero tick
+    /// 1024), camera turntable ID 3 (φo, 1:1, extended mode, zero tick 0), light controller
+    /// ID 10, 1 Mbps, 20 mm patch, light at 500 mm, camera at 400 mm.
     pub fn default_rig() -> Self {
         let axis = |id, name: &str, coordinate, gear_ratio, zero_ticks, operating_mode| AxisSpec {
             id,
@@ -193,10 +197,11 @@ impl RigSpec {
             .unwrap_or(Material::Lambert(gonio_brdf::Lambert { kd: [0.5; 3] }));
         RigSpec {
             baud: 1_000_000,
+            return_delay_us: 500.0,
             axes: vec![
-                axis(1, "light_arm", Coordinate::ThetaI, 3.0, 2048, 4),
-                axis(2, "camera_arm", Coordinate::ThetaO, 3.0, 1024, 3),
-                axis(3, "camera_turntable", Coordinate::PhiO, 1.0, 0, 4),
+                axis(1, "light-arm", Coordinate::ThetaI, 3.0, 0, 4),
+                axis(2, "camera-arm", Coordinate::ThetaO, 3.0, 1024, 3),
+                axis(3, "camera-turntable", Coordinate::PhiO, 1.0, 0, 4),
             ],
             light: LightSpec::default(),
             geometry: GeometrySpec::default(),
@@ -218,6 +223,9 @@ impl RigSpec {
         let bad = |field: String, why: &str| Err(SimError::Spec(format!("{field}: {why}")));
         if self.baud == 0 {
             return bad("baud".into(), "must be > 0");
+        }
+        if !(0.0..=508.0).contains(&self.return_delay_us) {
+            return bad("return_delay_us".into(), "must be 0–508 µs");
         }
         let mut ids = vec![self.light.id];
         for (k, a) in self.axes.iter().enumerate() {

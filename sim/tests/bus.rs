@@ -34,7 +34,7 @@ async fn group_reads_reply_in_request_order_and_broadcast_ping_by_id() {
     let got = c.sync_read(x::PRESENT_POSITION.addr, 4, &[3, 1, 2]).await;
     let ids: Vec<u8> = got.iter().map(|s| s.id).collect();
     assert_eq!(ids, [3, 1, 2]);
-    assert_eq!(got.iter().map(|s| s.i32()).collect::<Vec<_>>(), [0, 2048, 1024]);
+    assert_eq!(got.iter().map(|s| s.i32()).collect::<Vec<_>>(), [0, 0, 1024]);
     let mut b = buf();
     let n = encode::bulk_read(&mut b, &[(10, 64, 1), (2, 132, 4), (1, 146, 1)]).unwrap();
     c.send(&b[..n]).await;
@@ -61,10 +61,10 @@ async fn broadcast_writes_apply_without_replies() {
     }
     c.write_ok(1, x::TORQUE_ENABLE.addr, &[1]).await;
     c.write_ok(2, x::TORQUE_ENABLE.addr, &[1]).await;
-    c.sync_write_u32(x::GOAL_POSITION.addr, &[(1, 2100), (2, 1100)]).await;
+    c.sync_write_u32(x::GOAL_POSITION.addr, &[(1, 100), (2, 1100)]).await;
     assert!(c.raw(Duration::from_millis(20)).await.is_empty(), "Sync Write: no reply");
     tokio::time::sleep(Duration::from_secs(1)).await;
-    assert_eq!((sim.servo(1).unwrap().present, sim.servo(2).unwrap().present), (2100, 1100));
+    assert_eq!((sim.servo(1).unwrap().present, sim.servo(2).unwrap().present), (100, 1100));
 }
 
 #[tokio::test(start_paused = true)]
@@ -143,7 +143,7 @@ async fn fast_sync_read_is_one_packet_with_every_block() {
                 .iter()
                 .map(|b| (b.id, i32::from_le_bytes(b.data.try_into().unwrap())))
                 .collect();
-            assert_eq!(got, [(2, 1024), (3, 0), (1, 2048)]);
+            assert_eq!(got, [(2, 1024), (3, 0), (1, 0)]);
         }
         other => panic!("expected one Fast Sync Read reply, got {other:?}"),
     }

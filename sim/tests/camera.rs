@@ -16,7 +16,7 @@ use gonio_sim::{Frame, Mounted, RigSpec, SimRig};
 
 const D_LIGHT: f64 = 0.5; // m, default geometry
 const D_CAM: f64 = 0.4;
-const PATCH: f64 = 0.010;
+const PATCH: f64 = 0.020;
 
 fn dir(theta_deg: f64, phi_deg: f64) -> DVec3 {
     let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
@@ -31,8 +31,20 @@ async fn rig_at(
     noise: bool,
     material: &str,
 ) -> (SimRig, Client) {
+    rig_at_patch(theta_i, theta_o, phi_o, noise, material, PATCH * 1e3).await
+}
+
+async fn rig_at_patch(
+    theta_i: f64,
+    theta_o: f64,
+    phi_o: f64,
+    noise: bool,
+    material: &str,
+    patch_mm: f64,
+) -> (SimRig, Client) {
     let mut spec =
         RigSpec { noise, material: Material::preset(material).unwrap(), ..RigSpec::default_rig() };
+    spec.geometry.sample_size_mm = patch_mm;
     spec.axes[0].initial_deg = theta_i;
     spec.axes[1].initial_deg = theta_o;
     spec.axes[2].initial_deg = phi_o;
@@ -147,7 +159,7 @@ async fn goto(c: &mut Client, sim: &SimRig, theta_i: f64, theta_o: f64, phi_o: f
         c.write_ok(id, x::TORQUE_ENABLE.addr, &[1]).await;
     }
     let goals = [
-        (1u8, 2048.0 + theta_i * per_deg * 3.0),
+        (1u8, theta_i * per_deg * 3.0),
         (2, 1024.0 + theta_o * per_deg * 3.0),
         (3, phi_o * per_deg),
     ];
@@ -166,9 +178,13 @@ async fn goto(c: &mut Client, sim: &SimRig, theta_i: f64, theta_o: f64, phi_o: f
 }
 
 /// DESIGN §5: f = [(S − dark)/t] / [(Sw − dark)/tw] · (ρw/π) · (cos θw / cos θi), with noise on.
+/// The ROI mean differs from f at the patch centre by a second-order term ∝ (patch/distance)²
+/// times the BRDF's curvature (see the glossy test); with a 10 mm patch at 400–500 mm it is
+/// below 0.2 % for red-plastic off the specular peak, so the identity holds within 0.5 %.
+/// (With the 20 mm default patch the G channel at (35°, 50°, 120°) is biased by ≈ 0.7 %.)
 #[tokio::test(start_paused = true)]
 async fn white_reference_calibration_recovers_f_within_half_a_percent() {
-    let (sim, mut c) = rig_at(0.0, 0.0, 0.0, true, "white-reference").await;
+    let (sim, mut c) = rig_at_patch(0.0, 0.0, 0.0, true, "white-reference", 10.0).await;
     let cam = sim.camera();
     let dark = {
         c.write_ok(10, l::LED_ON.addr, &[0]).await;

@@ -151,7 +151,7 @@ async fn client_counts_match_the_injected_counts() {
 async fn bad_fault_specs_are_rejected_naming_the_item() {
     let (sim, _c) = rig();
     let e = sim.set_faults("overload=elbow@3".parse().unwrap()).unwrap_err().to_string();
-    assert!(e.contains("overload=elbow@3") && e.contains("camera_turntable"), "{e}");
+    assert!(e.contains("overload=elbow@3") && e.contains("camera-turntable"), "{e}");
     let e = "flip=0.1,truncate=-1".parse::<FaultSpec>().unwrap_err().to_string();
     assert!(e.contains("truncate=-1"), "{e}");
 }

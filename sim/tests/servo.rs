@@ -211,8 +211,8 @@ async fn reboot_keeps_the_arm_but_loses_the_multi_turn_count() {
     tokio::time::sleep(Duration::from_secs(5)).await;
     let before = sim.servo(LIGHT_ARM).unwrap();
     assert_eq!(before.present, 7000);
-    // (7000 − 2048) ticks / (4096/360 · 3) ticks per degree.
-    assert!((before.arm_deg - (7000.0 - 2048.0) * 360.0 / 4096.0 / 3.0).abs() < 1e-9);
+    // (7000 − zero 0) ticks / (4096/360 · 3) ticks per degree.
+    assert!((before.arm_deg - 7000.0 * 360.0 / 4096.0 / 3.0).abs() < 1e-9);
     c.reboot(LIGHT_ARM).await.unwrap();
     tokio::time::sleep(Duration::from_millis(10)).await;
     let after = sim.servo(LIGHT_ARM).unwrap();
