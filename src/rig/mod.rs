@@ -1,0 +1,385 @@
+//! rig: the rig as the capture engine sees it — its axes over the bus client, the light, the
+//! camera, the rig clock, and (for `port = "sim"`) the in-process simulator behind them.
+//! Owns bring-up, motion commands with soft limits checked first, settling and status; does not
+//! own planning (plan), radiometry (measure) or the per-pose loop (engine).
+
+mod light;
+mod mover;
+
+use std::time::Duration;
+
+use gonio_protocol::table::x_series;
+use serde::Serialize;
+use tokio::sync::watch;
+
+use crate::bus::{BusClient, BusError, BusTiming};
+use crate::camera::{Camera, CameraError, CommandCameraConfig};
+use crate::config::{CameraBackend, RigConfig};
+use crate::kinematics::{Kinematics, Unreachable};
+use crate::motion::MotionModel;
+
+pub use light::RigLight;
+pub use mover::Settled;
+
+/// What went wrong with the rig.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    #[error("bus: {0}")]
+    Bus(#[from] BusError),
+    /// A device on the bus failed; `axis` names it in the config's words.
+    #[error("{axis} (ID {id}): {source}")]
+    Axis { axis: String, id: u8, source: BusError },
+    #[error("camera: {0}")]
+    Camera(#[from] CameraError),
+    #[error("pose not reachable, nothing moved: {0}")]
+    Unreachable(#[from] Unreachable),
+    #[error("{axis} (ID {id}) did not settle within {timeout:?}: at {present} ticks, goal {goal}")]
+    NotSettled { axis: String, id: u8, present: i32, goal: i32, timeout: Duration },
+    #[error("device ID {id} is a {found}, the config expects {expected}")]
+    WrongDevice { id: u8, found: String, expected: &'static str },
+    #[error("the simulated rig: {0}")]
+    Sim(String),
+    #[error("serial port {port}: {source}")]
+    Port { port: String, source: std::io::Error },
+    #[error("{0}")]
+    Config(String),
+    #[error("stopped by request")]
+    Stopped,
+}
+
+/// One axis as the status endpoint shows it.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct AxisStatus {
+    pub name: String,
+    pub id: u8,
+    pub position_deg: f64,
+    pub present_ticks: i32,
+    pub goal_ticks: i32,
+    pub moving: bool,
+    pub temperature_c: Option<f64>,
+    pub hardware_error: Option<String>,
+}
+
+/// The rig's last known state (updated on every poll; reading it costs no bus time).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RigStatus {
+    pub port: String,
+    pub axes: Vec<AxisStatus>,
+    pub light_on: bool,
+    pub rig_time_s: f64,
+    pub torque_enabled: bool,
+}
+
+/// An open rig: bus, kinematics, motion model, camera, light.
+pub struct Rig {
+    config: RigConfig,
+    kin: Kinematics,
+    motion: MotionModel,
+    bus: BusClient,
+    camera: Camera,
+    sim: Option<gonio_sim::SimRig>,
+    /// Axis IDs in config order (the order of every tick vector).
+    ids: Vec<u8>,
+    /// Last read present positions, config order.
+    ticks: Vec<i32>,
+    goals: Vec<i32>,
+    light_on: bool,
+    torque: bool,
+    epoch: tokio::time::Instant,
+    /// Rig seconds per tokio second (the simulator's time scale; 1 for hardware).
+    time_scale: f64,
+    status_tx: watch::Sender<RigStatus>,
+}
+
+impl Rig {
+    /// Opens the rig of `config`: for port `sim` the built-in simulated rig in-process, else the
+    /// serial port. Talks to nothing yet beyond opening the port; call [`Rig::prepare`] to bring
+    /// the axes up. Nothing moves.
+    pub async fn open(config: &RigConfig) -> Result<Rig, RigError> {
+        Self::open_scaled(config, 1.0).await
+    }
+
+    /// As [`Rig::open`], the simulator's clock running `time_scale` × tokio's (ignored for
+    /// hardware).
+    pub async fn open_scaled(config: &RigConfig, time_scale: f64) -> Result<Rig, RigError> {
+        let timing = BusTiming {
+            baud: config.bus.baud,
+            adapter_latency: Duration::from_secs_f64(config.bus.adapter_latency_ms.max(0.0) / 1e3),
+            return_delay: Duration::from_secs_f64(config.bus.return_delay_us.max(0.0) / 1e6),
+            retries: config.bus.retries,
+        };
+        let (bus, camera, sim) = if config.bus.port == "sim" {
+            let spec = sim_spec(config)?;
+            let sim = gonio_sim::SimRig::start_scaled(spec, time_scale)
+                .map_err(|e| RigError::Sim(e.to_string()))?;
+            let bus = BusClient::new(sim.connect(), timing);
+            let camera = match config.camera.backend {
+                CameraBackend::Sim => Camera::sim(sim.camera()),
+                CameraBackend::Command => command_camera(config)?,
+            };
+            (bus, camera, Some(sim))
+        } else {
+            let port = crate::bus::open_serial(&config.bus.port, config.bus.baud)
+                .map_err(|source| RigError::Port { port: config.bus.port.clone(), source })?;
+            let camera = match config.camera.backend {
+                CameraBackend::Command => command_camera(config)?,
+                CameraBackend::Sim => {
+                    return Err(RigError::Config(format!(
+                        "camera.backend = \"sim\" needs bus.port = \"sim\" (port is {:?}); \
+                         use backend = \"command\" with real hardware",
+                        config.bus.port
+                    )))
+                }
+            };
+            (BusClient::new(port, timing), camera, None)
+        };
+        let kin = Kinematics::new(config);
+        let n = kin.axis_count();
+        let status = RigStatus { port: config.bus.port.clone(), ..RigStatus::default() };
+        Ok(Rig {
+            config: config.clone(),
+            motion: MotionModel::new(config),
+            kin,
+            bus,
+            camera,
+            sim,
+            ids: config.axes.iter().map(|a| a.id).collect(),
+            ticks: vec![0; n],
+            goals: vec![0; n],
+            light_on: false,
+            torque: false,
+            epoch: tokio::time::Instant::now(),
+            time_scale: if config.bus.port == "sim" { time_scale } else { 1.0 },
+            status_tx: watch::channel(status).0,
+        })
+    }
+
+    pub fn config(&self) -> &RigConfig {
+        &self.config
+    }
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kin
+    }
+    pub fn motion(&self) -> &MotionModel {
+        &self.motion
+    }
+    pub fn bus(&mut self) -> &mut BusClient {
+        &mut self.bus
+    }
+    /// The in-process simulator, when the rig is simulated.
+    pub fn sim(&self) -> Option<&gonio_sim::SimRig> {
+        self.sim.as_ref()
+    }
+    /// Present positions (ticks, config order) as last read.
+    pub fn ticks(&self) -> &[i32] {
+        &self.ticks
+    }
+    /// Rig time in seconds: the simulator's clock, or the wall clock since the rig was opened.
+    pub fn now_s(&self) -> f64 {
+        match &self.sim {
+            Some(sim) => sim.rig_time_s(),
+            None => self.epoch.elapsed().as_secs_f64(),
+        }
+    }
+    /// Sleeps `d` of rig time.
+    pub async fn sleep(&self, d: Duration) {
+        tokio::time::sleep(d.div_f64(self.time_scale)).await;
+    }
+
+    /// A receiver of the rig's status, updated on every poll (free to read).
+    pub fn status_watch(&self) -> watch::Receiver<RigStatus> {
+        self.status_tx.subscribe()
+    }
+
+    fn axis_name(&self, id: u8) -> String {
+        self.config.axes.iter().find(|a| a.id == id).map_or_else(
+            || if id == self.config.light.id { "light".into() } else { format!("ID {id}") },
+            |a| a.name.clone(),
+        )
+    }
+
+    /// Attaches the axis name to a bus error about one device.
+    fn axis_error(&self, e: BusError) -> RigError {
+        match e.id() {
+            Some(id) => RigError::Axis { axis: self.axis_name(id), id, source: e },
+            None => RigError::Bus(e),
+        }
+    }
+
+    /// Brings the rig up without moving it: pings every axis and the light, checks models,
+    /// fixes operating mode (torque off only when it must change), sets the motion profile,
+    /// sets Goal Position := Present Position and enables torque (holding where it is).
+    /// A latched hardware error is an error naming the axis unless `reboot_alerted`, in which
+    /// case that servo is REBOOTed first (an explicit user request, e.g. `--resume`).
+    pub async fn prepare(&mut self, reboot_alerted: bool) -> Result<(), RigError> {
+        let axes = self.config.axes.clone();
+        for axis in &axes {
+            let info = self.bus.ping(axis.id).await.map_err(|e| self.axis_error(e))?;
+            if gonio_protocol::table::table_for_model(info.model).is_none_or(|t| t.name.contains("Light")) {
+                return Err(RigError::WrongDevice {
+                    id: axis.id,
+                    found: info.model_name().map_or(format!("model {}", info.model), str::to_string),
+                    expected: "an X-series servo",
+                });
+            }
+            let hw = match self.bus.read_u8(axis.id, x_series::HARDWARE_ERROR_STATUS.addr).await {
+                Ok(v) => v,
+                Err(BusError::HardwareAlert { bits, .. }) => bits.0,
+                Err(e) => return Err(self.axis_error(e)),
+            };
+            if hw != 0 {
+                if !reboot_alerted {
+                    return Err(self.axis_error(BusError::HardwareAlert {
+                        id: axis.id,
+                        bits: crate::bus::HardwareErrorBits(hw),
+                        error: None,
+                    }));
+                }
+                tracing::warn!("{}: rebooting to clear hardware error {hw:#04x}", axis.name);
+                self.bus.reboot(axis.id).await.map_err(|e| self.axis_error(e))?;
+            }
+            let mode = match axis.mode {
+                crate::config::AxisMode::Position => x_series::MODE_POSITION,
+                crate::config::AxisMode::Extended => x_series::MODE_EXTENDED_POSITION,
+            };
+            let current = self.bus.read_u8(axis.id, x_series::OPERATING_MODE.addr).await.map_err(|e| self.axis_error(e))?;
+            if current != mode {
+                self.bus.write_u8(axis.id, x_series::TORQUE_ENABLE.addr, 0).await.map_err(|e| self.axis_error(e))?;
+                self.bus.write_u8(axis.id, x_series::OPERATING_MODE.addr, mode).await.map_err(|e| self.axis_error(e))?;
+            }
+            let m = crate::motion::AxisMotion::from_config(axis);
+            self.bus.write_u32(axis.id, x_series::PROFILE_ACCELERATION.addr, m.profile_acceleration).await.map_err(|e| self.axis_error(e))?;
+            self.bus.write_u32(axis.id, x_series::PROFILE_VELOCITY.addr, m.profile_velocity).await.map_err(|e| self.axis_error(e))?;
+        }
+        let light = self.config.light.id;
+        self.bus.ping(light).await.map_err(|e| self.axis_error(e))?;
+        let permille = (self.config.light.intensity.clamp(0.0, 1.0) * 1000.0).round() as u16;
+        self.bus
+            .write_u16(light, gonio_protocol::table::light::INTENSITY.addr, permille)
+            .await
+            .map_err(|e| self.axis_error(e))?;
+        // Hold where we are: goal := present, then torque on (X-series does the same itself).
+        let present = self.read_present().await?;
+        let entries: Vec<(u8, i32)> = self.ids.iter().copied().zip(present.iter().copied()).collect();
+        self.bus.sync_write_i32(x_series::GOAL_POSITION.addr, &entries).await.map_err(|e| self.axis_error(e))?;
+        for &id in &self.ids.clone() {
+            self.bus.write_u8(id, x_series::TORQUE_ENABLE.addr, 1).await.map_err(|e| self.axis_error(e))?;
+        }
+        self.torque = true;
+        self.goals = present;
+        self.publish_status(&[]);
+        Ok(())
+    }
+
+    /// Reads every axis's Present Position (config order) and remembers it.
+    pub async fn read_present(&mut self) -> Result<Vec<i32>, RigError> {
+        let ids = self.ids.clone();
+        let r = self
+            .bus
+            .sync_read_i32(x_series::PRESENT_POSITION.addr, &ids)
+            .await
+            .map_err(|e| self.axis_error(e))?;
+        self.ticks = r.into_iter().map(|(_, v)| v).collect();
+        Ok(self.ticks.clone())
+    }
+
+    /// Stops all motion now: Goal Position := Present Position on every axis. Best effort on a
+    /// failing bus (the error is returned after trying every axis).
+    pub async fn stop_motion(&mut self) -> Result<(), RigError> {
+        let present = self.read_present().await?;
+        let entries: Vec<(u8, i32)> = self.ids.iter().copied().zip(present.iter().copied()).collect();
+        self.bus.sync_write_i32(x_series::GOAL_POSITION.addr, &entries).await.map_err(|e| self.axis_error(e))?;
+        self.goals = present;
+        self.publish_status(&[]);
+        Ok(())
+    }
+
+    /// Drops torque on every axis (after an error the servos stop holding).
+    pub async fn torque_off(&mut self) -> Result<(), RigError> {
+        let entries: Vec<(u8, [u8; 1])> = self.ids.iter().map(|&id| (id, [0u8])).collect();
+        self.bus.sync_write(x_series::TORQUE_ENABLE.addr, 1, &entries).await.map_err(|e| self.axis_error(e))?;
+        self.torque = false;
+        self.publish_status(&[]);
+        Ok(())
+    }
+
+    /// Reads positions, temperatures and hardware errors from the bus (costs bus time; the
+    /// daemon uses it only when no job runs) and publishes them.
+    pub async fn refresh_status(&mut self) -> Result<RigStatus, RigError> {
+        self.read_present().await?;
+        let mut extra = Vec::new();
+        for &id in &self.ids.clone() {
+            let temp = self.bus.read_u8(id, x_series::PRESENT_TEMPERATURE.addr).await.ok().map(f64::from);
+            let hw = match self.bus.hardware_error_status(id).await {
+                Ok(bits) if bits.0 != 0 => Some(bits.to_string()),
+                Ok(_) => None,
+                Err(e) => Some(e.to_string()),
+            };
+            extra.push((temp, hw));
+        }
+        self.publish_status(&extra);
+        Ok(self.status_tx.borrow().clone())
+    }
+
+    fn publish_status(&self, extra: &[(Option<f64>, Option<String>)]) {
+        let axes = self
+            .config
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let present = self.ticks.get(i).copied().unwrap_or_default();
+                let (temperature_c, hardware_error) = extra.get(i).cloned().unwrap_or_default();
+                AxisStatus {
+                    name: a.name.clone(),
+                    id: a.id,
+                    position_deg: self.kin.tick_to_angle(i, present),
+                    present_ticks: present,
+                    goal_ticks: self.goals.get(i).copied().unwrap_or_default(),
+                    moving: self.goals.get(i) != Some(&present),
+                    temperature_c,
+                    hardware_error,
+                }
+            })
+            .collect();
+        let rig_time_s = self.now_s();
+        let (light_on, torque_enabled) = (self.light_on, self.torque);
+        self.status_tx.send_modify(|s| {
+            s.axes = axes;
+            s.light_on = light_on;
+            s.rig_time_s = rig_time_s;
+            s.torque_enabled = torque_enabled;
+        });
+    }
+
+    /// The light as the measurement drives it, and the camera, borrowed together.
+    pub fn optics(&mut self) -> (&mut Camera, RigLight<'_>) {
+        let id = self.config.light.id;
+        (&mut self.camera, RigLight::new(&mut self.bus, id, &mut self.light_on))
+    }
+
+    pub fn camera(&mut self) -> &mut Camera {
+        &mut self.camera
+    }
+}
+
+fn command_camera(config: &RigConfig) -> Result<Camera, RigError> {
+    let line = config.camera.command.clone().ok_or_else(|| {
+        RigError::Config("camera.backend = \"command\" needs camera.command".into())
+    })?;
+    Ok(Camera::command(CommandCameraConfig::new(line))?)
+}
+
+/// The simulator's spec for this config. (Interim: the default rig with the config's material,
+/// noise, faults and seed, until `sim_spec` converts the whole config.)
+fn sim_spec(config: &RigConfig) -> Result<gonio_sim::RigSpec, RigError> {
+    let mut spec = gonio_sim::RigSpec::default_rig();
+    spec.material = gonio_brdf::Material::resolve(&config.sim.material)
+        .map_err(|e| RigError::Config(format!("sim.material: {e}")))?;
+    spec.seed = config.sim.seed;
+    spec.noise = config.sim.noise.level() > 0.0;
+    if !config.sim.faults.is_empty() {
+        spec.faults = config.sim.faults.parse().map_err(|e| RigError::Config(format!("sim.faults: {e}")))?;
+    }
+    Ok(spec)
+}

@@ -1,0 +1,137 @@
+//! Moving the rig to a pose: kinematics (every soft limit and rule checked before any Goal
+//! Position is sent), one Sync Write for all axes, then polling Moving and Present Position by
+//! Sync Read until settled, with a timeout derived from the move's estimate. Owns no radiometry.
+
+use std::time::Duration;
+
+use gonio_protocol::table::x_series;
+use tokio::sync::watch;
+
+use super::{Rig, RigError};
+use crate::engine::Command;
+use crate::pose::Pose;
+
+/// Moving (122) through Present Position (132..136) in one Sync Read.
+const POLL_ADDR: u16 = x_series::MOVING.addr;
+const POLL_LEN: u16 = x_series::PRESENT_POSITION.addr + 4 - x_series::MOVING.addr;
+/// Polling interval once the estimated end of the move is near.
+const POLL_EVERY: Duration = Duration::from_millis(2);
+/// A settled axis is within this many ticks of its goal.
+const TOLERANCE_TICKS: i32 = 2;
+
+/// Where a move ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settled {
+    /// Present positions after settling, config order.
+    pub ticks: Vec<i32>,
+    /// The pose the encoders show (the value's angles).
+    pub actual: Pose,
+    /// The motion model's estimate of the move (travel + settle), seconds.
+    pub estimate_s: f64,
+    /// Sync Reads it took to see the move finish.
+    pub polls: u32,
+}
+
+impl Rig {
+    /// Moves to `pose` and waits until every axis is still at its goal; returns the actual
+    /// pose. Unreachable poses are refused before anything is sent. While waiting, `control`
+    /// is watched: Abort or EStop stops all motion at once and returns [`RigError::Stopped`].
+    pub async fn move_to(
+        &mut self,
+        pose: &Pose,
+        control: Option<&watch::Receiver<Command>>,
+    ) -> Result<Settled, RigError> {
+        let targets = self.kin.to_ticks(pose, &self.ticks)?;
+        let mv = self.motion.move_time(&self.ticks, &targets);
+        let entries: Vec<(u8, i32)> = self.ids.iter().copied().zip(targets.iter().copied()).collect();
+        self.bus
+            .sync_write_i32(x_series::GOAL_POSITION.addr, &entries)
+            .await
+            .map_err(|e| self.axis_error(e))?;
+        self.goals = targets.clone();
+        let timeout = mv.total() * 2 + Duration::from_secs(2);
+        let start = self.now_s();
+        // Sleep through most of the travel the model predicts, then poll closely.
+        let quiet = mv.travel.saturating_sub(Duration::from_millis(5));
+        if !quiet.is_zero() {
+            self.sleep_watching(quiet, control).await?;
+        }
+        let ids = self.ids.clone();
+        let mut polls = 0;
+        loop {
+            let replies =
+                self.bus.sync_read(POLL_ADDR, POLL_LEN, &ids).await.map_err(|e| self.axis_error(e))?;
+            polls += 1;
+            let mut still = true;
+            for (i, (_, data)) in replies.iter().enumerate() {
+                let moving = data.first().copied().unwrap_or(1) != 0;
+                let off = usize::from(x_series::PRESENT_POSITION.addr - POLL_ADDR);
+                let present = data
+                    .get(off..off + 4)
+                    .and_then(|b| b.try_into().ok())
+                    .map(i32::from_le_bytes)
+                    .ok_or_else(|| RigError::Sim(format!("short poll reply from ID {}", ids[i])))?;
+                self.ticks[i] = present;
+                if moving || (present - targets[i]).abs() > TOLERANCE_TICKS {
+                    still = false;
+                }
+            }
+            self.publish_status(&[]);
+            if still {
+                break;
+            }
+            if self.now_s() - start > timeout.as_secs_f64() {
+                let i = (0..ids.len())
+                    .max_by_key(|&i| (self.ticks[i] - targets[i]).abs())
+                    .unwrap_or(0);
+                return Err(RigError::NotSettled {
+                    axis: self.axis_name(ids[i]),
+                    id: ids[i],
+                    present: self.ticks[i],
+                    goal: targets[i],
+                    timeout,
+                });
+            }
+            self.sleep_watching(POLL_EVERY, control).await?;
+        }
+        if !mv.settle.is_zero() {
+            self.sleep_watching(mv.settle, control).await?;
+        }
+        Ok(Settled {
+            actual: self.kin.to_pose(&self.ticks),
+            ticks: self.ticks.clone(),
+            estimate_s: mv.total().as_secs_f64(),
+            polls,
+        })
+    }
+
+    /// Sleeps `d` on the rig's clock unless Abort or EStop arrives; then stops all motion.
+    async fn sleep_watching(
+        &mut self,
+        d: Duration,
+        control: Option<&watch::Receiver<Command>>,
+    ) -> Result<(), RigError> {
+        let d = d.div_f64(self.time_scale);
+        let Some(rx) = control else {
+            tokio::time::sleep(d).await;
+            return Ok(());
+        };
+        let mut rx = rx.clone();
+        let stop = |c: &Command| matches!(c, Command::Abort | Command::EStop);
+        if stop(&rx.borrow()) {
+            self.stop_motion().await?;
+            return Err(RigError::Stopped);
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(d) => Ok(()),
+            r = rx.wait_for(stop) => {
+                if r.is_ok() {
+                    self.stop_motion().await?;
+                    return Err(RigError::Stopped);
+                }
+                tokio::time::sleep(d).await;
+                Ok(())
+            }
+        }
+    }
+}
