@@ -1,0 +1,97 @@
+//! engine: the per-pose capture loop (DESIGN §6) — soft-limit check, Sync Write, settle, read
+//! actual angles, expose the bracket, compute the value, commit the sample, next pose — with
+//! pause/abort/e-stop and a stream of events. Owns no HTTP (daemon) and no file formats (store).
+//!
+//! CONTRACT (lead): `Event`, `JobControl` and `capture` below are the interface the daemon and
+//! the CLI use. The body of `capture` is being written; its signature is stable.
+
+use serde::Serialize;
+use tokio::sync::watch;
+
+use crate::sample::Sample;
+
+/// What the engine reports while it runs (server-sent events carry these as JSON).
+#[derive(Clone, Debug, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Event {
+    /// The job started (or resumed) with `done` of `total` poses already measured.
+    Started { run: String, done: usize, total: usize },
+    /// A calibration finished (white reference).
+    Calibrated { rig_constant: [f64; 3] },
+    /// After each committed pose.
+    Progress { done: usize, total: usize, rig_time_s: f64, wall_time_s: f64, eta_rig_s: f64 },
+    /// The sample just committed.
+    Sample(Sample),
+    /// A recoverable problem (a retry, a flagged sample).
+    Warning { message: String },
+    /// The job paused / resumed by request.
+    Paused,
+    Resumed,
+    /// The job ended: `outcome` is "completed", "aborted", "stopped" (signal or e-stop) or "failed".
+    Finished { outcome: String, done: usize, total: usize, rig_time_s: f64, wall_time_s: f64, message: Option<String> },
+}
+
+/// What the controller of a job has asked for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Command {
+    Run,
+    Pause,
+    /// Finish nothing more: stop after the current transaction, motion stopped, run resumable.
+    Abort,
+    /// Stop all motion now (goal := present position on every axis), run resumable.
+    EStop,
+}
+
+/// The handle that pauses, resumes, aborts or e-stops a running capture. Cheap to clone.
+#[derive(Clone, Debug)]
+pub struct JobControl {
+    tx: watch::Sender<Command>,
+}
+
+impl Default for JobControl {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl JobControl {
+    pub fn new() -> Self {
+        Self { tx: watch::channel(Command::Run).0 }
+    }
+    pub fn pause(&self) {
+        self.tx.send_if_modified(|c| {
+            let change = *c == Command::Run;
+            if change {
+                *c = Command::Pause;
+            }
+            change
+        });
+    }
+    pub fn resume(&self) {
+        self.tx.send_if_modified(|c| {
+            let change = *c == Command::Pause;
+            if change {
+                *c = Command::Run;
+            }
+            change
+        });
+    }
+    pub fn abort(&self) {
+        self.tx.send_replace(Command::Abort);
+    }
+    pub fn estop(&self) {
+        self.tx.send_replace(Command::EStop);
+    }
+    pub fn current(&self) -> Command {
+        *self.tx.borrow()
+    }
+    pub fn subscribe(&self) -> watch::Receiver<Command> {
+        self.tx.subscribe()
+    }
+}
+
+mod calibrate;
+mod run;
+
+pub use run::{capture, CaptureJob, EngineError, Summary};

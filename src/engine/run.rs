@@ -1,0 +1,364 @@
+//! The capture loop of one run: open or resume the run store, check the whole plan before any
+//! motion, calibrate (once per run), then per pose move → settle → expose → value → commit,
+//! honouring pause/abort/e-stop between and during steps; adaptive plans get their later
+//! passes here. Owns the order of steps, not the steps themselves (rig, measure, store).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use tokio::sync::broadcast;
+
+use super::{calibrate, Command, Event, JobControl};
+use crate::measure::{BracketPolicy, Calibration, DarkCache, MeasureError};
+use crate::plan::{Plan, Planner, StrategySpec};
+use crate::rig::{Rig, RigError};
+use crate::sample::{flags, Sample};
+use crate::store::{RunInfo, RunStatus, RunStore, StoreError};
+
+/// One capture job: a plan into a run file.
+#[derive(Clone, Debug)]
+pub struct CaptureJob {
+    pub plan: Plan,
+    pub out: PathBuf,
+    /// The material's name as the user gives it (stored with the run).
+    pub label: String,
+    /// Continue the run file at `out` from its first unmeasured plan index.
+    pub resume: bool,
+}
+
+/// How a capture ended.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Summary {
+    /// "completed", "aborted" or "stopped" (e-stop).
+    pub outcome: String,
+    pub done: usize,
+    pub total: usize,
+    /// Poses measured in this session (not counting those resumed over).
+    pub measured_now: usize,
+    /// Rig time of this session, seconds.
+    pub rig_time_s: f64,
+    pub wall_time_s: f64,
+    /// Bus retries and timeouts in this session.
+    pub retries: u64,
+    pub timeouts: u64,
+    pub calibration: Calibration,
+}
+
+/// Why a capture failed. The run file stays consistent and resumable in every case.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("run store: {0}")]
+    Store(#[from] StoreError),
+    #[error("{0}")]
+    Rig(#[from] RigError),
+    #[error("measurement: {0}")]
+    Measure(#[from] MeasureError),
+    #[error("plan pose {index} is unreachable: {reason} (nothing moved)")]
+    Unreachable { index: usize, reason: String },
+    #[error("plan: {0}")]
+    Plan(String),
+    #[error("the run file {path} holds a different plan ({stored} poses, the job has {given}); resume it with its own plan")]
+    PlanMismatch { path: String, stored: usize, given: usize },
+    #[error("{0}")]
+    Io(String),
+}
+
+struct Session<'a> {
+    rig: &'a mut Rig,
+    store: RunStore,
+    control: &'a JobControl,
+    events: &'a broadcast::Sender<Event>,
+    policy: BracketPolicy,
+    darks: DarkCache,
+    rig_start: f64,
+    /// Rig time the run had already used before this session (resumed runs).
+    rig_offset: f64,
+    wall_start: Instant,
+    bus_start: (u64, u64),
+    /// Poses the run file already held when this session began.
+    done_before: usize,
+}
+
+impl Session<'_> {
+    fn emit(&self, e: Event) {
+        let _ = self.events.send(e); // no subscriber is fine
+    }
+    fn rig_time(&self) -> f64 {
+        self.rig.now_s() - self.rig_start
+    }
+    fn log(&self, kind: &str, message: &str, data: serde_json::Value) {
+        if let Err(e) = self.store.log_event(kind, message, &data) {
+            tracing::warn!("could not log event {kind}: {e}");
+        }
+    }
+}
+
+/// Runs `job` on `rig`: every pose of the plan measured and committed, or a clean stop.
+///
+/// Before anything moves every plan pose is checked for reachability. Each sample is committed
+/// to the run file before the next move starts. Abort and e-stop stop motion and leave the run
+/// resumable (`Summary.outcome` says which); errors stop motion, log the event and set the run
+/// `failed` (or `interrupted` for bus errors), also resumable.
+pub async fn capture(
+    rig: &mut Rig,
+    job: &CaptureJob,
+    control: &JobControl,
+    events: &broadcast::Sender<Event>,
+) -> Result<Summary, EngineError> {
+    let (store, plan) = open_store(rig, job)?;
+    for (index, pose) in plan.poses.iter().enumerate() {
+        if let Err(reason) = rig.kinematics().check(pose) {
+            return Err(EngineError::Unreachable { index, reason: reason.to_string() });
+        }
+    }
+    let counters = rig.bus().counters();
+    let mut s = Session {
+        rig_start: rig.now_s(),
+        rig_offset: store.samples()?.iter().map(|x| x.rig_time_s).fold(0.0, f64::max),
+        rig,
+        store,
+        control,
+        events,
+        policy: policy_for(job),
+        darks: DarkCache::default(),
+        wall_start: Instant::now(),
+        bus_start: (counters.retries, counters.timeouts),
+        done_before: 0,
+    };
+    s.done_before = s.store.measured_count()? as usize;
+    s.store.set_status(RunStatus::Running)?;
+    let result = run_session(&mut s, plan).await;
+    let (status, outcome) = match &result {
+        Ok(o) => (
+            match o.as_str() {
+                "completed" => RunStatus::Completed,
+                "aborted" => RunStatus::Aborted,
+                _ => RunStatus::Interrupted,
+            },
+            o.clone(),
+        ),
+        Err(e) => {
+            // Stop moving first, then record.
+            if let Err(stop) = s.rig.stop_motion().await {
+                tracing::warn!("could not stop motion after an error: {stop}");
+            }
+            if matches!(e, EngineError::Rig(RigError::Axis { .. } | RigError::Bus(_))) {
+                let _ = s.rig.torque_off().await;
+            }
+            s.log("error", &e.to_string(), serde_json::Value::Null);
+            (RunStatus::Failed, "failed".to_string())
+        }
+    };
+    s.store.set_status(status)?;
+    let done = s.store.measured_count()? as usize;
+    let total = s.store.plan_len()? as usize;
+    let counters = s.rig.bus().counters();
+    let retries = counters.retries - s.bus_start.0;
+    let timeouts = counters.timeouts - s.bus_start.1;
+    s.log(
+        "finished",
+        &outcome,
+        serde_json::json!({ "done": done, "total": total, "bus_retries": retries, "bus_timeouts": timeouts }),
+    );
+    let rig_time_s = s.rig_time();
+    let wall_time_s = s.wall_start.elapsed().as_secs_f64();
+    s.emit(Event::Finished {
+        outcome: outcome.clone(),
+        done,
+        total,
+        rig_time_s,
+        wall_time_s,
+        message: result.as_ref().err().map(|e| e.to_string()),
+    });
+    result?;
+    let calibration = match s.store.calibration()? {
+        Some(v) => serde_json::from_value(v).map_err(|e| EngineError::Io(e.to_string()))?,
+        None => return Err(EngineError::Io("run has no calibration".into())),
+    };
+    Ok(Summary {
+        outcome,
+        done,
+        total,
+        measured_now: done - s.done_before,
+        rig_time_s,
+        wall_time_s,
+        retries,
+        timeouts,
+        calibration,
+    })
+}
+
+fn policy_for(job: &CaptureJob) -> BracketPolicy {
+    let _ = job;
+    BracketPolicy::default()
+}
+
+/// Creates the run file, or opens it to resume (its own plan then wins).
+fn open_store(rig: &Rig, job: &CaptureJob) -> Result<(RunStore, Plan), EngineError> {
+    if job.resume {
+        let store = RunStore::open(&job.out)?;
+        let plan: Plan = Plan::from_json_str(&store.plan_json()?, &job.out.display().to_string())
+            .map_err(|e| EngineError::Plan(e.to_string()))?;
+        let mut plan = plan;
+        // Poses appended by adaptive passes live in the store.
+        plan.poses = store.plan_poses()?;
+        return Ok((store, plan));
+    }
+    let config_toml = toml::to_string(rig.config()).map_err(|e| EngineError::Io(e.to_string()))?;
+    let info = RunInfo {
+        material_label: job.label.clone(),
+        config_toml,
+        plan_json: job.plan.to_json(),
+        plan_poses: job.plan.poses.clone(),
+    };
+    Ok((RunStore::create(&job.out, &info)?, job.plan.clone()))
+}
+
+/// Calibrates (unless the run already has one), then measures every unmeasured plan index in
+/// order, then any adaptive passes. Returns the outcome word.
+async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineError> {
+    s.rig.prepare(true).await?;
+    let done = s.store.measured_count()? as usize;
+    let run = s.store.path().display().to_string();
+    s.emit(Event::Started { run, done, total: plan.poses.len() });
+    let calibration = match s.store.calibration()? {
+        Some(v) => serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?,
+        None => {
+            let cal = calibrate::white_reference(s.rig, &s.policy, &mut s.darks).await?;
+            let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
+            s.store.set_calibration(&v)?;
+            s.log("calibrated", "white reference measured", v);
+            s.emit(Event::Calibrated { rig_constant: cal.rig_constant });
+            cal
+        }
+    };
+    let mut next_exposure = s.policy.initial_exposure_us;
+    let mut pass_budget_left = match &plan.strategy {
+        StrategySpec::Adaptive(a) => (a.budget as usize).saturating_sub(plan.poses.len()),
+        _ => 0,
+    };
+    let mut passes_left = match &plan.strategy {
+        StrategySpec::Adaptive(a) => a.passes.saturating_sub(1),
+        _ => 0,
+    };
+    loop {
+        let poses = s.store.plan_poses()?;
+        let total = poses.len();
+        let measured: std::collections::HashSet<u32> = s.store.measured_indices()?.into_iter().collect();
+        for (index, pose) in poses.iter().enumerate() {
+            if measured.contains(&(index as u32)) {
+                continue;
+            }
+            if let Some(outcome) = wait_if_paused(s).await? {
+                return Ok(outcome);
+            }
+            let rx = s.control.subscribe();
+            let settled = match s.rig.move_to(pose, Some(&rx)).await {
+                Ok(x) => x,
+                Err(RigError::Stopped) => return Ok(stopped_word(s.control.current())),
+                Err(e) => return Err(e.into()),
+            };
+            let (camera, mut light) = s.rig.optics();
+            let m = crate::measure::measure_pose_from(camera, &mut light, &s.policy, &mut s.darks, next_exposure)
+                .await?;
+            next_exposure = m.next_start_us().unwrap_or(next_exposure);
+            let mut f = [0.0; 3];
+            let mut std = [0.0; 3];
+            let mut sample_flags = m.flags;
+            match calibration.brdf_at(&m, &settled.actual) {
+                Ok((v, e)) => {
+                    f = v;
+                    std = e;
+                }
+                Err(e) => {
+                    sample_flags |= flags::UNDER_NOISE;
+                    s.log("warning", &format!("plan index {index}: {e}"), serde_json::Value::Null);
+                }
+            }
+            let sample = Sample {
+                plan_index: index as u32,
+                nominal: *pose,
+                measured: settled.actual,
+                brdf: f,
+                std,
+                flags: sample_flags,
+                rig_time_s: s.rig_offset + s.rig_time(),
+            };
+            s.store.commit_sample(&sample)?;
+            if sample_flags != 0 {
+                let message = format!("plan index {index}: {}", crate::measure::describe_flags(sample_flags));
+                s.emit(Event::Warning { message });
+            }
+            let done = s.store.measured_count()? as usize;
+            let rig_time_s = s.rig_time();
+            let eta_rig_s = if done > 0 { rig_time_s / done as f64 * (total - done) as f64 } else { 0.0 };
+            s.emit(Event::Sample(sample));
+            s.emit(Event::Progress {
+                done,
+                total,
+                rig_time_s,
+                wall_time_s: s.wall_start.elapsed().as_secs_f64(),
+                eta_rig_s,
+            });
+        }
+        if passes_left == 0 || pass_budget_left == 0 {
+            break;
+        }
+        let planner = Planner::new(s.rig.config());
+        let samples = s.store.samples()?;
+        let fresh = planner.next_pass(&plan.strategy, &samples, pass_budget_left);
+        if fresh.is_empty() {
+            break;
+        }
+        let range = s.store.append_plan_poses(&fresh)?;
+        s.log(
+            "adaptive_pass",
+            &format!("{} poses added", fresh.len()),
+            serde_json::json!({ "first": range.start, "end": range.end }),
+        );
+        pass_budget_left = pass_budget_left.saturating_sub(fresh.len());
+        passes_left -= 1;
+    }
+    let (_, mut light) = s.rig.optics();
+    if let Err(e) = crate::measure::Light::set_on(&mut light, false).await {
+        tracing::warn!("could not switch the light off: {e}");
+    }
+    Ok("completed".into())
+}
+
+fn stopped_word(c: Command) -> String {
+    match c {
+        Command::EStop => "stopped".into(),
+        _ => "aborted".into(),
+    }
+}
+
+/// Waits while paused. Returns the outcome word when aborted or e-stopped meanwhile.
+async fn wait_if_paused(s: &mut Session<'_>) -> Result<Option<String>, EngineError> {
+    let mut rx = s.control.subscribe();
+    let c = *rx.borrow();
+    match c {
+        Command::Run => Ok(None),
+        Command::Abort | Command::EStop => {
+            s.rig.stop_motion().await?;
+            Ok(Some(stopped_word(c)))
+        }
+        Command::Pause => {
+            s.store.set_status(RunStatus::Paused)?;
+            s.emit(Event::Paused);
+            let r = rx.wait_for(|c| *c != Command::Pause).await.map(|c| *c);
+            s.store.set_status(RunStatus::Running)?;
+            match r {
+                Ok(Command::Run) => {
+                    s.emit(Event::Resumed);
+                    Ok(None)
+                }
+                Ok(c) => {
+                    s.rig.stop_motion().await?;
+                    Ok(Some(stopped_word(c)))
+                }
+                Err(_) => Ok(Some("aborted".into())),
+            }
+        }
+    }
+}
