@@ -7,6 +7,7 @@
 
 pub mod coords;
 pub mod fresnel;
+mod kernel;
 pub mod material;
 pub mod merl;
 pub mod microfacet;

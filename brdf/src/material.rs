@@ -42,8 +42,8 @@ pub enum Material {
 /// What can go wrong reading, validating or using a material.
 #[derive(Debug, thiserror::Error)]
 pub enum MaterialError {
-    #[error("cannot read material file {}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("cannot read material file {}: {error}", path.display())]
+    Io { path: PathBuf, error: std::io::Error },
     #[error("material {origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("material {origin}: `{field}` = {value} is out of range; allowed {allowed}")]
@@ -51,10 +51,10 @@ pub enum MaterialError {
     #[error("unknown material preset `{name}`; presets are: {}", presets::names().join(", "))]
     UnknownPreset { name: String },
     #[error(
-        "`{spec}` is neither a material preset ({}) nor a readable file: {source}",
+        "`{spec}` is neither a material preset ({}) nor a readable file: {error}",
         presets::names().join(", ")
     )]
-    Unresolved { spec: String, source: std::io::Error },
+    Unresolved { spec: String, error: std::io::Error },
     #[error("a `{model}` material has no {term:?} term (only microfacet models do)")]
     NoTerm { model: &'static str, term: Term },
 }
@@ -107,7 +107,7 @@ impl Material {
     pub fn from_path(path: impl AsRef<Path>) -> Result<Self, MaterialError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path)
-            .map_err(|source| MaterialError::Io { path: path.to_path_buf(), source })?;
+            .map_err(|error| MaterialError::Io { path: path.to_path_buf(), error })?;
         let origin = path.display().to_string();
         let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
         let json = match ext.as_deref() {
@@ -140,7 +140,7 @@ impl Material {
         let path = Path::new(spec);
         match std::fs::metadata(path) {
             Ok(_) => Self::from_path(path),
-            Err(source) => Err(MaterialError::Unresolved { spec: spec.to_string(), source }),
+            Err(error) => Err(MaterialError::Unresolved { spec: spec.to_string(), error }),
         }
     }
 
@@ -156,13 +156,25 @@ impl Material {
     /// Checks every parameter against its documented range; the error names the first field
     /// out of range (`origin` says where the material came from).
     pub fn validate(&self, origin: &str) -> Result<(), MaterialError> {
+        self.validate_in(origin, None)
+    }
+
+    /// As [`Material::validate`]; with the source text, the origin also gets the field's line.
+    fn validate_in(&self, origin: &str, text: Option<&str>) -> Result<(), MaterialError> {
+        let origin_of = |field: &str| {
+            let key = field.split('[').next().unwrap_or(field);
+            match text.and_then(|t| line_of_key(t, key)) {
+                Some(line) => format!("{origin}, line {line}"),
+                None => origin.to_string(),
+            }
+        };
         let check = |field: &str, value: f64, (lo, hi, lo_incl, text): Range| {
             let above = if lo_incl { value >= lo } else { value > lo };
             if above && value <= hi {
                 Ok(())
             } else {
                 Err(MaterialError::OutOfRange {
-                    origin: origin.to_string(),
+                    origin: origin_of(field),
                     field: field.to_string(),
                     value,
                     allowed: text,
@@ -223,25 +235,19 @@ impl Material {
     }
 
     fn from_toml_with_origin(s: &str, origin: &str) -> Result<Self, MaterialError> {
-        let perr = |e: toml::de::Error| MaterialError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        };
+        let perr = |e: toml::de::Error| parse_error(s, origin, e.to_string());
         let table: toml::Table = toml::from_str(s).map_err(perr)?;
         let m = if table.contains_key("material") && !table.contains_key("model") {
             toml::from_str::<Document>(s).map_err(perr)?.material
         } else {
             toml::from_str::<Material>(s).map_err(perr)?
         };
-        m.validate(origin)?;
+        m.validate_in(origin, Some(s))?;
         Ok(m)
     }
 
     fn from_json_with_origin(s: &str, origin: &str) -> Result<Self, MaterialError> {
-        let perr = |e: serde_json::Error| MaterialError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        };
+        let perr = |e: serde_json::Error| parse_error(s, origin, e.to_string());
         let value: serde_json::Value = serde_json::from_str(s).map_err(perr)?;
         let is_doc = value.get("material").is_some() && value.get("model").is_none();
         let m = if is_doc {
@@ -249,9 +255,35 @@ impl Material {
         } else {
             serde_json::from_str::<Material>(s).map_err(perr)?
         };
-        m.validate(origin)?;
+        m.validate_in(origin, Some(s))?;
         Ok(m)
     }
+}
+
+/// A parse error; an unknown or misplaced field also gets the line where it stands (the
+/// model-tagged form loses serde's positions).
+fn parse_error(text: &str, origin: &str, message: String) -> MaterialError {
+    let located = message
+        .split_once("unknown field `")
+        .and_then(|(_, rest)| rest.split_once('`'))
+        .and_then(|(key, _)| line_of_key(text, key));
+    let origin = match located {
+        Some(line) if !message.contains("line") => format!("{origin}, line {line}"),
+        _ => origin.to_string(),
+    };
+    MaterialError::Parse { origin, message: message.trim_end().to_string() }
+}
+
+/// 1-based line of the first `key = …` (TOML) or `"key":` (JSON) in `text`.
+fn line_of_key(text: &str, key: &str) -> Option<usize> {
+    let quoted = format!("\"{key}\"");
+    text.lines()
+        .position(|l| {
+            let l = l.trim_start();
+            let rest = l.strip_prefix(key).or_else(|| l.strip_prefix(quoted.as_str()));
+            rest.is_some_and(|r| matches!(r.trim_start().chars().next(), Some('=') | Some(':')))
+        })
+        .map(|i| i + 1)
 }
 
 impl Brdf for Material {

@@ -51,7 +51,7 @@ impl MeasuredTable {
         let mut bytes = Vec::with_capacity(FILE_BYTES as usize);
         reader
             .read_to_end(&mut bytes)
-            .map_err(|source| TableError::Io { path: origin.to_string(), source })?;
+            .map_err(|error| TableError::Io { path: origin.to_string(), error })?;
         Self::from_merl_bytes(&bytes, origin)
     }
 
@@ -59,8 +59,8 @@ impl MeasuredTable {
     pub fn read_merl_path(path: impl AsRef<Path>) -> Result<Self, TableError> {
         let path = path.as_ref();
         let origin = path.display().to_string();
-        let bytes = std::fs::read(path)
-            .map_err(|source| TableError::Io { path: origin.clone(), source })?;
+        let bytes =
+            std::fs::read(path).map_err(|error| TableError::Io { path: origin.clone(), error })?;
         Self::from_merl_bytes(&bytes, &origin)
     }
 
@@ -85,7 +85,7 @@ impl MeasuredTable {
     /// Writes a MERL `.binary` file.
     pub fn write_merl_path(&self, path: impl AsRef<Path>) -> Result<(), TableError> {
         let path = path.as_ref();
-        let io = |source| TableError::Io { path: path.display().to_string(), source };
+        let io = |error| TableError::Io { path: path.display().to_string(), error };
         let file = std::fs::File::create(path).map_err(io)?;
         self.write_merl(std::io::BufWriter::new(file)).map_err(io)
     }

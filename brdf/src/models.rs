@@ -188,6 +188,12 @@ impl Brdf for CookTorrance {
             self.kd[2] * diff + self.ks[2] * spec,
         ]
     }
+
+    /// The same values as [`Brdf::eval`] (to ~1e-13 relative; the kernel's tan²θh is
+    /// computed without the cancellation of 1 − cos²), several times faster: see `kernel`.
+    fn eval_batch(&self, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
+        crate::kernel::cook_torrance_batch(self, wi, wo, out)
+    }
 }
 
 /// Cook–Torrance for a metal: f = Ks·f_s per channel with the exact conductor Fresnel of a

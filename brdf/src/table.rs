@@ -25,8 +25,8 @@ pub const NO_DATA: f64 = -1.0;
 /// What can go wrong with a table or its file.
 #[derive(Debug, thiserror::Error)]
 pub enum TableError {
-    #[error("MERL file {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    #[error("MERL file {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("MERL file {origin}: bad header {found:?}; expected [90, 90, 180] (θh, θd, φd bins)")]
     BadHeader { origin: String, found: [i32; 3] },
     #[error("MERL file {origin}: {found} bytes; a MERL table is exactly {expected} bytes")]

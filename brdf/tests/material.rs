@@ -59,7 +59,7 @@ fn presets_round_trip_through_toml_and_json() {
 fn unknown_fields_and_models_are_named() {
     let e =
         err_text(Material::from_toml_str("model = \"lambert\"\nkd = [0.5, 0.5, 0.5]\ngloss = 3"));
-    assert!(e.contains("gloss"), "{e}");
+    assert!(e.contains("gloss") && e.contains("line 3"), "{e}");
     let e = err_text(Material::from_json_str(
         r#"{"model": "cook-torrance", "kd": [0,0,0], "ks": [1,1,1], "roughness": 0.2, "ior": 1.5, "roughnes": 0.1}"#,
     ));
@@ -118,7 +118,7 @@ fn fit_documents_and_files() {
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "model = \"lambert\"\nkd = [0.9, 0.9, 2.0]\n").unwrap();
     let e = Material::from_path(&bad).unwrap_err().to_string();
-    assert!(e.contains("bad.toml") && e.contains("kd[2]"), "{e}");
+    assert!(e.contains("bad.toml, line 2") && e.contains("kd[2]") && e.contains("[0, 1]"), "{e}");
     let e = Material::resolve("no-such-preset-or-file").unwrap_err().to_string();
     assert!(e.contains("no-such-preset-or-file") && e.contains("red-plastic"), "{e}");
     let e = Material::preset("plastic").unwrap_err().to_string();

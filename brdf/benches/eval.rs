@@ -1,0 +1,86 @@
+//! Cook–Torrance evaluations per second (DESIGN.md §8): one pair at a time, and a batch of
+//! 1M direction pairs. The batch is written to $GONIO_BENCH_DIR (default: the temp dir) as
+//! raw little-endian f64 (`wi.f64`, `wo.f64`: N×3; `f.f64`: N×3 values) so that
+//! `benches/numpy_ct.py` times numpy on the same pairs and checks it computes the same f.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use glam::DVec3;
+use gonio_brdf::coords::spherical_to_vec;
+use gonio_brdf::{Brdf, Material};
+use std::hint::black_box;
+use std::path::PathBuf;
+
+const N: usize = 1_000_000;
+
+/// splitmix64 → uniform in [0, 1).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// 1M pairs: θ uniform in [0°, 85°], φ uniform — both directions above the horizon.
+fn batch() -> (Vec<DVec3>, Vec<DVec3>) {
+    let mut rng = Rng(2024);
+    let mut dir =
+        || spherical_to_vec(rng.next() * 85f64.to_radians(), rng.next() * std::f64::consts::TAU);
+    (0..N).map(|_| (dir(), dir())).unzip()
+}
+
+fn write_f64s(path: PathBuf, values: impl Iterator<Item = f64>) {
+    let bytes: Vec<u8> = values.flat_map(f64::to_le_bytes).collect();
+    std::fs::write(&path, bytes).unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
+}
+
+fn export_batch(wi: &[DVec3], wo: &[DVec3], f: &[[f64; 3]]) {
+    let dir = std::env::var_os("GONIO_BENCH_DIR").map_or_else(std::env::temp_dir, PathBuf::from);
+    std::fs::create_dir_all(&dir).unwrap();
+    let xyz = |v: &[DVec3]| v.iter().flat_map(|d| [d.x, d.y, d.z]).collect::<Vec<_>>();
+    write_f64s(dir.join("wi.f64"), xyz(wi).into_iter());
+    write_f64s(dir.join("wo.f64"), xyz(wo).into_iter());
+    write_f64s(dir.join("f.f64"), f.iter().flatten().copied());
+    eprintln!("batch written to {} (run benches/numpy_ct.py {})", dir.display(), dir.display());
+}
+
+fn bench(c: &mut Criterion) {
+    let m = Material::preset("red-plastic").unwrap();
+    let (wi, wo) = batch();
+    let mut out = vec![[0.0; 3]; N];
+    m.eval_batch(&wi, &wo, &mut out);
+    export_batch(&wi, &wo, &out);
+
+    let mut g = c.benchmark_group("cook_torrance");
+    g.throughput(Throughput::Elements(1));
+    let (a, b) = (spherical_to_vec(0.5, 0.0), spherical_to_vec(0.6, 3.0));
+    g.bench_function("scalar", |bch| bch.iter(|| m.eval(black_box(a), black_box(b))));
+    let mut k = 0usize;
+    g.bench_function("scalar_varied", |bch| {
+        bch.iter(|| {
+            k = (k + 1) % N;
+            m.eval(black_box(wi[k]), black_box(wo[k]))
+        })
+    });
+    g.throughput(Throughput::Elements(N as u64));
+    g.sample_size(20);
+    // The output buffer is reused (written, never allocated, inside the timed loop).
+    g.bench_function("batch_1M", |bch| {
+        bch.iter(|| m.eval_batch(black_box(&wi), black_box(&wo), black_box(&mut out)))
+    });
+    // The same batch through the generic per-pair loop (`eval` in a loop), for comparison.
+    g.bench_function("batch_1M_scalar_loop", |bch| {
+        bch.iter(|| {
+            for ((o, &a), &b) in out.iter_mut().zip(&wi).zip(&wo) {
+                *o = m.eval(black_box(a), black_box(b));
+            }
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
