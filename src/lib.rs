@@ -19,4 +19,5 @@ pub mod plan;
 pub mod pose;
 pub mod rig;
 pub mod sample;
+pub mod sim_spec;
 pub mod store;
