@@ -1,1 +1,230 @@
-//! motion (skeleton; see docs/architecture.md for what it owns).
+//! Move timing of X-series servos: the trapezoidal velocity profile from Profile Velocity and
+//! Profile Acceleration (in the servo's units, at the motor), per axis and per move (all axes
+//! move at once: the slowest decides) plus settling. Used by the planner's estimate and ordering
+//! and by the engine's settle timeout. Does not talk to the bus or know poses.
+
+use std::time::Duration;
+
+use crate::config::{AxisConfig, RigConfig};
+
+/// Encoder ticks per motor revolution.
+pub const TICKS_PER_REV: f64 = 4096.0;
+/// One Profile Velocity unit (control table 112): 0.229 rev/min.
+pub const PROFILE_VELOCITY_UNIT_RPM: f64 = 0.229;
+/// One Profile Acceleration unit (control table 108): 214.577 rev/min².
+pub const PROFILE_ACCELERATION_UNIT_RPM2: f64 = 214.577;
+/// Largest Profile Velocity the servo accepts: Velocity Limit (44) ranges 0…1023 and caps it.
+/// (The XM430-W350's motor reaches about 46 rpm = 200 units at 12 V no-load.)
+pub const MAX_PROFILE_VELOCITY_UNITS: u32 = 1023;
+/// Largest Profile Acceleration: Acceleration Limit (40) ranges 0…32767.
+pub const MAX_PROFILE_ACCELERATION_UNITS: u32 = 32767;
+
+/// Profile Velocity register value for the axis: the arm's °/s × gear, in 0.229 rpm, rounded.
+pub fn profile_velocity_units(axis: &AxisConfig) -> u32 {
+    let motor_rpm = axis.profile_velocity_deg_s * axis.gear_ratio() / 6.0;
+    (motor_rpm / PROFILE_VELOCITY_UNIT_RPM).round().clamp(0.0, u32::MAX as f64) as u32
+}
+
+/// Profile Acceleration register value: the arm's °/s² × gear, in 214.577 rev/min², rounded.
+pub fn profile_acceleration_units(axis: &AxisConfig) -> u32 {
+    // °/s² → rev/min²: / 360 · 3600 = · 10.
+    let motor_rpm2 = axis.profile_accel_deg_s2 * axis.gear_ratio() * 10.0;
+    (motor_rpm2 / PROFILE_ACCELERATION_UNIT_RPM2).round().clamp(0.0, u32::MAX as f64) as u32
+}
+
+/// One axis's motion as the servo executes it: the quantized profile registers and settling.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisMotion {
+    /// Profile Velocity register value (0.229 rpm units).
+    pub profile_velocity: u32,
+    /// Profile Acceleration register value (214.577 rev/min² units); 0 = rectangular profile.
+    pub profile_acceleration: u32,
+    /// Wait after the axis stops.
+    pub settle: Duration,
+}
+
+impl AxisMotion {
+    /// The servo's motion for an axis of the config.
+    pub fn from_config(axis: &AxisConfig) -> Self {
+        AxisMotion {
+            profile_velocity: profile_velocity_units(axis),
+            profile_acceleration: profile_acceleration_units(axis),
+            settle: Duration::from_secs_f64(axis.settle_ms.max(0.0) / 1000.0),
+        }
+    }
+
+    /// Cruise speed v in motor ticks/s: PV · 0.229 rev/min · 4096 / 60.
+    pub fn velocity_ticks_per_s(&self) -> f64 {
+        self.profile_velocity as f64 * PROFILE_VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0
+    }
+
+    /// Acceleration a in motor ticks/s²: PA · 214.577 rev/min² · 4096 / 3600.
+    pub fn accel_ticks_per_s2(&self) -> f64 {
+        self.profile_acceleration as f64 * PROFILE_ACCELERATION_UNIT_RPM2 * TICKS_PER_REV / 3600.0
+    }
+
+    /// Acceleration time t_a = v/a (≈ 64 · PV / PA ms, the e-manual's rule); zero for a
+    /// rectangular profile.
+    pub fn accel_time(&self) -> Duration {
+        if self.profile_acceleration == 0 {
+            return Duration::ZERO;
+        }
+        Duration::from_secs_f64(self.velocity_ticks_per_s() / self.accel_ticks_per_s2())
+    }
+
+    /// Profile time, seconds, to travel `distance` motor ticks (settling excluded).
+    ///
+    /// Trapezoid: d ≥ v²/a → t = d/v + v/a (accelerate for v/a, cruise, decelerate for v/a);
+    /// triangle: d < v²/a → t = 2·√(d/a) (the velocity is never reached); rectangular (a = 0):
+    /// t = d/v. A profile velocity of 0 ("full speed step") has no defined time and counts as
+    /// the slowest legal profile velocity, 1 unit.
+    pub fn profile_seconds(&self, distance: f64) -> f64 {
+        let d = distance.abs();
+        if d == 0.0 {
+            return 0.0;
+        }
+        let v = self.velocity_ticks_per_s().max(PROFILE_VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0);
+        if self.profile_acceleration == 0 {
+            return d / v;
+        }
+        let a = self.accel_ticks_per_s2();
+        if d >= v * v / a {
+            d / v + v / a
+        } else {
+            2.0 * (d / a).sqrt()
+        }
+    }
+
+    /// Profile time of a move between two motor positions (settling excluded).
+    pub fn move_time(&self, from_ticks: i32, to_ticks: i32) -> Duration {
+        Duration::from_secs_f64(self.profile_seconds(to_ticks as f64 - from_ticks as f64))
+    }
+}
+
+/// The time of one whole move: every axis starts at once, the slowest decides.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MoveTime {
+    /// The slowest axis's profile time.
+    pub travel: Duration,
+    /// The longest settle time among the axes that moved (zero when nothing moved).
+    pub settle: Duration,
+}
+
+impl MoveTime {
+    /// Travel plus settle.
+    pub fn total(&self) -> Duration {
+        self.travel + self.settle
+    }
+}
+
+/// Motion of every axis of a rig, in config order (the order of every tick vector).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotionModel {
+    pub axes: Vec<AxisMotion>,
+}
+
+impl MotionModel {
+    pub fn new(config: &RigConfig) -> Self {
+        MotionModel { axes: config.axes.iter().map(AxisMotion::from_config).collect() }
+    }
+
+    /// Profile time of axis `axis` moving between two motor positions.
+    pub fn axis_move_time(&self, axis: usize, from_ticks: i32, to_ticks: i32) -> Duration {
+        self.axes.get(axis).map_or(Duration::ZERO, |a| a.move_time(from_ticks, to_ticks))
+    }
+
+    /// Time of the move `from` → `to` (tick vectors in axis order; extra entries are ignored).
+    pub fn move_time(&self, from: &[i32], to: &[i32]) -> MoveTime {
+        let mut travel = 0.0f64;
+        let mut settle = Duration::ZERO;
+        for ((axis, &f), &t) in self.axes.iter().zip(from).zip(to) {
+            if f != t {
+                travel = travel.max(axis.profile_seconds(t as f64 - f as f64));
+                settle = settle.max(axis.settle);
+            }
+        }
+        MoveTime { travel: Duration::from_secs_f64(travel), settle }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Closed forms in revolutions: v = PV·0.229/60 rev/s, a = PA·214.577/3600 rev/s².
+    use super::*;
+
+    fn axis(pv: u32, pa: u32) -> AxisMotion {
+        AxisMotion { profile_velocity: pv, profile_acceleration: pa, settle: Duration::ZERO }
+    }
+
+    fn close(a: f64, b: f64, rel: f64) -> bool {
+        (a - b).abs() <= rel * b.abs().max(1e-12)
+    }
+
+    #[test]
+    fn acceleration_time_is_64_pv_over_pa_ms() {
+        for (pv, pa) in [(66, 8), (44, 6), (200, 50), (1, 1)] {
+            let t = axis(pv, pa).accel_time().as_secs_f64() * 1000.0;
+            let rule = 64.0 * pv as f64 / pa as f64;
+            // The e-manual's 64 is 0.229·60000/214.577 = 64.03.
+            assert!(close(t, rule, 1e-3), "PV {pv} PA {pa}: {t} ms vs {rule} ms");
+        }
+    }
+
+    #[test]
+    fn trapezoid_and_triangle_closed_forms() {
+        let m = axis(66, 8);
+        let v = 66.0 * 0.229 / 60.0; // rev/s
+        let a = 8.0 * 214.577 / 3600.0; // rev/s²
+                                        // One motor turn: longer than v²/a = 0.133 rev → trapezoid d/v + v/a.
+        let long = m.profile_seconds(4096.0);
+        assert!(close(long, 1.0 / v + v / a, 1e-12), "{long}");
+        assert!(close(long, 4.4981, 1e-4), "{long}");
+        // 100 ticks = 0.0244 rev < v²/a → triangle 2√(d/a).
+        let d = 100.0 / 4096.0;
+        assert!(close(m.profile_seconds(100.0), 2.0 * (d / a).sqrt(), 1e-12));
+        // Continuous where the two meet, d = v²/a.
+        let edge = v * v / a * 4096.0;
+        let (below, above) =
+            (m.profile_seconds(edge * (1.0 - 1e-9)), m.profile_seconds(edge * (1.0 + 1e-9)));
+        assert!(close(below, above, 1e-6), "{below} vs {above}");
+        assert!(close(above, 2.0 * v / a, 1e-6));
+        // Direction does not matter; no distance, no time.
+        assert_eq!(m.move_time(0, 4096), m.move_time(4096, 0));
+        assert_eq!(m.profile_seconds(0.0), 0.0);
+    }
+
+    #[test]
+    fn rectangular_profile_without_acceleration() {
+        let m = axis(50, 0);
+        let v = 50.0 * 0.229 / 60.0;
+        assert!(close(m.profile_seconds(2048.0), 0.5 / v, 1e-12));
+        assert_eq!(m.accel_time(), Duration::ZERO);
+    }
+
+    #[test]
+    fn config_units_and_gear() {
+        let rig = RigConfig::default_rig();
+        // Light arm: 30 °/s at a 3:1 arm = 90 °/s = 15 rpm at the motor = 65.5 → 66 units;
+        // 60 °/s² → 180 °/s² = 1800 rev/min² = 8.39 → 8 units.
+        assert_eq!(profile_velocity_units(&rig.axes[0]), 66);
+        assert_eq!(profile_acceleration_units(&rig.axes[0]), 8);
+        // Turntable (1:1): 60 °/s = 10 rpm = 43.7 → 44; 120 °/s² = 1200 rev/min² = 5.59 → 6.
+        assert_eq!(profile_velocity_units(&rig.axes[2]), 44);
+        assert_eq!(profile_acceleration_units(&rig.axes[2]), 6);
+    }
+
+    #[test]
+    fn a_move_takes_the_slowest_axis_and_the_moving_axes_settle() {
+        let rig = RigConfig::default_rig();
+        let m = MotionModel::new(&rig);
+        let arm = m.axis_move_time(0, 0, 1000);
+        let table = m.axis_move_time(2, 0, 3000);
+        let t = m.move_time(&[0, 1024, 0], &[1000, 1024, 3000]);
+        assert_eq!(t.travel, arm.max(table));
+        // Light arm settles 200 ms, turntable 150 ms; the camera arm (200 ms) did not move.
+        assert_eq!(t.settle, Duration::from_millis(200));
+        let t = m.move_time(&[0, 1024, 0], &[0, 1024, 3000]);
+        assert_eq!(t.settle, Duration::from_millis(150));
+        assert_eq!(m.move_time(&[5, 6, 7], &[5, 6, 7]), MoveTime::default());
+    }
+}

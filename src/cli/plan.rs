@@ -1,9 +1,158 @@
-//! `gonio plan`: Make or show a sampling plan. Thin: parses arguments and calls the library.
-//! (Skeleton: not built yet.)
+//! `gonio plan`: make a sampling plan (`--strategy S [params] --out plan.json`), show one
+//! (`--show plan.json`), or run the ordering study (`--study`). Thin: parses arguments and
+//! calls `gonio::plan`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+
+use crate::config::RigConfig;
+use crate::plan::{
+    study, AdaptiveSpec, GridSpec, ListSpec, Plan, Planner, RusinkiewiczSpec, StrategySpec,
+};
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Strategy {
+    Grid,
+    Rusinkiewicz,
+    List,
+    Adaptive,
+}
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Rig config (TOML); the default rig when omitted.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Sampling strategy.
+    #[arg(long, value_enum, required_unless_present_any = ["show", "study"])]
+    pub strategy: Option<Strategy>,
+    /// Where to write the plan (JSON).
+    #[arg(long, required_unless_present_any = ["show", "study"])]
+    pub out: Option<PathBuf>,
+    /// Print the summary of an existing plan file and exit.
+    #[arg(long, conflicts_with_all = ["strategy", "out", "study"])]
+    pub show: Option<PathBuf>,
+    /// Print the ordering study (grid and rusinkiewicz at ~500, 2,000, 10,000 poses).
+    #[arg(long, conflicts_with_all = ["strategy", "out"])]
+    pub study: bool,
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`gonio plan` is not built yet")
+    /// grid / adaptive coarse pass: θi step, degrees [10; adaptive 20].
+    #[arg(long)]
+    pub theta_i_step_deg: Option<f64>,
+    /// grid / adaptive coarse pass: θo step, degrees [10; adaptive 20].
+    #[arg(long)]
+    pub theta_o_step_deg: Option<f64>,
+    /// grid / adaptive coarse pass: φd step, degrees [30; adaptive 45].
+    #[arg(long)]
+    pub phi_d_step_deg: Option<f64>,
+    /// grid: only the plane of incidence (φd = 0° and 180°).
+    #[arg(long)]
+    pub in_plane: bool,
+    /// grid: largest θi and θo, degrees [the rig's max_theta_deg].
+    #[arg(long)]
+    pub theta_max_deg: Option<f64>,
+    /// rusinkiewicz: θh bins (√ spacing) [12].
+    #[arg(long)]
+    pub theta_h_bins: Option<u32>,
+    /// rusinkiewicz: θd bins [10].
+    #[arg(long)]
+    pub theta_d_bins: Option<u32>,
+    /// rusinkiewicz: φd bins over 0°…180° [8].
+    #[arg(long)]
+    pub phi_d_bins: Option<u32>,
+    /// list: CSV with header theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg.
+    #[arg(long)]
+    pub poses: Option<PathBuf>,
+    /// list: rotate every pose about the normal to φi = 0 (isotropic materials only).
+    #[arg(long)]
+    pub isotropic: bool,
+    /// adaptive: passes in all, the coarse one included [4].
+    #[arg(long)]
+    pub passes: Option<u32>,
+    /// adaptive: poses in all [500].
+    #[arg(long)]
+    pub budget: Option<u32>,
+    /// estimate: mean frames per pose's exposure bracket [3].
+    #[arg(long)]
+    pub frames_per_pose: Option<f64>,
+    /// estimate: mean exposure per frame, milliseconds [20].
+    #[arg(long)]
+    pub exposure_ms: Option<f64>,
+    /// estimate: camera overhead per frame (readout, transfer), milliseconds [0].
+    #[arg(long)]
+    pub frame_overhead_ms: Option<f64>,
+}
+
+fn grid_spec(a: &Args, base: GridSpec) -> GridSpec {
+    GridSpec {
+        theta_i_step_deg: a.theta_i_step_deg.unwrap_or(base.theta_i_step_deg),
+        theta_o_step_deg: a.theta_o_step_deg.unwrap_or(base.theta_o_step_deg),
+        phi_d_step_deg: a.phi_d_step_deg.unwrap_or(base.phi_d_step_deg),
+        in_plane: a.in_plane || base.in_plane,
+        theta_max_deg: a.theta_max_deg.or(base.theta_max_deg),
+    }
+}
+
+fn spec(a: &Args, strategy: Strategy) -> anyhow::Result<StrategySpec> {
+    Ok(match strategy {
+        Strategy::Grid => StrategySpec::Grid(grid_spec(a, GridSpec::default())),
+        Strategy::Rusinkiewicz => {
+            let d = RusinkiewiczSpec::default();
+            StrategySpec::Rusinkiewicz(RusinkiewiczSpec {
+                theta_h_bins: a.theta_h_bins.unwrap_or(d.theta_h_bins),
+                theta_d_bins: a.theta_d_bins.unwrap_or(d.theta_d_bins),
+                phi_d_bins: a.phi_d_bins.unwrap_or(d.phi_d_bins),
+            })
+        }
+        Strategy::List => {
+            let path = a.poses.as_ref().context("--strategy list needs --poses FILE.csv")?;
+            StrategySpec::List(ListSpec {
+                path: path.display().to_string(),
+                isotropic: a.isotropic,
+            })
+        }
+        Strategy::Adaptive => {
+            let d = AdaptiveSpec::default();
+            StrategySpec::Adaptive(AdaptiveSpec {
+                coarse: grid_spec(a, d.coarse),
+                passes: a.passes.unwrap_or(d.passes),
+                budget: a.budget.unwrap_or(d.budget),
+            })
+        }
+    })
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(path) = &args.show {
+        let plan = Plan::load(path)?;
+        println!("{}", plan.summary());
+        return Ok(());
+    }
+    let config = match &args.config {
+        Some(path) => RigConfig::load(path)?,
+        None => RigConfig::default_rig(),
+    };
+    let mut planner = Planner::new(&config);
+    if let Some(f) = args.frames_per_pose {
+        planner.exposure.frames_per_pose = f;
+    }
+    if let Some(ms) = args.exposure_ms {
+        planner.exposure.mean_exposure_s = ms / 1000.0;
+    }
+    if let Some(ms) = args.frame_overhead_ms {
+        planner.exposure.frame_overhead_s = ms / 1000.0;
+    }
+    if args.study {
+        let rows = study::run(&planner, &study::study_specs())?;
+        print!("{}", study::StudyTable(&rows));
+        return Ok(());
+    }
+    let strategy = args.strategy.context("--strategy is required")?;
+    let out = args.out.as_ref().context("--out is required")?;
+    let plan = planner.plan(&spec(&args, strategy)?)?;
+    plan.save(out)?;
+    println!("{}", plan.summary());
+    println!("wrote {}", out.display());
+    Ok(())
 }

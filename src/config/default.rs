@@ -1,0 +1,166 @@
+//! The default rig (DESIGN.md §4) twice: as the commented TOML `gonio init` writes, and as a
+//! value. A test parses the text and compares it with the value, so the two cannot drift.
+
+use super::types::{
+    AxisConfig, AxisMode, BusConfig, CameraBackend, CameraConfig, Coordinate, LightConfig,
+    RigConfig, SampleConfig, SimConfig, SimNoise,
+};
+
+const DEFAULT_CONFIG_TOML: &str = r#"# gonio rig config — the default rig (light arm, camera arm, camera turntable, light).
+# Angles are degrees in the sample frame: z is the sample normal, x is azimuth 0. Every axis
+# angle is the coordinate's angle at the arm; the motor turns `ticks_per_deg * 360 / 4096`
+# times as far (3.0 for a 3:1 belt).
+
+# Poses whose light and camera directions are closer than this are unreachable: the camera
+# blocks the light and the arms collide.
+min_separation_deg = 10.0
+# Poses with θi or θo beyond this are unreachable (grazing: the patch is seen edge-on).
+max_theta_deg = 80.0
+
+[bus]
+# "sim" runs the built-in simulated rig in-process; a real rig names its adapter, e.g.
+# "/dev/ttyUSB0" (then the [sim] table is ignored).
+port = "sim"
+baud = 1000000               # bit/s; an X-series rate (9600 … 4500000)
+adapter_latency_ms = 1.0     # USB latency timer (FTDI default 16 ms; set it to 1 ms)
+return_delay_us = 500.0      # the servos' Return Delay Time (factory default 500 µs)
+retries = 3                  # retries of a corrupted or timed-out transaction
+
+# One [[axis]] per servo. coordinate: theta_i | phi_i | theta_o | phi_o | sample_phi.
+# mode: position (one motor turn, ticks 0…4095) | extended (±256 turns).
+# Soft limits are checked before any Goal Position is sent. Profile velocity/acceleration are
+# at the arm (°/s, °/s²) and are rounded to the servo's units (0.229 rpm, 214.577 rev/min²) at
+# the motor; acceleration 0 gives a rectangular velocity profile.
+
+[[axis]]
+name = "light-arm"           # sets θi in the plane φi = 0; negative angles are the far side
+id = 1
+coordinate = "theta_i"
+ticks_per_deg = 34.13333333333333   # 4096 · 3 / 360: 3:1 belt
+zero_ticks = 0               # motor position at θi = 0
+sign = 1
+soft_min_deg = -85.0
+soft_max_deg = 85.0          # ±255° at the motor: needs extended-position mode
+mode = "extended"
+profile_velocity_deg_s = 30.0
+profile_accel_deg_s2 = 60.0
+settle_ms = 200.0
+
+[[axis]]
+name = "camera-arm"
+id = 2
+coordinate = "theta_o"
+ticks_per_deg = 34.13333333333333   # 3:1 belt
+zero_ticks = 1024
+sign = 1
+soft_min_deg = 0.0
+soft_max_deg = 85.0          # motor 1024 … 3925: fits one turn
+mode = "position"
+profile_velocity_deg_s = 30.0
+profile_accel_deg_s2 = 60.0
+settle_ms = 200.0
+
+[[axis]]
+name = "camera-turntable"    # φo about the sample normal
+id = 3
+coordinate = "phi_o"
+ticks_per_deg = 11.377777777777778  # 4096 / 360: direct drive
+zero_ticks = 0
+sign = 1
+# Any azimuth is reachable; the extra half turn each side lets a move take the short way
+# round (the cable allows two turns in all).
+soft_min_deg = -180.0
+soft_max_deg = 540.0
+mode = "extended"
+profile_velocity_deg_s = 60.0
+profile_accel_deg_s2 = 120.0
+settle_ms = 150.0
+
+[light]
+id = 10                      # the light controller on the same bus
+intensity = 1.0              # fraction of full LED drive
+distance_mm = 500.0          # sample centre to the light
+
+[camera]
+backend = "sim"              # "sim", or "command" with e.g.
+# command = "gphoto2 --set-config shutterspeed={exposure_us} --capture-image-and-download --filename {out}"
+distance_mm = 400.0          # sample centre to the pinhole
+exposure_min_us = 100.0
+exposure_max_us = 2000000.0
+
+[sample]
+size_mm = 20.0               # edge of the measured square patch
+white_reference_albedo = 0.99
+
+[sim]
+material = "red-plastic"     # a preset name or a material file
+noise = true                 # true, false, or a level (1.0 = the default sensor)
+faults = ""                  # fault-injection spec of the simulated bus; "" = none
+seed = 1
+"#;
+
+/// The commented default config that `gonio init` writes.
+pub fn default_config_toml() -> &'static str {
+    DEFAULT_CONFIG_TOML
+}
+
+pub(super) fn default_rig() -> RigConfig {
+    let arm = |name: &str, id: u8, coordinate, zero_ticks, soft_min_deg, mode| AxisConfig {
+        name: name.to_string(),
+        id,
+        coordinate,
+        ticks_per_deg: 4096.0 * 3.0 / 360.0,
+        zero_ticks,
+        sign: 1,
+        soft_min_deg,
+        soft_max_deg: 85.0,
+        mode,
+        profile_velocity_deg_s: 30.0,
+        profile_accel_deg_s2: 60.0,
+        settle_ms: 200.0,
+    };
+    RigConfig {
+        min_separation_deg: 10.0,
+        max_theta_deg: 80.0,
+        bus: BusConfig {
+            port: "sim".to_string(),
+            baud: 1_000_000,
+            adapter_latency_ms: 1.0,
+            return_delay_us: 500.0,
+            retries: 3,
+        },
+        axes: vec![
+            arm("light-arm", 1, Coordinate::ThetaI, 0, -85.0, AxisMode::Extended),
+            arm("camera-arm", 2, Coordinate::ThetaO, 1024, 0.0, AxisMode::Position),
+            AxisConfig {
+                name: "camera-turntable".to_string(),
+                id: 3,
+                coordinate: Coordinate::PhiO,
+                ticks_per_deg: 4096.0 / 360.0,
+                zero_ticks: 0,
+                sign: 1,
+                soft_min_deg: -180.0,
+                soft_max_deg: 540.0,
+                mode: AxisMode::Extended,
+                profile_velocity_deg_s: 60.0,
+                profile_accel_deg_s2: 120.0,
+                settle_ms: 150.0,
+            },
+        ],
+        light: LightConfig { id: 10, intensity: 1.0, distance_mm: 500.0 },
+        camera: CameraConfig {
+            backend: CameraBackend::Sim,
+            command: None,
+            distance_mm: 400.0,
+            exposure_min_us: 100.0,
+            exposure_max_us: 2_000_000.0,
+        },
+        sample: SampleConfig { size_mm: 20.0, white_reference_albedo: 0.99 },
+        sim: SimConfig {
+            material: "red-plastic".to_string(),
+            noise: SimNoise::On,
+            faults: String::new(),
+            seed: 1,
+        },
+    }
+}

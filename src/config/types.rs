@@ -1,0 +1,311 @@
+//! The config's plain-data types, exactly as the TOML file spells them (serde,
+//! `deny_unknown_fields`). No behaviour beyond small derived quantities; checks are in
+//! `validate`, conversion into hardware/simulator settings in the modules that use them.
+
+use serde::{Deserialize, Serialize};
+
+/// A whole rig: one bus, its axes, the light, the camera, the sample and the reachability rules.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigConfig {
+    /// Poses whose ωi and ωo are closer than this angle are unreachable (the camera blocks the
+    /// light; the arms collide). Degrees.
+    pub min_separation_deg: f64,
+    /// Poses with θi or θo beyond this polar angle are unreachable (grazing). Degrees.
+    pub max_theta_deg: f64,
+    pub bus: BusConfig,
+    /// The servo axes, `[[axis]]` in the file; their order is the order of every tick vector.
+    #[serde(rename = "axis")]
+    pub axes: Vec<AxisConfig>,
+    pub light: LightConfig,
+    pub camera: CameraConfig,
+    pub sample: SampleConfig,
+    /// What the built-in simulator mounts (used only when `bus.port = "sim"`).
+    #[serde(default)]
+    pub sim: SimConfig,
+}
+
+/// The serial bus the servos share.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    /// `"sim"` for the in-process simulated rig, or a device path such as `/dev/ttyUSB0`.
+    pub port: String,
+    /// Bits per second; one of the X-series rates (`SERVO_BAUD_RATES`).
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+    /// USB adapter latency timer (FTDI default 16 ms; 1 ms recommended), milliseconds.
+    #[serde(default = "default_adapter_latency_ms")]
+    pub adapter_latency_ms: f64,
+    /// The servos' Return Delay Time (control table 9), microseconds (factory default 500).
+    #[serde(default = "default_return_delay_us")]
+    pub return_delay_us: f64,
+    /// Retries of a corrupted or timed-out transaction before giving up.
+    #[serde(default = "default_retries")]
+    pub retries: u32,
+}
+
+fn default_baud() -> u32 {
+    1_000_000
+}
+fn default_adapter_latency_ms() -> f64 {
+    1.0
+}
+fn default_return_delay_us() -> f64 {
+    500.0
+}
+fn default_retries() -> u32 {
+    3
+}
+
+/// What an axis sets, in the sample frame (DESIGN.md §2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coordinate {
+    /// Light arm: signed θi in the light's plane (negative = far side, φi + 180°).
+    ThetaI,
+    /// Light turntable: the azimuth of the light arm's plane.
+    PhiI,
+    /// Camera arm: θo (signed when the rig has no camera turntable).
+    ThetaO,
+    /// Camera turntable: φo about the sample normal.
+    PhiO,
+    /// Sample turntable: rotates the sample under both arms.
+    SamplePhi,
+}
+
+impl Coordinate {
+    /// Every coordinate, in a fixed order.
+    pub const ALL: [Coordinate; 5] = [
+        Coordinate::ThetaI,
+        Coordinate::PhiI,
+        Coordinate::ThetaO,
+        Coordinate::PhiO,
+        Coordinate::SamplePhi,
+    ];
+
+    /// The name as the config spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Coordinate::ThetaI => "theta_i",
+            Coordinate::PhiI => "phi_i",
+            Coordinate::ThetaO => "theta_o",
+            Coordinate::PhiO => "phi_o",
+            Coordinate::SamplePhi => "sample_phi",
+        }
+    }
+
+    /// True for the azimuths (periodic modulo 360°).
+    pub fn is_azimuth(self) -> bool {
+        matches!(self, Coordinate::PhiI | Coordinate::PhiO | Coordinate::SamplePhi)
+    }
+}
+
+impl std::fmt::Display for Coordinate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The servo's Operating Mode (control table 11).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AxisMode {
+    /// Position mode (3): one motor turn, ticks 0…4095.
+    Position,
+    /// Extended-position mode (4): ±256 motor turns.
+    Extended,
+}
+
+impl AxisMode {
+    /// The Goal Position range (ticks) of a servo in this mode: 0…4095 in position mode,
+    /// ±1,048,575 (±256 turns) in extended-position mode.
+    pub fn tick_range(self) -> (i64, i64) {
+        match self {
+            AxisMode::Position => (0, 4095),
+            AxisMode::Extended => (-1_048_575, 1_048_575),
+        }
+    }
+}
+
+/// One servo axis. Angles are in the coordinate's degrees *at the arm*; the motor turns
+/// `gear_ratio()` times as far.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisConfig {
+    /// The user's name for the axis (`light-arm`); errors and events use it.
+    pub name: String,
+    /// Servo ID on the bus, 0…252.
+    pub id: u8,
+    /// What the axis sets.
+    pub coordinate: Coordinate,
+    /// Motor ticks per degree of the coordinate: 4096/360 × gear (3:1 belt → 34.133…).
+    pub ticks_per_deg: f64,
+    /// Motor position (ticks) at coordinate angle 0.
+    pub zero_ticks: i32,
+    /// +1 when ticks grow with the angle, −1 when they shrink.
+    pub sign: i8,
+    /// Soft limits of the coordinate angle, degrees; checked before any Goal Position is sent.
+    pub soft_min_deg: f64,
+    pub soft_max_deg: f64,
+    /// Operating mode the servo runs in.
+    pub mode: AxisMode,
+    /// Profile velocity at the arm, degrees/second (converted to Profile Velocity units of
+    /// 0.229 rpm at the motor, rounded).
+    pub profile_velocity_deg_s: f64,
+    /// Profile acceleration at the arm, degrees/second² (converted to Profile Acceleration units
+    /// of 214.577 rev/min² at the motor, rounded); 0 = rectangular velocity profile.
+    pub profile_accel_deg_s2: f64,
+    /// Time to wait after the axis stops before exposing (vibration), milliseconds.
+    pub settle_ms: f64,
+}
+
+impl AxisConfig {
+    /// Motor turns per arm turn (3.0 for a 3:1 belt).
+    pub fn gear_ratio(&self) -> f64 {
+        self.ticks_per_deg * 360.0 / 4096.0
+    }
+}
+
+/// The light controller on the bus.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightConfig {
+    /// Device ID of the light controller, 0…252.
+    pub id: u8,
+    /// LED drive as a fraction of full power, 0…1.
+    pub intensity: f64,
+    /// Distance from the sample centre to the light, millimetres.
+    pub distance_mm: f64,
+}
+
+/// Which camera backend takes the frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraBackend {
+    /// The simulator's rendering camera.
+    Sim,
+    /// An external program per frame (`command`).
+    Command,
+}
+
+/// The camera.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    pub backend: CameraBackend,
+    /// For `backend = "command"`: the program line, with `{exposure_us}` and `{out}` placeholders
+    /// (e.g. `gphoto2 --set-config shutterspeed={exposure_us} --capture-image-and-download
+    /// --filename {out}`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<String>,
+    /// Distance from the sample centre to the camera's pinhole, millimetres.
+    pub distance_mm: f64,
+    /// Shortest exposure the camera takes, microseconds.
+    pub exposure_min_us: f64,
+    /// Longest exposure the bracket may use, microseconds.
+    pub exposure_max_us: f64,
+}
+
+/// The sample and the white reference.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SampleConfig {
+    /// Edge of the (square) measured patch, millimetres.
+    pub size_mm: f64,
+    /// Albedo of the white reference (Spectralon-like ≈ 0.99).
+    pub white_reference_albedo: f64,
+}
+
+/// Sensor noise of the simulated camera: off, on (default level), or a level (1.0 = default).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SimNoise {
+    Off,
+    On,
+    Level(f64),
+}
+
+/// The `[sim]` table: what the built-in simulator mounts and how it misbehaves.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// A material preset name (`red-plastic`) or a material file path.
+    #[serde(default = "default_material")]
+    pub material: String,
+    /// `true`/`false`, or a noise level (1.0 = the default sensor).
+    #[serde(default = "default_noise")]
+    pub noise: SimNoise,
+    /// Fault-injection spec for the simulated bus (gonio-sim's `FaultSpec` syntax); empty = none.
+    #[serde(default)]
+    pub faults: String,
+    /// Seed of every random draw in the simulator.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_material() -> String {
+    "red-plastic".to_string()
+}
+fn default_noise() -> SimNoise {
+    SimNoise::On
+}
+fn default_seed() -> u64 {
+    1
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            material: default_material(),
+            noise: default_noise(),
+            faults: String::new(),
+            seed: default_seed(),
+        }
+    }
+}
+
+impl SimNoise {
+    /// The noise level as a number: 0 when off, 1 when on.
+    pub fn level(self) -> f64 {
+        match self {
+            SimNoise::Off => 0.0,
+            SimNoise::On => 1.0,
+            SimNoise::Level(l) => l,
+        }
+    }
+}
+
+impl Serialize for SimNoise {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            SimNoise::Off => s.serialize_bool(false),
+            SimNoise::On => s.serialize_bool(true),
+            SimNoise::Level(l) => s.serialize_f64(*l),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for SimNoise {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = SimNoise;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("true, false or a noise level (a number ≥ 0)")
+            }
+            fn visit_bool<E: serde::de::Error>(self, v: bool) -> Result<SimNoise, E> {
+                Ok(if v { SimNoise::On } else { SimNoise::Off })
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<SimNoise, E> {
+                Ok(SimNoise::Level(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<SimNoise, E> {
+                Ok(SimNoise::Level(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<SimNoise, E> {
+                Ok(SimNoise::Level(v as f64))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}

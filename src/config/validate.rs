@@ -1,0 +1,212 @@
+//! Validation of a parsed rig config: every number finite and in range, soft limits inside the
+//! servo's tick range, IDs and coordinates unique, profiles representable in servo units.
+//! Reports the first problem with its field path; locating it in the text is `locate`'s job.
+
+use super::types::{AxisConfig, AxisMode, CameraBackend, Coordinate, RigConfig, SimNoise};
+use crate::motion;
+
+/// Baud rates an X-series servo can be set to (Baud Rate, control table 8).
+pub const SERVO_BAUD_RATES: [u32; 8] =
+    [9_600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000];
+
+/// A value the config may not have: the field path and what is wrong with it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct Invalid {
+    pub field: String,
+    pub message: String,
+}
+
+fn bad(field: impl Into<String>, message: impl Into<String>) -> Invalid {
+    Invalid { field: field.into(), message: message.into() }
+}
+
+/// `value` must be finite and within `[lo, hi]`.
+fn in_range(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
+    if !value.is_finite() {
+        return Err(bad(field, format!("must be a finite number, got {value}")));
+    }
+    if value < lo || value > hi {
+        return Err(bad(field, format!("must be within {lo}…{hi}, got {value}")));
+    }
+    Ok(())
+}
+
+/// `value` must be finite and > 0.
+fn positive(field: &str, value: f64) -> Result<(), Invalid> {
+    if !value.is_finite() || value <= 0.0 {
+        return Err(bad(field, format!("must be a finite number > 0, got {value}")));
+    }
+    Ok(())
+}
+
+pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
+    in_range("min_separation_deg", c.min_separation_deg, 0.0, 179.0)?;
+    in_range("max_theta_deg", c.max_theta_deg, 1.0, 90.0)?;
+
+    if c.bus.port.trim().is_empty() {
+        return Err(bad("bus.port", "must be \"sim\" or a device path, got an empty string"));
+    }
+    if !SERVO_BAUD_RATES.contains(&c.bus.baud) {
+        return Err(bad(
+            "bus.baud",
+            format!("{} is not an X-series baud rate (one of {:?})", c.bus.baud, SERVO_BAUD_RATES),
+        ));
+    }
+    in_range("bus.adapter_latency_ms", c.bus.adapter_latency_ms, 0.0, 1000.0)?;
+    in_range("bus.return_delay_us", c.bus.return_delay_us, 0.0, 508.0)?;
+    if c.bus.retries > 100 {
+        return Err(bad("bus.retries", format!("must be at most 100, got {}", c.bus.retries)));
+    }
+
+    if c.axes.is_empty() {
+        return Err(bad("axis", "the rig has no [[axis]]"));
+    }
+    for (i, a) in c.axes.iter().enumerate() {
+        validate_axis(&format!("axis[{i}]"), a)?;
+        for (j, b) in c.axes[..i].iter().enumerate() {
+            if a.id == b.id {
+                return Err(bad(
+                    format!("axis[{i}].id"),
+                    format!("ID {} is already axis[{j}]'s", a.id),
+                ));
+            }
+            if a.name == b.name {
+                return Err(bad(
+                    format!("axis[{i}].name"),
+                    format!("`{}` is already axis[{j}]'s", a.name),
+                ));
+            }
+            if a.coordinate == b.coordinate {
+                return Err(bad(
+                    format!("axis[{i}].coordinate"),
+                    format!("{} is already set by axis[{j}] (`{}`)", a.coordinate, b.name),
+                ));
+            }
+        }
+        if a.id == c.light.id {
+            return Err(bad(
+                format!("axis[{i}].id"),
+                format!("ID {} is the light controller's", a.id),
+            ));
+        }
+    }
+    for needed in [Coordinate::ThetaI, Coordinate::ThetaO] {
+        if c.axis_for(needed).is_none() {
+            return Err(bad("axis", format!("no axis sets {needed}; the rig needs one")));
+        }
+    }
+
+    if c.light.id > 252 {
+        return Err(bad("light.id", format!("must be 0…252, got {}", c.light.id)));
+    }
+    in_range("light.intensity", c.light.intensity, 0.0, 1.0)?;
+    positive("light.distance_mm", c.light.distance_mm)?;
+
+    positive("camera.distance_mm", c.camera.distance_mm)?;
+    positive("camera.exposure_min_us", c.camera.exposure_min_us)?;
+    positive("camera.exposure_max_us", c.camera.exposure_max_us)?;
+    if c.camera.exposure_max_us < c.camera.exposure_min_us {
+        return Err(bad(
+            "camera.exposure_max_us",
+            format!(
+                "{} µs is below exposure_min_us = {} µs",
+                c.camera.exposure_max_us, c.camera.exposure_min_us
+            ),
+        ));
+    }
+    match (&c.camera.backend, &c.camera.command) {
+        (CameraBackend::Command, None) => {
+            return Err(bad("camera.command", "backend \"command\" needs a command line"));
+        }
+        (CameraBackend::Command, Some(cmd)) if !cmd.contains("{out}") => {
+            return Err(bad("camera.command", "must contain the {out} placeholder"));
+        }
+        _ => {}
+    }
+
+    positive("sample.size_mm", c.sample.size_mm)?;
+    in_range("sample.white_reference_albedo", c.sample.white_reference_albedo, 1e-3, 1.0)?;
+
+    if c.sim.material.trim().is_empty() {
+        return Err(bad("sim.material", "must name a preset or a material file"));
+    }
+    if let SimNoise::Level(l) = c.sim.noise {
+        in_range("sim.noise", l, 0.0, 1e3)?;
+    }
+    Ok(())
+}
+
+fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {
+    if a.name.trim().is_empty() {
+        return Err(bad(format!("{p}.name"), "must not be empty"));
+    }
+    if a.id > 252 {
+        return Err(bad(format!("{p}.id"), format!("must be 0…252, got {}", a.id)));
+    }
+    positive(&format!("{p}.ticks_per_deg"), a.ticks_per_deg)?;
+    if a.sign != 1 && a.sign != -1 {
+        return Err(bad(format!("{p}.sign"), format!("must be 1 or -1, got {}", a.sign)));
+    }
+    let (lo, hi) = a.mode.tick_range();
+    let mode = match a.mode {
+        AxisMode::Position => "position",
+        AxisMode::Extended => "extended",
+    };
+    if (a.zero_ticks as i64) < lo || (a.zero_ticks as i64) > hi {
+        return Err(bad(
+            format!("{p}.zero_ticks"),
+            format!("{} is outside the servo's {mode}-mode range {lo}…{hi}", a.zero_ticks),
+        ));
+    }
+    let span = if a.coordinate.is_azimuth() { 360.0 * 256.0 } else { 180.0 };
+    in_range(&format!("{p}.soft_min_deg"), a.soft_min_deg, -span, span)?;
+    in_range(&format!("{p}.soft_max_deg"), a.soft_max_deg, -span, span)?;
+    if a.soft_min_deg >= a.soft_max_deg {
+        return Err(bad(
+            format!("{p}.soft_max_deg"),
+            format!("{} is not above soft_min_deg = {}", a.soft_max_deg, a.soft_min_deg),
+        ));
+    }
+    for (field, deg) in [("soft_min_deg", a.soft_min_deg), ("soft_max_deg", a.soft_max_deg)] {
+        let ticks = a.zero_ticks as f64 + a.sign as f64 * deg * a.ticks_per_deg;
+        if ticks < lo as f64 || ticks > hi as f64 {
+            return Err(bad(
+                format!("{p}.{field}"),
+                format!(
+                    "{deg}° is motor position {ticks:.0}, outside the servo's {mode}-mode range \
+                     {lo}…{hi} (zero_ticks {}, {} ticks/°)",
+                    a.zero_ticks, a.ticks_per_deg
+                ),
+            ));
+        }
+    }
+    positive(&format!("{p}.profile_velocity_deg_s"), a.profile_velocity_deg_s)?;
+    let pv = motion::profile_velocity_units(a);
+    if pv < 1 || pv > motion::MAX_PROFILE_VELOCITY_UNITS {
+        return Err(bad(
+            format!("{p}.profile_velocity_deg_s"),
+            format!(
+                "{} °/s at the arm is {pv} Profile Velocity units at the motor; the servo takes \
+                 1…{}",
+                a.profile_velocity_deg_s,
+                motion::MAX_PROFILE_VELOCITY_UNITS
+            ),
+        ));
+    }
+    in_range(&format!("{p}.profile_accel_deg_s2"), a.profile_accel_deg_s2, 0.0, f64::MAX)?;
+    let pa = motion::profile_acceleration_units(a);
+    if a.profile_accel_deg_s2 > 0.0 && (pa < 1 || pa > motion::MAX_PROFILE_ACCELERATION_UNITS) {
+        return Err(bad(
+            format!("{p}.profile_accel_deg_s2"),
+            format!(
+                "{} °/s² at the arm is {pa} Profile Acceleration units at the motor; the servo \
+                 takes 1…{} (or 0 for a rectangular profile)",
+                a.profile_accel_deg_s2,
+                motion::MAX_PROFILE_ACCELERATION_UNITS
+            ),
+        ));
+    }
+    in_range(&format!("{p}.settle_ms"), a.settle_ms, 0.0, 60_000.0)?;
+    Ok(())
+}

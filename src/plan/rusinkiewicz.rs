@@ -1,0 +1,92 @@
+//! The Rusinkiewicz strategy: one pose per (θh, θd, φd) bin centre, θh on MERL's √ spacing,
+//! and the inverse — the bin a pose falls in — so a plan's poses can be traced to their bins.
+//! The coordinate transforms are `gonio_brdf::coords`'; filtering and ordering are `plan`'s.
+
+use gonio_brdf::coords::{from_half_diff, to_half_diff, HalfDiff};
+
+use super::grid::MAX_CANDIDATES;
+use super::spec::RusinkiewiczSpec;
+use super::PlanError;
+use crate::kinematics::wrap360;
+use crate::pose::Pose;
+
+/// A bin: (θh bin, θd bin, φd bin).
+pub type Bin = (u32, u32, u32);
+
+fn check(spec: &RusinkiewiczSpec) -> Result<(), PlanError> {
+    for (field, n) in [
+        ("theta_h_bins", spec.theta_h_bins),
+        ("theta_d_bins", spec.theta_d_bins),
+        ("phi_d_bins", spec.phi_d_bins),
+    ] {
+        if n == 0 || n > 360 {
+            return Err(PlanError::BadSpec {
+                field: field.into(),
+                message: format!("must be 1…360, got {n}"),
+            });
+        }
+    }
+    let count = spec.theta_h_bins as usize * spec.theta_d_bins as usize * spec.phi_d_bins as usize;
+    if count > MAX_CANDIDATES {
+        return Err(PlanError::BadSpec {
+            field: "rusinkiewicz".into(),
+            message: format!("{count} bins is more than the {MAX_CANDIDATES} a plan may hold"),
+        });
+    }
+    Ok(())
+}
+
+/// Centre of a bin, (θh, θd, φd) in degrees: θh = 90°·((k + ½)/n)² (the middle of the bin in
+/// √ spacing), θd = (j + ½)·90°/n, φd = (l + ½)·180°/n.
+pub fn bin_center(spec: &RusinkiewiczSpec, bin: Bin) -> (f64, f64, f64) {
+    let u = (bin.0 as f64 + 0.5) / spec.theta_h_bins as f64;
+    (
+        90.0 * u * u,
+        (bin.1 as f64 + 0.5) * 90.0 / spec.theta_d_bins as f64,
+        (bin.2 as f64 + 0.5) * 180.0 / spec.phi_d_bins as f64,
+    )
+}
+
+/// The bin of a pose: θh bin ⌊√(θh/90°)·n⌋, θd bin ⌊θd/90°·n⌋, φd bin ⌊φd/180°·n⌋ with φd
+/// folded into [0°, 180°) by reciprocity, each clamped to its range (MERL's binning when the
+/// counts are 90/90/180). `None` when ωi = −ωo.
+pub fn bin_of(spec: &RusinkiewiczSpec, pose: &Pose) -> Option<Bin> {
+    let hd = to_half_diff(pose.wi(), pose.wo())?;
+    let clamp = |x: f64, n: u32| (x.max(0.0).floor() as u32).min(n - 1);
+    let th = hd.theta_h.to_degrees();
+    let td = hd.theta_d.to_degrees();
+    let pd = hd.phi_d.to_degrees().rem_euclid(180.0);
+    Some((
+        clamp((th / 90.0).max(0.0).sqrt() * spec.theta_h_bins as f64, spec.theta_h_bins),
+        clamp(td / 90.0 * spec.theta_d_bins as f64, spec.theta_d_bins),
+        clamp(pd / 180.0 * spec.phi_d_bins as f64, spec.phi_d_bins),
+    ))
+}
+
+/// The pose at a bin's centre, with φh chosen so that φi = 0 (θh, θd, φd are unchanged by a
+/// rotation about the normal).
+pub fn bin_pose(spec: &RusinkiewiczSpec, bin: Bin) -> Pose {
+    let (th, td, pd) = bin_center(spec, bin);
+    let (wi, wo) = from_half_diff(HalfDiff {
+        theta_h: th.to_radians(),
+        phi_h: 0.0,
+        theta_d: td.to_radians(),
+        phi_d: pd.to_radians(),
+    });
+    let p = Pose::from_dirs(wi, wo);
+    Pose::new(p.theta_i_deg, 0.0, p.theta_o_deg, wrap360(p.phi_o_deg - p.phi_i_deg))
+}
+
+/// Every bin's pose in strategy order (θh outer, θd, φd inner), with its bin.
+pub fn poses(spec: &RusinkiewiczSpec) -> Result<Vec<(Bin, Pose)>, PlanError> {
+    check(spec)?;
+    let mut out = Vec::new();
+    for h in 0..spec.theta_h_bins {
+        for d in 0..spec.theta_d_bins {
+            for p in 0..spec.phi_d_bins {
+                out.push(((h, d, p), bin_pose(spec, (h, d, p))));
+            }
+        }
+    }
+    Ok(out)
+}

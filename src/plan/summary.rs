@@ -1,0 +1,111 @@
+//! The human-readable summary of a plan (`gonio plan` and `gonio plan --show` print it):
+//! strategy, poses, rejected by reason, order totals, estimate and lower bound. Display only.
+
+use std::fmt;
+
+use super::{Plan, StrategySpec};
+
+/// `Display` of a plan's summary; see [`Plan::summary`].
+pub struct PlanSummary<'a>(pub &'a Plan);
+
+/// Seconds as `1h 02m 03s` (or `12.3 s` under a minute).
+pub fn duration(s: f64) -> String {
+    if !s.is_finite() {
+        return format!("{s} s");
+    }
+    if s < 60.0 {
+        return format!("{s:.1} s");
+    }
+    let t = s.round() as u64;
+    let (h, m, sec) = (t / 3600, (t / 60) % 60, t % 60);
+    if h > 0 {
+        format!("{h}h {m:02}m {sec:02}s")
+    } else {
+        format!("{m}m {sec:02}s")
+    }
+}
+
+impl fmt::Display for PlanSummary<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let p = self.0;
+        let strategy = match &p.strategy {
+            StrategySpec::Grid(g) => format!(
+                "grid ({}θi step {}°, θo step {}°{})",
+                if g.in_plane { "in-plane, " } else { "" },
+                g.theta_i_step_deg,
+                g.theta_o_step_deg,
+                if g.in_plane {
+                    String::new()
+                } else {
+                    format!(", φd step {}°", g.phi_d_step_deg)
+                }
+            ),
+            StrategySpec::Rusinkiewicz(r) => format!(
+                "rusinkiewicz ({} θh × {} θd × {} φd bins)",
+                r.theta_h_bins, r.theta_d_bins, r.phi_d_bins
+            ),
+            StrategySpec::List(l) => format!("list ({})", l.path),
+            StrategySpec::Adaptive(a) => format!(
+                "adaptive (coarse grid {}°/{}°/{}°, {} passes, budget {} poses; this is pass 1)",
+                a.coarse.theta_i_step_deg,
+                a.coarse.theta_o_step_deg,
+                a.coarse.phi_d_step_deg,
+                a.passes,
+                a.budget
+            ),
+            StrategySpec::Poses => "hand-written pose list (not filtered, not ordered)".to_string(),
+        };
+        writeln!(f, "strategy:   {strategy}")?;
+        write!(f, "poses:      {}", p.poses.len())?;
+        if p.isotropic_rotation {
+            write!(
+                f,
+                " ({} rotated about the normal to φi = 0: isotropic material assumed)",
+                p.rotated
+            )?;
+        }
+        writeln!(f)?;
+        let by_rule = p.rejected_by_rule();
+        if by_rule.is_empty() {
+            writeln!(f, "rejected:   0")?;
+        } else {
+            let parts: Vec<String> = by_rule.iter().map(|(r, n)| format!("{r} {n}")).collect();
+            writeln!(f, "rejected:   {} ({})", p.rejected.len(), parts.join(", "))?;
+        }
+        if let Some(o) = &p.order {
+            let gain = if o.strategy_order_s > 0.0 {
+                100.0 * (1.0 - o.optimized_s / o.strategy_order_s)
+            } else {
+                0.0
+            };
+            writeln!(
+                f,
+                "moves:      {} in strategy order → {} optimized ({gain:.1} % shorter; {})",
+                duration(o.strategy_order_s),
+                duration(o.optimized_s),
+                o.method
+            )?;
+        }
+        match &p.estimate {
+            Some(e) => {
+                writeln!(
+                    f,
+                    "estimate:   {} rig time = travel {} + settle {} + exposure {} + camera {} + bus {} ({} moves)",
+                    duration(e.total_s),
+                    duration(e.travel_s),
+                    duration(e.settle_s),
+                    duration(e.exposure_s),
+                    duration(e.camera_overhead_s),
+                    duration(e.bus_s),
+                    e.moves
+                )?;
+                write!(
+                    f,
+                    "lower bound: {} (motion-limited: travel + settle + exposure)",
+                    duration(e.lower_bound_s)
+                )
+            }
+            None => write!(f, "estimate:   none (make the plan with `gonio plan` for one)"),
+        }
+    }
+}
