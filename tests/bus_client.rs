@@ -293,3 +293,27 @@ async fn fast_sync_read_falls_back_on_instruction_error() {
     assert_eq!(bus.counters().fast_fallbacks, 1, "the fallback is remembered");
     assert_eq!(bus.ping(4).await.unwrap().model_name(), Some("XL430-W250"));
 }
+
+/// The real-port path (serialport on OS threads) against the simulator's pseudo-terminal, in
+/// real time: what `gonio scan --port /dev/ttyUSB0` does on hardware.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serial_transport_over_the_sim_pty() {
+    let sim = SimRig::start(RigSpec::default_rig()).unwrap();
+    let pty = match sim.serve_pty(None) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("skipping: no pseudo-terminal available ({e})");
+            return;
+        }
+    };
+    let path = pty.path.to_string_lossy().to_string();
+    let port = gonio::bus::SerialTransport::open(&path, 1_000_000).expect("open the pty");
+    let t = BusTiming { adapter_latency: Duration::from_millis(20), ..timing(3) };
+    let mut bus = BusClient::new(port, t);
+    let ids: Vec<u8> = bus.broadcast_ping().await.unwrap().iter().map(|p| p.id).collect();
+    assert_eq!(ids, vec![1, 2, 3, 10]);
+    assert_eq!(bus.read_i32(3, 132).await.unwrap(), present(&sim, 3));
+    bus.write_u8(10, 64, 1).await.unwrap();
+    assert_eq!(bus.sync_read(64, 1, &[10]).await.unwrap(), vec![(10, vec![1])]);
+    drop(pty);
+}
