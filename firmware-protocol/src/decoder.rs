@@ -111,6 +111,21 @@ impl<const N: usize> Decoder<N> {
     /// until it returns `None`: one call may consume no input when rescanned bytes held a packet.
     pub fn feed(&mut self, input: &mut &[u8]) -> Option<Result<Packet<'_>, DecodeError>> {
         loop {
+            // Fast path inside a packet body: copy all but its last byte in one go (the last
+            // byte goes through `step`, which completes the packet).
+            if self.need > 0 && self.start + self.scan == self.end && self.scan + 1 < self.need {
+                let take = (self.need - self.scan - 1).min(input.len());
+                if take > 0 {
+                    if self.end + take > N {
+                        self.compact();
+                    }
+                    let (head, rest) = input.split_at(take);
+                    self.buf[self.end..self.end + take].copy_from_slice(head);
+                    self.end += take;
+                    self.scan += take;
+                    *input = rest;
+                }
+            }
             if self.start + self.scan >= self.end {
                 let (&b, rest) = input.split_first()?;
                 if self.end >= N {
