@@ -317,3 +317,37 @@ async fn serial_transport_over_the_sim_pty() {
     assert_eq!(bus.sync_read(64, 1, &[10]).await.unwrap(), vec![(10, vec![1])]);
     drop(pty);
 }
+
+#[test]
+fn bus_futures_are_send() {
+    fn send<T: Send>(_: &T) {}
+    let (host, _dev) = tokio::io::duplex(64);
+    let mut bus = BusClient::new(host, timing(0));
+    send(&bus.read_i32(1, 132));
+    send(&bus.sync_read_i32(132, &[1]));
+    send(&bus.broadcast_ping());
+}
+
+/// `gonio scan --port sim` lists the built-in rig with model names.
+#[test]
+fn scan_command_lists_the_simulated_rig() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["scan", "--port", "sim"])
+        .output()
+        .expect("run gonio scan");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    for line in [
+        "ID   1  model  1020 (XM430-W350)  firmware 38",
+        "ID   3  model  1020 (XM430-W350)  firmware 38",
+        "ID  10  model 27152 (gonio light controller)  firmware 1",
+    ] {
+        assert!(text.contains(line), "missing `{line}` in:\n{text}");
+    }
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["scan", "--port", "/nonexistent/tty"])
+        .output()
+        .expect("run gonio scan");
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("/nonexistent/tty"));
+}
