@@ -16,15 +16,15 @@ use crate::servo::Servo;
 /// A device on the bus.
 #[derive(Clone, Debug)]
 pub enum SimDevice {
-    Servo(Servo),
-    Light(Light),
+    Servo(Box<Servo>),
+    Light(Box<Light>),
 }
 
 impl SimDevice {
     pub(crate) fn dev(&mut self) -> &mut dyn Device {
         match self {
-            SimDevice::Servo(s) => s,
-            SimDevice::Light(l) => l,
+            SimDevice::Servo(s) => s.as_mut(),
+            SimDevice::Light(l) => l.as_mut(),
         }
     }
 
@@ -131,9 +131,9 @@ impl Bus {
         s
     }
 
-    fn listening(&self) -> impl Iterator<Item = usize> + '_ {
-        let code = self.baud_code;
-        (0..self.devices.len()).filter(move |&k| self.devices[k].mem().byte(8) == code)
+    /// True when device `k` listens at the line's baud (Baud Rate register, address 8).
+    fn listening(&self, k: usize) -> bool {
+        self.devices[k].mem().byte(gonio_protocol::table::addr::BAUD_RATE) == self.baud_code
     }
 
     /// An instruction whose last byte was on the line at `t_end`: every listening device
@@ -144,8 +144,10 @@ impl Bus {
         let mut replies: Vec<(usize, f64, Vec<u8>)> = Vec::new();
         let mut blocks: Vec<(usize, f64, Vec<u8>)> = Vec::new();
         let mut buf = [0u8; REPLY_BUF];
-        let listeners: Vec<usize> = self.listening().collect();
-        for k in listeners {
+        for k in 0..self.devices.len() {
+            if !self.listening(k) {
+                continue;
+            }
             let d = &mut self.devices[k];
             let id = d.id();
             d.set_now(t_end, bcast || pkt.id == id);
@@ -175,8 +177,10 @@ impl Bus {
         self.stats.bad_packets += 1;
         let mut buf = [0u8; REPLY_BUF];
         let mut replies = Vec::new();
-        let listeners: Vec<usize> = self.listening().collect();
-        for k in listeners {
+        for k in 0..self.devices.len() {
+            if !self.listening(k) {
+                continue;
+            }
             let d = &mut self.devices[k];
             d.set_now(t_end, false);
             let delay = d.mem().return_delay_us() as f64 * 1e-6;

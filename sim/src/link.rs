@@ -22,8 +22,35 @@ type Writer<S> = Arc<AsyncMutex<WriteHalf<S>>>;
 
 async fn deliver<S: AsyncWrite>(shared: &Shared, wr: &Writer<S>, o: &Outgoing) -> bool {
     shared.clock.sleep_until_about(o.at).await;
+    write(wr, &o.bytes).await
+}
+
+async fn write<S: AsyncWrite>(wr: &Writer<S>, bytes: &[u8]) -> bool {
     let mut w = wr.lock().await;
-    w.write_all(&o.bytes).await.is_ok() && w.flush().await.is_ok()
+    w.write_all(bytes).await.is_ok() && w.flush().await.is_ok()
+}
+
+/// Writes in-line replies in time order, each when due; replies already due go out together
+/// in one write (one wake-up of the host instead of one per device).
+async fn deliver_in_line<S: AsyncWrite>(
+    shared: &Shared,
+    wr: &Writer<S>,
+    outs: &[Outgoing],
+) -> bool {
+    let mut pending: Vec<u8> = Vec::new();
+    for o in outs {
+        let due =
+            o.at - crate::clock::TIMER_RESOLUTION_S * shared.clock.scale() <= shared.clock.now();
+        if !due {
+            if !pending.is_empty() && !write(wr, &pending).await {
+                return false;
+            }
+            pending.clear();
+            shared.clock.sleep_until_about(o.at).await;
+        }
+        pending.extend_from_slice(&o.bytes);
+    }
+    pending.is_empty() || write(wr, &pending).await
 }
 
 /// Serves one host on `stream` until it closes or the rig shuts down.
@@ -91,15 +118,16 @@ where
             outs
         };
         outs.sort_by(|a, b| a.at.total_cmp(&b.at));
-        for o in outs {
-            if o.late {
-                let (shared, wr) = (shared.clone(), wr.clone());
-                tokio::spawn(async move {
-                    deliver(&shared, &wr, &o).await;
-                });
-            } else if !deliver(&shared, &wr, &o).await {
-                return;
-            }
+        let (late, in_line): (Vec<Outgoing>, Vec<Outgoing>) =
+            outs.into_iter().partition(|o| o.late);
+        for o in late {
+            let (shared, wr) = (shared.clone(), wr.clone());
+            tokio::spawn(async move {
+                deliver(&shared, &wr, &o).await;
+            });
+        }
+        if !deliver_in_line(&shared, &wr, &in_line).await {
+            return;
         }
     }
 }

@@ -206,13 +206,13 @@ impl SimRig {
         let mut devices: Vec<SimDevice> = spec
             .axes
             .iter()
-            .map(|a| SimDevice::Servo(Servo::new(a, baud_code, spec.seed)))
+            .map(|a| SimDevice::Servo(Box::new(Servo::new(a, baud_code, spec.seed))))
             .collect();
-        devices.push(SimDevice::Light(Light::new(
+        devices.push(SimDevice::Light(Box::new(Light::new(
             spec.light.id,
             baud_code,
             spec.light.intensity_w_sr,
-        )));
+        ))));
         devices.sort_by_key(|d| d.id());
         let rdt = (spec.return_delay_us / 2.0).round() as u8; // 2 µs units; validated ≤ 508 µs
         for d in &mut devices {

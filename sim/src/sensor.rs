@@ -4,7 +4,7 @@
 
 use image::{ImageBuffer, Rgb};
 use rand::Rng;
-use rand_distr::{Distribution, Normal, Poisson};
+use rand_distr::{Distribution, Poisson, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::spec::SensorSpec;
@@ -67,31 +67,39 @@ pub fn expose(
     rng: &mut impl Rng,
 ) -> Image {
     let k = spec.electrons_per_dn;
-    let read = Normal::new(0.0, spec.read_noise_e.max(0.0)).ok();
+    let read_sd = spec.read_noise_e.max(0.0);
     let mut img = Image::new(w, h);
     for (px, rad) in img.pixels_mut().zip(l) {
-        for c in 0..3 {
-            let mean_e = (spec.gain * t_s * rad[c] * k).max(0.0);
-            let mut e = if noise { shot(mean_e, rng) } else { mean_e };
-            e = e.min(spec.full_well_e);
-            if noise {
-                if let Some(r) = &read {
-                    e += r.sample(rng);
-                }
-            }
+        for (out, &radiance) in px.0.iter_mut().zip(rad) {
+            let mean_e = (spec.gain * t_s * radiance * k).max(0.0);
+            let e = if !noise {
+                mean_e.min(spec.full_well_e)
+            } else if mean_e > SHOT_NORMAL_E && mean_e + 6.0 * mean_e.sqrt() < spec.full_well_e {
+                // Shot N(μ, μ) and read N(0, σr²) are independent normals: one draw of their sum.
+                let z: f64 = rng.sample(StandardNormal);
+                mean_e + z * (mean_e + read_sd * read_sd).sqrt()
+            } else {
+                let z: f64 = rng.sample(StandardNormal);
+                shot(mean_e, rng).min(spec.full_well_e) + z * read_sd
+            };
             let dn = (e / k + spec.dark_offset_dn).round();
-            px.0[c] = dn.clamp(0.0, MAX_DN as f64) as u16;
+            *out = dn.clamp(0.0, MAX_DN as f64) as u16;
         }
     }
     img
 }
 
-/// Photon shot noise: Poisson electrons (normal approximation for large means).
+/// Above this many electrons shot noise is drawn as N(μ, μ) (skewness 1/√μ < 0.032; the ADC's
+/// rounding is coarser than the difference from Poisson).
+const SHOT_NORMAL_E: f64 = 1e3;
+
+/// Photon shot noise: Poisson electrons, normal above [`SHOT_NORMAL_E`].
 fn shot(mean: f64, rng: &mut impl Rng) -> f64 {
     if mean <= 0.0 {
         0.0
-    } else if mean > 1e4 {
-        Normal::new(mean, mean.sqrt()).map_or(mean, |d| d.sample(rng).max(0.0))
+    } else if mean > SHOT_NORMAL_E {
+        let z: f64 = rng.sample(StandardNormal);
+        (mean + z * mean.sqrt()).max(0.0)
     } else {
         Poisson::new(mean).map_or(mean, |d| d.sample(rng))
     }

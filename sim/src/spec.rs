@@ -284,9 +284,8 @@ impl RigSpec {
         pos("sensor.gain", s.gain)?;
         pos("sensor.electrons_per_dn", s.electrons_per_dn)?;
         pos("sensor.full_well_e", s.full_well_e)?;
-        if !(s.read_noise_e >= 0.0 && s.dark_offset_dn >= 0.0 && s.readout_ms >= 0.0)
-            || !(s.read_noise_e + s.dark_offset_dn + s.readout_ms).is_finite()
-        {
+        let finite = (s.read_noise_e + s.dark_offset_dn + s.readout_ms).is_finite();
+        if !(s.read_noise_e >= 0.0 && s.dark_offset_dn >= 0.0 && s.readout_ms >= 0.0 && finite) {
             return bad("sensor".into(), "read_noise_e, dark_offset_dn, readout_ms must be ≥ 0");
         }
         if !(self.light.intensity_w_sr.is_finite() && self.light.intensity_w_sr >= 0.0) {

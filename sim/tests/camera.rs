@@ -58,8 +58,8 @@ async fn rig_at_patch(
 fn channel_means(f: &Frame) -> [f64; 3] {
     let mut m = [0.0; 3];
     for p in f.image.pixels() {
-        for c in 0..3 {
-            m[c] += p.0[c] as f64;
+        for (acc, &v) in m.iter_mut().zip(&p.0) {
+            *acc += v as f64;
         }
     }
     let n = f.image.pixels().len() as f64;

@@ -1,1 +1,0 @@
-//! fit (skeleton; see docs/architecture.md for what it owns).
