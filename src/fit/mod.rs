@@ -1,0 +1,283 @@
+//! Fitting a `Material` to a run's samples (DESIGN.md §7, `gonio fit`): Levenberg–Marquardt
+//! (the `levenberg-marquardt` crate) on a σ-weighted log-type residual, bounded parameters by
+//! transformation, several starts, standard errors from the Jacobian, reduced χ², and `auto`
+//! model choice by BIC. Owns no I/O beyond serializing `fit.json`; charts are `chart`'s.
+//!
+//! Decisions, documented where a user meets them:
+//! - ks is one grey value (dielectric specular reflection is achromatic); kd is per channel;
+//!   m and n are shared. The fitted `Material` carries ks as [ks, ks, ks].
+//! - Samples flagged SATURATED, OCCLUDED or UNDER_NOISE are left out (censored values), and
+//!   counted in the report.
+//! - Samples in one plane of incidence only are fitted, not refused: for an isotropic model the
+//!   plane holds the lobe's width (m), the Fresnel rise towards grazing (n), and the levels kd
+//!   and ks; out-of-plane samples add redundancy, not parameters. Data that do not determine
+//!   the parameters (one geometry repeated, a matte sample fitted with Cook–Torrance) are
+//!   caught by the Jacobian instead and reported as [`FitError::Degenerate`].
+//! - `auto` fits lambert, cook-torrance and cook-torrance-walter and takes the simplest model
+//!   whose BIC is within 2 of the lowest. Classic and Walter are one family
+//!   (f_classic(ks) = f_walter(4 ks)), so they tie and the lecture's classic form is chosen.
+
+pub mod model;
+pub mod problem;
+pub mod report;
+pub mod synthetic;
+
+use std::collections::BTreeMap;
+
+use gonio_brdf::{Brdf, CookTorrance, Diffuse, FresnelKind, Material, Normalization};
+use levenberg_marquardt::LevenbergMarquardt;
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+pub use model::FitModel;
+pub use problem::{Excluded, Observations, LOG_SNR};
+pub use report::{FitReport, ParamEstimate, StartReport};
+
+use crate::sample::Sample;
+
+/// `--model`: one model, or `auto`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModelChoice {
+    Fixed(FitModel),
+    Auto,
+}
+
+impl std::str::FromStr for ModelChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "auto" {
+            Ok(ModelChoice::Auto)
+        } else {
+            s.parse().map(ModelChoice::Fixed).map_err(|e| format!("{e}, or auto"))
+        }
+    }
+}
+
+/// Why a fit gave no parameters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("no samples to fit")]
+    NoSamples,
+    #[error(
+        "all {offered} samples are left out (saturated {}, occluded {}, under the noise floor {}, \
+         invalid {}): nothing to fit",
+        excluded.saturated, excluded.occluded, excluded.under_noise, excluded.invalid
+    )]
+    AllExcluded { offered: usize, excluded: Excluded },
+    #[error(
+        "{model}: {used} usable samples; at least {needed} are needed for {params} parameters"
+    )]
+    TooFewSamples { model: &'static str, used: usize, needed: usize, params: usize },
+    #[error("{model}: no start converged ({detail})")]
+    NotConverged { model: &'static str, detail: String },
+    #[error("{model}: the data do not determine {params}: {why}{hint}")]
+    Degenerate { model: &'static str, params: String, why: String, hint: String },
+    #[error("auto: no model could be fitted: {0}")]
+    NoModel(String),
+}
+
+/// A successful fit: the material and its report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitOutcome {
+    pub material: Material,
+    pub report: FitReport,
+}
+
+/// fit.json: `{"material": …, "fit": …}` — `Material::from_path` reads it as the material.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitDocument {
+    pub material: Material,
+    pub fit: FitReport,
+}
+
+impl FitOutcome {
+    /// fit.json's text (pretty JSON).
+    pub fn to_json(&self) -> String {
+        let doc = FitDocument { material: self.material.clone(), fit: self.report.clone() };
+        // ok: a struct of numbers, strings and maps with string keys always serializes
+        serde_json::to_string_pretty(&doc).expect("fit document serializes")
+    }
+}
+
+/// Fits `samples` (their measured angles and values) with the chosen model.
+pub fn fit(samples: &[Sample], choice: ModelChoice) -> Result<FitOutcome, FitError> {
+    if samples.is_empty() {
+        return Err(FitError::NoSamples);
+    }
+    let obs = Observations::from_samples(samples);
+    if obs.is_empty() {
+        return Err(FitError::AllExcluded { offered: obs.offered, excluded: obs.excluded });
+    }
+    match choice {
+        ModelChoice::Fixed(m) => fit_model(&obs, m),
+        ModelChoice::Auto => auto(&obs),
+    }
+}
+
+fn auto(obs: &Observations) -> Result<FitOutcome, FitError> {
+    let mut fitted = Vec::new();
+    let mut rejected = BTreeMap::new();
+    for m in FitModel::ALL {
+        match fit_model(obs, m) {
+            Ok(o) => fitted.push((m, o)),
+            Err(e) => {
+                rejected.insert(m.name().to_string(), e.to_string());
+            }
+        }
+    }
+    let bic: BTreeMap<String, f64> =
+        fitted.iter().map(|(m, o)| (m.name().to_string(), o.report.bic[m.name()])).collect();
+    let Some(best) = bic.values().copied().reduce(f64::min) else {
+        return Err(FitError::NoModel(
+            rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join("; "),
+        ));
+    };
+    // ok: `best` is the minimum over `fitted`, so some entry is within 2 of it
+    let (_, mut chosen) = fitted
+        .into_iter()
+        .find(|(m, _)| bic[m.name()] <= best + 2.0)
+        .expect("the minimum is within 2 of itself");
+    chosen.report.requested = "auto".into();
+    chosen.report.bic = bic;
+    chosen.report.rejected = rejected;
+    Ok(chosen)
+}
+
+/// Starting kd per channel: π × a low quantile of the measured f (off-specular samples sit
+/// there), clamped into (0, 1).
+fn kd_start(obs: &Observations, quantile: f64) -> [f64; 3] {
+    [0, 1, 2].map(|c| {
+        let mut v: Vec<f64> = obs.f.iter().map(|f| f[c]).collect();
+        v.sort_by(f64::total_cmp);
+        let q = v[((v.len() - 1) as f64 * quantile).round() as usize];
+        (std::f64::consts::PI * q).clamp(1e-3, 0.99)
+    })
+}
+
+/// Starting points in u: for Cook–Torrance, each (m, n) of [`model::STARTS`] with ks chosen so
+/// the model's specular lobe matches the brightest excess over the diffuse level.
+fn starts(obs: &Observations, m: FitModel) -> Vec<(Option<(f64, f64)>, Vec<f64>)> {
+    if m == FitModel::Lambert {
+        return vec![(None, model::unbounded(m, kd_start(obs, 0.5), 0.0, 0.0, 0.0))];
+    }
+    let kd = kd_start(obs, 0.25);
+    let diffuse: f64 = kd.iter().sum::<f64>() / (3.0 * std::f64::consts::PI);
+    let (peak, excess) = obs
+        .f
+        .iter()
+        .enumerate()
+        .map(|(i, f)| (i, f.iter().sum::<f64>() / 3.0 - diffuse))
+        .fold((0, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
+    model::STARTS
+        .iter()
+        .map(|&(m0, n0)| {
+            let unit = CookTorrance {
+                kd: [0.0; 3],
+                ks: [1.0; 3],
+                roughness: m0,
+                ior: n0,
+                normalization: if m == FitModel::CookTorrance {
+                    Normalization::Classic
+                } else {
+                    Normalization::Walter
+                },
+                diffuse: Diffuse::Lambert,
+                fresnel: FresnelKind::Exact,
+            }
+            .eval(obs.wi[peak], obs.wo[peak])[0];
+            let ks =
+                if excess > 0.0 && unit > 0.0 { (excess / unit).clamp(1e-3, 50.0) } else { 1e-2 };
+            (Some((m0, n0)), model::unbounded(m, kd, ks, m0, n0))
+        })
+        .collect()
+}
+
+/// Fits one model: every start, the best converged one, its statistics.
+pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError> {
+    let k = m.n_params();
+    let needed = 2 * k;
+    if obs.len() < needed {
+        return Err(FitError::TooFewSamples {
+            model: m.name(),
+            used: obs.len(),
+            needed,
+            params: k,
+        });
+    }
+    let lm = LevenbergMarquardt::new();
+    let mut reports = Vec::new();
+    let mut best: Option<(f64, DVector<f64>, String)> = None;
+    for (start, u0) in starts(obs, m) {
+        let problem = problem::Problem { obs, model: m, u: DVector::from_vec(u0) };
+        let (done, rep) = lm.minimize(problem);
+        let chi2 = 2.0 * rep.objective_function;
+        let converged = rep.termination.was_successful() && chi2.is_finite();
+        let termination = format!("{:?}", rep.termination);
+        reports.push(StartReport {
+            roughness0: start.map(|s| s.0),
+            ior0: start.map(|s| s.1),
+            chi2,
+            converged,
+            termination: termination.clone(),
+            evaluations: rep.number_of_evaluations,
+        });
+        if converged && best.as_ref().is_none_or(|b| chi2 < b.0) {
+            best = Some((chi2, done.u, termination));
+        }
+    }
+    let Some((chi2, u, termination)) = best else {
+        let detail = reports.iter().map(|r| r.termination.as_str()).collect::<Vec<_>>().join("; ");
+        return Err(FitError::NotConverged { model: m.name(), detail });
+    };
+    let n_res = 3 * obs.len();
+    let dof = n_res - k;
+    let chi2_red = chi2 / dof as f64;
+    let j = problem::jacobian(obs, m, u.as_slice());
+    let cov = report::covariance(&j, chi2_red, m.param_names()).map_err(|e| {
+        let specular = e.params.iter().any(|p| p == "roughness" || p == "ior" || p == "ks");
+        FitError::Degenerate {
+            model: m.name(),
+            params: e.params.join(", "),
+            why: e.why,
+            hint: if specular && m != FitModel::Lambert {
+                "; if the sample is matte, fit lambert (or auto)".into()
+            } else {
+                "; the samples cover too few distinct geometries".into()
+            },
+        }
+    })?;
+    let (values, slopes) = model::physical(m, u.as_slice());
+    let params = m
+        .param_names()
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let std = slopes[i].abs() * cov[(i, i)].sqrt();
+            (name.to_string(), ParamEstimate { value: values[i], std })
+        })
+        .collect();
+    let material = model::material(m, u.as_slice());
+    let report = FitReport {
+        model: m.name().into(),
+        requested: m.name().into(),
+        converged: true,
+        termination,
+        chi2,
+        chi2_reduced: chi2_red,
+        dof,
+        n_samples: obs.len(),
+        n_residuals: n_res,
+        excluded: obs.excluded.clone(),
+        params,
+        ks_shared: m != FitModel::Lambert,
+        starts: reports,
+        bic: BTreeMap::from([(m.name().to_string(), report::bic(chi2, k, n_res))]),
+        rejected: BTreeMap::new(),
+        in_plane_only: obs.in_plane_only(),
+        residual: format!(
+            "per channel: (y/σ)·ln((f_model + σ)/y), y = f + σ, where f > {LOG_SNR}σ; \
+             (f_model − f)/σ elsewhere"
+        ),
+    };
+    Ok(FitOutcome { material, report })
+}

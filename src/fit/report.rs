@@ -1,0 +1,151 @@
+//! What a fit reports: parameter estimates with standard errors from the Jacobian, χ² and BIC,
+//! the starts tried — serde types written into `fit.json` under `fit` — and the statistics
+//! that compute them (covariance, identifiability). The optimizer is `mod`'s/`problem`'s.
+
+use std::collections::BTreeMap;
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use super::problem::Excluded;
+
+/// One fitted parameter: value and standard error (same units; kd, ks, m, n dimensionless).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParamEstimate {
+    pub value: f64,
+    pub std: f64,
+}
+
+/// One start of the multi-start search.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StartReport {
+    /// Starting roughness and index (absent for Lambert).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub roughness0: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ior0: Option<f64>,
+    /// χ² reached from this start.
+    pub chi2: f64,
+    pub converged: bool,
+    /// The optimizer's termination reason.
+    pub termination: String,
+    pub evaluations: usize,
+}
+
+/// The `fit` table of fit.json.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// The model fitted (the one chosen, for `auto`).
+    pub model: String,
+    /// What was asked for: a model name or "auto".
+    pub requested: String,
+    /// The best start converged (ftol/xtol/gtol test met). Always true in a written report:
+    /// a fit that does not converge is an error, not a report.
+    pub converged: bool,
+    pub termination: String,
+    /// Σ r² at the optimum and χ²/(n_residuals − n_params).
+    pub chi2: f64,
+    pub chi2_reduced: f64,
+    pub dof: usize,
+    /// Samples used, and residuals (3 per sample: R, G, B).
+    pub n_samples: usize,
+    pub n_residuals: usize,
+    /// Samples left out, by reason.
+    pub excluded: Excluded,
+    /// Fitted parameters by name (kd_r, kd_g, kd_b, and for Cook–Torrance ks, roughness, ior).
+    /// Standard errors: covariance (JᵀJ)⁻¹·χ²_red in the unbounded coordinates, mapped to the
+    /// physical ones by the transform's derivative (delta method).
+    pub params: BTreeMap<String, ParamEstimate>,
+    /// ks is one grey value for all channels (dielectric specular reflection is achromatic).
+    pub ks_shared: bool,
+    pub starts: Vec<StartReport>,
+    /// BIC = χ² + k·ln(n_residuals) of every model fitted (for `auto`: all three).
+    pub bic: BTreeMap<String, f64>,
+    /// Models `auto` tried but could not fit, with the reason.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub rejected: BTreeMap<String, String>,
+    /// Every sample in one plane of incidence (fittable for an isotropic model).
+    pub in_plane_only: bool,
+    /// The residual used, in words.
+    pub residual: String,
+}
+
+/// Why a covariance could not be formed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Unidentified {
+    /// Names of the parameters the data do not determine.
+    pub params: Vec<String>,
+    pub why: String,
+}
+
+/// In the unbounded coordinates u, a standard error above this means the parameter is not
+/// determined: ±1σ already spans most of its transformed range (logistic: 0.007…0.993).
+pub const MAX_STD_U: f64 = 5.0;
+
+/// Parameter covariance in u from the Jacobian at the optimum: (JᵀJ)⁻¹·χ²_red. Checks
+/// identifiability first: a zero column (the residuals ignore the parameter), a correlation
+/// matrix with condition number above 1e12 (parameters that trade off exactly), or a standard
+/// error above [`MAX_STD_U`].
+pub fn covariance(
+    j: &DMatrix<f64>,
+    chi2_red: f64,
+    names: &[&str],
+) -> Result<DMatrix<f64>, Unidentified> {
+    let jtj = j.transpose() * j;
+    let n = jtj.nrows();
+    let d: Vec<f64> = (0..n).map(|i| jtj[(i, i)].sqrt()).collect();
+    let zero: Vec<String> = (0..n)
+        .filter(|&i| !(d[i] > 0.0 && d[i].is_finite()))
+        .map(|i| names[i].to_string())
+        .collect();
+    if !zero.is_empty() {
+        return Err(Unidentified {
+            params: zero,
+            why: "the residuals do not depend on them".into(),
+        });
+    }
+    let corr = DMatrix::from_fn(n, n, |a, b| jtj[(a, b)] / (d[a] * d[b]));
+    let eig = corr.clone().symmetric_eigen();
+    let (mut lo, mut hi, mut lo_i) = (f64::INFINITY, 0.0f64, 0);
+    for (i, &l) in eig.eigenvalues.iter().enumerate() {
+        if l < lo {
+            lo = l;
+            lo_i = i;
+        }
+        hi = hi.max(l);
+    }
+    if !(lo > 1e-12 * hi) {
+        let v = eig.eigenvectors.column(lo_i);
+        let params = (0..n).filter(|&i| v[i].abs() > 0.3).map(|i| names[i].to_string()).collect();
+        return Err(Unidentified {
+            params,
+            why: format!(
+                "they trade off exactly (condition number {:.1e})",
+                hi / lo.max(f64::MIN_POSITIVE)
+            ),
+        });
+    }
+    let Some(inv) = corr.try_inverse() else {
+        return Err(Unidentified {
+            params: names.iter().map(|s| s.to_string()).collect(),
+            why: "JᵀJ is singular".into(),
+        });
+    };
+    let cov = DMatrix::from_fn(n, n, |a, b| inv[(a, b)] / (d[a] * d[b]) * chi2_red);
+    let wide: Vec<String> = (0..n)
+        .filter(|&i| !(cov[(i, i)].sqrt() <= MAX_STD_U))
+        .map(|i| names[i].to_string())
+        .collect();
+    if !wide.is_empty() {
+        return Err(Unidentified {
+            params: wide,
+            why: "their standard errors span their whole ranges".into(),
+        });
+    }
+    Ok(cov)
+}
+
+/// BIC of a Gaussian fit with known σ: χ² + k·ln(n) (−2 ln L up to a constant).
+pub fn bic(chi2: f64, k: usize, n_residuals: usize) -> f64 {
+    chi2 + k as f64 * (n_residuals as f64).ln()
+}
