@@ -68,7 +68,7 @@ pub fn sim_spec(config: &RigConfig) -> Result<RigSpec, SimSpecError> {
         SimNoise::Off => spec.noise = false,
         SimNoise::On => spec.noise = true,
         SimNoise::Level(l) if !(l.is_finite() && l >= 0.0) => return Err(SimSpecError::Noise(l)),
-        SimNoise::Level(l) if l == 0.0 => spec.noise = false,
+        SimNoise::Level(0.0) => spec.noise = false,
         SimNoise::Level(l) => {
             // Shot-noise sd in DN is √(S/k): k → k/l² scales it by l; keep the full well in DN
             // (e⁻ → e⁻/l²) and scale the read noise in DN by l (e⁻ → e⁻/l).
