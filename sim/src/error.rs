@@ -16,9 +16,9 @@ pub enum SimError {
     /// The rig was shut down.
     #[error("the simulated rig has shut down")]
     Shutdown,
-    /// A pseudo-terminal or socket could not be set up.
-    #[error("{what}: {source}")]
-    Io { what: String, source: std::io::Error },
+    /// A pseudo-terminal or socket could not be set up (the I/O error is in the message).
+    #[error("{what}: {error}")]
+    Io { what: String, error: std::io::Error },
     /// No device with this ID.
     #[error("no simulated device with ID {0}")]
     NoDevice(u8),

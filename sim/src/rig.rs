@@ -269,7 +269,7 @@ impl SimRig {
     pub fn serve_pty(&self, link: Option<&Path>) -> Result<PtyServer, SimError> {
         let io = |what: &str| {
             let what = what.to_string();
-            move |source| SimError::Io { what, source }
+            move |error| SimError::Io { what, error }
         };
         let _guard = self.shared.runtime.enter();
         let pty = PtyMaster::open().map_err(io("open pseudo-terminal"))?;

@@ -30,7 +30,7 @@ struct Request {
 /// Listens on `path` (replacing a stale socket file) and serves every client until the rig
 /// shuts down. Returns the server task.
 pub fn serve_camera(rig: &SimRig, path: &Path) -> Result<tokio::task::JoinHandle<()>, SimError> {
-    let io = |what: String| move |source| SimError::Io { what, source };
+    let io = |what: String| move |error| SimError::Io { what, error };
     if std::fs::symlink_metadata(path).is_ok() {
         std::fs::remove_file(path)
             .map_err(io(format!("remove stale socket {}", path.display())))?;
