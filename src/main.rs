@@ -28,6 +28,20 @@ enum Command {
     Capture(cli::capture::Args),
     /// Run the daemon that owns the rig and serves the HTTP API.
     Daemon(cli::daemon::Args),
+    /// Queue a capture job on the daemon (a plan file or a strategy).
+    Submit(cli::remote::SubmitArgs),
+    /// List the daemon's jobs.
+    Jobs(cli::remote::JobsArgs),
+    /// Follow a daemon job with a progress bar until it ends.
+    Watch(cli::remote::JobArgs),
+    /// Pause a running daemon job after its current pose.
+    Pause(cli::remote::JobArgs),
+    /// Resume a paused job, or continue an interrupted one from its run.
+    Resume(cli::remote::JobArgs),
+    /// Abort a daemon job (motion stopped; the run stays resumable).
+    Abort(cli::remote::JobArgs),
+    /// Stop all motion on the daemon's rig now.
+    Estop(cli::remote::EstopArgs),
     /// Run the whole pipeline on the built-in simulated rig.
     Demo(cli::demo::Args),
     /// Export a run as CSV, MERL or JSON.
@@ -57,6 +71,13 @@ fn main() -> std::process::ExitCode {
         Command::Plan(a) => cli::plan::run(a),
         Command::Capture(a) => cli::capture::run(a),
         Command::Daemon(a) => cli::daemon::run(a),
+        Command::Submit(a) => cli::remote::submit(a),
+        Command::Jobs(a) => cli::remote::jobs(a),
+        Command::Watch(a) => cli::remote::watch(a),
+        Command::Pause(a) => cli::remote::pause(a),
+        Command::Resume(a) => cli::remote::resume(a),
+        Command::Abort(a) => cli::remote::abort(a),
+        Command::Estop(a) => cli::remote::estop(a),
         Command::Demo(a) => cli::demo::run(a),
         Command::Export(a) => cli::export::run(a),
         Command::Fit(a) => cli::fit::run(a),

@@ -1,9 +1,60 @@
-//! `gonio daemon`: Run the gonio daemon. Thin: parses arguments and calls the library.
-//! (Skeleton: not built yet.)
+//! `gonio daemon`: run the daemon that owns the rig and serves the HTTP API (issue 7). Thin:
+//! parses arguments, opens the rig through `daemon::runner`, and calls `daemon::serve` until
+//! SIGINT/SIGTERM.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::Context;
+
+use crate::config::RigConfig;
+use crate::daemon::{self, Options};
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Rig config (TOML); the default simulated rig when omitted.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Address to listen on. Anything but loopback is warned about: the token is the only
+    /// guard of the rig.
+    #[arg(long, default_value = daemon::DEFAULT_LISTEN)]
+    pub listen: SocketAddr,
+    /// State directory (jobs.db, runs/, token) [default: $GONIO_STATE, $XDG_STATE_HOME/gonio or
+    /// ~/.local/state/gonio].
+    #[arg(long)]
+    pub state: Option<PathBuf>,
+    /// Token file [default: STATE/token]; created (mode 0600, random) if missing.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`gonio daemon` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = match &args.config {
+        Some(path) => RigConfig::load(path)?,
+        None => RigConfig::default_rig(),
+    };
+    let state_dir = match args.state {
+        Some(s) => s,
+        None => daemon::default_state_dir()
+            .context("no state directory: pass --state DIR (or set $GONIO_STATE)")?,
+    };
+    let mut opts = Options::new(args.listen, state_dir);
+    opts.token_file = args.token_file;
+    let token_path = opts.token_path();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    rt.block_on(async move {
+        let backend = daemon::runner::EngineBackend::open(config).await?;
+        let ready = |addr: SocketAddr| {
+            println!("gonio daemon listening on http://{addr} (token: {})", token_path.display());
+        };
+        daemon::serve(opts, Arc::new(backend), daemon::signals::terminate(), ready).await?;
+        anyhow::Ok(())
+    })?;
+    // Runtime tasks still blocked on the rig are not waited for: the job is recorded already.
+    rt.shutdown_timeout(std::time::Duration::from_millis(100));
+    Ok(())
 }

@@ -1,0 +1,133 @@
+//! The daemon's one boundary to the instrument: turn a job request into a plan, run a capture,
+//! read the rig's status, stop motion, count and export a run. `runner::EngineBackend`
+//! implements it over `engine`, `rig`, `plan` and `store`; the daemon itself (HTTP, auth, queue,
+//! persistence, events, signals) only sees this trait.
+
+use std::path::{Path, PathBuf};
+
+use futures::future::BoxFuture;
+use serde_json::Value;
+use tokio::sync::broadcast;
+
+use crate::engine::{Event, JobControl};
+
+/// Where a job's poses come from, as the request gave it (still unparsed JSON).
+#[derive(Clone, Debug)]
+pub enum PlanSource {
+    /// A plan document (`gonio plan` output).
+    Plan(Value),
+    /// A strategy spec the planner turns into a plan for this rig.
+    Strategy(Value),
+}
+
+/// A plan ready to run.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    /// The resolved plan document, stored with the job so a resume measures the same poses.
+    pub plan: Value,
+    /// Poses in the plan.
+    pub total: usize,
+    /// The planner's rig-time estimate, seconds.
+    pub estimate_rig_s: Option<f64>,
+}
+
+/// Why a request could not become a plan. Both are the client's fault (4xx).
+#[derive(Debug, thiserror::Error)]
+pub enum PrepareError {
+    /// The document does not parse as a plan / strategy spec, or is empty.
+    #[error("{0}")]
+    Invalid(String),
+    /// Poses the rig cannot reach, each with its reason.
+    #[error("{} of the plan's poses are unreachable", .0.len())]
+    Unreachable(Vec<Value>),
+}
+
+/// One capture attempt.
+#[derive(Clone, Debug)]
+pub struct RunRequest {
+    pub plan: Value,
+    /// The run file (`<state>/runs/<name>.gonio`).
+    pub out: PathBuf,
+    pub label: String,
+    /// Continue at the first unmeasured plan index of an existing run.
+    pub resume: bool,
+}
+
+/// How a capture attempt ended (the engine's `Finished` outcome).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    Completed,
+    Aborted,
+    /// Signal or e-stop: motion stopped, run resumable.
+    Stopped,
+    Failed,
+}
+
+impl Outcome {
+    /// The engine's word for it.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "completed" => Outcome::Completed,
+            "aborted" => Outcome::Aborted,
+            "stopped" => Outcome::Stopped,
+            "failed" => Outcome::Failed,
+            _ => return None,
+        })
+    }
+}
+
+/// What a capture attempt reports when it returns.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub outcome: Outcome,
+    pub done: usize,
+    pub total: usize,
+    pub rig_time_s: f64,
+    pub wall_time_s: f64,
+    pub message: Option<String>,
+}
+
+/// Formats of `GET /v1/runs/{id}/export`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExportFormat {
+    Csv,
+    Json,
+}
+
+impl ExportFormat {
+    pub fn content_type(self) -> &'static str {
+        match self {
+            ExportFormat::Csv => "text/csv; charset=utf-8",
+            ExportFormat::Json => "application/json",
+        }
+    }
+}
+
+/// The instrument as the daemon drives it. Implementations own the rig (one bus, one camera).
+pub trait Backend: Send + Sync + 'static {
+    /// Parses and checks a job's plan (reachability included) without moving anything.
+    fn prepare(&self, source: &PlanSource) -> Result<Prepared, PrepareError>;
+
+    /// Runs one capture attempt to its end, sending engine events to `events`. `Err` is a
+    /// failure before or outside the engine's own `Finished` report (e.g. the rig would not
+    /// open); it is recorded as the job's failure message.
+    fn run<'a>(
+        &'a self,
+        req: &'a RunRequest,
+        control: &'a JobControl,
+        events: &'a broadcast::Sender<Event>,
+    ) -> BoxFuture<'a, Result<RunSummary, String>>;
+
+    /// The rig's live status as JSON, or `Ok(None)` when a capture holds the rig right now.
+    fn status(&self) -> BoxFuture<'_, Result<Option<Value>, String>>;
+
+    /// Goal := present position on every axis. Only called when no capture holds the rig.
+    fn stop_motion(&self) -> BoxFuture<'_, Result<(), String>>;
+
+    /// Plan indices already measured in a run file, if it exists and opens.
+    fn measured(&self, run: &Path) -> Option<usize>;
+
+    /// The run file as CSV (DESIGN §7) or JSON bytes.
+    fn export(&self, run: &Path, format: ExportFormat) -> Result<Vec<u8>, String>;
+}

@@ -1,0 +1,170 @@
+//! The gonio daemon (DESIGN §6, issue 7): owns the rig through a `Backend`, queues capture
+//! jobs (one running), serves the bearer-token HTTP/JSON API with server-sent events, keeps job
+//! records in `<state>/jobs.db` so a restart lists interrupted jobs (which resume only when
+//! asked), and on SIGINT/SIGTERM stops motion and exits within 2 s. Owns no capture internals.
+
+pub mod api;
+pub mod auth;
+pub mod backend;
+pub mod hub;
+pub mod jobs;
+pub mod runner;
+pub mod signals;
+pub mod sse;
+pub mod state;
+#[cfg(test)]
+mod tests;
+pub mod worker;
+
+use std::future::Future;
+use std::net::SocketAddr;
+use std::os::unix::fs::DirBuilderExt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+pub use backend::Backend;
+pub use jobs::{JobRequest, JobState, JobView};
+
+/// Default listen address: loopback only.
+pub const DEFAULT_LISTEN: &str = "127.0.0.1:7878";
+/// Largest request body accepted (a plan of many thousands of poses fits).
+pub const DEFAULT_BODY_LIMIT: usize = 8 * 1024 * 1024;
+/// Token file name inside the state directory.
+pub const TOKEN_FILE: &str = "token";
+
+/// How long the running capture gets to stop after a signal before it is recorded as
+/// interrupted regardless; the rest of the 2 s budget is motion stop and connection close.
+const STOP_GRACE: Duration = Duration::from_millis(1200);
+const MOTION_STOP_GRACE: Duration = Duration::from_millis(300);
+const CLOSE_GRACE: Duration = Duration::from_millis(300);
+
+/// How the daemon is started.
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub listen: SocketAddr,
+    /// Holds `jobs.db`, `runs/` and (by default) the token file.
+    pub state_dir: PathBuf,
+    /// The token file; default `<state_dir>/token`.
+    pub token_file: Option<PathBuf>,
+    pub body_limit: usize,
+}
+
+impl Options {
+    pub fn new(listen: SocketAddr, state_dir: PathBuf) -> Self {
+        Self { listen, state_dir, token_file: None, body_limit: DEFAULT_BODY_LIMIT }
+    }
+
+    /// The token file in use.
+    pub fn token_path(&self) -> PathBuf {
+        self.token_file.clone().unwrap_or_else(|| self.state_dir.join(TOKEN_FILE))
+    }
+}
+
+/// Why the daemon could not start or serve.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("state directory {path}: {source}")]
+    StateDir { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Token(#[from] auth::TokenError),
+    #[error(transparent)]
+    Jobs(#[from] state::JobError),
+    #[error("cannot listen on {addr}: {source}")]
+    Bind { addr: SocketAddr, source: std::io::Error },
+    #[error("serving HTTP: {0}")]
+    Serve(std::io::Error),
+}
+
+/// The default state directory: `$GONIO_STATE`, else `$XDG_STATE_HOME/gonio`, else
+/// `~/.local/state/gonio`.
+pub fn default_state_dir() -> Option<PathBuf> {
+    let nonempty = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    nonempty("GONIO_STATE")
+        .or_else(|| nonempty("XDG_STATE_HOME").map(|p| p.join("gonio")))
+        .or_else(|| nonempty("HOME").map(|p| p.join(".local/state/gonio")))
+}
+
+fn create_private_dir(path: &Path) -> Result<(), DaemonError> {
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(path)
+        .map_err(|source| DaemonError::StateDir { path: path.to_owned(), source })
+}
+
+/// Runs the daemon until `shutdown` resolves (with the reason, e.g. "SIGTERM"): binds, calls
+/// `on_ready` with the bound address, serves, then stops motion, records the running job as
+/// interrupted and returns within about 2 s of the signal.
+pub async fn serve(
+    opts: Options,
+    backend: Arc<dyn Backend>,
+    shutdown: impl Future<Output = String> + Send,
+    on_ready: impl FnOnce(SocketAddr),
+) -> Result<(), DaemonError> {
+    create_private_dir(&opts.state_dir)?;
+    create_private_dir(&opts.state_dir.join("runs"))?;
+    let token = auth::Token::load_or_create(&opts.token_path())?;
+    if !opts.listen.ip().is_loopback() {
+        tracing::warn!(
+            "listening on {} — not loopback: anyone who can reach it and has the token can move the rig",
+            opts.listen
+        );
+    }
+    let listener = tokio::net::TcpListener::bind(opts.listen)
+        .await
+        .map_err(|source| DaemonError::Bind { addr: opts.listen, source })?;
+    let addr =
+        listener.local_addr().map_err(|source| DaemonError::Bind { addr: opts.listen, source })?;
+    let info = serde_json::json!({
+        "version": env!("CARGO_PKG_VERSION"),
+        "listen": addr.to_string(),
+        "state_dir": opts.state_dir.display().to_string(),
+    });
+    let app = state::App::open(&opts.state_dir, backend, info)?;
+    let router = api::router(app.clone(), token, opts.body_limit);
+
+    let mut closing = app.shutdown_signal();
+    let server = axum::serve(listener, router).with_graceful_shutdown(async move {
+        let _ = closing.wait_for(|s| *s).await;
+    });
+    let mut server = tokio::spawn(async move { server.await });
+    let mut worker = tokio::spawn(worker::run(app.clone()));
+    on_ready(addr);
+
+    let reason = tokio::select! {
+        r = shutdown => r,
+        r = &mut server => {
+            // The server ended on its own: an I/O error. Stop the rig the same way.
+            app.begin_shutdown("the HTTP server stopped");
+            let _ = tokio::time::timeout(STOP_GRACE, &mut worker).await;
+            return match r {
+                Ok(Ok(())) => Ok(()),
+                Ok(Err(e)) => Err(DaemonError::Serve(e)),
+                Err(e) => Err(DaemonError::Serve(std::io::Error::other(e))),
+            };
+        }
+    };
+    tracing::warn!("{reason}: stopping motion and shutting down");
+    app.begin_shutdown(&format!("daemon stopped by {reason}"));
+    if tokio::time::timeout(STOP_GRACE, &mut worker).await.is_err() {
+        tracing::error!(
+            "the running capture did not stop within {STOP_GRACE:?}; recorded as interrupted"
+        );
+        app.interrupt_running_now(&format!(
+            "daemon stopped by {reason} (capture did not stop in time)"
+        ));
+        worker.abort();
+    }
+    if app.idle() {
+        match tokio::time::timeout(MOTION_STOP_GRACE, app.backend.stop_motion()).await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => tracing::error!("stopping motion: {e}"),
+            Err(_) => tracing::error!("stopping motion timed out"),
+        }
+    }
+    if tokio::time::timeout(CLOSE_GRACE, &mut server).await.is_err() {
+        server.abort();
+    }
+    Ok(())
+}

@@ -1,0 +1,539 @@
+//! The daemon's shared state: every job (record + event hub), the queue (one running, the rest
+//! in order), the running job's control handle, and the transitions the API asks for (submit,
+//! pause, resume, abort, e-stop) and the worker reports. Owns no HTTP (`api`) and no capture
+//! (`backend`); the worker loop that runs jobs is `worker`.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use serde_json::{json, Value};
+use tokio::sync::{watch, Notify};
+
+use super::backend::{Backend, PlanSource, PrepareError, RunRequest};
+use super::hub::Hub;
+use super::jobs::{
+    check_name, unix_now, JobDb, JobDbError, JobRecord, JobRequest, JobState, JobView,
+};
+use crate::engine::JobControl;
+
+/// Why a request on the job table was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error("no job with id {0:?}")]
+    NotFound(String),
+    #[error("{0}")]
+    Conflict(String),
+    #[error("{0}")]
+    BadRequest(String),
+    #[error(transparent)]
+    Prepare(#[from] PrepareError),
+    #[error("the daemon is shutting down")]
+    ShuttingDown,
+    #[error(transparent)]
+    Store(#[from] JobDbError),
+}
+
+struct Entry {
+    rec: JobRecord,
+    hub: Arc<Hub>,
+    /// The next attempt continues the run store.
+    resume: bool,
+}
+
+struct Running {
+    seq: u64,
+    control: JobControl,
+    /// Set by e-stop or a signal: the reason the job is interrupted rather than aborted.
+    stop_reason: Option<String>,
+}
+
+#[derive(Default)]
+struct Jobs {
+    map: BTreeMap<u64, Entry>,
+    queue: VecDeque<u64>,
+    running: Option<Running>,
+}
+
+/// A job the worker should run now.
+pub struct Ticket {
+    pub seq: u64,
+    pub req: RunRequest,
+    pub control: JobControl,
+}
+
+/// The daemon's state, shared by the handlers and the worker.
+pub struct App {
+    pub backend: Arc<dyn Backend>,
+    db: JobDb,
+    runs_dir: PathBuf,
+    jobs: Mutex<Jobs>,
+    wake: Notify,
+    shutdown: watch::Sender<bool>,
+    status_cache: Mutex<Option<Value>>,
+    started: Instant,
+    info: Value,
+}
+
+/// The job's id as the API spells it.
+fn parse_id(id: &str) -> Result<u64, JobError> {
+    id.parse::<u64>().map_err(|_| JobError::NotFound(id.to_owned()))
+}
+
+impl App {
+    /// Opens the state directory's job store; jobs that were queued, running or paused when the
+    /// previous daemon died are marked `interrupted` (nothing runs until someone resumes them).
+    pub fn open(
+        state_dir: &Path,
+        backend: Arc<dyn Backend>,
+        info: Value,
+    ) -> Result<Arc<Self>, JobError> {
+        let runs_dir = state_dir.join("runs");
+        let db = JobDb::open(&state_dir.join("jobs.db"))?;
+        let mut jobs = Jobs::default();
+        for mut rec in db.load_all()? {
+            let run = runs_dir.join(format!("{}.gonio", rec.view.name));
+            if let Some(done) = backend.measured(&run) {
+                rec.view.done = done;
+            }
+            if !rec.view.state.is_final() {
+                let was = rec.view.state;
+                rec.view.state = JobState::Interrupted;
+                rec.view.message = Some(format!("the daemon stopped while the job was {was}"));
+                rec.view.updated_unix_s = unix_now();
+                db.update(rec.seq, &rec.view)?;
+                tracing::warn!(
+                    job = rec.seq,
+                    "job was {was} when the daemon stopped; now interrupted"
+                );
+            }
+            let hub = Arc::new(Hub::new());
+            hub.publish(&state_event(&rec.view), true);
+            let resume = run.exists();
+            jobs.map.insert(rec.seq, Entry { rec, hub, resume });
+        }
+        Ok(Arc::new(Self {
+            backend,
+            db,
+            runs_dir,
+            jobs: Mutex::new(jobs),
+            wake: Notify::new(),
+            shutdown: watch::channel(false).0,
+            status_cache: Mutex::new(None),
+            started: Instant::now(),
+            info,
+        }))
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Jobs> {
+        // Plain data; a panicked holder cannot leave it half-written in a way that matters more
+        // than refusing every later request would.
+        self.jobs.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The run file of an output name.
+    pub fn run_path(&self, name: &str) -> PathBuf {
+        self.runs_dir.join(format!("{name}.gonio"))
+    }
+
+    pub fn runs_dir(&self) -> &Path {
+        &self.runs_dir
+    }
+
+    fn view_of(jobs: &Jobs, e: &Entry) -> JobView {
+        let mut v = e.rec.view.clone();
+        v.queue_position = jobs.queue.iter().position(|s| *s == e.rec.seq);
+        v
+    }
+
+    /// Persists and publishes a state change of `seq` (the lock is held by the caller).
+    fn commit(&self, jobs: &mut Jobs, seq: u64) -> Result<JobView, JobError> {
+        let view = {
+            let e = jobs.map.get_mut(&seq).ok_or_else(|| JobError::NotFound(seq.to_string()))?;
+            e.rec.view.updated_unix_s = unix_now();
+            e.rec.view.clone()
+        };
+        if let Err(e) = self.db.update(seq, &view) {
+            tracing::error!("{e}");
+        }
+        let e = &jobs.map[&seq];
+        let v = Self::view_of(jobs, e);
+        e.hub.publish(&state_event(&v), v.state.is_final());
+        Ok(v)
+    }
+
+    /// Checks, plans and queues a job.
+    pub async fn submit(self: &Arc<Self>, req: JobRequest) -> Result<JobView, JobError> {
+        if *self.shutdown.borrow() {
+            return Err(JobError::ShuttingDown);
+        }
+        check_name(&req.name).map_err(JobError::BadRequest)?;
+        let source = match (req.plan, req.strategy) {
+            (Some(p), None) => PlanSource::Plan(p),
+            (None, Some(s)) => PlanSource::Strategy(s),
+            (Some(_), Some(_)) => {
+                return Err(JobError::BadRequest(
+                    "give either `plan` or `strategy`, not both".into(),
+                ))
+            }
+            (None, None) => {
+                return Err(JobError::BadRequest(
+                    "missing `plan` (a plan document) or `strategy`".into(),
+                ))
+            }
+        };
+        self.check_name_free(&req.name)?;
+        let app = self.clone();
+        let prepared = tokio::task::spawn_blocking(move || app.backend.prepare(&source))
+            .await
+            .map_err(|e| JobError::BadRequest(format!("planning failed: {e}")))??;
+        let mut jobs = self.lock();
+        self.check_name_free_locked(&jobs, &req.name)?;
+        let seq = self.db.next_seq()?.max(jobs.map.keys().next_back().map_or(1, |s| s + 1));
+        let now = unix_now();
+        let view = JobView {
+            id: seq.to_string(),
+            label: req.label.unwrap_or_else(|| req.name.clone()),
+            name: req.name,
+            state: JobState::Queued,
+            done: 0,
+            total: prepared.total,
+            estimate_rig_s: prepared.estimate_rig_s,
+            rig_time_s: None,
+            wall_time_s: None,
+            message: None,
+            attempts: 0,
+            created_unix_s: now,
+            updated_unix_s: now,
+            queue_position: None,
+        };
+        let rec = JobRecord { seq, view, plan: prepared.plan };
+        self.db.insert(&rec)?;
+        jobs.map.insert(seq, Entry { rec, hub: Arc::new(Hub::new()), resume: false });
+        jobs.queue.push_back(seq);
+        let v = self.commit(&mut jobs, seq)?;
+        drop(jobs);
+        self.wake.notify_one();
+        Ok(v)
+    }
+
+    fn check_name_free(&self, name: &str) -> Result<(), JobError> {
+        let jobs = self.lock();
+        self.check_name_free_locked(&jobs, name)
+    }
+
+    fn check_name_free_locked(&self, jobs: &Jobs, name: &str) -> Result<(), JobError> {
+        if let Some(e) = jobs.map.values().find(|e| e.rec.view.name == name) {
+            return Err(JobError::Conflict(format!(
+                "name {name:?} is taken by job {} ({}); choose another name or resume that job",
+                e.rec.view.id, e.rec.view.state
+            )));
+        }
+        if self.run_path(name).exists() {
+            return Err(JobError::Conflict(format!("a run named {name:?} already exists")));
+        }
+        Ok(())
+    }
+
+    /// Every job, oldest first.
+    pub fn list(&self) -> Vec<JobView> {
+        let jobs = self.lock();
+        jobs.map.values().map(|e| Self::view_of(&jobs, e)).collect()
+    }
+
+    pub fn get(&self, id: &str) -> Result<JobView, JobError> {
+        let seq = parse_id(id)?;
+        let jobs = self.lock();
+        let e = jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?;
+        Ok(Self::view_of(&jobs, e))
+    }
+
+    /// The job's event hub.
+    pub fn hub(&self, id: &str) -> Result<Arc<Hub>, JobError> {
+        let seq = parse_id(id)?;
+        let jobs = self.lock();
+        Ok(jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?.hub.clone())
+    }
+
+    fn running_control(&self, jobs: &Jobs, seq: u64) -> Option<JobControl> {
+        jobs.running.as_ref().filter(|r| r.seq == seq).map(|r| r.control.clone())
+    }
+
+    /// Asks the running job to pause after the current pose.
+    pub fn pause(&self, id: &str) -> Result<JobView, JobError> {
+        let seq = parse_id(id)?;
+        let jobs = self.lock();
+        let e = jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?;
+        match (self.running_control(&jobs, seq), e.rec.view.state) {
+            (Some(c), JobState::Running | JobState::Paused) => c.pause(),
+            (_, s) => return Err(JobError::Conflict(format!("job {id} is {s}, not running"))),
+        }
+        Ok(Self::view_of(&jobs, e))
+    }
+
+    /// Resumes a paused job, or queues an interrupted, aborted or failed one to continue from
+    /// its run store.
+    pub fn resume(&self, id: &str) -> Result<JobView, JobError> {
+        if *self.shutdown.borrow() {
+            return Err(JobError::ShuttingDown);
+        }
+        let seq = parse_id(id)?;
+        let mut jobs = self.lock();
+        let state =
+            jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?.rec.view.state;
+        if let (Some(c), JobState::Running | JobState::Paused) =
+            (self.running_control(&jobs, seq), state)
+        {
+            c.resume();
+            return Ok(Self::view_of(&jobs, &jobs.map[&seq]));
+        }
+        if !state.is_resumable() {
+            return Err(JobError::Conflict(format!("job {id} is {state}; nothing to resume")));
+        }
+        let run = {
+            let e = &jobs.map[&seq];
+            self.run_path(&e.rec.view.name)
+        };
+        if let Some(e) = jobs.map.get_mut(&seq) {
+            e.rec.view.state = JobState::Queued;
+            e.rec.view.message = None;
+            e.resume = run.exists();
+        }
+        jobs.queue.push_back(seq);
+        let v = self.commit(&mut jobs, seq)?;
+        drop(jobs);
+        self.wake.notify_one();
+        Ok(v)
+    }
+
+    /// Aborts a running or paused job (motion stopped, run resumable), or drops a queued one.
+    pub fn abort(&self, id: &str) -> Result<JobView, JobError> {
+        let seq = parse_id(id)?;
+        let mut jobs = self.lock();
+        let state =
+            jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?.rec.view.state;
+        match state {
+            JobState::Running | JobState::Paused => {
+                if let Some(c) = self.running_control(&jobs, seq) {
+                    c.abort();
+                }
+                Ok(Self::view_of(&jobs, &jobs.map[&seq]))
+            }
+            JobState::Queued => {
+                jobs.queue.retain(|s| *s != seq);
+                if let Some(e) = jobs.map.get_mut(&seq) {
+                    e.rec.view.state = JobState::Aborted;
+                    e.rec.view.message = Some("aborted before it started".into());
+                }
+                self.commit(&mut jobs, seq)
+            }
+            s => Err(JobError::Conflict(format!("job {id} is {s}; nothing to abort"))),
+        }
+    }
+
+    /// Stops all motion now: e-stops the running job and holds the queue (queued jobs become
+    /// `interrupted`, so nothing starts moving after an e-stop). Returns what it stopped.
+    pub async fn estop(&self, reason: &str) -> Value {
+        let (running, held) = {
+            let mut jobs = self.lock();
+            let running = jobs.running.as_mut().map(|r| {
+                r.stop_reason = Some(reason.to_owned());
+                r.control.estop();
+                r.seq
+            });
+            let held: Vec<u64> = jobs.queue.drain(..).collect();
+            for seq in &held {
+                if let Some(e) = jobs.map.get_mut(seq) {
+                    e.rec.view.state = JobState::Interrupted;
+                    e.rec.view.message = Some(format!("{reason}: held before it started"));
+                }
+                let _ = self.commit(&mut jobs, *seq);
+            }
+            (running, held)
+        };
+        let motion = if running.is_none() {
+            match self.backend.stop_motion().await {
+                Ok(()) => json!("stopped"),
+                Err(e) => json!(format!("stop failed: {e}")),
+            }
+        } else {
+            json!("stopping with the running job")
+        };
+        json!({
+            "stopped_job": running.map(|s| s.to_string()),
+            "held_jobs": held.iter().map(u64::to_string).collect::<Vec<_>>(),
+            "motion": motion,
+        })
+    }
+
+    /// `GET /v1/status`: the daemon, the rig (live, or the last reading while a capture holds
+    /// it), the current job and the queue length.
+    pub async fn status(&self) -> Value {
+        let (rig, stale, error) = match self.backend.status().await {
+            Ok(Some(v)) => {
+                *self.status_cache.lock().unwrap_or_else(|p| p.into_inner()) = Some(v.clone());
+                (Some(v), false, None)
+            }
+            Ok(None) => {
+                (self.status_cache.lock().unwrap_or_else(|p| p.into_inner()).clone(), true, None)
+            }
+            Err(e) => (None, false, Some(e)),
+        };
+        let jobs = self.lock();
+        let current = jobs
+            .running
+            .as_ref()
+            .and_then(|r| jobs.map.get(&r.seq))
+            .map(|e| Self::view_of(&jobs, e));
+        json!({
+            "daemon": self.info,
+            "uptime_s": self.started.elapsed().as_secs_f64(),
+            "rig": rig,
+            "rig_stale": stale,
+            "rig_error": error,
+            "job": current,
+            "queued": jobs.queue.len(),
+            "shutting_down": *self.shutdown.borrow(),
+        })
+    }
+
+    // ---- the worker's side ----
+
+    /// Waits for the next queued job and marks it running; `None` once shutting down.
+    pub async fn next_job(&self) -> Option<Ticket> {
+        let mut shutdown = self.shutdown.subscribe();
+        loop {
+            if *shutdown.borrow_and_update() {
+                return None;
+            }
+            {
+                let mut jobs = self.lock();
+                if let Some(seq) = jobs.queue.pop_front() {
+                    let control = JobControl::new();
+                    let (name, label, plan, resume) = {
+                        let e = jobs.map.get_mut(&seq)?;
+                        e.rec.view.state = JobState::Running;
+                        e.rec.view.attempts += 1;
+                        e.rec.view.message = None;
+                        let r = e.resume;
+                        e.resume = true;
+                        (e.rec.view.name.clone(), e.rec.view.label.clone(), e.rec.plan.clone(), r)
+                    };
+                    jobs.running =
+                        Some(Running { seq, control: control.clone(), stop_reason: None });
+                    let _ = self.commit(&mut jobs, seq);
+                    let req = RunRequest { plan, out: self.run_path(&name), label, resume };
+                    return Some(Ticket { seq, req, control });
+                }
+            }
+            tokio::select! {
+                _ = self.wake.notified() => {}
+                _ = shutdown.changed() => {}
+            }
+        }
+    }
+
+    /// Applies an engine event of job `seq` to its record and publishes it.
+    pub fn on_event(&self, seq: u64, event: &crate::engine::Event) {
+        use crate::engine::Event as E;
+        let value = serde_json::to_value(event).unwrap_or_else(
+            |e| json!({"type": "warning", "message": format!("unserializable event: {e}")}),
+        );
+        let mut jobs = self.lock();
+        let Some(e) = jobs.map.get_mut(&seq) else { return };
+        e.hub.publish(&value, false);
+        let v = &mut e.rec.view;
+        let new_state = match event {
+            E::Started { done, total, .. } => {
+                (v.done, v.total) = (*done, *total);
+                None
+            }
+            E::Progress { done, total, rig_time_s, wall_time_s, .. } => {
+                (v.done, v.total) = (*done, *total);
+                (v.rig_time_s, v.wall_time_s) = (Some(*rig_time_s), Some(*wall_time_s));
+                None
+            }
+            E::Paused => Some(JobState::Paused),
+            E::Resumed => Some(JobState::Running),
+            _ => None,
+        };
+        if let Some(s) = new_state {
+            if v.state != s && !v.state.is_final() {
+                v.state = s;
+                let _ = self.commit(&mut jobs, seq);
+            }
+        }
+    }
+
+    /// Records how a capture attempt ended and frees the rig for the next job.
+    pub fn finish(&self, seq: u64, result: Result<super::backend::RunSummary, String>) {
+        use super::backend::Outcome;
+        let shutting_down = *self.shutdown.borrow();
+        let mut jobs = self.lock();
+        let stop_reason = jobs.running.take().filter(|r| r.seq == seq).and_then(|r| r.stop_reason);
+        let Some(e) = jobs.map.get_mut(&seq) else { return };
+        let v = &mut e.rec.view;
+        let (state, message) = match result {
+            Ok(s) => {
+                (v.done, v.total) = (s.done, s.total);
+                (v.rig_time_s, v.wall_time_s) = (Some(s.rig_time_s), Some(s.wall_time_s));
+                match s.outcome {
+                    Outcome::Completed => (JobState::Completed, None),
+                    Outcome::Aborted if stop_reason.is_none() => (JobState::Aborted, s.message),
+                    Outcome::Failed => (JobState::Failed, s.message),
+                    _ => (JobState::Interrupted, stop_reason.or(s.message)),
+                }
+            }
+            Err(msg) => (JobState::Failed, Some(msg)),
+        };
+        let (state, message) =
+            if shutting_down && state != JobState::Completed && state != JobState::Failed {
+                (JobState::Interrupted, message.or(Some("the daemon was stopped".into())))
+            } else {
+                (state, message)
+            };
+        v.state = state;
+        v.message = message;
+        let _ = self.commit(&mut jobs, seq);
+    }
+
+    /// Starts shutting down: no new jobs start; the running one is e-stopped (its run stays
+    /// resumable) and recorded `interrupted` with `reason`.
+    pub fn begin_shutdown(&self, reason: &str) {
+        self.shutdown.send_replace(true);
+        let mut jobs = self.lock();
+        if let Some(r) = jobs.running.as_mut() {
+            r.stop_reason = Some(reason.to_owned());
+            r.control.estop();
+        }
+    }
+
+    /// A receiver that turns true when the daemon starts shutting down.
+    pub fn shutdown_signal(&self) -> watch::Receiver<bool> {
+        self.shutdown.subscribe()
+    }
+
+    /// Records the running job as interrupted even though its capture has not returned (the
+    /// exit deadline passed).
+    pub fn interrupt_running_now(&self, reason: &str) {
+        let mut jobs = self.lock();
+        if let Some(r) = jobs.running.take() {
+            if let Some(e) = jobs.map.get_mut(&r.seq) {
+                e.rec.view.state = JobState::Interrupted;
+                e.rec.view.message = Some(reason.to_owned());
+            }
+            let _ = self.commit(&mut jobs, r.seq);
+        }
+    }
+
+    /// True when no capture is running.
+    pub fn idle(&self) -> bool {
+        self.lock().running.is_none()
+    }
+}
+
+/// The daemon's own event: the job's record after a state change.
+pub fn state_event(v: &JobView) -> Value {
+    json!({"type": "state", "job": v})
+}
