@@ -7,17 +7,36 @@ use gonio_sim::{AxisSpec, FaultParseError, FaultSpec, RigSpec, SimError};
 
 use crate::config::{AxisMode, Coordinate, RigConfig, SimNoise};
 
-/// Why a config cannot be simulated; each names the config field.
+/// Why a config cannot be simulated; each names the config field. (The inner error is part of
+/// the message, not a `source`, so `{:#}` chains print it once.)
 #[derive(Debug, thiserror::Error)]
 pub enum SimSpecError {
     #[error("sim.material: {0}")]
-    Material(#[from] MaterialError),
+    Material(MaterialError),
     #[error("sim.faults: {0}")]
-    Faults(#[from] FaultParseError),
+    Faults(FaultParseError),
     #[error("sim.noise: {0} is not a noise level (a finite number ≥ 0)")]
     Noise(f64),
     #[error("the simulated rig cannot be built from this config: {0}")]
-    Spec(#[from] SimError),
+    Spec(SimError),
+}
+
+impl From<MaterialError> for SimSpecError {
+    fn from(e: MaterialError) -> Self {
+        SimSpecError::Material(e)
+    }
+}
+
+impl From<FaultParseError> for SimSpecError {
+    fn from(e: FaultParseError) -> Self {
+        SimSpecError::Faults(e)
+    }
+}
+
+impl From<SimError> for SimSpecError {
+    fn from(e: SimError) -> Self {
+        SimSpecError::Spec(e)
+    }
 }
 
 fn coordinate(c: Coordinate) -> gonio_sim::Coordinate {
