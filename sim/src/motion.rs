@@ -260,4 +260,38 @@ mod tests {
         let (_, v2) = slow.state(3.0 + 1.5 + 1.0);
         assert!((v2 - 500.0).abs() < 1e-9, "{v2}");
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+
+        /// Any chain of re-plans: position continuous, speed within the larger of the cruise
+        /// speed and the speed it started with, each plan ending at rest exactly on its target.
+        #[test]
+        fn replans_are_continuous_and_bounded(
+            goals in proptest::collection::vec((-5000.0f64..5000.0, 0.01f64..2.0), 1..6),
+            v in 50.0f64..3000.0,
+            a in 100.0f64..20000.0,
+        ) {
+            let l = lim(v, a);
+            let mut tr = Trajectory::at_rest(0.0, 0.0);
+            let mut t = 0.0;
+            for (goal, after) in goals {
+                let (p, v0) = tr.state(t);
+                let next = Trajectory::plan(t, p, v0, goal, l);
+                let (p1, v1) = next.state(t);
+                proptest::prop_assert!((p1 - p).abs() < 1e-6 && (v1 - v0).abs() < 1e-6);
+                let bound = v.max(v0.abs()) + 1e-6;
+                let (_, end) = next.span();
+                let mut s = t;
+                while s < end {
+                    let (_, vs) = next.state(s);
+                    proptest::prop_assert!(vs.abs() <= bound, "speed {} > {}", vs, bound);
+                    s += (end - t) / 50.0;
+                }
+                proptest::prop_assert_eq!(next.state(end), (goal, 0.0));
+                tr = next;
+                t += after;
+            }
+        }
+    }
 }

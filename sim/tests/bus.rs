@@ -166,3 +166,22 @@ async fn errors_come_back_with_their_numbers() {
     let s = c.txn(&b[..n]).await.unwrap();
     assert_eq!(s.error.error, Some(ErrorNumber::Crc));
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// Whatever bytes arrive, the bus keeps serving: a Ping afterwards gets its exact reply.
+    #[test]
+    fn arbitrary_bytes_never_break_the_bus(junk in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600)) {
+        let rt = tokio::runtime::Builder::new_current_thread().enable_time().start_paused(true).build().unwrap();
+        rt.block_on(async {
+            let (sim, mut c) = rig();
+            c.send(&junk).await;
+            tokio::time::sleep(Duration::from_millis(5)).await; // > 1.5 ms: any partial packet is dropped
+            c.raw(Duration::from_millis(20)).await;
+            let p = c.ping(2).await.expect("the bus still answers");
+            assert_eq!((p.id, p.params.clone()), (2, vec![0xFC, 0x03, 38]));
+            let _ = sim.stats();
+        });
+    }
+}
