@@ -296,3 +296,39 @@ impl RigSpec {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spec_round_trips_through_toml_and_json_and_rejects_unknown_fields() {
+        let mut spec = RigSpec::default_rig();
+        spec.faults = "drop=0.1,echo,overload=camera-arm@3".parse().unwrap();
+        let text = toml::to_string(&spec).unwrap();
+        assert_eq!(toml::from_str::<RigSpec>(&text).unwrap(), spec);
+        let json = serde_json::to_string(&spec).unwrap();
+        assert_eq!(serde_json::from_str::<RigSpec>(&json).unwrap(), spec);
+        let partial: RigSpec =
+            toml::from_str("seed = 9\n[geometry]\nsample_size_mm = 5.0\n").unwrap();
+        assert_eq!(
+            (partial.seed, partial.geometry.sample_size_mm, partial.axes.len()),
+            (9, 5.0, 3)
+        );
+        let e = toml::from_str::<RigSpec>("[sensor]\nroi = 3\n").unwrap_err().to_string();
+        assert!(e.contains("roi"), "{e}");
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let mut s = RigSpec::default_rig();
+        s.axes[2].id = 1;
+        assert!(s.validate().unwrap_err().to_string().contains("axes[2] (camera-turntable).id"));
+        let mut s = RigSpec::default_rig();
+        s.geometry.camera_distance_mm = f64::NAN;
+        assert!(s.validate().unwrap_err().to_string().contains("geometry.camera_distance_mm"));
+        let mut s = RigSpec::default_rig();
+        s.faults = "overload=wrist@1".parse().unwrap();
+        assert!(s.validate().unwrap_err().to_string().contains("wrist"));
+    }
+}
