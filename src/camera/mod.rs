@@ -1,1 +1,119 @@
-//! camera (skeleton; see docs/architecture.md for what it owns).
+//! Cameras: one `Camera` over two backends — the simulator's sensor (`sim`) and an external
+//! program run per frame (`command`). Owns capturing a linear 16-bit RGB frame of the region of
+//! interest and describing the sensor (`CameraInfo`); radiometry (dark frames, brackets, HDR,
+//! calibration) belongs to `measure`.
+
+mod argv;
+pub mod command;
+pub mod sim;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub use command::{CommandCamera, CommandCameraConfig};
+pub use sim::SimCameraBackend;
+
+/// One linear frame of the region of interest: RGB, 16 bits per channel, values in DN
+/// (0 ..= [`CameraInfo::max_dn`]). Never gamma-encoded.
+pub type Frame = image::ImageBuffer<image::Rgb<u16>, Vec<u16>>;
+
+/// A rectangle of a camera image in pixels: `x`, `y` of the top-left corner, width and height.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Roi {
+    pub x: u32,
+    pub y: u32,
+    pub w: u32,
+    pub h: u32,
+}
+
+impl std::fmt::Display for Roi {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}x{} at ({}, {})", self.w, self.h, self.x, self.y)
+    }
+}
+
+/// What the measurement needs to know about a sensor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraInfo {
+    /// Backend name for logs and the run file: `"sim"` or the command's program.
+    pub backend: String,
+    /// Largest value the sensor produces (ADC full scale), DN. Saturation thresholds are a
+    /// fraction of it.
+    pub max_dn: u16,
+    /// The dark level (offset) in DN if known in advance; used to judge frames before a dark
+    /// frame of that exposure exists. Measured dark frames always replace it.
+    pub dark_hint_dn: Option<f64>,
+    /// Read noise per pixel in DN if known (informational; the measurement estimates the noise
+    /// from the frames themselves).
+    pub read_noise_dn: Option<f64>,
+}
+
+/// Everything that can go wrong taking a frame.
+#[derive(Debug, Error)]
+pub enum CameraError {
+    #[error("camera command is invalid: {0}")]
+    BadCommand(String),
+    #[error("camera config field `{field}` is invalid: {reason}")]
+    BadConfig { field: &'static str, reason: String },
+    #[error("could not create the camera's temporary directory {path}: {source}")]
+    TempDir { path: PathBuf, source: std::io::Error },
+    #[error("could not start camera command `{program}`: {source}")]
+    Spawn { program: String, source: std::io::Error },
+    #[error("camera command `{program}` did not finish within {after:?} (killed)")]
+    Timeout { program: String, after: Duration },
+    #[error("camera command `{program}` failed with {status}; stderr: {stderr_tail}")]
+    Failed { program: String, status: String, stderr_tail: String },
+    #[error(
+        "camera command `{program}` exited 0 but wrote no image at {path}; stderr: {stderr_tail}"
+    )]
+    MissingOutput { program: String, path: PathBuf, stderr_tail: String },
+    #[error("could not decode the camera image {path}: {source}")]
+    Decode { path: PathBuf, source: image::ImageError },
+    #[error("camera image {path} is {found}; gonio needs linear 16-bit data ({hint})")]
+    UnsupportedPixels { path: PathBuf, found: String, hint: &'static str },
+    #[error("region of interest {roi} lies outside the {width}x{height} camera image")]
+    RoiOutOfBounds { roi: Roi, width: u32, height: u32 },
+    #[error("simulated camera: {0}")]
+    Sim(#[from] gonio_sim::SimError),
+}
+
+/// A camera the measurement drives. An enum rather than a trait object because `capture` is
+/// async (async trait methods are not dyn-compatible).
+pub enum Camera {
+    /// The simulator's camera (its frame is already the region of interest).
+    Sim(SimCameraBackend),
+    /// An external program run per frame.
+    Command(CommandCamera),
+}
+
+impl Camera {
+    /// Wraps the simulator's camera.
+    pub fn sim(camera: gonio_sim::SimCamera) -> Self {
+        Camera::Sim(SimCameraBackend::new(camera))
+    }
+
+    /// A command camera from its config (the command line is parsed and checked here).
+    pub fn command(config: CommandCameraConfig) -> Result<Self, CameraError> {
+        Ok(Camera::Command(CommandCamera::new(config)?))
+    }
+
+    /// Takes one frame of the region of interest with the given exposure time (µs).
+    pub async fn capture(&mut self, exposure_us: u32) -> Result<Frame, CameraError> {
+        match self {
+            Camera::Sim(c) => c.capture(exposure_us).await,
+            Camera::Command(c) => c.capture(exposure_us).await,
+        }
+    }
+
+    /// What the measurement needs to know about the sensor.
+    pub fn info(&self) -> CameraInfo {
+        match self {
+            Camera::Sim(c) => c.info(),
+            Camera::Command(c) => c.info(),
+        }
+    }
+}

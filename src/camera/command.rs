@@ -1,0 +1,361 @@
+//! The `command` camera backend: an external program (gphoto2, libcamera-still, a vendor tool)
+//! run once per frame without a shell, with a timeout, writing a 16-bit PNG or TIFF that is read
+//! back with `image`, converted to RGB, checked against the sensor's full scale and cropped to the
+//! configured region of interest. Owns the per-session temporary directory; not the radiometry.
+
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::Duration;
+
+use image::DynamicImage;
+use serde::{Deserialize, Serialize};
+
+use super::argv::CommandTemplate;
+use super::{CameraError, CameraInfo, Frame, Roi};
+
+/// The `[camera]` settings of a command camera (TOML/JSON).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CommandCameraConfig {
+    /// Command line with `{exposure_us}` (or `{exposure_s}`) and `{out}` placeholders, split
+    /// into words like a shell would, but run without one,
+    /// e.g. `libcamera-still --raw -n --shutter {exposure_us} --gain 1 -e png -o {out}`.
+    pub command: String,
+    /// Seconds one frame may take before the program is killed (beyond the exposure itself).
+    #[serde(default = "default_timeout_s")]
+    pub timeout_s: f64,
+    /// Region of interest in the image (pixels); absent = the whole image.
+    #[serde(default)]
+    pub roi: Option<Roi>,
+    /// Full-scale value of the written image in DN (65535 for full 16-bit data, 4095 for 12-bit
+    /// data stored right-aligned). A pixel above it is an error: the setting is wrong.
+    #[serde(default = "default_max_dn")]
+    pub max_dn: u16,
+    /// File extension of `{out}` (`png`, `tif` or `tiff`); some tools pick the format from it.
+    #[serde(default = "default_extension")]
+    pub extension: String,
+    /// Known dark level in DN, if any (used until a dark frame is measured).
+    #[serde(default)]
+    pub dark_hint_dn: Option<f64>,
+    /// Known read noise in DN, if any (informational).
+    #[serde(default)]
+    pub read_noise_dn: Option<f64>,
+}
+
+fn default_timeout_s() -> f64 {
+    30.0
+}
+fn default_max_dn() -> u16 {
+    u16::MAX
+}
+fn default_extension() -> String {
+    "png".into()
+}
+
+impl CommandCameraConfig {
+    /// A config with defaults for everything but the command line.
+    pub fn new(command: impl Into<String>) -> Self {
+        Self {
+            command: command.into(),
+            timeout_s: default_timeout_s(),
+            roi: None,
+            max_dn: default_max_dn(),
+            extension: default_extension(),
+            dark_hint_dn: None,
+            read_noise_dn: None,
+        }
+    }
+
+    fn validate(&self) -> Result<CommandTemplate, CameraError> {
+        let bad =
+            |field, reason: &str| CameraError::BadConfig { field, reason: reason.to_string() };
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= 86_400.0) {
+            return Err(bad("timeout_s", "must be a number of seconds in (0, 86400]"));
+        }
+        if self.max_dn == 0 {
+            return Err(bad("max_dn", "must be at least 1"));
+        }
+        if !matches!(self.extension.as_str(), "png" | "tif" | "tiff") {
+            return Err(bad("extension", "must be `png`, `tif` or `tiff`"));
+        }
+        if let Some(roi) = self.roi {
+            if roi.w == 0 || roi.h == 0 {
+                return Err(bad("roi", "width and height must be at least 1"));
+            }
+        }
+        for (field, v) in
+            [("dark_hint_dn", self.dark_hint_dn), ("read_noise_dn", self.read_noise_dn)]
+        {
+            if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) {
+                return Err(bad(field, "must be a finite number ≥ 0"));
+            }
+        }
+        CommandTemplate::parse(&self.command).map_err(CameraError::BadCommand)
+    }
+}
+
+/// A camera that runs a program per frame.
+pub struct CommandCamera {
+    config: CommandCameraConfig,
+    template: CommandTemplate,
+    dir: SessionDir,
+    frames: u64,
+}
+
+impl CommandCamera {
+    /// Checks the config and creates the session's temporary directory (removed on drop).
+    pub fn new(config: CommandCameraConfig) -> Result<Self, CameraError> {
+        let template = config.validate()?;
+        let dir = SessionDir::create()?;
+        Ok(Self { config, template, dir, frames: 0 })
+    }
+
+    /// The session's temporary directory where `{out}` files are written.
+    pub fn temp_dir(&self) -> &Path {
+        &self.dir.path
+    }
+
+    /// What the measurement needs to know about the sensor.
+    pub fn info(&self) -> CameraInfo {
+        CameraInfo {
+            backend: self.template.program(),
+            max_dn: self.config.max_dn,
+            dark_hint_dn: self.config.dark_hint_dn,
+            read_noise_dn: self.config.read_noise_dn,
+        }
+    }
+
+    /// Runs the program for one frame of `exposure_us` and reads the image it wrote.
+    pub async fn capture(&mut self, exposure_us: u32) -> Result<Frame, CameraError> {
+        self.frames += 1;
+        let out = self.dir.path.join(format!("frame-{:06}.{}", self.frames, self.config.extension));
+        // A leftover file would be mistaken for this frame's output.
+        let _ = std::fs::remove_file(&out);
+        let argv = self.template.render(exposure_us, &out);
+        let program = self.template.program();
+        let mut cmd = tokio::process::Command::new(&argv[0]); // ok: a template has ≥ 1 word
+        cmd.args(&argv[1..])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .kill_on_drop(true);
+        // Its own process group, so a timeout also ends what a wrapper script started.
+        #[cfg(unix)]
+        cmd.process_group(0);
+        let child = cmd
+            .spawn()
+            .map_err(|source| CameraError::Spawn { program: program.clone(), source })?;
+        let pid = child.id();
+        let limit = Duration::from_secs_f64(self.config.timeout_s)
+            + Duration::from_micros(exposure_us.into());
+        let output = match tokio::time::timeout(limit, child.wait_with_output()).await {
+            // Dropping the future drops the child, and kill_on_drop kills it; the rest of its
+            // process group is killed here.
+            Err(_) => {
+                kill_group(pid);
+                return Err(CameraError::Timeout { program, after: limit });
+            }
+            Ok(Err(source)) => return Err(CameraError::Spawn { program, source }),
+            Ok(Ok(output)) => output,
+        };
+        let tail = output_tail(&output.stderr, &output.stdout);
+        if !output.status.success() {
+            return Err(CameraError::Failed {
+                program,
+                status: output.status.to_string(),
+                stderr_tail: tail,
+            });
+        }
+        if !out.is_file() {
+            return Err(CameraError::MissingOutput { program, path: out, stderr_tail: tail });
+        }
+        let (roi, max_dn) = (self.config.roi, self.config.max_dn);
+        let read = out.clone();
+        let frame = tokio::task::spawn_blocking(move || read_frame(&read, roi, max_dn))
+            .await
+            .map_err(|e| CameraError::Decode {
+                path: out.clone(),
+                source: image::ImageError::IoError(std::io::Error::other(e.to_string())),
+            })?;
+        if let Err(e) = std::fs::remove_file(&out) {
+            tracing::warn!("could not remove camera frame {}: {e}", out.display());
+        }
+        frame
+    }
+}
+
+/// Sends SIGKILL to the process group led by `pid` (our child, started with `process_group(0)`).
+fn kill_group(pid: Option<u32>) {
+    #[cfg(unix)]
+    if let Some(pid) = pid.and_then(|p| i32::try_from(p).ok()).filter(|&p| p > 0) {
+        // SAFETY: kill(2) with a negative pid only signals that process group; no memory is touched.
+        unsafe {
+            libc::kill(-pid, libc::SIGKILL);
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = pid;
+}
+
+/// The last lines of stderr (or of stdout when stderr is empty), at most ~1 kB, for errors.
+fn output_tail(stderr: &[u8], stdout: &[u8]) -> String {
+    const MAX: usize = 1000;
+    let bytes = if stderr.iter().all(u8::is_ascii_whitespace) { stdout } else { stderr };
+    let text = String::from_utf8_lossy(bytes);
+    let text = text.trim();
+    if text.is_empty() {
+        return "(empty)".into();
+    }
+    match text.char_indices().rev().nth(MAX) {
+        Some((cut, _)) => format!("…{}", &text[cut..]),
+        None => text.to_string(),
+    }
+}
+
+/// Reads a 16-bit PNG/TIFF as an RGB frame: gray is replicated to RGB, alpha is dropped, 8-bit
+/// and float images are refused (8-bit camera output is almost always gamma-encoded, and a
+/// float image has no full scale to saturate against). Checks values against `max_dn` and crops
+/// to `roi`.
+pub fn read_frame(path: &Path, roi: Option<Roi>, max_dn: u16) -> Result<Frame, CameraError> {
+    let decode = |source| CameraError::Decode { path: path.to_path_buf(), source };
+    let img = image::ImageReader::open(path)
+        .map_err(|e| decode(image::ImageError::IoError(e)))?
+        .with_guessed_format()
+        .map_err(|e| decode(image::ImageError::IoError(e)))?
+        .decode()
+        .map_err(decode)?;
+    let unsupported = |found: &str, hint| CameraError::UnsupportedPixels {
+        path: path.to_path_buf(),
+        found: found.to_string(),
+        hint,
+    };
+    const EIGHT_BIT: &str =
+        "8-bit output is usually gamma-encoded; set the tool to write 16-bit linear PNG or TIFF";
+    let frame: Frame = match img {
+        DynamicImage::ImageRgb16(f) => f,
+        DynamicImage::ImageRgba16(_)
+        | DynamicImage::ImageLuma16(_)
+        | DynamicImage::ImageLumaA16(_) => img.to_rgb16(),
+        DynamicImage::ImageLuma8(_) => return Err(unsupported("8-bit gray", EIGHT_BIT)),
+        DynamicImage::ImageLumaA8(_) => {
+            return Err(unsupported("8-bit gray with alpha", EIGHT_BIT))
+        }
+        DynamicImage::ImageRgb8(_) => return Err(unsupported("8-bit RGB", EIGHT_BIT)),
+        DynamicImage::ImageRgba8(_) => return Err(unsupported("8-bit RGBA", EIGHT_BIT)),
+        DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
+            return Err(unsupported(
+                "32-bit float",
+                "write 16-bit integer data with a known full scale",
+            ))
+        }
+        other => {
+            return Err(unsupported(&format!("{:?}", other.color()), "write 16-bit RGB or gray"))
+        }
+    };
+    if let Some(v) = frame.as_raw().iter().copied().find(|&v| v > max_dn) {
+        return Err(CameraError::BadConfig {
+            field: "max_dn",
+            reason: format!("{} holds the value {v}, above max_dn = {max_dn}", path.display()),
+        });
+    }
+    match roi {
+        None => Ok(frame),
+        Some(roi) => crop(&frame, roi),
+    }
+}
+
+/// The `roi` part of `frame`, or an error when it does not fit.
+pub fn crop(frame: &Frame, roi: Roi) -> Result<Frame, CameraError> {
+    let (width, height) = frame.dimensions();
+    let fits = u64::from(roi.x) + u64::from(roi.w) <= u64::from(width)
+        && u64::from(roi.y) + u64::from(roi.h) <= u64::from(height)
+        && roi.w > 0
+        && roi.h > 0;
+    if !fits {
+        return Err(CameraError::RoiOutOfBounds { roi, width, height });
+    }
+    Ok(image::imageops::crop_imm(frame, roi.x, roi.y, roi.w, roi.h).to_image())
+}
+
+/// A private directory for one camera session's `{out}` files, removed with its contents on drop.
+struct SessionDir {
+    path: PathBuf,
+}
+
+impl SessionDir {
+    fn create() -> Result<Self, CameraError> {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static COUNTER: AtomicU64 = AtomicU64::new(0);
+        let base = std::env::temp_dir();
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos())
+            .unwrap_or(0);
+        let mut last_err = None;
+        for _ in 0..16 {
+            let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+            let path = base.join(format!("gonio-camera-{}-{nanos:09}-{n}", std::process::id()));
+            let mut builder = std::fs::DirBuilder::new();
+            #[cfg(unix)]
+            std::os::unix::fs::DirBuilderExt::mode(&mut builder, 0o700);
+            match builder.create(&path) {
+                Ok(()) => return Ok(Self { path }),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    last_err = Some((path, e))
+                }
+                Err(source) => return Err(CameraError::TempDir { path, source }),
+            }
+        }
+        let (path, source) =
+            last_err.unwrap_or_else(|| (base, std::io::Error::other("no attempt made")));
+        Err(CameraError::TempDir { path, source })
+    }
+}
+
+impl Drop for SessionDir {
+    fn drop(&mut self) {
+        if let Err(e) = std::fs::remove_dir_all(&self.path) {
+            tracing::warn!("could not remove camera temp dir {}: {e}", self.path.display());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_rejects_bad_fields_by_name() {
+        let mut c = CommandCameraConfig::new("cam {exposure_us} {out}");
+        c.timeout_s = f64::NAN;
+        assert!(matches!(c.validate(), Err(CameraError::BadConfig { field: "timeout_s", .. })));
+        let mut c = CommandCameraConfig::new("cam {exposure_us} {out}");
+        c.extension = "jpg".into();
+        assert!(matches!(c.validate(), Err(CameraError::BadConfig { field: "extension", .. })));
+        let c = CommandCameraConfig::new("cam {out}");
+        assert!(matches!(c.validate(), Err(CameraError::BadCommand(_))));
+        let toml = "command = 'cam {exposure_us} {out}'\nbogus = 1\n";
+        let e = toml::from_str::<CommandCameraConfig>(toml).unwrap_err().to_string();
+        assert!(e.contains("bogus"), "{e}");
+    }
+
+    #[test]
+    fn crop_checks_bounds() {
+        let f = Frame::from_fn(4, 3, |x, y| image::Rgb([x as u16, y as u16, 7]));
+        let c = crop(&f, Roi { x: 1, y: 1, w: 3, h: 2 }).unwrap();
+        assert_eq!(c.dimensions(), (3, 2));
+        assert_eq!(c.get_pixel(0, 0).0, [1, 1, 7]);
+        assert_eq!(c.get_pixel(2, 1).0, [3, 2, 7]);
+        let e = crop(&f, Roi { x: 2, y: 0, w: 3, h: 1 }).unwrap_err();
+        assert!(e.to_string().contains("outside the 4x3"), "{e}");
+    }
+
+    #[test]
+    fn tail_keeps_the_end() {
+        let long = "x".repeat(5000) + "THE END";
+        let t = output_tail(long.as_bytes(), b"");
+        assert!(t.ends_with("THE END") && t.chars().count() <= 1002);
+        assert_eq!(output_tail(b"  \n", b"from stdout"), "from stdout");
+        assert_eq!(output_tail(b"", b""), "(empty)");
+    }
+}

@@ -1,0 +1,266 @@
+//! White-reference calibration (DESIGN.md §5): the rig constant from a measured white reference
+//! of known albedo, stored in the run file as JSON, and the conversion of a pose's signal rate
+//! into a BRDF value with its propagated error. Mounting the reference is the rig's job.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::PoseMeasurement;
+use crate::pose::Pose;
+use crate::sample::flags;
+
+/// The rig's radiometric constant, per channel, from a white reference.
+///
+/// With S = g·t·L + dark and L = f·E, E = I cos θi / d², a Lambertian white of albedo ρw gives
+/// the rate rw = (Sw − dark)/tw = K · (ρw/π) · cos θw with K = g·I/d². Then for a sample
+///
+///   f = r / (K cos θi) = [r / rw] · (ρw/π) · (cos θw / cos θi),
+///
+/// the formula of DESIGN.md §5: gain, intensity and distance cancel. K is in DN/s per (1/sr):
+/// the signal rate a BRDF of 1/sr would give at normal incidence.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Calibration {
+    /// K per channel, DN·sr/s.
+    pub rig_constant: [f64; 3],
+    /// Standard error of K per channel (from the white frames' noise and the albedo's error).
+    pub rig_constant_std: [f64; 3],
+    /// The white reference's measured signal rate rw, DN/s, and its standard error.
+    pub white_signal_rate: [f64; 3],
+    pub white_signal_std: [f64; 3],
+    /// Albedo ρw of the white reference per channel and its standard error (0 if unknown).
+    pub albedo: [f64; 3],
+    pub albedo_std: [f64; 3],
+    /// Actual (encoder) angles of the white measurement: θw is `theta_i_deg`, ωo,w the rest.
+    pub white_pose: Pose,
+    /// Exposures of the white bracket, µs.
+    pub exposures_us: Vec<u32>,
+    /// Wall-clock time of the calibration, seconds since the Unix epoch.
+    pub when_unix_s: f64,
+}
+
+/// Why a white measurement cannot calibrate, or a value cannot be converted.
+#[derive(Debug, Error, PartialEq)]
+pub enum CalibrationError {
+    #[error(
+        "white reference measurement is unusable: {0} — adjust the exposure bounds or the light"
+    )]
+    BadWhite(String),
+    #[error("white reference albedo must lie in (0, 1] per channel and its error be ≥ 0, got {albedo:?} ± {albedo_std:?}")]
+    BadAlbedo { albedo: [f64; 3], albedo_std: [f64; 3] },
+    #[error("white reference angle θw = {theta_deg}° is not usable (needs cos θw > 0.05)")]
+    BadWhiteAngle { theta_deg: f64 },
+    #[error(
+        "cos θi = {cos_theta_i} is not usable for a BRDF value (needs a light above the sample)"
+    )]
+    BadIncidence { cos_theta_i: f64 },
+}
+
+impl Calibration {
+    /// Builds the calibration from a white-reference measurement taken at `white_pose` (actual
+    /// angles). Refuses measurements flagged saturated, under the noise floor or with too few
+    /// frames, non-positive rates, grazing θw and albedos outside (0, 1].
+    pub fn from_white(
+        white: &PoseMeasurement,
+        white_pose: Pose,
+        albedo: [f64; 3],
+        albedo_std: [f64; 3],
+    ) -> Result<Self, CalibrationError> {
+        let bad_flags = white.flags & (flags::SATURATED | flags::UNDER_NOISE | flags::FEW_FRAMES);
+        if bad_flags != 0 {
+            return Err(CalibrationError::BadWhite(describe_flags(bad_flags)));
+        }
+        if let Some(c) =
+            (0..3).find(|&c| !(white.signal_rate[c].is_finite() && white.signal_rate[c] > 0.0))
+        {
+            return Err(CalibrationError::BadWhite(format!(
+                "channel {c} signal rate is {} DN/s",
+                white.signal_rate[c]
+            )));
+        }
+        if !(0..3).all(|c| {
+            albedo[c] > 0.0 && albedo[c] <= 1.0 && albedo_std[c] >= 0.0 && albedo_std[c].is_finite()
+        }) {
+            return Err(CalibrationError::BadAlbedo { albedo, albedo_std });
+        }
+        let cos_w = white_pose.theta_i_deg.to_radians().cos();
+        if !(cos_w.is_finite() && cos_w > 0.05) {
+            return Err(CalibrationError::BadWhiteAngle { theta_deg: white_pose.theta_i_deg });
+        }
+        let k: [f64; 3] = std::array::from_fn(|c| {
+            white.signal_rate[c] / (albedo[c] / std::f64::consts::PI * cos_w)
+        });
+        let k_std: [f64; 3] = std::array::from_fn(|c| {
+            let rel = (white.std[c] / white.signal_rate[c]).hypot(albedo_std[c] / albedo[c]);
+            k[c] * rel
+        });
+        let when_unix_s = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs_f64())
+            .unwrap_or(0.0);
+        Ok(Self {
+            rig_constant: k,
+            rig_constant_std: k_std,
+            white_signal_rate: white.signal_rate,
+            white_signal_std: white.std,
+            albedo,
+            albedo_std,
+            white_pose,
+            exposures_us: white.exposures_us.clone(),
+            when_unix_s,
+        })
+    }
+
+    /// f = r / (K cos θi) per channel (1/sr), and its standard error
+    ///
+    ///   σf² = (σr / (K cos θi))² + (f · σK / K)²,
+    ///
+    /// i.e. the pose's own noise plus the calibration's relative error (white-frame noise and
+    /// albedo error). The calibration term is the same for every sample of a run — a common
+    /// scale error, not independent noise; it is included so each value's error bar is honest
+    /// against absolute truth. Angle errors (encoder quantization, ~0.03°) are not included.
+    pub fn brdf(
+        &self,
+        signal_rate: [f64; 3],
+        std: [f64; 3],
+        cos_theta_i: f64,
+    ) -> Result<([f64; 3], [f64; 3]), CalibrationError> {
+        if !(cos_theta_i.is_finite() && cos_theta_i > 0.0) {
+            return Err(CalibrationError::BadIncidence { cos_theta_i });
+        }
+        let f: [f64; 3] =
+            std::array::from_fn(|c| signal_rate[c] / (self.rig_constant[c] * cos_theta_i));
+        let s: [f64; 3] = std::array::from_fn(|c| {
+            let noise = std[c] / (self.rig_constant[c] * cos_theta_i);
+            let scale = f[c] * self.rig_constant_std[c] / self.rig_constant[c];
+            noise.hypot(scale)
+        });
+        Ok((f, s))
+    }
+
+    /// `brdf` of a measurement taken at `actual` (encoder) angles.
+    pub fn brdf_at(
+        &self,
+        m: &PoseMeasurement,
+        actual: &Pose,
+    ) -> Result<([f64; 3], [f64; 3]), CalibrationError> {
+        self.brdf(m.signal_rate, m.std, actual.wi().z)
+    }
+}
+
+/// Readable names of the quality flag bits set in `bits`.
+pub fn describe_flags(bits: u32) -> String {
+    let names = [
+        (flags::FEW_FRAMES, "fewer valid frames than wanted"),
+        (flags::SATURATED, "saturated even at the shortest exposure"),
+        (flags::UNDER_NOISE, "under the noise floor even at the longest exposure"),
+        (flags::OCCLUDED, "light occluded"),
+        (flags::POSITION_WARNING, "position warning"),
+    ];
+    let parts: Vec<&str> = names.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
+    if parts.is_empty() {
+        "no flags".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    fn white(rate: [f64; 3], std: [f64; 3], flags: u32) -> PoseMeasurement {
+        PoseMeasurement {
+            signal_rate: rate,
+            std,
+            flags,
+            exposures_us: vec![1000, 4000],
+            frames: 2,
+            dark_frames: 0,
+            valid_frames: [2; 3],
+            patch_spread: [0.0; 3],
+            frame_states: Vec::new(),
+            rig_time: Duration::ZERO,
+        }
+    }
+
+    #[test]
+    fn closed_form_round_trip() {
+        // Truth: K = 1e6 DN·sr/s, white ρ = 0.99 at θw = 0; a sample of f = 0.2/sr at θi = 60°
+        // gives r = K f cos θi = 1e5 DN/s.
+        let pose = Pose::new(0.0, 0.0, 45.0, 0.0);
+        let rw = 1e6 * 0.99 / std::f64::consts::PI;
+        let cal =
+            Calibration::from_white(&white([rw; 3], [rw * 1e-3; 3], 0), pose, [0.99; 3], [0.0; 3])
+                .unwrap();
+        assert!((cal.rig_constant[0] / 1e6 - 1.0).abs() < 1e-12);
+        assert!((cal.rig_constant_std[0] / 1e3 - 1.0).abs() < 1e-9);
+        let (f, s) = cal.brdf([1e5; 3], [100.0; 3], 0.5).unwrap();
+        assert!((f[1] / 0.2 - 1.0).abs() < 1e-12, "{f:?}");
+        // σf = sqrt((100/(1e6·0.5))² + (0.2·1e-3)²) = sqrt(4e-8 + 4e-8).
+        assert!((s[2] / 8e-8f64.sqrt() - 1.0).abs() < 1e-9, "{s:?}");
+        let json = serde_json::to_string(&cal).unwrap();
+        assert_eq!(serde_json::from_str::<Calibration>(&json).unwrap(), cal);
+    }
+
+    #[test]
+    fn white_angle_enters_as_cosine() {
+        let r = 1000.0;
+        let c0 = Calibration::from_white(
+            &white([r; 3], [1.0; 3], 0),
+            Pose::new(0.0, 0.0, 30.0, 0.0),
+            [1.0; 3],
+            [0.0; 3],
+        )
+        .unwrap();
+        let c60 = Calibration::from_white(
+            &white([r; 3], [1.0; 3], 0),
+            Pose::new(60.0, 0.0, 0.0, 0.0),
+            [1.0; 3],
+            [0.0; 3],
+        )
+        .unwrap();
+        assert!((c60.rig_constant[0] / c0.rig_constant[0] - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn refuses_bad_inputs() {
+        let p = Pose::new(0.0, 0.0, 30.0, 0.0);
+        let e = Calibration::from_white(
+            &white([1.0; 3], [0.1; 3], flags::SATURATED),
+            p,
+            [0.99; 3],
+            [0.0; 3],
+        );
+        assert!(
+            matches!(e, Err(CalibrationError::BadWhite(ref m)) if m.contains("saturated")),
+            "{e:?}"
+        );
+        let e =
+            Calibration::from_white(&white([1.0, 0.0, 1.0], [0.1; 3], 0), p, [0.99; 3], [0.0; 3]);
+        assert!(
+            matches!(e, Err(CalibrationError::BadWhite(ref m)) if m.contains("channel 1")),
+            "{e:?}"
+        );
+        let e = Calibration::from_white(&white([1.0; 3], [0.1; 3], 0), p, [1.5; 3], [0.0; 3]);
+        assert!(matches!(e, Err(CalibrationError::BadAlbedo { .. })));
+        let e = Calibration::from_white(
+            &white([1.0; 3], [0.1; 3], 0),
+            Pose::new(89.0, 0.0, 0.0, 0.0),
+            [0.9; 3],
+            [0.0; 3],
+        );
+        assert!(matches!(e, Err(CalibrationError::BadWhiteAngle { .. })));
+        let cal =
+            Calibration::from_white(&white([1.0; 3], [0.1; 3], 0), p, [0.9; 3], [0.0; 3]).unwrap();
+        assert!(matches!(
+            cal.brdf([1.0; 3], [0.0; 3], 0.0),
+            Err(CalibrationError::BadIncidence { .. })
+        ));
+        assert!(matches!(
+            cal.brdf([1.0; 3], [0.0; 3], f64::NAN),
+            Err(CalibrationError::BadIncidence { .. })
+        ));
+    }
+}

@@ -1,0 +1,250 @@
+//! HDR merge of an exposure bracket, as pure functions on frames: judging each channel of each
+//! frame (saturated, under the noise floor, valid), the exposure-weighted per-pixel merge of
+//! (S − dark)/t, the region-of-interest mean and its standard error. Choosing exposures is
+//! `bracket`; capturing is the driver in `pose`.
+
+use super::dark::DarkFrame;
+use super::noise::{pixel_noise_var, Welford};
+use super::patch::{weights, PatchEstimate};
+use super::MeasureError;
+use crate::camera::Frame;
+use crate::sample::flags;
+
+/// What one channel of one frame is good for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameState {
+    /// Some region-of-interest pixel reached the saturation threshold.
+    Saturated,
+    /// The mean signal above dark is below the noise floor.
+    UnderNoise,
+    /// Usable for the merge.
+    Valid,
+}
+
+/// One frame judged, per channel, with what predicts its neighbours on the ladder (the sensor
+/// is linear: signal above dark scales with exposure).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Judgement {
+    pub states: [FrameState; 3],
+    /// Factor by which the exposure could grow before the brightest pixel saturates
+    /// ((threshold − dark)/(peak − dark); infinite for a flat dark frame).
+    pub headroom: [f64; 3],
+    /// Mean signal above dark in units of the noise floor (infinite when the floor is 0).
+    pub floor_margin: [f64; 3],
+}
+
+/// How frames are judged and merged, from a `BracketPolicy` and the camera's full scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MergeSettings {
+    /// A pixel value at or above this is saturated, DN.
+    pub saturation_dn: f64,
+    /// Noise floor in units of the per-pixel read noise.
+    pub noise_floor_k: f64,
+    /// Valid frames wanted per channel (fewer sets FEW_FRAMES).
+    pub min_valid_frames: usize,
+    /// Bin size for the pixel-noise estimate.
+    pub noise_bin_px: u32,
+    /// How the pixels become one value (patch centre or mean).
+    pub estimate: PatchEstimate,
+}
+
+/// One lit frame and the dark it is corrected with.
+#[derive(Clone, Copy, Debug)]
+pub struct Exposed<'a> {
+    pub exposure_us: u32,
+    pub frame: &'a Frame,
+    pub dark: &'a DarkFrame,
+}
+
+/// The merged result for a region of interest.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HdrMerge {
+    /// Signal rate per channel, DN/s above dark: at the patch centre or the patch mean
+    /// (`MergeSettings::estimate`).
+    pub signal_rate: [f64; 3],
+    /// Standard error of `signal_rate` from sensor noise only (see `merge`), DN/s.
+    pub std: [f64; 3],
+    /// Frames that were valid per channel (and merged).
+    pub valid_frames: [usize; 3],
+    /// Standard deviation of the merged per-pixel rates across the region, DN/s: geometry
+    /// across the patch plus noise — a description of the patch, not an error bar.
+    pub patch_spread: [f64; 3],
+    /// Bits of `crate::sample::flags`: FEW_FRAMES, SATURATED, UNDER_NOISE.
+    pub flags: u32,
+    /// Per-channel state of every input frame, in input order.
+    pub states: Vec<[FrameState; 3]>,
+}
+
+/// Judges each channel of `frame` against `dark`: saturated if any pixel ≥ `saturation_dn`
+/// (raw value), else under the noise floor if mean(S) − dark level < k · read noise, else valid.
+pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
+    let mut max = [0u16; 3];
+    let mut sum = [0.0f64; 3];
+    for p in frame.pixels() {
+        for c in 0..3 {
+            max[c] = max[c].max(p.0[c]);
+            sum[c] += f64::from(p.0[c]);
+        }
+    }
+    let n = f64::from(frame.width()) * f64::from(frame.height());
+    let net: [f64; 3] = std::array::from_fn(|c| sum[c] / n - dark.level[c]);
+    let floor: [f64; 3] = std::array::from_fn(|c| th.noise_floor_k * dark.read_noise[c]);
+    Judgement {
+        states: std::array::from_fn(|c| {
+            if f64::from(max[c]) >= th.saturation_dn {
+                FrameState::Saturated
+            } else if net[c] < floor[c] {
+                FrameState::UnderNoise
+            } else {
+                FrameState::Valid
+            }
+        }),
+        headroom: std::array::from_fn(|c| {
+            let peak = f64::from(max[c]) - dark.level[c];
+            if peak > 0.0 {
+                (th.saturation_dn - dark.level[c]) / peak
+            } else {
+                f64::INFINITY
+            }
+        }),
+        floor_margin: std::array::from_fn(|c| {
+            if floor[c] > 0.0 {
+                net[c] / floor[c]
+            } else {
+                f64::INFINITY
+            }
+        }),
+    }
+}
+
+/// Merges a bracket (DESIGN.md §5), channel by channel.
+///
+/// Frames used for channel c: the valid ones; if none, every frame not saturated in c (all under
+/// the noise floor: UNDER_NOISE, the value is the best estimate there is, near zero); if every
+/// frame is saturated, only the shortest (SATURATED: the value is a lower bound). Fewer valid
+/// frames than wanted sets FEW_FRAMES.
+///
+/// Per pixel p, with exposures t_k (s): R_p = Σ_k t_k · (S_kp − D_kp)/t_k / Σ_k t_k, the
+/// exposure-weighted mean rate (inverse-variance weights when shot noise dominates). D is the
+/// dark frame per pixel when its size matches, else its level. The value is Σ_p c_p R_p with the
+/// weights of `patch::weights` (Σ c_p = 1): the patch-centre value of a quadratic fit, or the
+/// plain mean (c_p = 1/N).
+///
+/// Standard error: var = Σ_k (v_k·Σ_p c_p² + var(D̄_k)) / (Σ_k t_k)², where v_k is the per-pixel
+/// noise variance of frame k estimated from the frame itself (`noise::pixel_noise_var`: second
+/// differences, so the patch's smooth geometric variation does not count as noise) and var(D̄_k)
+/// the dark level's own variance when the level (not the per-pixel dark) is subtracted. It is
+/// the error of the value from sensor noise (shot, read, quantization, dark) — not the spread of
+/// the patch (`patch_spread`), and not calibration or angle errors.
+pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, MeasureError> {
+    let first = frames.first().ok_or(MeasureError::NoFrames)?;
+    let (w, h) = first.frame.dimensions();
+    if let Some(f) = frames.iter().find(|f| f.frame.dimensions() != (w, h)) {
+        return Err(MeasureError::FrameSize { expected: (w, h), found: f.frame.dimensions() });
+    }
+    let c_p = weights(th.estimate, w, h);
+    let sum_c2: f64 = c_p.iter().map(|c| c * c).sum();
+    let states: Vec<[FrameState; 3]> =
+        frames.iter().map(|f| judge(f.frame, f.dark, th).states).collect();
+    let mut out = HdrMerge {
+        signal_rate: [0.0; 3],
+        std: [0.0; 3],
+        valid_frames: [0; 3],
+        patch_spread: [0.0; 3],
+        flags: 0,
+        states: Vec::new(),
+    };
+    let weights = Weights { c_p, sum_c2 };
+    for c in 0..3 {
+        let ch = merge_channel(frames, &states, c, th, &weights)?;
+        out.signal_rate[c] = ch.rate;
+        out.std[c] = ch.std;
+        out.valid_frames[c] = ch.valid;
+        out.patch_spread[c] = ch.spread;
+        out.flags |= ch.flags;
+    }
+    out.states = states;
+    Ok(out)
+}
+
+/// The patch weights and Σ c_p².
+struct Weights {
+    c_p: Vec<f64>,
+    sum_c2: f64,
+}
+
+/// One channel's share of `HdrMerge`.
+struct Channel {
+    rate: f64,
+    std: f64,
+    valid: usize,
+    spread: f64,
+    flags: u32,
+}
+
+/// `merge` for channel `c` (frames already checked to be of one size).
+fn merge_channel(
+    frames: &[Exposed<'_>],
+    states: &[[FrameState; 3]],
+    c: usize,
+    th: &MergeSettings,
+    weights: &Weights,
+) -> Result<Channel, MeasureError> {
+    let (w, h) = frames[0].frame.dimensions(); // ok: merge checked frames is non-empty
+    let state = |k: usize| states[k][c];
+    let valid: Vec<usize> = (0..frames.len()).filter(|&k| state(k) == FrameState::Valid).collect();
+    let mut flags = 0;
+    if valid.len() < th.min_valid_frames {
+        flags |= flags::FEW_FRAMES;
+    }
+    let n_valid = valid.len();
+    let used = if !valid.is_empty() {
+        valid
+    } else {
+        let unsaturated: Vec<usize> =
+            (0..frames.len()).filter(|&k| state(k) != FrameState::Saturated).collect();
+        if unsaturated.is_empty() {
+            flags |= flags::SATURATED;
+            let shortest = (0..frames.len()).min_by_key(|&k| frames[k].exposure_us);
+            shortest.into_iter().collect()
+        } else {
+            flags |= flags::UNDER_NOISE;
+            unsaturated
+        }
+    };
+    let total_s: f64 = used.iter().map(|&k| exposure_s(frames[k].exposure_us)).sum();
+    // Σ_k (S_kp − D_kp) per pixel; divided by Σ t_k it is the exposure-weighted rate.
+    let mut net = vec![0.0f64; (w * h) as usize];
+    let mut var_sum = 0.0;
+    for &k in &used {
+        let f = &frames[k];
+        let per_pixel = f.dark.matches(w, h);
+        let dark_at =
+            |x: u32, y: u32| if per_pixel { f.dark.pixel(x, y, c) } else { f.dark.level[c] };
+        for (i, p) in f.frame.pixels().enumerate() {
+            let (x, y) = (i as u32 % w, i as u32 / w);
+            net[i] += f64::from(p.0[c]) - dark_at(x, y);
+        }
+        let v = pixel_noise_var(w, h, th.noise_bin_px, |x, y| {
+            f64::from(f.frame.get_pixel(x, y).0[c]) - dark_at(x, y)
+        })
+        .ok_or(MeasureError::RoiTooSmall { width: w, height: h })?;
+        var_sum += v * weights.sum_c2 + if per_pixel { 0.0 } else { f.dark.level_var[c] };
+    }
+    let mut spread = Welford::default();
+    for v in &net {
+        spread.push(v / total_s);
+    }
+    Ok(Channel {
+        rate: net.iter().zip(&weights.c_p).map(|(v, c)| v * c).sum::<f64>() / total_s,
+        std: var_sum.sqrt() / total_s,
+        valid: n_valid,
+        spread: spread.var().sqrt(),
+        flags,
+    })
+}
+
+/// Exposure in seconds.
+pub fn exposure_s(exposure_us: u32) -> f64 {
+    f64::from(exposure_us) * 1e-6
+}
