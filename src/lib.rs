@@ -2,6 +2,7 @@
 //! planner, capture engine, run store, daemon, export, fit and charts. `src/main.rs` is a thin
 //! CLI over it; docs/architecture.md maps the modules.
 
+pub mod accuracy;
 pub mod bus;
 pub mod camera;
 pub mod chart;

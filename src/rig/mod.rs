@@ -109,7 +109,7 @@ impl Rig {
             retries: config.bus.retries,
         };
         let (bus, camera, sim) = if config.bus.port == "sim" {
-            let spec = sim_spec(config)?;
+            let spec = crate::sim_spec::sim_spec(config).map_err(|e| RigError::Sim(e.to_string()))?;
             let sim = gonio_sim::SimRig::start_scaled(spec, time_scale)
                 .map_err(|e| RigError::Sim(e.to_string()))?;
             let bus = BusClient::new(sim.connect(), timing);
@@ -370,16 +370,3 @@ fn command_camera(config: &RigConfig) -> Result<Camera, RigError> {
     Ok(Camera::command(CommandCameraConfig::new(line))?)
 }
 
-/// The simulator's spec for this config. (Interim: the default rig with the config's material,
-/// noise, faults and seed, until `sim_spec` converts the whole config.)
-fn sim_spec(config: &RigConfig) -> Result<gonio_sim::RigSpec, RigError> {
-    let mut spec = gonio_sim::RigSpec::default_rig();
-    spec.material = gonio_brdf::Material::resolve(&config.sim.material)
-        .map_err(|e| RigError::Config(format!("sim.material: {e}")))?;
-    spec.seed = config.sim.seed;
-    spec.noise = config.sim.noise.level() > 0.0;
-    if !config.sim.faults.is_empty() {
-        spec.faults = config.sim.faults.parse().map_err(|e| RigError::Config(format!("sim.faults: {e}")))?;
-    }
-    Ok(spec)
-}
