@@ -462,7 +462,7 @@ async fn white_reference_then_red_plastic_match_the_simulator() {
     }
     let mut start = policy.initial_exposure_us;
     let mut reused_darks = false;
-    let (mut chi2, mut dof) = (0.0, 0);
+    let (mut chi2, mut sum_rel2, mut dof) = (0.0, 0.0, 0);
     for (ti, to, po) in poses {
         rig::move_to(&sim, &mut wire, ti, to, po).await;
         if sim.truth().blocked {
@@ -478,23 +478,45 @@ async fn white_reference_then_red_plastic_match_the_simulator() {
         let (f, s) = cal.brdf_at(&m, &actual).unwrap();
         for c in 0..3 {
             let at = format!("pose {ti}/{to}/{po} channel {c}");
-            // Within the reported errors: the signal against the closed form, f against truth.
+            // Within the reported errors: the signal against the closed form, f against truth
+            // (f's error includes the calibration's, common to the whole run). 4.5σ per value:
+            // ~130 values with estimated variances, so a 4σ bound would trip by chance ~1 % of
+            // seeds (checked over 16 seeds: all |z| < 4.1).
             let zr = z(m.signal_rate[c], rate_true[c], m.std[c]);
-            assert!(zr.abs() < 4.0, "{at}: signal z = {zr}");
+            assert!(zr.abs() < 4.5, "{at}: signal z = {zr}");
             chi2 += zr * zr;
-            dof += 1;
             let zf = z(f[c], f_true[c], s[c]);
-            assert!(zf.abs() < 4.0, "{at}: f = {} vs {} (z = {zf})", f[c], f_true[c]);
-            // And tight in absolute terms (the errors are ~0.1 %).
-            assert!((f[c] / f_true[c] - 1.0).abs() < 0.005, "{at}: f = {} vs {}", f[c], f_true[c]);
+            assert!(zf.abs() < 4.5, "{at}: f = {} vs {} (z = {zf})", f[c], f_true[c]);
+            // And tight in absolute terms where the reported error is ≤ 0.1 % (0.5 % ≥ 5σ).
+            let rel = f[c] / f_true[c] - 1.0;
+            if s[c] <= 1e-3 * f[c] {
+                assert!(rel.abs() < 0.005, "{at}: f = {} vs {}", f[c], f_true[c]);
+            }
+            sum_rel2 += rel * rel;
+            dof += 1;
         }
     }
-    // The errors are honest, not just generous: mean z² ≈ 1. With ~130 independent values its
-    // standard deviation is √(2/130) ≈ 0.12; [0.6, 1.4] is beyond 3σ.
+    // The errors are honest, not just generous: mean z² of the signals ≈ 1. With ~130
+    // independent values its standard deviation is √(2/130) ≈ 0.12; [0.6, 1.4] is beyond 3σ.
     assert!(dof > 100, "{dof}");
     let mean_z2 = chi2 / dof as f64;
     assert!((0.6..1.4).contains(&mean_z2), "mean z² = {mean_z2} over {dof}");
+    // RMS relative error of f over the grid: ~0.1 % (0.065–0.13 % over 16 seeds).
+    let rms = (sum_rel2 / dof as f64).sqrt();
+    assert!(rms < 0.002, "RMS relative error {rms}");
     assert!(reused_darks, "poses on the same ladder rungs reuse cached dark frames");
+}
+
+/// The daemon spawns captures on tokio: the measurement's future must be Send (compile-time check).
+#[allow(dead_code)]
+fn measurement_futures_are_send(
+    c: &mut Camera,
+    l: &mut rig::BusLight,
+    p: &BracketPolicy,
+    d: &mut DarkCache,
+) {
+    fn send<T: Send>(_: &T) {}
+    send(&measure_pose(c, l, p, d));
 }
 
 #[tokio::test(start_paused = true)]
@@ -530,7 +552,9 @@ async fn a_blinding_pose_ends_saturated_at_the_shortest_exposure() {
     let m = measure_pose(&mut camera, &mut light, &policy, &mut darks).await.unwrap();
     assert_eq!(m.flags, flags::SATURATED | flags::FEW_FRAMES);
     assert_eq!(m.exposures_us, [50_000, 200_000]);
-    assert_eq!(camera.info().max_dn, 4064, "the sim's pixels clip at full well + offset");
+    let info = camera.info();
+    assert_eq!(info.max_dn, 4064, "the sim's pixels clip at full well + offset");
+    assert_eq!((info.dark_hint_dn, info.frame_overhead_s), (Some(64.0), 0.02));
     // And a calibration refuses it, naming why.
     let e = gonio::measure::Calibration::from_white(
         &m,

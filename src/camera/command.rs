@@ -122,6 +122,7 @@ impl CommandCamera {
             max_dn: self.config.max_dn,
             dark_hint_dn: self.config.dark_hint_dn,
             read_noise_dn: self.config.read_noise_dn,
+            frame_overhead_s: 0.0,
         }
     }
 

@@ -50,6 +50,9 @@ pub struct CameraInfo {
     /// Read noise per pixel in DN if known (informational; the measurement estimates the noise
     /// from the frames themselves).
     pub read_noise_dn: Option<f64>,
+    /// Rig time a frame takes beyond its exposure (readout), seconds, if known — for time
+    /// estimates; 0 when unknown.
+    pub frame_overhead_s: f64,
 }
 
 /// Everything that can go wrong taking a frame.

@@ -35,6 +35,7 @@ impl SimCameraBackend {
             max_dn,
             dark_hint_dn: Some(s.dark_offset_dn),
             read_noise_dn: Some(s.read_noise_dn),
+            frame_overhead_s: s.readout_s,
         }
     }
 }

@@ -135,7 +135,9 @@ pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
 /// differences, so the patch's smooth geometric variation does not count as noise) and var(D̄_k)
 /// the dark level's own variance when the level (not the per-pixel dark) is subtracted. It is
 /// the error of the value from sensor noise (shot, read, quantization, dark) — not the spread of
-/// the patch (`patch_spread`), and not calibration or angle errors.
+/// the patch (`patch_spread`), and not calibration or angle errors. A cached dark frame serves
+/// every pose that uses its exposure, so its (small: read noise / √frames) share is common to
+/// those poses rather than independent.
 pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, MeasureError> {
     let first = frames.first().ok_or(MeasureError::NoFrames)?;
     let (w, h) = first.frame.dimensions();

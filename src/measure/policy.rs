@@ -122,6 +122,14 @@ impl BracketPolicy {
         Ok(())
     }
 
+    /// This policy with the camera's exposure bounds (µs), the start exposure clamped into them.
+    pub fn with_exposure_bounds(mut self, min_us: u32, max_us: u32) -> Self {
+        self.min_exposure_us = min_us;
+        self.max_exposure_us = max_us;
+        self.initial_exposure_us = self.initial_exposure_us.clamp(min_us, max_us.max(min_us));
+        self
+    }
+
     /// The exposure ladder, ascending and without duplicates (µs). Call on a validated policy.
     pub fn ladder(&self) -> Vec<u32> {
         let (lo, hi) = (f64::from(self.min_exposure_us), f64::from(self.max_exposure_us));
@@ -172,6 +180,14 @@ mod tests {
         assert_eq!(BracketPolicy::rung_near(&want, 30_000), 6);
         assert_eq!(BracketPolicy::rung_near(&want, 1), 0);
         assert_eq!(BracketPolicy::rung_near(&want, u32::MAX), 9);
+    }
+
+    #[test]
+    fn bounds_clamp_the_start() {
+        let p = BracketPolicy::default().with_exposure_bounds(50_000, 400_000);
+        p.validate().unwrap();
+        assert_eq!(p.initial_exposure_us, 50_000);
+        assert_eq!(p.ladder(), [50_000, 200_000, 400_000]);
     }
 
     #[test]
