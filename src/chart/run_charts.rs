@@ -1,0 +1,54 @@
+//! `run_charts`: every chart of one run into a directory (what `gonio chart` and the demo call),
+//! skipping, with the reason, a chart the run has no data for. Owns the file names only.
+
+use std::path::{Path, PathBuf};
+
+use gonio_brdf::Brdf;
+
+use super::{polar_chart, residuals_chart, slices_chart, ChartError};
+use crate::sample::Sample;
+
+/// Size of the run charts, pixels.
+pub const RUN_CHART_SIZE: (u32, u32) = (1000, 700);
+
+/// What `run_charts` wrote and what it skipped (chart name, reason).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunCharts {
+    pub written: Vec<PathBuf>,
+    pub skipped: Vec<(String, String)>,
+}
+
+/// Writes `slices.png`, `polar.png` and, given a fit, `residuals.png` into `dir` (created if
+/// missing). A chart without data is skipped with its reason; other errors stop.
+pub fn run_charts(
+    samples: &[Sample],
+    fit: Option<&dyn Brdf>,
+    dir: &Path,
+) -> Result<RunCharts, ChartError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|source| ChartError::Io { path: dir.to_path_buf(), source })?;
+    let mut out = RunCharts::default();
+    let mut note = |name: &str, path: PathBuf, r: Result<super::AxesMap, ChartError>| match r {
+        Ok(_) => {
+            out.written.push(path);
+            Ok(())
+        }
+        Err(ChartError::NoData { reason, .. }) => {
+            out.skipped.push((name.to_string(), reason));
+            Ok(())
+        }
+        Err(e) => Err(e),
+    };
+    let p = dir.join("slices.png");
+    note("slices", p.clone(), slices_chart(samples, fit, &p, RUN_CHART_SIZE))?;
+    let p = dir.join("polar.png");
+    note("polar", p.clone(), polar_chart(samples, fit, &p, RUN_CHART_SIZE))?;
+    match fit {
+        Some(m) => {
+            let p = dir.join("residuals.png");
+            note("residuals", p.clone(), residuals_chart(samples, m, &p, RUN_CHART_SIZE))?;
+        }
+        None => out.skipped.push(("residuals".into(), "no fit given (--fit fit.json)".into())),
+    }
+    Ok(out)
+}

@@ -1,0 +1,37 @@
+//! `ExportError`: what can go wrong writing a run out (store, file, format), naming the file.
+//! Owns only the error type.
+
+use std::path::PathBuf;
+
+use crate::store::StoreError;
+
+/// An error of `export`.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// Reading the run failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// Writing an output file failed.
+    #[error("{path}: {doing}: {source}")]
+    Io {
+        path: PathBuf,
+        doing: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The CSV writer failed.
+    #[error("writing CSV: {0}")]
+    Csv(#[from] csv::Error),
+    /// The run has nothing to put in the requested output.
+    #[error("{path}: {reason}")]
+    Empty { path: PathBuf, reason: String },
+    /// Writing the MERL table failed inside gonio-brdf.
+    #[error("{path}: writing the MERL table: {reason}")]
+    Merl { path: PathBuf, reason: String },
+}
+
+impl ExportError {
+    pub(crate) fn io(path: &std::path::Path, doing: &'static str, source: std::io::Error) -> Self {
+        ExportError::Io { path: path.to_path_buf(), doing, source }
+    }
+}

@@ -1,0 +1,129 @@
+//! The JSON documents out of a run: the CSV's sidecar metadata (rig config, material label,
+//! calibration, plan summary, units, gonio version) and the everything-export (`--format json`).
+//! Owns their layout; the values come from `store`.
+
+use serde_json::{json, Map, Value};
+
+use super::csv_out::CSV_COLUMNS;
+use super::ExportError;
+use crate::store::RunStore;
+
+/// The `format` field of the everything-export.
+pub const RUN_JSON_FORMAT: &str = "gonio-run/1";
+/// The `format` field of the CSV sidecar.
+pub const SIDECAR_FORMAT: &str = "gonio-csv-metadata/1";
+
+/// Unit of each CSV column.
+fn units() -> Value {
+    let mut m = Map::new();
+    for c in CSV_COLUMNS {
+        let unit = if c.ends_with("_deg") {
+            "deg"
+        } else if c.starts_with("brdf_") || c.starts_with("std_") {
+            "1/sr"
+        } else {
+            "1"
+        };
+        m.insert(c.to_string(), Value::from(unit));
+    }
+    Value::Object(m)
+}
+
+/// The rig config as a JSON value: parsed from its TOML when it parses, else `null` (the
+/// verbatim text is always beside it).
+fn config_value(toml_text: &str) -> Value {
+    toml::from_str::<toml::Table>(toml_text)
+        .ok()
+        .and_then(|t| serde_json::to_value(t).ok())
+        .unwrap_or(Value::Null)
+}
+
+/// The plan document as JSON (the store only accepts JSON; a damaged one becomes its text).
+fn plan_value(plan_json: &str) -> Value {
+    serde_json::from_str(plan_json).unwrap_or_else(|_| Value::String(plan_json.to_string()))
+}
+
+/// Poses, measured count and passes of the plan, plus the plan document's `strategy`,
+/// `params` and `estimate` fields when it has them.
+fn plan_summary(store: &RunStore, plan: &Value) -> Result<Value, ExportError> {
+    let passes = store.plan_passes()?;
+    let mut per_pass: Vec<u32> = Vec::new();
+    for p in passes {
+        let p = p as usize;
+        if per_pass.len() <= p {
+            per_pass.resize(p + 1, 0);
+        }
+        per_pass[p] += 1;
+    }
+    let mut summary = json!({
+        "poses": store.plan_len()?,
+        "measured": store.measured_count()?,
+        "poses_per_pass": per_pass,
+    });
+    for key in ["strategy", "params", "estimate", "summary"] {
+        if let Some(v) = plan.get(key) {
+            summary[key] = v.clone();
+        }
+    }
+    Ok(summary)
+}
+
+fn header_fields(store: &RunStore) -> Result<Map<String, Value>, ExportError> {
+    let h = store.info()?;
+    let mut m = Map::new();
+    m.insert("gonio_version".into(), env!("CARGO_PKG_VERSION").into());
+    m.insert("run_file".into(), store.path().display().to_string().into());
+    m.insert("run_gonio_version".into(), h.gonio_version.into());
+    m.insert("created_utc".into(), h.created_utc.into());
+    m.insert("status".into(), h.status.as_str().into());
+    m.insert("material_label".into(), h.material_label.into());
+    m.insert("config".into(), config_value(&h.config_toml));
+    m.insert("config_toml".into(), h.config_toml.into());
+    m.insert("calibration".into(), store.calibration()?.unwrap_or(Value::Null));
+    Ok(m)
+}
+
+/// Sidecar metadata of a CSV export: everything but the samples and events.
+pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
+    let mut m = Map::new();
+    m.insert("format".into(), SIDECAR_FORMAT.into());
+    m.extend(header_fields(store)?);
+    let plan = plan_value(&store.plan_json()?);
+    m.insert("plan_summary".into(), plan_summary(store, &plan)?);
+    m.insert("columns".into(), json!(CSV_COLUMNS));
+    m.insert("units".into(), units());
+    m.insert(
+        "conventions".into(),
+        json!({
+            "frame": "z = sample normal, x = azimuth 0; theta from z, phi from x",
+            "nominal": "theta_*_deg, phi_*_deg: commanded pose",
+            "measured": "*_meas_deg: encoder-read pose after settling; brdf belongs to these",
+            "brdf": "f per RGB channel, linear, 1/sr; std is its standard error",
+            "flags": "bits: 1 few frames, 2 saturated, 4 under noise floor, 8 occluded, 16 position warning",
+        }),
+    );
+    Ok(Value::Object(m))
+}
+
+/// Everything in the run as one JSON document: header, config, calibration, plan (document and
+/// poses with their pass), samples, events.
+pub fn run_json(store: &RunStore) -> Result<Value, ExportError> {
+    let mut m = Map::new();
+    m.insert("format".into(), RUN_JSON_FORMAT.into());
+    m.extend(header_fields(store)?);
+    let plan = plan_value(&store.plan_json()?);
+    m.insert("plan_summary".into(), plan_summary(store, &plan)?);
+    m.insert("plan".into(), plan);
+    let poses: Vec<Value> = store
+        .plan_poses()?
+        .into_iter()
+        .zip(store.plan_passes()?)
+        .enumerate()
+        .map(|(k, (p, pass))| json!({"plan_index": k, "pass": pass, "pose": p}))
+        .collect();
+    m.insert("plan_poses".into(), Value::Array(poses));
+    m.insert("units".into(), units());
+    m.insert("samples".into(), json!(store.samples()?));
+    m.insert("events".into(), json!(store.events()?));
+    Ok(Value::Object(m))
+}

@@ -1,0 +1,142 @@
+//! The run file's SQLite schema, its version stamp and the migration check run on every open.
+//! A gonio run is recognised by `PRAGMA application_id` and versioned by `PRAGMA user_version`;
+//! owns no run semantics (that is `store::RunStore`).
+
+use std::path::Path;
+
+use rusqlite::{Connection, ErrorCode};
+
+use super::error::StoreError;
+
+/// `PRAGMA application_id` of every gonio run file: the ASCII bytes "goni".
+pub const APPLICATION_ID: i32 = 0x676F_6E69;
+
+/// The schema version this build writes and reads (`PRAGMA user_version`).
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Schema version 1, created in one transaction by `RunStore::create`.
+pub(super) const SCHEMA_V1: &str = "
+CREATE TABLE run (
+    id               INTEGER PRIMARY KEY CHECK (id = 1),
+    gonio_version    TEXT NOT NULL,
+    created_utc      TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%SZ', 'now')),
+    material_label   TEXT NOT NULL,
+    config_toml      TEXT NOT NULL,
+    plan_json        TEXT NOT NULL,
+    calibration_json TEXT,
+    status           TEXT NOT NULL
+) STRICT;
+CREATE TABLE plan_poses (
+    plan_index  INTEGER PRIMARY KEY CHECK (plan_index >= 0),
+    pass        INTEGER NOT NULL,
+    theta_i_deg REAL NOT NULL,
+    phi_i_deg   REAL NOT NULL,
+    theta_o_deg REAL NOT NULL,
+    phi_o_deg   REAL NOT NULL
+) STRICT;
+CREATE TABLE samples (
+    plan_index       INTEGER PRIMARY KEY CHECK (plan_index >= 0),
+    theta_i_deg      REAL NOT NULL,
+    phi_i_deg        REAL NOT NULL,
+    theta_o_deg      REAL NOT NULL,
+    phi_o_deg        REAL NOT NULL,
+    theta_i_meas_deg REAL NOT NULL,
+    phi_i_meas_deg   REAL NOT NULL,
+    theta_o_meas_deg REAL NOT NULL,
+    phi_o_meas_deg   REAL NOT NULL,
+    brdf_r           REAL NOT NULL,
+    brdf_g           REAL NOT NULL,
+    brdf_b           REAL NOT NULL,
+    std_r            REAL NOT NULL,
+    std_g            REAL NOT NULL,
+    std_b            REAL NOT NULL,
+    flags            INTEGER NOT NULL CHECK (flags >= 0),
+    rig_time_s       REAL NOT NULL
+) STRICT;
+CREATE TABLE events (
+    id        INTEGER PRIMARY KEY AUTOINCREMENT,
+    time_utc  TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
+    kind      TEXT NOT NULL,
+    message   TEXT NOT NULL,
+    data_json TEXT NOT NULL
+) STRICT;
+";
+
+/// Tables every current run file has.
+const TABLES: [&str; 4] = ["run", "plan_poses", "samples", "events"];
+
+/// Migrations from older schema versions: `MIGRATIONS[k]` takes version `k + 1` to `k + 2`.
+/// Empty while version 1 is the only one; a schema change appends its SQL here and bumps
+/// `SCHEMA_VERSION`.
+const MIGRATIONS: [&str; 0] = [];
+
+/// Checks that `conn` is a gonio run file this build can read, upgrading an older schema in one
+/// transaction. Errors: not SQLite / not gonio's / never finished creating → `NotAGonioRun`;
+/// newer version → `NewerSchema`; a missing table → `Corrupt`.
+pub(super) fn check_and_migrate(conn: &mut Connection, path: &Path) -> Result<(), StoreError> {
+    let not_gonio = |reason: String| StoreError::NotAGonioRun { path: path.to_path_buf(), reason };
+    let app_id: i32 = match conn.query_row("PRAGMA application_id", [], |r| r.get(0)) {
+        Ok(id) => id,
+        Err(e) if e.sqlite_error_code() == Some(ErrorCode::NotADatabase) => {
+            return Err(not_gonio("not a SQLite database".into()))
+        }
+        Err(source) => return Err(sqlite(path, "reading the application id", source)),
+    };
+    if app_id != APPLICATION_ID {
+        return Err(not_gonio(format!(
+            "SQLite database with application_id {app_id:#010x}, gonio's is {APPLICATION_ID:#010x}"
+        )));
+    }
+    let version = user_version(conn, path)?;
+    if version == 0 {
+        return Err(not_gonio("gonio's id but no schema: its creation never completed".into()));
+    }
+    if version > SCHEMA_VERSION {
+        return Err(StoreError::NewerSchema {
+            path: path.to_path_buf(),
+            found: version,
+            supported: SCHEMA_VERSION,
+        });
+    }
+    if version < SCHEMA_VERSION {
+        let tx = conn.transaction().map_err(|e| sqlite(path, "starting a migration", e))?;
+        for sql in &MIGRATIONS[(version - 1) as usize..] {
+            tx.execute_batch(sql).map_err(|e| sqlite(path, "migrating the schema", e))?;
+        }
+        tx.pragma_update(None, "user_version", SCHEMA_VERSION)
+            .map_err(|e| sqlite(path, "stamping the schema version", e))?;
+        tx.commit().map_err(|e| sqlite(path, "committing a migration", e))?;
+    }
+    for table in TABLES {
+        let n: i64 = conn
+            .query_row(
+                "SELECT count(*) FROM sqlite_schema WHERE type = 'table' AND name = ?1",
+                [table],
+                |r| r.get(0),
+            )
+            .map_err(|e| sqlite(path, "listing tables", e))?;
+        if n != 1 {
+            return Err(StoreError::Corrupt {
+                path: path.to_path_buf(),
+                reason: format!("table `{table}` is missing"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// `PRAGMA user_version` of the open file.
+pub(super) fn user_version(conn: &Connection, path: &Path) -> Result<u32, StoreError> {
+    let v: i64 = conn
+        .query_row("PRAGMA user_version", [], |r| r.get(0))
+        .map_err(|e| sqlite(path, "reading the schema version", e))?;
+    u32::try_from(v).map_err(|_| StoreError::Corrupt {
+        path: path.to_path_buf(),
+        reason: format!("negative schema version {v}"),
+    })
+}
+
+/// Wraps a rusqlite error with the file and what was being done.
+pub(super) fn sqlite(path: &Path, doing: &'static str, source: rusqlite::Error) -> StoreError {
+    StoreError::Sqlite { path: path.to_path_buf(), doing, source }
+}
