@@ -22,3 +22,4 @@ pub mod rig;
 pub mod sample;
 pub mod sim_spec;
 pub mod store;
+pub mod tradeoff;

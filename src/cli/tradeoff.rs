@@ -1,9 +1,116 @@
-//! `gonio tradeoff`: Speed against accuracy study. Thin: parses arguments and calls the library.
-//! (Skeleton: not built yet.)
+//! `gonio tradeoff`: the speed-against-accuracy study on the in-process simulator — rig time
+//! against fit error per strategy and budget, and the error-against-roughness failure sweep.
+//! Thin: parses arguments, prints progress and the tables; the study is `gonio::tradeoff`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+
+use crate::config::RigConfig;
+use crate::fit::ModelChoice;
+use crate::tradeoff::report::{ProgressLine, RoughnessTable, TradeoffTable};
+use crate::tradeoff::{self, StrategyKind, Study};
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The truth the simulator mounts: a material preset or a material file.
+    #[arg(long, default_value = "red-plastic")]
+    pub material: String,
+    /// Strategies to compare (comma-separated): grid, rusinkiewicz, adaptive.
+    #[arg(long, value_delimiter = ',', default_value = "grid,rusinkiewicz,adaptive")]
+    pub strategies: Vec<StrategyKind>,
+    /// Sample budgets in poses (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "50,100,200,500,1000,2000")]
+    pub budgets: Vec<u32>,
+    /// Captures per strategy and budget, each with its own simulator seed.
+    #[arg(long, default_value_t = 1)]
+    pub repeats: u32,
+    /// Directory for tradeoff.csv/png, roughness.csv/png and the runs.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Beckmann m of the failure sweep (comma-separated; "none" to skip it).
+    #[arg(long, value_delimiter = ',', default_value = "0.02,0.05,0.1,0.2,0.4,0.8")]
+    pub roughness: Vec<String>,
+    /// Budget of every strategy in the roughness sweep.
+    #[arg(long, default_value_t = 200)]
+    pub roughness_budget: u32,
+    /// Model to fit: lambert, cook-torrance, cook-torrance-walter, auto [the truth's family].
+    #[arg(long)]
+    pub model: Option<ModelChoice>,
+    /// Error whose rig time is reported, percent.
+    #[arg(long, default_value_t = 5.0)]
+    pub target_percent: f64,
+    /// Size of the charts, pixels (WIDTHxHEIGHT).
+    #[arg(long, default_value = "1000x700", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Rig config (TOML) of a simulated rig (bus.port = "sim"); the default rig when omitted.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`gonio tradeoff` is not built yet")
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("`{s}` is not WIDTHxHEIGHT in pixels (e.g. 1000x700)");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    Ok((w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?))
+}
+
+fn parse_roughness(values: &[String]) -> anyhow::Result<Vec<f64>> {
+    if values.iter().all(|v| v.trim().eq_ignore_ascii_case("none") || v.trim().is_empty()) {
+        return Ok(Vec::new());
+    }
+    values
+        .iter()
+        .map(|v| {
+            v.trim().parse::<f64>().with_context(|| format!("--roughness: `{v}` is not a number"))
+        })
+        .collect()
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut study = Study::new(&args.material, &args.out);
+    if let Some(p) = &args.config {
+        study.config = RigConfig::load(p)?;
+    }
+    study.strategies = args.strategies.clone();
+    study.budgets = args.budgets.clone();
+    study.repeats = args.repeats;
+    study.roughness = parse_roughness(&args.roughness)?;
+    study.roughness_budget = args.roughness_budget;
+    study.model = args.model;
+    study.target_error = args.target_percent / 100.0;
+    study.chart_size = args.size;
+
+    let mut report = |p: &tradeoff::Progress<'_>| {
+        println!("[{:>3}/{}] {}", p.index, p.total, ProgressLine(p.row));
+    };
+    let outcome = tradeoff::run(&study, &mut report).context("gonio tradeoff")?;
+
+    println!();
+    println!("Trade-off on {} (fit error: RMS relative error of f·cos θi on a {}° validation set; median over {} repeat(s)):", args.material, study.validation_step_deg, study.repeats);
+    println!();
+    print!("{}", TradeoffTable(&outcome.summary));
+    println!();
+    println!("Rig time to reach {} % RMS error:", args.target_percent);
+    for (name, reach) in &outcome.reach {
+        println!("  {name:<13} {reach}");
+    }
+    if !outcome.roughness.is_empty() {
+        println!();
+        println!(
+            "Where strategies fail (error against roughness m, budget {}):",
+            study.roughness_budget
+        );
+        println!();
+        print!("{}", RoughnessTable(&outcome.roughness));
+    }
+    if let Some(why) = &outcome.roughness_skipped {
+        println!();
+        println!("roughness sweep skipped: {why}");
+    }
+    println!();
+    println!("wrote:");
+    for p in &outcome.written {
+        println!("  {}", p.display());
+    }
+    Ok(())
 }

@@ -1,0 +1,107 @@
+//! One cell of the study: capture a plan on the in-process simulator (inside the study's paused
+//! runtime), fit the run, and measure the fit against the truth. Every failure — capture, store,
+//! fit — becomes the row's `fit_status`, never an error of the study. Choosing the plan is
+//! `budget`'s; writing rows out is `report`'s.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use gonio_brdf::Material;
+
+use super::truth::{param_errors, ParamErrors};
+use super::StudyRow;
+use crate::accuracy::{rms_relative_error, sample_error};
+use crate::config::RigConfig;
+use crate::engine::{capture, CaptureJob, JobControl};
+use crate::fit::{fit, ModelChoice};
+use crate::plan::Plan;
+use crate::pose::Pose;
+use crate::rig::Rig;
+use crate::store::RunStore;
+
+/// What one cell measures.
+pub struct Cell<'a> {
+    /// The rig (port `sim`) with `sim.material` and `sim.seed` already set for this cell.
+    pub config: RigConfig,
+    pub plan: &'a Plan,
+    pub truth: &'a Material,
+    pub model: ModelChoice,
+    pub validation: &'a [Pose],
+    /// Run file to write (replaced if it exists).
+    pub run_path: PathBuf,
+    /// The row with its identifying fields (strategy, budget, roughness, repeat) filled in.
+    pub row: StudyRow,
+}
+
+/// Removes a run file and its SQLite companions left by an earlier study in the same place.
+fn remove_run(path: &Path) -> Result<(), String> {
+    for ext in ["", "-wal", "-shm"] {
+        let p = PathBuf::from(format!("{}{ext}", path.display()));
+        if p.exists() {
+            std::fs::remove_file(&p).map_err(|e| format!("removing {}: {e}", p.display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Captures, fits and measures one cell; the row comes back whatever happens.
+pub async fn measure(cell: Cell<'_>) -> StudyRow {
+    let t0 = Instant::now();
+    let mut row = cell.row;
+    let label = cell.config.sim.material.clone();
+    let outcome = async {
+        remove_run(&cell.run_path)?;
+        let mut rig = Rig::open(&cell.config).await.map_err(|e| format!("opening the rig: {e}"))?;
+        let job = CaptureJob {
+            plan: cell.plan.clone(),
+            out: cell.run_path.clone(),
+            label,
+            resume: false,
+        };
+        let (tx, _) = tokio::sync::broadcast::channel(16);
+        let summary =
+            capture(&mut rig, &job, &JobControl::new(), &tx).await.map_err(|e| e.to_string())?;
+        drop(rig);
+        let samples = RunStore::open(&cell.run_path)
+            .and_then(|s| s.samples())
+            .map_err(|e| format!("reading the run: {e}"))?;
+        Ok::<_, String>((summary, samples))
+    }
+    .await;
+    let (summary, samples) = match outcome {
+        Ok(x) => x,
+        Err(e) => {
+            row.fit_status = format!("capture failed: {e}");
+            row.wall_s = t0.elapsed().as_secs_f64();
+            return row;
+        }
+    };
+    row.poses = summary.done;
+    row.rig_s = summary.rig_time_s;
+    let se = sample_error(&samples, cell.truth).rms_relative;
+    row.sample_rms_error = se.is_finite().then_some(se);
+    if summary.outcome != "completed" {
+        row.fit_status =
+            format!("capture {}: {}/{} poses", summary.outcome, summary.done, summary.total);
+    } else {
+        match fit(&samples, cell.model) {
+            Ok(o) => {
+                let e = rms_relative_error(&o.material, cell.truth, cell.validation);
+                row.rms_error = e.is_finite().then_some(e);
+                row.params = param_errors(&o.material, cell.truth);
+                row.fit_model = o.report.model.clone();
+                row.fit_status = if e.is_finite() {
+                    "ok".into()
+                } else {
+                    "fit gave a material with no finite error on the validation set".into()
+                };
+            }
+            Err(e) => {
+                row.params = ParamErrors::default();
+                row.fit_status = format!("fit failed: {e}");
+            }
+        }
+    }
+    row.wall_s = t0.elapsed().as_secs_f64();
+    row
+}

@@ -1,0 +1,167 @@
+//! `gonio tradeoff` end to end on the in-process simulator: a small study (grid and
+//! rusinkiewicz × two budgets on red-plastic, plus a two-point roughness sweep) writes its CSVs
+//! with the documented headers and PNGs of the requested size; its errors are measured against
+//! the simulator's ground truth (the mounted material), so they must be small where the data
+//! determine the fit, fall with the grid's budget, and blow up when the specular peak is
+//! narrower than the grid's step. A cell whose fit cannot work is a row saying why.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use gonio::store::RunStore;
+use gonio::tradeoff::{self, StrategyKind, Study, ROUGHNESS_HEADER, TRADEOFF_HEADER};
+
+const TRADEOFF_COLUMNS: [&str; 14] = [
+    "strategy",
+    "budget",
+    "repeat",
+    "poses",
+    "rig_s",
+    "wall_s",
+    "rms_error",
+    "sample_rms_error",
+    "kd_error",
+    "ks_error",
+    "m_error",
+    "n_error",
+    "fit_model",
+    "fit_status",
+];
+
+type Row = HashMap<String, String>;
+
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Row>) {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let rows = r
+        .records()
+        .map(|rec| {
+            let rec = rec.unwrap();
+            header.iter().cloned().zip(rec.iter().map(String::from)).collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+fn num(row: &Row, col: &str) -> f64 {
+    row[col].parse().unwrap_or_else(|_| panic!("{col} = {:?} in {row:?}", row[col]))
+}
+
+fn find<'a>(rows: &'a [Row], strategy: &str, key: &str, value: &str) -> &'a Row {
+    rows.iter()
+        .find(|r| r["strategy"] == strategy && r[key] == value)
+        .unwrap_or_else(|| panic!("no row {strategy} {key}={value}"))
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let img = image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    (img.width(), img.height())
+}
+
+#[test]
+fn a_small_study_writes_its_files_and_its_errors_behave() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut study = Study::new("red-plastic", dir.path());
+    study.strategies = vec![StrategyKind::Grid, StrategyKind::Rusinkiewicz];
+    study.budgets = vec![30, 150];
+    study.roughness = vec![0.02, 0.4];
+    study.roughness_budget = 100;
+    study.chart_size = (640, 480);
+    let mut seen = Vec::new();
+    let outcome = tradeoff::run(&study, &mut |p| seen.push((p.index, p.total))).unwrap();
+    assert_eq!(seen, (1..=8).map(|i| (i, 8)).collect::<Vec<_>>());
+
+    // tradeoff.csv: the documented header, one row per strategy × budget.
+    let (header, rows) = read_csv(&dir.path().join("tradeoff.csv"));
+    assert_eq!(header, TRADEOFF_COLUMNS);
+    assert_eq!(TRADEOFF_HEADER, TRADEOFF_COLUMNS);
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        assert_eq!(r["fit_status"], "ok", "{r:?}");
+        assert_eq!(r["fit_model"], "cook-torrance");
+        // Poses as the run file holds them, near the budget.
+        let run = dir.path().join(format!("runs/{}-b{}-r0.gonio", r["strategy"], r["budget"]));
+        let samples = RunStore::open(&run).unwrap().samples().unwrap();
+        assert_eq!(samples.len() as f64, num(r, "poses"));
+        let ratio = num(r, "poses") / num(r, "budget");
+        assert!((0.7..=1.3).contains(&ratio), "{r:?}");
+        // Rig time covers every committed sample's clock.
+        let last = samples.iter().map(|s| s.rig_time_s).fold(0.0, f64::max);
+        assert!(num(r, "rig_s") >= last && last > 0.0, "{r:?}");
+        // The right model family on noise-level data: the fit is within 1 % of the truth.
+        assert!(num(r, "rms_error") < 0.01, "{r:?}");
+        assert!(num(r, "m_error") < 0.01 && num(r, "kd_error") < 0.02, "{r:?}");
+    }
+    // Error falls with budget for the grid (seed 1; also checked on seeds 1…8, where the RMS
+    // error fell 8/8 with the smallest margin 4 %, and m and n errors fell by ≥ 1.5× 8/8).
+    let (small, large) =
+        (find(&rows, "grid", "budget", "30"), find(&rows, "grid", "budget", "150"));
+    for col in ["rms_error", "m_error", "n_error"] {
+        assert!(num(large, col) < num(small, col), "{col}: {small:?} → {large:?}");
+    }
+    assert!(num(large, "rig_s") > num(small, "rig_s"));
+
+    // roughness.csv: the sweep's header; the grid fails where the peak is narrower than its
+    // step (m = 0.02: the lobe is ~1° wide, the grid's step ~15°) and not at m = 0.4.
+    let (header, rrows) = read_csv(&dir.path().join("roughness.csv"));
+    assert_eq!(header, ROUGHNESS_HEADER);
+    assert_eq!(header[..3], ["strategy", "budget", "roughness"]);
+    assert_eq!(rrows.len(), 4);
+    let broad = find(&rrows, "grid", "roughness", "0.4");
+    let narrow = find(&rrows, "grid", "roughness", "0.02");
+    assert_eq!(broad["fit_status"], "ok");
+    assert!(num(broad, "rms_error") < 0.01, "{broad:?}");
+    // A failed fit is the worst outcome; else the error must be far larger.
+    if narrow["fit_status"] == "ok" {
+        assert!(num(narrow, "rms_error") > 10.0 * num(broad, "rms_error"), "{narrow:?}");
+    } else {
+        assert!(narrow["fit_status"].starts_with("fit failed: "), "{narrow:?}");
+    }
+
+    // Charts: valid PNGs of the requested size.
+    for name in ["tradeoff.png", "roughness.png"] {
+        assert_eq!(png_size(&dir.path().join(name)), (640, 480), "{name}");
+    }
+    assert_eq!(outcome.summary.len(), 4);
+    assert_eq!(outcome.reach.len(), 2);
+}
+
+#[test]
+fn a_cell_that_cannot_be_fitted_is_a_row_saying_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut study = Study::new("red-plastic", dir.path());
+    study.strategies = vec![StrategyKind::Grid];
+    study.budgets = vec![5];
+    study.roughness = Vec::new();
+    let outcome = tradeoff::run(&study, &mut |_| {}).unwrap();
+    let (_, rows) = read_csv(&dir.path().join("tradeoff.csv"));
+    assert_eq!(rows.len(), 1);
+    let status = &rows[0]["fit_status"];
+    // Cook–Torrance has 6 parameters; the fitter asks for at least 12 samples.
+    assert!(status.starts_with("fit failed: ") && status.contains("12"), "{status}");
+    assert_eq!(rows[0]["rms_error"], "");
+    assert!(num(&rows[0], "poses") < 12.0);
+    // Nothing plottable: no chart, and no "reached" claim.
+    assert!(!dir.path().join("tradeoff.png").exists());
+    assert_eq!(outcome.reach[0].1, tradeoff::Reach::NotReached { best: None });
+}
+
+#[test]
+fn a_study_needs_the_simulated_rig_and_sane_arguments() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut study = Study::new("red-plastic", dir.path());
+    study.config.bus.port = "/dev/ttyUSB0".into();
+    let e = tradeoff::run(&study, &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("bus.port") && e.contains("/dev/ttyUSB0"), "{e}");
+
+    let mut study = Study::new("red-plastic", dir.path());
+    study.roughness = vec![0.0];
+    let e = tradeoff::run(&study, &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("--roughness") && e.contains("0.001"), "{e}");
+
+    let study = Study::new("no-such-material", dir.path());
+    let e = tradeoff::run(&study, &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("no-such-material"), "{e}");
+    // Nothing was captured for a refused study.
+    assert!(!dir.path().join("tradeoff.csv").exists());
+}
