@@ -352,3 +352,21 @@ fn sigkill_at_random_moments_loses_nothing_and_duplicates_nothing() {
     // The flags column carries every flag bit unchanged.
     assert!(samples.iter().any(|s| s.flags & flags::POSITION_WARNING != 0));
 }
+
+#[test]
+#[ignore]
+fn scratch_commit_rate() {
+    let dir = tempfile::tempdir_in("/work").unwrap();
+    let store = RunStore::create(dir.path().join("r.gonio"), &info(0)).unwrap();
+    let t = std::time::Instant::now();
+    for i in 0..2000 {
+        store.commit_sample(&sample(i)).unwrap();
+    }
+    println!("2000 commits: {:?}", t.elapsed());
+    let t = std::time::Instant::now();
+    let s = store.samples().unwrap();
+    println!("read {}: {:?}", s.len(), t.elapsed());
+    let t = std::time::Instant::now();
+    let csv = gonio::export::run_csv(&store).unwrap();
+    println!("csv {} bytes: {:?}", csv.len(), t.elapsed());
+}
