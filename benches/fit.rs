@@ -1,0 +1,41 @@
+//! Fit time for 2,000 samples (DESIGN.md §8): synthetic red-plastic samples (2 % + 0.001/sr
+//! Gaussian noise, rig-like angles) fitted with Cook–Torrance (6 starts) and with `auto`
+//! (three models). The samples go to $GONIO_BENCH_DIR/fit_samples.csv (the export CSV format)
+//! and the Rust fit to fit_rust.json, so `benches/fit_scipy.py` fits the same samples with
+//! scipy.optimize.least_squares and compares time and parameters.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use gonio::fit::synthetic::{noisy_samples, rig_poses};
+use gonio::fit::{fit, FitModel, ModelChoice};
+use gonio_brdf::Material;
+use std::hint::black_box;
+use std::path::PathBuf;
+
+fn bench(c: &mut Criterion) {
+    let truth = Material::preset("red-plastic").unwrap();
+    let samples = noisy_samples(&truth, &rig_poses(2000, 1), 0.02, 1e-3, 2);
+    let dir = std::env::var_os("GONIO_BENCH_DIR").map_or_else(std::env::temp_dir, PathBuf::from);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("fit_samples.csv"), gonio::export::samples_csv(&samples).unwrap())
+        .unwrap();
+    let out = fit(&samples, ModelChoice::Fixed(FitModel::CookTorrance)).unwrap();
+    std::fs::write(dir.join("fit_rust.json"), out.to_json()).unwrap();
+    eprintln!(
+        "samples and fit written to {} (run benches/fit_scipy.py {})",
+        dir.display(),
+        dir.display()
+    );
+
+    let mut g = c.benchmark_group("fit_2000_samples");
+    g.sample_size(10);
+    g.bench_function("cook_torrance_6_starts", |b| {
+        b.iter(|| fit(black_box(&samples), ModelChoice::Fixed(FitModel::CookTorrance)).unwrap())
+    });
+    g.bench_function("auto_3_models", |b| {
+        b.iter(|| fit(black_box(&samples), ModelChoice::Auto).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
