@@ -67,6 +67,27 @@ fn default_grid_is_at_least_30_percent_shorter_optimized() {
     assert!((order.optimized_s - after).abs() < 1e-6, "{} vs {after}", order.optimized_s);
     println!("default grid: {} poses, {before:.1} s → {after:.1} s", plan.poses.len());
     assert!(after <= 0.7 * before, "optimized {after:.1} s is not 30 % below {before:.1} s");
+    // Quality: every pose must be entered by some move, which costs at least the cheapest
+    // move into it from any other pose (or from home) — a lower bound on any order.
+    let m = MotionModel::new(&c);
+    let home = k.home_ticks();
+    let ticks: Vec<Vec<i32>> = plan.poses.iter().map(|p| k.to_ticks(p, &home).unwrap()).collect();
+    let bound: f64 = (0..plan.poses.len())
+        .map(|v| {
+            std::iter::once(&home)
+                .chain(ticks.iter().enumerate().filter(|(u, _)| *u != v).map(|(_, t)| t))
+                .map(|from| {
+                    let to = k.to_ticks(&plan.poses[v], from).unwrap();
+                    m.move_time(from, &to).total().as_secs_f64()
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .sum();
+    println!("lower bound {bound:.1} s");
+    assert!(
+        after <= 1.05 * bound,
+        "optimized {after:.1} s is more than 5 % above the bound {bound:.1} s"
+    );
 }
 
 fn reachable_poses() -> impl Strategy<Value = Vec<Pose>> {

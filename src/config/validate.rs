@@ -183,7 +183,7 @@ fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {
     }
     positive(&format!("{p}.profile_velocity_deg_s"), a.profile_velocity_deg_s)?;
     let pv = motion::profile_velocity_units(a);
-    if pv < 1 || pv > motion::MAX_PROFILE_VELOCITY_UNITS {
+    if !(1..=motion::MAX_PROFILE_VELOCITY_UNITS).contains(&pv) {
         return Err(bad(
             format!("{p}.profile_velocity_deg_s"),
             format!(
@@ -196,7 +196,7 @@ fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {
     }
     in_range(&format!("{p}.profile_accel_deg_s2"), a.profile_accel_deg_s2, 0.0, f64::MAX)?;
     let pa = motion::profile_acceleration_units(a);
-    if a.profile_accel_deg_s2 > 0.0 && (pa < 1 || pa > motion::MAX_PROFILE_ACCELERATION_UNITS) {
+    if a.profile_accel_deg_s2 > 0.0 && !(1..=motion::MAX_PROFILE_ACCELERATION_UNITS).contains(&pa) {
         return Err(bad(
             format!("{p}.profile_accel_deg_s2"),
             format!(

@@ -4,9 +4,11 @@
 //! `motion`'s.
 
 pub mod adaptive;
+pub mod cost;
 pub mod estimate;
 pub mod grid;
 pub mod list;
+mod neighbours;
 pub mod order;
 pub mod rusinkiewicz;
 pub mod spec;
@@ -26,7 +28,7 @@ use crate::kinematics::{Kinematics, Unreachable};
 use crate::motion::MotionModel;
 use crate::pose::Pose;
 use crate::sample::Sample;
-use order::{AxisCost, CostModel, Instance};
+use cost::{AxisCost, CostModel, Instance};
 
 /// Version of the plan file format this build writes and reads.
 pub const PLAN_VERSION: u32 = 1;
@@ -368,13 +370,13 @@ impl Planner {
         }
     }
 
-    /// `poses` (reachable) in a short visiting order from `start_ticks`, with the strategy-order
-    /// and optimized move times. The optimized order is kept only if it is not longer.
-    pub fn order(
+    /// The ordering problem of visiting `poses` from `start_ticks`: node 0 is the start.
+    fn instance<'a>(
         &self,
+        cost: &'a CostModel,
         poses: &[Pose],
         start_ticks: &[i32],
-    ) -> Result<(Vec<Pose>, OrderReport), PlanError> {
+    ) -> Result<Instance<'a>, PlanError> {
         let dims = self.kinematics.axis_count();
         let mut coords = Vec::with_capacity((poses.len() + 1) * dims);
         coords.extend(start_ticks.iter().map(|&t| t as f64));
@@ -385,8 +387,25 @@ impl Planner {
                 .map_err(|reason| PlanError::Unreachable { index, pose: *pose, reason })?;
             coords.extend(t.iter().map(|&t| t as f64));
         }
+        Ok(Instance::new(cost, coords, dims))
+    }
+
+    /// A lower bound (seconds, in the ordering's cost model) on the move time of any order of
+    /// `poses` from `start_ticks`: Σ over poses of the cheapest move into each.
+    pub fn order_bound(&self, poses: &[Pose], start_ticks: &[i32]) -> Result<f64, PlanError> {
         let cost = self.cost_model();
-        let path = order::optimize(&Instance { cost: &cost, coords: &coords, dims });
+        Ok(order::entry_bound(&self.instance(&cost, poses, start_ticks)?))
+    }
+
+    /// `poses` (reachable) in a short visiting order from `start_ticks`, with the strategy-order
+    /// and optimized move times. The optimized order is kept only if it is not longer.
+    pub fn order(
+        &self,
+        poses: &[Pose],
+        start_ticks: &[i32],
+    ) -> Result<(Vec<Pose>, OrderReport), PlanError> {
+        let cost = self.cost_model();
+        let path = order::optimize(&self.instance(&cost, poses, start_ticks)?);
         let optimized: Vec<Pose> = path.iter().skip(1).map(|&i| poses[i - 1]).collect();
         let strategy_s = self.travel(poses, start_ticks)?.total_s();
         let optimized_s = self.travel(&optimized, start_ticks)?.total_s();

@@ -1,163 +1,19 @@
 //! Ordering poses to minimize total move time: a move costs the slowest axis's trapezoidal
 //! time plus settle (`motion`); the order is an open path from the rig's start position built by
 //! nearest neighbour and improved by 2-opt and Or-opt moves restricted to each pose's K nearest
-//! neighbours (don't-look queue). Knows joint positions only — poses and kinematics are `mod`'s.
+//! neighbours (`neighbours`) with the gain criterion (a new edge must be cheaper than the one it
+//! replaces at the same node) and a don't-look queue. Knows joint positions only — poses and
+//! kinematics are `mod`'s, the cost model `cost`'s.
 
 use std::collections::VecDeque;
 
-use crate::motion::AxisMotion;
+use super::cost::Instance;
+use super::neighbours::neighbours;
 
 /// Neighbours kept per node for the improvement moves.
 const NEIGHBOURS: usize = 10;
 /// Improvements smaller than this (seconds) are not worth a move (floating-point noise).
 const EPS: f64 = 1e-9;
-
-/// One axis of the cost model.
-#[derive(Clone, Debug)]
-pub struct AxisCost {
-    pub motion: AxisMotion,
-    /// Settle time, seconds, paid when the axis moves.
-    pub settle_s: f64,
-    /// For an azimuth axis that can go either way round: ticks per 360°; distances are taken
-    /// modulo it (the short way).
-    pub period_ticks: Option<f64>,
-}
-
-/// Move cost between joint positions (motor ticks, one coordinate per axis).
-#[derive(Clone, Debug)]
-pub struct CostModel {
-    pub axes: Vec<AxisCost>,
-}
-
-impl CostModel {
-    fn axis_distance(&self, k: usize, a: f64, b: f64) -> f64 {
-        let d = (a - b).abs();
-        match self.axes[k].period_ticks {
-            Some(p) => {
-                let m = d.rem_euclid(p);
-                m.min(p - m)
-            }
-            None => d,
-        }
-    }
-
-    /// Seconds of the move a → b: max over axes of the profile time, plus the longest settle
-    /// among the axes that move (a move of less than half a tick is no move).
-    pub fn cost(&self, a: &[f64], b: &[f64]) -> f64 {
-        self.cost_bounded(a, b, f64::INFINITY).unwrap_or(f64::INFINITY)
-    }
-
-    /// Like [`CostModel::cost`], but gives up (None) as soon as some axis alone exceeds `bound`.
-    fn cost_bounded(&self, a: &[f64], b: &[f64], bound: f64) -> Option<f64> {
-        let mut travel = 0.0f64;
-        let mut settle = 0.0f64;
-        for (k, ax) in self.axes.iter().enumerate() {
-            let d = self.axis_distance(k, a[k], b[k]);
-            if d >= 0.5 {
-                let t = ax.motion.profile_seconds(d);
-                if t > bound {
-                    return None;
-                }
-                travel = travel.max(t);
-                settle = settle.max(ax.settle_s);
-            }
-        }
-        Some(travel + settle)
-    }
-}
-
-/// Nodes (joint positions, `dims` per node, flat) and the cost model.
-pub struct Instance<'a> {
-    pub cost: &'a CostModel,
-    pub coords: &'a [f64],
-    pub dims: usize,
-}
-
-impl Instance<'_> {
-    fn n(&self) -> usize {
-        self.coords.len().checked_div(self.dims).unwrap_or(0)
-    }
-    fn node(&self, i: usize) -> &[f64] {
-        &self.coords[i * self.dims..(i + 1) * self.dims]
-    }
-    /// Cost between nodes `i` and `j`.
-    pub fn c(&self, i: usize, j: usize) -> f64 {
-        self.cost.cost(self.node(i), self.node(j))
-    }
-
-    /// Total cost of visiting `path` in order.
-    pub fn path_cost(&self, path: &[usize]) -> f64 {
-        path.windows(2).map(|w| self.c(w[0], w[1])).sum()
-    }
-
-    /// The K nearest neighbours of every node. Exact: nodes are scanned outwards in the order
-    /// of one non-periodic axis, whose profile time alone bounds the cost from below.
-    fn neighbours(&self, k: usize) -> Vec<Vec<usize>> {
-        let n = self.n();
-        let sort_axis = (0..self.dims)
-            .filter(|&a| self.cost.axes[a].period_ticks.is_none())
-            .max_by(|&a, &b| {
-                let spread = |ax: usize| {
-                    let (lo, hi) =
-                        (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), i| {
-                            let v = self.node(i)[ax];
-                            (lo.min(v), hi.max(v))
-                        });
-                    self.cost.axes[ax].motion.profile_seconds((hi - lo).max(0.0))
-                };
-                spread(a).total_cmp(&spread(b))
-            });
-        let mut order: Vec<usize> = (0..n).collect();
-        if let Some(ax) = sort_axis {
-            order.sort_by(|&a, &b| self.node(a)[ax].total_cmp(&self.node(b)[ax]));
-        }
-        let mut rank = vec![0; n];
-        for (r, &i) in order.iter().enumerate() {
-            rank[i] = r;
-        }
-        let mut out = Vec::with_capacity(n);
-        for u in 0..n {
-            let mut best: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
-            let bound = |best: &Vec<(f64, usize)>| {
-                if best.len() < k {
-                    f64::INFINITY
-                } else {
-                    best[k - 1].0
-                }
-            };
-            let consider = |v: usize, best: &mut Vec<(f64, usize)>| {
-                if let Some(c) = self.cost.cost_bounded(self.node(u), self.node(v), bound(best)) {
-                    if c < bound(best) {
-                        let at = best.partition_point(|&(bc, _)| bc <= c);
-                        best.insert(at, (c, v));
-                        best.truncate(k);
-                    }
-                }
-            };
-            let lower = |v: usize| match sort_axis {
-                Some(ax) => self.cost.axes[ax]
-                    .motion
-                    .profile_seconds((self.node(u)[ax] - self.node(v)[ax]).abs()),
-                None => 0.0,
-            };
-            let r = rank[u];
-            for &v in order[r + 1..].iter() {
-                if lower(v) > bound(&best) {
-                    break;
-                }
-                consider(v, &mut best);
-            }
-            for &v in order[..r].iter().rev() {
-                if lower(v) > bound(&best) {
-                    break;
-                }
-                consider(v, &mut best);
-            }
-            out.push(best.into_iter().map(|(_, v)| v).collect());
-        }
-        out
-    }
-}
 
 /// A good visiting order of nodes 1…n−1 starting from node 0 (the rig's start position):
 /// returned as the full path, `path[0] == 0`.
@@ -166,15 +22,28 @@ pub fn optimize(inst: &Instance<'_>) -> Vec<usize> {
     if n <= 2 {
         return (0..n).collect();
     }
-    let neigh = inst.neighbours(NEIGHBOURS.min(n - 1));
-    let mut path = nearest_neighbour(inst, &neigh);
-    improve(inst, &neigh, &mut path);
+    let t0 = std::time::Instant::now();
+    let neigh = neighbours(inst, NEIGHBOURS.min(n - 1));
+    let t1 = std::time::Instant::now();
+    let (mut path, scans) = nearest_neighbour(inst, &neigh);
+    let t2 = std::time::Instant::now();
+    let moves = improve(inst, &neigh, &mut path);
+    tracing::debug!(
+        nodes = n,
+        neighbours_s = (t1 - t0).as_secs_f64(),
+        nearest_neighbour_s = (t2 - t1).as_secs_f64(),
+        full_scans = scans,
+        improve_s = t2.elapsed().as_secs_f64(),
+        moves,
+        "ordered"
+    );
     path
 }
 
 /// Greedy path from node 0: always the cheapest unvisited node next (its neighbour list first,
 /// then a scan of all unvisited nodes).
-fn nearest_neighbour(inst: &Instance<'_>, neigh: &[Vec<usize>]) -> Vec<usize> {
+/// Also returns how many steps needed a scan of all unvisited nodes.
+fn nearest_neighbour(inst: &Instance<'_>, neigh: &[Vec<usize>]) -> (Vec<usize>, usize) {
     let n = inst.n();
     let mut unvisited: Vec<usize> = (1..n).collect();
     let mut slot: Vec<usize> = (0..n).map(|i| i.wrapping_sub(1)).collect();
@@ -183,6 +52,7 @@ fn nearest_neighbour(inst: &Instance<'_>, neigh: &[Vec<usize>]) -> Vec<usize> {
     let mut path = Vec::with_capacity(n);
     path.push(0);
     let mut cur = 0;
+    let mut scans = 0;
     while !unvisited.is_empty() {
         let near = neigh[cur]
             .iter()
@@ -192,6 +62,7 @@ fn nearest_neighbour(inst: &Instance<'_>, neigh: &[Vec<usize>]) -> Vec<usize> {
         let next = match near {
             Some(v) => v,
             None => {
+                scans += 1;
                 let mut best = (f64::INFINITY, unvisited[0]);
                 for &v in &unvisited {
                     if let Some(c) = inst.cost.cost_bounded(inst.node(cur), inst.node(v), best.0) {
@@ -212,11 +83,12 @@ fn nearest_neighbour(inst: &Instance<'_>, neigh: &[Vec<usize>]) -> Vec<usize> {
         path.push(next);
         cur = next;
     }
-    path
+    (path, scans)
 }
 
 /// 2-opt and Or-opt (segments of 1–3) over neighbour lists until no move improves the path.
-fn improve(inst: &Instance<'_>, neigh: &[Vec<usize>], path: &mut [usize]) {
+/// Returns the number of moves made.
+fn improve(inst: &Instance<'_>, neigh: &[Vec<usize>], path: &mut [usize]) -> usize {
     let n = path.len();
     let mut pos = vec![0; n];
     for (i, &v) in path.iter().enumerate() {
@@ -243,6 +115,7 @@ fn improve(inst: &Instance<'_>, neigh: &[Vec<usize>], path: &mut [usize]) {
             }
         }
     }
+    moves
 }
 
 /// Cost between the nodes at path positions i and j; a position past the end costs nothing.
@@ -271,12 +144,25 @@ fn try_two_opt(
 ) -> Option<[Option<usize>; 4]> {
     let n = path.len();
     let mut best: Option<(f64, usize, usize)> = None;
+    let pa = pos[a];
+    let succ = if pa + 1 < n { inst.c(a, path[pa + 1]) } else { 0.0 };
+    let pred = if pa >= 1 { inst.c(path[pa - 1], a) } else { 0.0 };
     for &c in neigh {
-        let (pa, pc) = (pos[a], pos[c]);
+        let ac = inst.c(a, c);
+        // Gain criterion: the new edge (a, c) must be cheaper than the edge at a it replaces
+        // (neighbours come cheapest first, so no later one can be).
+        if ac >= succ.max(pred) {
+            break;
+        }
+        let pc = pos[c];
         let (lo, hi) = (pa.min(pc), pa.max(pc));
-        // Successor form: new edges (p[lo], p[hi]) and (p[lo+1], p[hi+1]).
-        // Predecessor form: i = lo−1, j = hi−1, new edges (p[lo−1], p[hi−1]) and (p[lo], p[hi]).
-        let forms = [(Some(lo), hi), (lo.checked_sub(1), hi.wrapping_sub(1))];
+        // Successor form (replaces (a, succ a)): new edges (p[lo], p[hi]), (p[lo+1], p[hi+1]).
+        // Predecessor form (replaces (pred a, a)): i = lo−1, j = hi−1, new edges
+        // (p[lo−1], p[hi−1]) and (p[lo], p[hi]).
+        let forms = [
+            ((ac < succ).then_some(lo), hi),
+            (if ac < pred { lo.checked_sub(1) } else { None }, hi.wrapping_sub(1)),
+        ];
         for (i, j) in forms {
             let Some(i) = i else { continue };
             if j <= i + 1 || j >= n {
@@ -321,7 +207,11 @@ fn try_or_opt(
                 continue;
             }
             let (first, last) = (path[start], path[end]);
-            for &q in neigh[first].iter().chain(&neigh[last]) {
+            // Gain criterion: the new edge at q must cost less than removing the segment gains.
+            let near = |end_node: usize| {
+                neigh[end_node].iter().copied().take_while(move |&q| inst.c(end_node, q) < removal)
+            };
+            for q in near(first).chain(near(last)) {
                 let pq = pos[q];
                 for x in [pq, pq.wrapping_sub(1)] {
                     // Insert between positions x and x+1; neither may be in the segment and the
@@ -368,4 +258,15 @@ fn try_or_opt(
     };
     reindex(path, pos, range);
     Some(touched)
+}
+
+/// A lower bound on the cost of any path from node 0 through all nodes: every other node is
+/// entered by some edge, which costs at least its cheapest edge (costs are symmetric).
+pub fn entry_bound(inst: &Instance<'_>) -> f64 {
+    let n = inst.n();
+    if n < 2 {
+        return 0.0;
+    }
+    let near = neighbours(inst, 1);
+    (1..n).map(|v| near[v].first().map_or(0.0, |&u| inst.c(u, v))).sum()
 }

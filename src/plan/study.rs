@@ -17,6 +17,8 @@ pub struct StudyRow {
     pub strategy_order_s: f64,
     /// Move time in the optimized order.
     pub optimized_s: f64,
+    /// Lower bound on the move time of any order (Σ of each pose's cheapest move in).
+    pub bound_s: f64,
     /// The estimated rig time of the optimized plan.
     pub estimate_s: f64,
     /// Wall time of `Planner::plan` (generate, filter, order, estimate), seconds.
@@ -44,8 +46,8 @@ pub fn study_specs() -> Vec<StrategySpec> {
     };
     vec![
         grid(10.0, 30.0),
-        grid(5.0, 20.0),
-        grid(2.5, 12.0),
+        grid(5.0, 22.5),
+        grid(3.0, 12.0),
         rus(12, 10, 8),
         rus(20, 16, 12),
         rus(36, 30, 18),
@@ -60,6 +62,7 @@ pub fn run(planner: &Planner, specs: &[StrategySpec]) -> Result<Vec<StudyRow>, P
             let t0 = Instant::now();
             let plan = planner.plan(spec)?;
             let wall_s = t0.elapsed().as_secs_f64();
+            let bound_s = planner.order_bound(&plan.poses, &planner.kinematics.home_ticks())?;
             let (strategy_order_s, optimized_s) =
                 plan.order.as_ref().map_or((0.0, 0.0), |o| (o.strategy_order_s, o.optimized_s));
             Ok(StudyRow {
@@ -68,6 +71,7 @@ pub fn run(planner: &Planner, specs: &[StrategySpec]) -> Result<Vec<StudyRow>, P
                 rejected: plan.rejected.len(),
                 strategy_order_s,
                 optimized_s,
+                bound_s,
                 estimate_s: plan.estimate.as_ref().map_or(0.0, |e| e.total_s),
                 wall_s,
             })
@@ -82,9 +86,9 @@ impl fmt::Display for StudyTable<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "| strategy | params | poses | rejected | moves, strategy order | moves, optimized | shorter | estimate | planner wall |"
+            "| strategy | params | poses | rejected | moves, strategy order | moves, optimized | shorter | bound | estimate | planner wall |"
         )?;
-        writeln!(f, "|---|---|---:|---:|---:|---:|---:|---:|---:|")?;
+        writeln!(f, "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
         for r in self.0 {
             let params = match &r.strategy {
                 StrategySpec::Grid(g) => {
@@ -102,12 +106,13 @@ impl fmt::Display for StudyTable<'_> {
             };
             writeln!(
                 f,
-                "| {} | {params} | {} | {} | {:.0} s | {:.0} s | {shorter:.1} % | {:.0} s | {:.3} s |",
+                "| {} | {params} | {} | {} | {:.0} s | {:.0} s | {shorter:.1} % | {:.0} s | {:.0} s | {:.3} s |",
                 r.strategy.name(),
                 r.poses,
                 r.rejected,
                 r.strategy_order_s,
                 r.optimized_s,
+                r.bound_s,
                 r.estimate_s,
                 r.wall_s
             )?;
