@@ -24,7 +24,7 @@ pub mod synthetic;
 
 use std::collections::BTreeMap;
 
-use gonio_brdf::{Brdf, CookTorrance, Diffuse, FresnelKind, Material, Normalization};
+use gonio_brdf::{Brdf, Material};
 use levenberg_marquardt::LevenbergMarquardt;
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -154,9 +154,12 @@ fn kd_start(obs: &Observations, quantile: f64) -> [f64; 3] {
     })
 }
 
+/// A start: its (roughness, ior) if any, and the parameter vector u.
+type Start = (Option<(f64, f64)>, Vec<f64>);
+
 /// Starting points in u: for Cook–Torrance, each (m, n) of [`model::STARTS`] with ks chosen so
 /// the model's specular lobe matches the brightest excess over the diffuse level.
-fn starts(obs: &Observations, m: FitModel) -> Vec<(Option<(f64, f64)>, Vec<f64>)> {
+fn starts(obs: &Observations, m: FitModel) -> Vec<Start> {
     if m == FitModel::Lambert {
         return vec![(None, model::unbounded(m, kd_start(obs, 0.5), 0.0, 0.0, 0.0))];
     }
@@ -171,20 +174,7 @@ fn starts(obs: &Observations, m: FitModel) -> Vec<(Option<(f64, f64)>, Vec<f64>)
     model::STARTS
         .iter()
         .map(|&(m0, n0)| {
-            let unit = CookTorrance {
-                kd: [0.0; 3],
-                ks: [1.0; 3],
-                roughness: m0,
-                ior: n0,
-                normalization: if m == FitModel::CookTorrance {
-                    Normalization::Classic
-                } else {
-                    Normalization::Walter
-                },
-                diffuse: Diffuse::Lambert,
-                fresnel: FresnelKind::Exact,
-            }
-            .eval(obs.wi[peak], obs.wo[peak])[0];
+            let unit = model::lobe(m, m0, n0).eval(obs.wi[peak], obs.wo[peak])[0];
             let ks =
                 if excess > 0.0 && unit > 0.0 { (excess / unit).clamp(1e-3, 50.0) } else { 1e-2 };
             (Some((m0, n0)), model::unbounded(m, kd, ks, m0, n0))
@@ -232,19 +222,22 @@ pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError
     let n_res = 3 * obs.len();
     let dof = n_res - k;
     let chi2_red = chi2 / dof as f64;
-    let j = problem::jacobian(obs, m, u.as_slice());
-    let cov = report::covariance(&j, chi2_red, m.param_names()).map_err(|e| {
+    let bound = model::at_bound(m, u.as_slice());
+    let free: Vec<usize> = (0..k).filter(|&i| !bound[i]).collect();
+    let names: Vec<&str> = free.iter().map(|&i| m.param_names()[i]).collect();
+    let j = problem::jacobian(obs, m, u.as_slice()).select_columns(&free);
+    let cov = report::covariance(&j, chi2_red, &names).map_err(|e| {
         let specular = e.params.iter().any(|p| p == "roughness" || p == "ior" || p == "ks");
-        FitError::Degenerate {
-            model: m.name(),
-            params: e.params.join(", "),
-            why: e.why,
-            hint: if specular && m != FitModel::Lambert {
-                "; if the sample is matte, fit lambert (or auto)".into()
-            } else {
-                "; the samples cover too few distinct geometries".into()
-            },
-        }
+        let distinct = obs.distinct_geometries();
+        let hint = if distinct < needed {
+            let s = if distinct == 1 { "y" } else { "ies" };
+            format!("; only {distinct} distinct geometr{s} (θi, θo, φd) were measured")
+        } else if specular && m != FitModel::Lambert {
+            "; if the sample is matte, fit lambert (or auto)".into()
+        } else {
+            "; the samples miss the angles these parameters act on".into()
+        };
+        FitError::Degenerate { model: m.name(), params: e.params.join(", "), why: e.why, hint }
     })?;
     let (values, slopes) = model::physical(m, u.as_slice());
     let params = m
@@ -252,7 +245,8 @@ pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError
         .iter()
         .enumerate()
         .map(|(i, name)| {
-            let std = slopes[i].abs() * cov[(i, i)].sqrt();
+            let std =
+                free.iter().position(|&f| f == i).map(|c| slopes[i].abs() * cov[(c, c)].sqrt());
             (name.to_string(), ParamEstimate { value: values[i], std })
         })
         .collect();
@@ -273,10 +267,11 @@ pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError
         starts: reports,
         bic: BTreeMap::from([(m.name().to_string(), report::bic(chi2, k, n_res))]),
         rejected: BTreeMap::new(),
+        at_bound: (0..k).filter(|&i| bound[i]).map(|i| m.param_names()[i].to_string()).collect(),
         in_plane_only: obs.in_plane_only(),
         residual: format!(
-            "per channel: (y/σ)·ln((f_model + σ)/y), y = f + σ, where f > {LOG_SNR}σ; \
-             (f_model − f)/σ elsewhere"
+            "per channel: ln((f_model + σ)/(f + σ))·√((f_model + σ)(f + σ))/σ where \
+             f > {LOG_SNR}σ; (f_model − f)/σ elsewhere"
         ),
     };
     Ok(FitOutcome { material, report })

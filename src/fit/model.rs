@@ -97,6 +97,22 @@ pub fn physical(model: FitModel, u: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (value, slope)
 }
 
+/// Which parameters sit on a bound of their transform (within 1e-6 of the range's end, or
+/// ks < 1e-8): there the transform's slope vanishes, so the data no longer move them and their
+/// standard error is undefined. The fit then reports them as at a bound.
+pub fn at_bound(model: FitModel, u: &[f64]) -> Vec<bool> {
+    let (p, _) = physical(model, u);
+    p.iter()
+        .enumerate()
+        .map(|(i, &v)| match i {
+            0..=2 => !(1e-6..=1.0 - 1e-6).contains(&v),
+            3 => v < 1e-8,
+            4 => !(M_MIN + 1e-6..=M_MAX - 1e-6).contains(&v),
+            _ => !(IOR_MIN + 1e-6..=IOR_MAX - 1e-6).contains(&v),
+        })
+        .collect()
+}
+
 /// The parameter vector u of physical values (clamped strictly inside their ranges).
 pub fn unbounded(model: FitModel, kd: [f64; 3], ks: f64, m: f64, n: f64) -> Vec<f64> {
     let inside = |p: f64| p.clamp(1e-6, 1.0 - 1e-6);
@@ -129,6 +145,23 @@ pub fn material(model: FitModel, u: &[f64]) -> Material {
             fresnel: FresnelKind::Exact,
         }
         .into(),
+    }
+}
+
+/// The specular lobe alone (kd = 0, ks = 1) of a microfacet model at (m, n).
+pub fn lobe(model: FitModel, roughness: f64, ior: f64) -> CookTorrance {
+    CookTorrance {
+        kd: [0.0; 3],
+        ks: [1.0; 3],
+        roughness,
+        ior,
+        normalization: if model == FitModel::CookTorranceWalter {
+            Normalization::Walter
+        } else {
+            Normalization::Classic
+        },
+        diffuse: Diffuse::Lambert,
+        fresnel: FresnelKind::Exact,
     }
 }
 

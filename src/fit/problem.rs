@@ -1,6 +1,6 @@
 //! The least-squares problem: which samples take part (`Observations`), the weighted log-type
 //! residual, and the `levenberg_marquardt::LeastSquaresProblem` over the unbounded parameters
-//! with a central-difference Jacobian. Parameterization is `model`'s; statistics `report`'s.
+//! with a semi-analytic Jacobian. Parameterization is `model`'s; statistics `report`'s.
 
 use glam::DVec3;
 use gonio_brdf::Brdf;
@@ -95,13 +95,29 @@ impl Observations {
         self.f.is_empty()
     }
 
+    /// Number of distinct geometries (θi, θo, φd to 0.1°) among the samples.
+    pub fn distinct_geometries(&self) -> usize {
+        let mut keys: Vec<[i64; 3]> = self
+            .wi
+            .iter()
+            .zip(&self.wo)
+            .map(|(&a, &b)| {
+                let (ti, to, pd) = gonio_brdf::coords::to_isotropic(a, b);
+                [ti, to, pd].map(|x| (x.to_degrees() * 10.0).round() as i64)
+            })
+            .collect();
+        keys.sort_unstable();
+        keys.dedup();
+        keys.len()
+    }
+
     /// True when every sample lies in one plane of incidence (φo − φi ≡ 0 or 180° within
     /// 0.5°) — still enough for an isotropic model (see `fit`'s docs).
     pub fn in_plane_only(&self) -> bool {
         self.wi.iter().zip(&self.wo).all(|(&a, &b)| {
             let (_, _, pd) = gonio_brdf::coords::to_isotropic(a, b);
             let d = pd.to_degrees();
-            a.z > 0.99999 || b.z > 0.99999 || d < 0.5 || d > 179.5
+            a.z > 0.99999 || b.z > 0.99999 || !(0.5..=179.5).contains(&d)
         })
     }
 }
@@ -109,28 +125,61 @@ impl Observations {
 /// The weighted residual of one channel: model value `fm`, measurement `f` with standard
 /// error `sigma`.
 ///
-/// - f > LOG_SNR·σ: r = (y/σ)·ln((fm + σ)/y), y = f + σ — a log (relative) metric, scaled so
-///   that for fm near f it equals (fm − f)/σ (a χ² residual: reduced χ² ≈ 1 for a right model
-///   and right σ). It stays finite for fm → 0 and grows only logarithmically for fm ≫ f, so
-///   a bad start or an outlier cannot dominate the fit. The σ offset keeps the log finite.
+/// - f > LOG_SNR·σ: r = ln((fm + σ)/(f + σ)) · √((fm + σ)(f + σ)) / σ — a log (relative)
+///   metric scaled by the geometric mean of model and data, so that near the optimum it equals
+///   (fm − f)/σ (a χ² residual: reduced χ² ≈ 1 for a right model and right σ). Scaling by the
+///   data alone, (f + σ)/σ, would bias every estimate upwards by ≈ 1.5·(σ/f)² per sample (the
+///   noise then also sets the weights); the geometric mean cancels that second-order term, and
+///   the remaining bias is O((σ/f)⁴). Far from the optimum r grows only like √fm·ln fm and
+///   stays finite for fm → 0, so a bad start or an outlier cannot dominate. The σ offset keeps
+///   the logarithm finite.
 /// - f ≤ LOG_SNR·σ (dark regions, noise-level or negative values, which a log cannot take):
-///   r = (fm − f)/σ, the Gaussian residual — unbiased for values near zero, no clamping of
-///   negative measurements.
+///   r = (fm − f)/σ, the Gaussian residual — unbiased near zero, no clamping of negative
+///   measurements.
 #[inline]
 pub fn residual(fm: f64, f: f64, sigma: f64) -> f64 {
     if f > LOG_SNR * sigma {
-        let y = f + sigma;
-        (y / sigma) * ((fm + sigma) / y).ln()
+        let (a, y) = (fm + sigma, f + sigma);
+        (a / y).ln() * (a * y).sqrt() / sigma
     } else {
         (fm - f) / sigma
     }
 }
 
+/// d r / d fm of [`residual`] (analytic).
+#[inline]
+pub fn residual_slope(fm: f64, f: f64, sigma: f64) -> f64 {
+    if f > LOG_SNR * sigma {
+        let (a, y) = (fm + sigma, f + sigma);
+        (y / a).sqrt() * (1.0 + 0.5 * (a / y).ln()) / sigma
+    } else {
+        1.0 / sigma
+    }
+}
+
+/// The specular lobe S (1/sr, with F; Ks = 1) at every observation, for the microfacet models:
+/// the model is f_c = kd_c/π + ks·S (every observation is above the horizon).
+fn lobe_values(obs: &Observations, model: FitModel, roughness: f64, ior: f64) -> Vec<f64> {
+    let lobe = model::lobe(model, roughness, ior);
+    let mut v = vec![[0.0; 3]; obs.len()];
+    lobe.eval_batch(&obs.wi, &obs.wo, &mut v);
+    v.iter().map(|x| x[0]).collect()
+}
+
+/// Model values f per observation and channel for parameters `u`.
+fn model_values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64; 3]> {
+    let diffuse = [p[0], p[1], p[2]].map(|kd| kd * std::f64::consts::FRAC_1_PI);
+    if model == FitModel::Lambert {
+        return vec![diffuse; obs.len()];
+    }
+    let s = lobe_values(obs, model, p[4], p[5]);
+    s.iter().map(|&s| [0, 1, 2].map(|c| diffuse[c] + p[3] * s)).collect()
+}
+
 /// The residual vector (3 per sample, channel-major within a sample) of parameters `u`.
 pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64> {
-    let material = model::material(model, u);
-    let mut values = vec![[0.0; 3]; obs.len()];
-    material.eval_batch(&obs.wi, &obs.wo, &mut values);
+    let (p, _) = model::physical(model, u);
+    let values = model_values(obs, model, &p);
     DVector::from_iterator(
         3 * obs.len(),
         values
@@ -140,18 +189,35 @@ pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64>
     )
 }
 
-/// Central-difference Jacobian of [`residuals`] with respect to u (step 1e-6·(1 + |u_j|)).
+/// Jacobian of [`residuals`] with respect to u: analytic in kd and ks (the model is linear in
+/// them) and through the residual and the transforms; the lobe's derivatives in m and n by
+/// central differences (relative step 1e-6).
 pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> {
-    let mut j = DMatrix::zeros(3 * obs.len(), u.len());
-    let mut x = u.to_vec();
-    for k in 0..u.len() {
-        let h = 1e-6 * (1.0 + u[k].abs());
-        x[k] = u[k] + h;
-        let plus = residuals(obs, model, &x);
-        x[k] = u[k] - h;
-        let minus = residuals(obs, model, &x);
-        x[k] = u[k];
-        j.set_column(k, &((plus - minus) / (2.0 * h)));
+    let (p, slope) = model::physical(model, u);
+    let values = model_values(obs, model, &p);
+    let k = u.len();
+    let mut j = DMatrix::zeros(3 * obs.len(), k);
+    let lobe = (model != FitModel::Lambert).then(|| {
+        let d = |m: f64, n: f64, hm: f64, hn: f64| {
+            let (a, b) =
+                (lobe_values(obs, model, m + hm, n + hn), lobe_values(obs, model, m - hm, n - hn));
+            let h = 2.0 * (hm + hn);
+            a.iter().zip(&b).map(|(x, y)| (x - y) / h).collect::<Vec<f64>>()
+        };
+        let (m, n) = (p[4], p[5]);
+        (lobe_values(obs, model, m, n), d(m, n, 1e-6 * m, 0.0), d(m, n, 0.0, 1e-6 * n))
+    });
+    for i in 0..obs.len() {
+        for c in 0..3 {
+            let row = 3 * i + c;
+            let g = residual_slope(values[i][c], obs.f[i][c], obs.sigma[i][c]);
+            j[(row, c)] = g * std::f64::consts::FRAC_1_PI * slope[c];
+            if let Some((s, ds_dm, ds_dn)) = &lobe {
+                j[(row, 3)] = g * s[i] * slope[3];
+                j[(row, 4)] = g * p[3] * ds_dm[i] * slope[4];
+                j[(row, 5)] = g * p[3] * ds_dn[i] * slope[5];
+            }
+        }
     }
     j
 }
@@ -184,5 +250,34 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         let j = jacobian(self.obs, self.model, self.u.as_slice());
         j.iter().all(|v| v.is_finite()).then_some(j)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::synthetic::{noisy_samples, rig_poses};
+
+    /// The analytic/semi-analytic Jacobian against central differences of the residuals.
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let truth = gonio_brdf::Material::preset("red-plastic").unwrap();
+        let obs =
+            Observations::from_samples(&noisy_samples(&truth, &rig_poses(200, 1), 0.02, 1e-3, 2));
+        for model in FitModel::ALL {
+            let u = model::unbounded(model, [0.4, 0.1, 0.05], 0.3, 0.25, 1.6);
+            let u = &u[..model.n_params()];
+            let j = jacobian(&obs, model, u);
+            for k in 0..u.len() {
+                let h = 1e-6 * (1.0 + u[k].abs());
+                let (mut a, mut b) = (u.to_vec(), u.to_vec());
+                a[k] += h;
+                b[k] -= h;
+                let col = (residuals(&obs, model, &a) - residuals(&obs, model, &b)) / (2.0 * h);
+                let scale = col.amax().max(1e-12);
+                let err = (j.column(k) - &col).amax();
+                assert!(err <= 1e-6 * scale, "{model:?} column {k}: error {err:e} of {scale:e}");
+            }
+        }
     }
 }

@@ -10,10 +10,11 @@ use serde::{Deserialize, Serialize};
 use super::problem::Excluded;
 
 /// One fitted parameter: value and standard error (same units; kd, ks, m, n dimensionless).
+/// `std` is null for a parameter at a bound of its range (see `FitReport::at_bound`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamEstimate {
     pub value: f64,
-    pub std: f64,
+    pub std: Option<f64>,
 }
 
 /// One start of the multi-start search.
@@ -64,6 +65,10 @@ pub struct FitReport {
     /// Models `auto` tried but could not fit, with the reason.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub rejected: BTreeMap<String, String>,
+    /// Parameters that ended on a bound of their range (kd at 0 or 1, ks at 0, m or n at an
+    /// end): held there, no standard error. A sign that the model does not suit the data.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub at_bound: Vec<String>,
     /// Every sample in one plane of incidence (fittable for an isotropic model).
     pub in_plane_only: bool,
     /// The residual used, in words.
@@ -78,14 +83,15 @@ pub struct Unidentified {
     pub why: String,
 }
 
-/// In the unbounded coordinates u, a standard error above this means the parameter is not
-/// determined: ±1σ already spans most of its transformed range (logistic: 0.007…0.993).
+/// In the unbounded coordinates u, a standard error (unscaled, √((JᵀJ)⁻¹)ᵢᵢ) above this means
+/// the parameter is not determined: ±1σ already spans most of its transformed range
+/// (logistic: 0.007…0.993).
 pub const MAX_STD_U: f64 = 5.0;
 
 /// Parameter covariance in u from the Jacobian at the optimum: (JᵀJ)⁻¹·χ²_red. Checks
 /// identifiability first: a zero column (the residuals ignore the parameter), a correlation
-/// matrix with condition number above 1e12 (parameters that trade off exactly), or a standard
-/// error above [`MAX_STD_U`].
+/// matrix with condition number above 1e12 (parameters that trade off exactly), or an unscaled
+/// standard error above [`MAX_STD_U`].
 pub fn covariance(
     j: &DMatrix<f64>,
     chi2_red: f64,
@@ -114,15 +120,14 @@ pub fn covariance(
         }
         hi = hi.max(l);
     }
-    if !(lo > 1e-12 * hi) {
+    if lo.is_nan() || lo <= 1e-12 * hi {
         let v = eig.eigenvectors.column(lo_i);
         let params = (0..n).filter(|&i| v[i].abs() > 0.3).map(|i| names[i].to_string()).collect();
         return Err(Unidentified {
             params,
-            why: format!(
-                "they trade off exactly (condition number {:.1e})",
-                hi / lo.max(f64::MIN_POSITIVE)
-            ),
+            why: "they trade off exactly (the correlation matrix of JᵀJ has condition number \
+                  above 1e12)"
+                .into(),
         });
     }
     let Some(inv) = corr.try_inverse() else {
@@ -131,9 +136,14 @@ pub fn covariance(
             why: "JᵀJ is singular".into(),
         });
     };
-    let cov = DMatrix::from_fn(n, n, |a, b| inv[(a, b)] / (d[a] * d[b]) * chi2_red);
+    let info_inv = DMatrix::from_fn(n, n, |a, b| inv[(a, b)] / (d[a] * d[b]));
+    // Identifiability is a property of the design (JᵀJ), not of the misfit: judged before the
+    // χ²_red scaling, so a poor but determined fit (Lambert on a glossy sample) still reports.
     let wide: Vec<String> = (0..n)
-        .filter(|&i| !(cov[(i, i)].sqrt() <= MAX_STD_U))
+        .filter(|&i| {
+            let s = info_inv[(i, i)].sqrt();
+            s.is_nan() || s > MAX_STD_U
+        })
         .map(|i| names[i].to_string())
         .collect();
     if !wide.is_empty() {
@@ -142,7 +152,7 @@ pub fn covariance(
             why: "their standard errors span their whole ranges".into(),
         });
     }
-    Ok(cov)
+    Ok(info_inv * chi2_red)
 }
 
 /// BIC of a Gaussian fit with known σ: χ² + k·ln(n) (−2 ln L up to a constant).
