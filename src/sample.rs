@@ -9,9 +9,11 @@ use crate::pose::Pose;
 pub mod flags {
     /// Fewer than two frames of the bracket were valid in some channel.
     pub const FEW_FRAMES: u32 = 1 << 0;
-    /// The shortest exposure still saturated some pixel of the region of interest.
+    /// The shortest exposure still saturated some pixel of the region of interest (the value
+    /// is then a lower bound).
     pub const SATURATED: u32 = 1 << 1;
-    /// The longest exposure stayed under the noise floor (value is an upper bound).
+    /// The longest exposure stayed under the noise floor: the value is an unbiased estimate
+    /// near zero with its standard error, not a detection.
     pub const UNDER_NOISE: u32 = 1 << 2;
     /// The light was occluded at this pose (value is dark).
     pub const OCCLUDED: u32 = 1 << 3;
