@@ -2,13 +2,6 @@
 //! reachability rules (grazing, light/camera separation, soft limits, missing axes) checked
 //! before any Goal Position exists, and the inverse (ticks → the actual `Pose`).
 //! Does not own move timing (`motion`) or talk to the bus.
-//!
-//! Geometry: an arm sets a signed polar angle in its plane; without a turntable for its azimuth
-//! the plane is the rig's φ = 0 plane, so negative angles are the far side (φ = 180°). A pose
-//! whose φi is neither 0° nor 180° therefore needs a `phi_i` or `sample_phi` axis; on the
-//! default rig it is `NoAxisFor { phi_i }`. (For isotropic materials the planner may rotate such
-//! a pose about the normal first — explicitly, see `plan` — kinematics never does it silently.)
-//! A sample turntable at angle s shows a rig azimuth α as the sample azimuth α − s.
 
 use serde::{Deserialize, Serialize};
 
@@ -90,6 +83,13 @@ struct AxisKin {
 }
 
 /// The configured rig's geometry.
+///
+/// An arm sets a signed polar angle in its plane; without a turntable for its azimuth the plane
+/// is the rig's φ = 0 plane, so negative angles are the far side (φ = 180°). A pose whose φi is
+/// neither 0° nor 180° therefore needs a `phi_i` or `sample_phi` axis; on the default rig it is
+/// `NoAxisFor { phi_i }`. (For isotropic materials the planner may rotate such a pose about the
+/// normal first — explicitly, see `plan::isotropic_rotation` — kinematics never does it.)
+/// A sample turntable at angle s shows a rig azimuth α as the sample azimuth α − s.
 #[derive(Clone, Debug)]
 pub struct Kinematics {
     axes: Vec<AxisKin>,

@@ -1,9 +1,7 @@
-//! Ordering poses to minimize total move time: a move costs the slowest axis's trapezoidal
-//! time plus settle (`motion`); the order is an open path from the rig's start position built by
-//! nearest neighbour and improved by 2-opt and Or-opt moves restricted to each pose's K nearest
-//! neighbours (`neighbours`) with the gain criterion (a new edge must be cheaper than the one it
-//! replaces at the same node) and a don't-look queue. Knows joint positions only — poses and
-//! kinematics are `mod`'s, the cost model `cost`'s.
+//! Ordering poses to minimize total move time (cost model: `cost`): an open path from the rig's
+//! start built by nearest neighbour, improved by 2-opt and Or-opt over each node's K nearest
+//! neighbours (`neighbours`) with the gain criterion and a don't-look queue. Joint positions
+//! only — poses and kinematics are `mod`'s.
 
 use std::collections::VecDeque;
 
