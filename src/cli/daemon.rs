@@ -9,6 +9,7 @@ use std::sync::Arc;
 use anyhow::Context;
 
 use crate::config::RigConfig;
+use crate::daemon::runner::SimClock;
 use crate::daemon::{self, Options};
 
 #[derive(Debug, clap::Args)]
@@ -27,6 +28,13 @@ pub struct Args {
     /// Token file [default: STATE/token]; created (mode 0600, random) if missing.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// Simulated rig only: run the simulator's clock this many times real time.
+    #[arg(long, default_value_t = 1.0, conflicts_with = "virtual_clock")]
+    pub time_scale: f64,
+    /// Simulated rig only: a virtual clock — captures run as fast as the CPU allows, with rig
+    /// time exact and unaffected by load (CI, demos, studies).
+    #[arg(long)]
+    pub virtual_clock: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -39,6 +47,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => daemon::default_state_dir()
             .context("no state directory: pass --state DIR (or set $GONIO_STATE)")?,
     };
+    if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
+        anyhow::bail!("--time-scale must be a positive number, got {}", args.time_scale);
+    }
+    let clock =
+        if args.virtual_clock { SimClock::Virtual } else { SimClock::Scaled(args.time_scale) };
     let mut opts = Options::new(args.listen, state_dir);
     opts.token_file = args.token_file;
     let token_path = opts.token_path();
@@ -47,7 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .build()
         .context("starting the async runtime")?;
     rt.block_on(async move {
-        let backend = daemon::runner::EngineBackend::open(config).await?;
+        let backend = daemon::runner::EngineBackend::open(config, clock).await?;
         let ready = |addr: SocketAddr| {
             println!("gonio daemon listening on http://{addr} (token: {})", token_path.display());
         };

@@ -107,8 +107,32 @@ pub fn router(app: Arc<App>, token: Token, body_limit: usize) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(middleware::from_fn_with_state(body_limit, reject_oversized))
         .layer(middleware::from_fn_with_state(token, require_token))
         .with_state(ctx)
+}
+
+/// Middleware: 413 before reading anything when `Content-Length` is over the limit (so a client
+/// that sent `Expect: 100-continue` never has to send the body). Bodies without a length are
+/// cut off by `DefaultBodyLimit` while they are read.
+async fn reject_oversized(
+    State(limit): State<usize>,
+    req: axum::extract::Request,
+    next: middleware::Next,
+) -> Response {
+    let declared = req
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    match declared {
+        Some(n) if n > limit as u64 => ApiError::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            format!("request body of {n} bytes is larger than the {limit}-byte limit"),
+        )
+        .into_response(),
+        _ => next.run(req).await,
+    }
 }
 
 /// Reads and ignores a request body the endpoint does not use, so the connection stays usable

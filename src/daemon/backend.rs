@@ -122,8 +122,13 @@ pub trait Backend: Send + Sync + 'static {
     /// The rig's live status as JSON, or `Ok(None)` when a capture holds the rig right now.
     fn status(&self) -> BoxFuture<'_, Result<Option<Value>, String>>;
 
-    /// Goal := present position on every axis. Only called when no capture holds the rig.
-    fn stop_motion(&self) -> BoxFuture<'_, Result<(), String>>;
+    /// Goal := present position on every axis, then each axis's goal and present position as
+    /// the devices report them once at rest (or when `settle_within` has passed). Only called
+    /// when no capture holds the rig.
+    fn stop_motion(
+        &self,
+        settle_within: std::time::Duration,
+    ) -> BoxFuture<'_, Result<Value, String>>;
 
     /// Plan indices already measured in a run file, if it exists and opens.
     fn measured(&self, run: &Path) -> Option<usize>;

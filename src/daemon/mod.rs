@@ -8,6 +8,7 @@ pub mod auth;
 pub mod backend;
 pub mod hub;
 pub mod jobs;
+pub mod rig_thread;
 pub mod runner;
 pub mod signals;
 pub mod sse;
@@ -33,11 +34,12 @@ pub const DEFAULT_BODY_LIMIT: usize = 8 * 1024 * 1024;
 /// Token file name inside the state directory.
 pub const TOKEN_FILE: &str = "token";
 
-/// How long the running capture gets to stop after a signal before it is recorded as
-/// interrupted regardless; the rest of the 2 s budget is motion stop and connection close.
-const STOP_GRACE: Duration = Duration::from_millis(1200);
-const MOTION_STOP_GRACE: Duration = Duration::from_millis(300);
-const CLOSE_GRACE: Duration = Duration::from_millis(300);
+/// From a signal to returning: under the 2 s the issue allows, with room for process exit.
+const EXIT_BUDGET: Duration = Duration::from_millis(1800);
+/// The last part of the budget kept for stopping motion (and reading it back) and closing.
+const MOTION_STOP_SHARE: Duration = Duration::from_millis(700);
+/// The last part of the budget kept for closing connections.
+const CLOSE_SHARE: Duration = Duration::from_millis(150);
 
 /// How the daemon is started.
 #[derive(Clone, Debug)]
@@ -93,6 +95,24 @@ fn create_private_dir(path: &Path) -> Result<(), DaemonError> {
         .map_err(|source| DaemonError::StateDir { path: path.to_owned(), source })
 }
 
+/// Where the daemon records how it left the rig when it stopped (`<state>/last-stop.json`):
+/// the reason and each axis's goal and present position read back from the devices.
+pub const LAST_STOP_FILE: &str = "last-stop.json";
+
+fn record_stop(state_dir: &Path, reason: &str, stopped: serde_json::Value) {
+    if let Some(e) = stopped.get("error") {
+        tracing::error!("{e}");
+    }
+    let doc = serde_json::json!({"reason": reason, "unix_s": jobs::unix_now(), "motion": stopped});
+    let path = state_dir.join(LAST_STOP_FILE);
+    let tmp = state_dir.join(format!("{LAST_STOP_FILE}.tmp"));
+    let written =
+        std::fs::write(&tmp, format!("{doc:#}\n")).and_then(|()| std::fs::rename(&tmp, &path));
+    if let Err(e) = written {
+        tracing::error!("writing {}: {e}", path.display());
+    }
+}
+
 /// Runs the daemon until `shutdown` resolves (with the reason, e.g. "SIGTERM"): binds, calls
 /// `on_ready` with the bound address, serves, then stops motion, records the running job as
 /// interrupted and returns within about 2 s of the signal.
@@ -137,7 +157,7 @@ pub async fn serve(
         r = &mut server => {
             // The server ended on its own: an I/O error. Stop the rig the same way.
             app.begin_shutdown("the HTTP server stopped");
-            let _ = tokio::time::timeout(STOP_GRACE, &mut worker).await;
+            let _ = tokio::time::timeout(EXIT_BUDGET, &mut worker).await;
             return match r {
                 Ok(Ok(())) => Ok(()),
                 Ok(Err(e)) => Err(DaemonError::Serve(e)),
@@ -146,25 +166,33 @@ pub async fn serve(
         }
     };
     tracing::warn!("{reason}: stopping motion and shutting down");
+    let deadline = tokio::time::Instant::now() + EXIT_BUDGET;
     app.begin_shutdown(&format!("daemon stopped by {reason}"));
-    if tokio::time::timeout(STOP_GRACE, &mut worker).await.is_err() {
-        tracing::error!(
-            "the running capture did not stop within {STOP_GRACE:?}; recorded as interrupted"
-        );
+    if tokio::time::timeout_at(deadline - MOTION_STOP_SHARE, &mut worker).await.is_err() {
+        tracing::error!("the running capture did not stop in time; recorded as interrupted");
         app.interrupt_running_now(&format!(
             "daemon stopped by {reason} (capture did not stop in time)"
         ));
         worker.abort();
+    } else {
+        tracing::info!("capture stopped; stopping motion");
+        let stop_by = deadline - CLOSE_SHARE;
+        // Leave the rig thread a margin to answer before the deadline.
+        let settle = stop_by
+            .saturating_duration_since(tokio::time::Instant::now())
+            .saturating_sub(CLOSE_SHARE);
+        let stopped = match tokio::time::timeout_at(stop_by, app.backend.stop_motion(settle)).await
+        {
+            Ok(Ok(axes)) => axes,
+            Ok(Err(e)) => serde_json::json!({"error": format!("stopping motion: {e}")}),
+            Err(_) => serde_json::json!({"error": "stopping motion timed out"}),
+        };
+        record_stop(&opts.state_dir, &reason, stopped);
     }
-    if app.idle() {
-        match tokio::time::timeout(MOTION_STOP_GRACE, app.backend.stop_motion()).await {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => tracing::error!("stopping motion: {e}"),
-            Err(_) => tracing::error!("stopping motion timed out"),
-        }
-    }
-    if tokio::time::timeout(CLOSE_GRACE, &mut server).await.is_err() {
+    tracing::info!("closing connections");
+    if tokio::time::timeout_at(deadline, &mut server).await.is_err() {
         server.abort();
     }
+    tracing::info!("stopped");
     Ok(())
 }

@@ -1,18 +1,24 @@
 //! `EngineBackend`: the daemon's `Backend` over the real instrument — `plan` for requests,
 //! `engine::capture` on one `rig::Rig` for jobs, `store` for run files and `export` for their
-//! CSV/JSON. The only daemon module that knows those modules' APIs.
+//! CSV/JSON. The only daemon module that knows those modules' APIs; the rig itself runs on
+//! `rig_thread`.
 
 use std::path::Path;
+use std::sync::atomic::Ordering;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use futures::future::BoxFuture;
 use serde_json::{json, Value};
-use tokio::sync::broadcast;
+use tokio::sync::{broadcast, oneshot};
 
 use super::backend::{
-    Backend, ExportFormat, PlanSource, PrepareError, Prepared, RunRequest, RunSummary,
+    Backend, ExportFormat, Outcome, PlanSource, PrepareError, Prepared, RunRequest, RunSummary,
 };
+pub use super::rig_thread::SimClock;
+use super::rig_thread::{self, RigCmd, RigThread};
 use crate::config::RigConfig;
-use crate::engine::{Event, JobControl};
+use crate::engine::{CaptureJob, Event, JobControl};
 use crate::plan::{Plan, Planner, StrategySpec};
 use crate::store::RunStore;
 
@@ -21,15 +27,36 @@ use crate::store::RunStore;
 #[error("opening the rig: {0}")]
 pub struct OpenError(String);
 
-/// The real instrument: one rig (bus + camera) and a planner for its config.
+/// Status reads from the bus at most this often; in between (and during a capture) the rig's
+/// last published status is returned.
+const REFRESH_EVERY: Duration = Duration::from_millis(200);
+const REFRESH_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// The real instrument: the rig on its own thread and a planner for its config.
 pub struct EngineBackend {
     planner: Planner,
+    rig: RigThread,
+    last_refresh: Mutex<Option<Instant>>,
 }
 
 impl EngineBackend {
-    /// Opens the rig of `config` (for port "sim", the in-process simulator). Nothing moves.
-    pub async fn open(config: RigConfig) -> Result<Self, OpenError> {
-        Ok(Self { planner: Planner::new(&config) })
+    /// Opens the rig of `config` on its own thread (for port "sim", the in-process simulator
+    /// with `clock`). Nothing moves.
+    pub async fn open(config: RigConfig, clock: SimClock) -> Result<Self, OpenError> {
+        let planner = Planner::new(&config);
+        let rig = rig_thread::start(config, clock).await.map_err(OpenError)?;
+        Ok(Self { planner, rig, last_refresh: Mutex::new(None) })
+    }
+
+    /// The in-process simulator behind a simulated rig (its ground truth), if any.
+    pub fn sim(&self) -> Option<&gonio_sim::SimRig> {
+        self.rig.sim.as_ref()
+    }
+
+    fn cached_status(&self, read: &str) -> Result<Option<Value>, String> {
+        let mut v = serde_json::to_value(&*self.rig.status.borrow()).map_err(|e| e.to_string())?;
+        v["read"] = json!(read);
+        Ok(Some(v))
     }
 
     /// Every unreachable pose of `plan`, with index, pose, rule and reason.
@@ -98,20 +125,81 @@ impl Backend for EngineBackend {
 
     fn run<'a>(
         &'a self,
-        _req: &'a RunRequest,
-        _control: &'a JobControl,
-        _events: &'a broadcast::Sender<Event>,
+        req: &'a RunRequest,
+        control: &'a JobControl,
+        events: &'a broadcast::Sender<Event>,
     ) -> BoxFuture<'a, Result<RunSummary, String>> {
-        // PENDING(lead): wire `engine::capture` here once it lands.
-        Box::pin(async { Err("the capture engine is not wired into the daemon yet".to_owned()) })
+        Box::pin(async move {
+            let plan: Plan = serde_json::from_value(req.plan.clone())
+                .map_err(|e| format!("the job's stored plan does not parse: {e}"))?;
+            let job = CaptureJob {
+                plan,
+                out: req.out.clone(),
+                label: req.label.clone(),
+                resume: req.resume && req.out.exists(),
+            };
+            let (reply, rx) = oneshot::channel();
+            let cmd = RigCmd::Capture {
+                job: Box::new(job),
+                control: control.clone(),
+                events: events.clone(),
+                reply,
+            };
+            self.rig.tx.send(cmd).map_err(|_| "the rig thread has stopped".to_owned())?;
+            let s =
+                rx.await.map_err(|_| "the rig thread stopped during the capture".to_owned())??;
+            let outcome = Outcome::parse(&s.outcome).unwrap_or(Outcome::Failed);
+            Ok(RunSummary {
+                outcome,
+                done: s.done,
+                total: s.total,
+                rig_time_s: s.rig_time_s,
+                wall_time_s: s.wall_time_s,
+                message: (outcome == Outcome::Failed)
+                    .then(|| format!("engine outcome {:?}", s.outcome)),
+            })
+        })
     }
 
     fn status(&self) -> BoxFuture<'_, Result<Option<Value>, String>> {
-        Box::pin(async { Err("rig status is not wired into the daemon yet".to_owned()) })
+        Box::pin(async move {
+            if self.rig.busy.load(Ordering::SeqCst) {
+                return self.cached_status("capture");
+            }
+            {
+                let mut last = self.last_refresh.lock().unwrap_or_else(|p| p.into_inner());
+                if last.is_some_and(|t| t.elapsed() < REFRESH_EVERY) {
+                    return self.cached_status("recent");
+                }
+                *last = Some(Instant::now());
+            }
+            let (reply, rx) = oneshot::channel();
+            self.rig
+                .tx
+                .send(RigCmd::Refresh { reply })
+                .map_err(|_| "the rig thread has stopped".to_owned())?;
+            match tokio::time::timeout(REFRESH_TIMEOUT, rx).await {
+                Ok(Ok(Ok(st))) => {
+                    let mut v = serde_json::to_value(&st).map_err(|e| e.to_string())?;
+                    v["read"] = json!("bus");
+                    Ok(Some(v))
+                }
+                Ok(Ok(Err(e))) => Err(e),
+                // A capture took the rig meanwhile, or the bus is slow: the last known status.
+                Ok(Err(_)) | Err(_) => self.cached_status("capture"),
+            }
+        })
     }
 
-    fn stop_motion(&self) -> BoxFuture<'_, Result<(), String>> {
-        Box::pin(async { Ok(()) })
+    fn stop_motion(&self, settle_within: Duration) -> BoxFuture<'_, Result<Value, String>> {
+        Box::pin(async move {
+            let (reply, rx) = oneshot::channel();
+            self.rig
+                .tx
+                .send(RigCmd::Stop { settle_within, reply })
+                .map_err(|_| "the rig thread has stopped".to_owned())?;
+            rx.await.map_err(|_| "the rig thread stopped".to_owned())?
+        })
     }
 
     fn measured(&self, run: &Path) -> Option<usize> {

@@ -1,7 +1,7 @@
 //! The daemon's shared state: every job (record + event hub), the queue (one running, the rest
 //! in order), the running job's control handle, and the transitions the API asks for (submit,
-//! pause, resume, abort, e-stop) and the worker reports. Owns no HTTP (`api`) and no capture
-//! (`backend`); the worker loop that runs jobs is `worker`.
+//! pause, resume, abort, e-stop) and shutdown. Owns no HTTP (`api`) and no capture (`backend`);
+//! the worker's side (taking jobs, applying engine events, recording outcomes) is `worker`.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
@@ -17,6 +17,9 @@ use super::jobs::{
     check_name, unix_now, JobDb, JobDbError, JobRecord, JobRequest, JobState, JobView,
 };
 use crate::engine::JobControl;
+
+/// How long an idle e-stop waits for the axes to come to rest before it answers.
+const ESTOP_SETTLE: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Why a request on the job table was refused.
 #[derive(Debug, thiserror::Error)]
@@ -35,25 +38,25 @@ pub enum JobError {
     Store(#[from] JobDbError),
 }
 
-struct Entry {
-    rec: JobRecord,
-    hub: Arc<Hub>,
+pub(super) struct Entry {
+    pub(super) rec: JobRecord,
+    pub(super) hub: Arc<Hub>,
     /// The next attempt continues the run store.
-    resume: bool,
+    pub(super) resume: bool,
 }
 
-struct Running {
-    seq: u64,
-    control: JobControl,
+pub(super) struct Running {
+    pub(super) seq: u64,
+    pub(super) control: JobControl,
     /// Set by e-stop or a signal: the reason the job is interrupted rather than aborted.
-    stop_reason: Option<String>,
+    pub(super) stop_reason: Option<String>,
 }
 
 #[derive(Default)]
-struct Jobs {
-    map: BTreeMap<u64, Entry>,
-    queue: VecDeque<u64>,
-    running: Option<Running>,
+pub(super) struct Jobs {
+    pub(super) map: BTreeMap<u64, Entry>,
+    pub(super) queue: VecDeque<u64>,
+    pub(super) running: Option<Running>,
 }
 
 /// A job the worker should run now.
@@ -69,8 +72,8 @@ pub struct App {
     db: JobDb,
     runs_dir: PathBuf,
     jobs: Mutex<Jobs>,
-    wake: Notify,
-    shutdown: watch::Sender<bool>,
+    pub(super) wake: Notify,
+    pub(super) shutdown: watch::Sender<bool>,
     status_cache: Mutex<Option<Value>>,
     started: Instant,
     info: Value,
@@ -126,7 +129,7 @@ impl App {
         }))
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Jobs> {
+    pub(super) fn lock(&self) -> std::sync::MutexGuard<'_, Jobs> {
         // Plain data; a panicked holder cannot leave it half-written in a way that matters more
         // than refusing every later request would.
         self.jobs.lock().unwrap_or_else(|p| p.into_inner())
@@ -148,7 +151,7 @@ impl App {
     }
 
     /// Persists and publishes a state change of `seq` (the lock is held by the caller).
-    fn commit(&self, jobs: &mut Jobs, seq: u64) -> Result<JobView, JobError> {
+    pub(super) fn commit(&self, jobs: &mut Jobs, seq: u64) -> Result<JobView, JobError> {
         let view = {
             let e = jobs.map.get_mut(&seq).ok_or_else(|| JobError::NotFound(seq.to_string()))?;
             e.rec.view.updated_unix_s = unix_now();
@@ -353,12 +356,12 @@ impl App {
             (running, held)
         };
         let motion = if running.is_none() {
-            match self.backend.stop_motion().await {
-                Ok(()) => json!("stopped"),
-                Err(e) => json!(format!("stop failed: {e}")),
+            match self.backend.stop_motion(ESTOP_SETTLE).await {
+                Ok(axes) => json!({"stopped": axes}),
+                Err(e) => json!({"error": format!("stop failed: {e}")}),
             }
         } else {
-            json!("stopping with the running job")
+            json!({"stopping": "with the running job"})
         };
         json!({
             "stopped_job": running.map(|s| s.to_string()),
@@ -396,106 +399,6 @@ impl App {
             "queued": jobs.queue.len(),
             "shutting_down": *self.shutdown.borrow(),
         })
-    }
-
-    // ---- the worker's side ----
-
-    /// Waits for the next queued job and marks it running; `None` once shutting down.
-    pub async fn next_job(&self) -> Option<Ticket> {
-        let mut shutdown = self.shutdown.subscribe();
-        loop {
-            if *shutdown.borrow_and_update() {
-                return None;
-            }
-            {
-                let mut jobs = self.lock();
-                if let Some(seq) = jobs.queue.pop_front() {
-                    let control = JobControl::new();
-                    let (name, label, plan, resume) = {
-                        let e = jobs.map.get_mut(&seq)?;
-                        e.rec.view.state = JobState::Running;
-                        e.rec.view.attempts += 1;
-                        e.rec.view.message = None;
-                        let r = e.resume;
-                        e.resume = true;
-                        (e.rec.view.name.clone(), e.rec.view.label.clone(), e.rec.plan.clone(), r)
-                    };
-                    jobs.running =
-                        Some(Running { seq, control: control.clone(), stop_reason: None });
-                    let _ = self.commit(&mut jobs, seq);
-                    let req = RunRequest { plan, out: self.run_path(&name), label, resume };
-                    return Some(Ticket { seq, req, control });
-                }
-            }
-            tokio::select! {
-                _ = self.wake.notified() => {}
-                _ = shutdown.changed() => {}
-            }
-        }
-    }
-
-    /// Applies an engine event of job `seq` to its record and publishes it.
-    pub fn on_event(&self, seq: u64, event: &crate::engine::Event) {
-        use crate::engine::Event as E;
-        let value = serde_json::to_value(event).unwrap_or_else(
-            |e| json!({"type": "warning", "message": format!("unserializable event: {e}")}),
-        );
-        let mut jobs = self.lock();
-        let Some(e) = jobs.map.get_mut(&seq) else { return };
-        e.hub.publish(&value, false);
-        let v = &mut e.rec.view;
-        let new_state = match event {
-            E::Started { done, total, .. } => {
-                (v.done, v.total) = (*done, *total);
-                None
-            }
-            E::Progress { done, total, rig_time_s, wall_time_s, .. } => {
-                (v.done, v.total) = (*done, *total);
-                (v.rig_time_s, v.wall_time_s) = (Some(*rig_time_s), Some(*wall_time_s));
-                None
-            }
-            E::Paused => Some(JobState::Paused),
-            E::Resumed => Some(JobState::Running),
-            _ => None,
-        };
-        if let Some(s) = new_state {
-            if v.state != s && !v.state.is_final() {
-                v.state = s;
-                let _ = self.commit(&mut jobs, seq);
-            }
-        }
-    }
-
-    /// Records how a capture attempt ended and frees the rig for the next job.
-    pub fn finish(&self, seq: u64, result: Result<super::backend::RunSummary, String>) {
-        use super::backend::Outcome;
-        let shutting_down = *self.shutdown.borrow();
-        let mut jobs = self.lock();
-        let stop_reason = jobs.running.take().filter(|r| r.seq == seq).and_then(|r| r.stop_reason);
-        let Some(e) = jobs.map.get_mut(&seq) else { return };
-        let v = &mut e.rec.view;
-        let (state, message) = match result {
-            Ok(s) => {
-                (v.done, v.total) = (s.done, s.total);
-                (v.rig_time_s, v.wall_time_s) = (Some(s.rig_time_s), Some(s.wall_time_s));
-                match s.outcome {
-                    Outcome::Completed => (JobState::Completed, None),
-                    Outcome::Aborted if stop_reason.is_none() => (JobState::Aborted, s.message),
-                    Outcome::Failed => (JobState::Failed, s.message),
-                    _ => (JobState::Interrupted, stop_reason.or(s.message)),
-                }
-            }
-            Err(msg) => (JobState::Failed, Some(msg)),
-        };
-        let (state, message) =
-            if shutting_down && state != JobState::Completed && state != JobState::Failed {
-                (JobState::Interrupted, message.or(Some("the daemon was stopped".into())))
-            } else {
-                (state, message)
-            };
-        v.state = state;
-        v.message = message;
-        let _ = self.commit(&mut jobs, seq);
     }
 
     /// Starts shutting down: no new jobs start; the running one is e-stopped (its run stays

@@ -118,9 +118,9 @@ impl Backend for FakeRig {
         Box::pin(async { Ok(Some(json!({"axes": []}))) })
     }
 
-    fn stop_motion(&self) -> BoxFuture<'_, Result<(), String>> {
+    fn stop_motion(&self, _settle_within: Duration) -> BoxFuture<'_, Result<Value, String>> {
         self.motion_stops.fetch_add(1, Ordering::SeqCst);
-        Box::pin(async { Ok(()) })
+        Box::pin(async { Ok(json!({"axes": []})) })
     }
 
     fn measured(&self, run: &Path) -> Option<usize> {
@@ -268,6 +268,34 @@ fn raw(
     )
 }
 
+/// Sends only the head of a POST with `Expect: 100-continue` and the given length, then reads
+/// the daemon's answer.
+fn expect_continue(d: &TestDaemon, token: &str, len: usize) -> (u16, Value) {
+    use std::io::{Read, Write};
+    let addr = d.url.trim_start_matches("http://");
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    write!(
+        s,
+        "POST /v1/jobs HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\
+         Content-Type: application/json\r\nContent-Length: {len}\r\nExpect: 100-continue\r\n\r\n"
+    )
+    .unwrap();
+    let mut buf = Vec::new();
+    let mut chunk = [0u8; 4096];
+    // The answer is small: read until the JSON body is complete.
+    while !String::from_utf8_lossy(&buf).trim_end().ends_with('}') {
+        match s.read(&mut chunk) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => buf.extend_from_slice(&chunk[..n]),
+        }
+    }
+    let text = String::from_utf8_lossy(&buf).into_owned();
+    let status = text.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let body = text.split("\r\n\r\n").nth(1).unwrap_or_default();
+    (status, serde_json::from_str(body).unwrap_or_else(|_| panic!("answer {text:?}")))
+}
+
 /// method, path, token, (content type, body), expected status, text the error must contain.
 type Case<'a> = (&'a str, &'a str, Option<&'a str>, Option<(&'a str, Vec<u8>)>, u16, &'a str);
 
@@ -278,11 +306,6 @@ fn auth_and_the_bad_request_table_answer_json_4xx() {
     let t = d.token.clone();
     let tok = Some(t.as_str());
     let j = |v: Value| Some(("application/json", v.to_string().into_bytes()));
-    let huge = format!(
-        "{{\"name\":\"x\",\"plan\":{{\"poses\":[{}]}}}}",
-        vec!["{\"theta_i_deg\":1}"; 600_000].join(",")
-    );
-    assert!(huge.len() > super::DEFAULT_BODY_LIMIT);
     submit(&d.client(), "taken", 1);
     let cases: Vec<Case> = vec![
         ("GET", "/v1/status", None, None, 401, "missing"),
@@ -332,7 +355,6 @@ fn auth_and_the_bad_request_table_answer_json_4xx() {
             "invalid plan",
         ),
         ("POST", "/v1/jobs", tok, Some(("text/plain", b"{}".to_vec())), 415, "Content-Type"),
-        ("POST", "/v1/jobs", tok, Some(("application/json", huge.into_bytes())), 413, "limit"),
         ("GET", "/v1/jobs/999", tok, None, 404, "999"),
         ("GET", "/v1/jobs/abc", tok, None, 404, "abc"),
         ("POST", "/v1/jobs/999/pause", tok, None, 404, "999"),
@@ -349,6 +371,10 @@ fn auth_and_the_bad_request_table_answer_json_4xx() {
         assert_eq!(status, want, "{method} {path}: {v}");
         assert!(err.contains(needle), "{method} {path}: {err:?} lacks {needle:?}");
     }
+    // Oversized: the daemon answers from the declared length; the client never sends the body.
+    let (status, v) = expect_continue(&d, &t, super::DEFAULT_BODY_LIMIT + 1);
+    assert_eq!(status, 413, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("limit"), "{v}");
     let (_, v) = raw(
         &d,
         "POST",
