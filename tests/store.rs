@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use gonio::pose::Pose;
 use gonio::sample::{flags, Sample};
-use gonio::store::{RunInfo, RunStatus, RunStore, StoreError, SCHEMA_VERSION};
+use gonio::store::{Durability, RunInfo, RunStatus, RunStore, StoreError, SCHEMA_VERSION};
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
@@ -249,6 +249,8 @@ fn run_store_is_send() {
 // ---- crash test -------------------------------------------------------------------------------
 
 const CHILD_ENV: &str = "GONIO_STORE_CRASH_CHILD";
+/// Set (to anything) to run the child with `Durability::ProcessCrash`.
+const CHILD_RELAXED_ENV: &str = "GONIO_STORE_CRASH_RELAXED";
 const CRASH_PLAN_LEN: u32 = 400;
 
 /// Child side of `sigkill_at_random_moments_loses_nothing_and_duplicates_nothing`: resumes the
@@ -259,6 +261,9 @@ const CRASH_PLAN_LEN: u32 = 400;
 fn crash_child() {
     let Some(path) = std::env::var_os(CHILD_ENV) else { return };
     let store = RunStore::open(PathBuf::from(path)).unwrap();
+    if std::env::var_os(CHILD_RELAXED_ENV).is_some() {
+        store.set_durability(Durability::ProcessCrash).unwrap();
+    }
     store.set_status(RunStatus::Running).unwrap();
     println!("\nGONIO_CHILD_READY");
     while let Some(i) = store.first_unmeasured(CRASH_PLAN_LEN).unwrap() {
@@ -272,25 +277,35 @@ fn crash_child() {
     store.set_status(RunStatus::Completed).unwrap();
 }
 
-fn spawn_child(path: &Path) -> std::process::Child {
-    Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "crash_child", "--ignored", "--nocapture", "--test-threads", "1"])
-        .env(CHILD_ENV, path)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap()
+fn spawn_child(path: &Path, durability: Durability) -> std::process::Child {
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.args(["--exact", "crash_child", "--ignored", "--nocapture", "--test-threads", "1"])
+        .env(CHILD_ENV, path);
+    if durability == Durability::ProcessCrash {
+        cmd.env(CHILD_RELAXED_ENV, "1");
+    }
+    cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap()
 }
 
 /// DESIGN §6: killing the process at any instant loses at most the pose in flight, and resume
 /// continues at the first unmeasured index — never a duplicate, never a gap.
 #[test]
 fn sigkill_at_random_moments_loses_nothing_and_duplicates_nothing() {
+    crash_test(Durability::PowerLoss, 0x5eed);
+}
+
+/// The relaxed durability of scratch runs still survives the process being killed.
+#[test]
+fn sigkill_with_process_crash_durability_loses_nothing_either() {
+    crash_test(Durability::ProcessCrash, 0xbeef);
+}
+
+fn crash_test(durability: Durability, seed: u64) {
     use std::io::{BufRead, BufReader};
     let dir = tmp();
     let path = dir.path().join("crash.gonio");
     drop(RunStore::create(&path, &info(CRASH_PLAN_LEN as usize)).unwrap());
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut kills_mid_run = 0;
     let mut attempts = 0;
     let mut last_done = 0;
@@ -298,7 +313,7 @@ fn sigkill_at_random_moments_loses_nothing_and_duplicates_nothing() {
     while kills_mid_run < 25 {
         attempts += 1;
         assert!(attempts < 200, "could not land 25 kills in 200 attempts");
-        let mut child = spawn_child(&path);
+        let mut child = spawn_child(&path, durability);
         let mut out = BufReader::new(child.stdout.take().unwrap());
         // Wait until the child is inside its commit loop, then kill it at a random moment.
         let mut line = String::new();
@@ -338,7 +353,7 @@ fn sigkill_at_random_moments_loses_nothing_and_duplicates_nothing() {
     );
     println!("{kills_mid_run} kills in {attempts} runs, {kills_after_progress} after progress; {last_done} committed before the final resume");
     // Resume to completion without a kill.
-    let mut child = spawn_child(&path);
+    let mut child = spawn_child(&path, durability);
     assert!(child.wait().unwrap().success());
     let store = RunStore::open(&path).unwrap();
     assert_eq!(store.status().unwrap(), RunStatus::Completed);
@@ -351,22 +366,4 @@ fn sigkill_at_random_moments_loses_nothing_and_duplicates_nothing() {
     store.integrity_check().unwrap();
     // The flags column carries every flag bit unchanged.
     assert!(samples.iter().any(|s| s.flags & flags::POSITION_WARNING != 0));
-}
-
-#[test]
-#[ignore]
-fn scratch_commit_rate() {
-    let dir = tempfile::tempdir_in("/work").unwrap();
-    let store = RunStore::create(dir.path().join("r.gonio"), &info(0)).unwrap();
-    let t = std::time::Instant::now();
-    for i in 0..2000 {
-        store.commit_sample(&sample(i)).unwrap();
-    }
-    println!("2000 commits: {:?}", t.elapsed());
-    let t = std::time::Instant::now();
-    let s = store.samples().unwrap();
-    println!("read {}: {:?}", s.len(), t.elapsed());
-    let t = std::time::Instant::now();
-    let csv = gonio::export::run_csv(&store).unwrap();
-    println!("csv {} bytes: {:?}", csv.len(), t.elapsed());
 }

@@ -17,7 +17,7 @@ use rusqlite::{params, Connection, ErrorCode, OpenFlags, OptionalExtension};
 
 pub use error::StoreError;
 pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
-pub use types::{RunHeader, RunInfo, RunStatus, StoredEvent};
+pub use types::{Durability, RunHeader, RunInfo, RunStatus, StoredEvent};
 
 use crate::sample::Sample;
 use rows::{check_pose, check_sample, sample_from_row, sample_params, SAMPLE_COLUMNS};
@@ -230,6 +230,18 @@ impl RunStore {
             )
             .map_err(|e| self.err("finding the first unmeasured index", e))?;
         Ok(first.and_then(|i| u32::try_from(i).ok()))
+    }
+
+    /// Chooses how durable each commit is for this connection (default
+    /// [`Durability::PowerLoss`]; not stored in the file — every `open` starts at the default).
+    pub fn set_durability(&self, durability: Durability) -> Result<(), StoreError> {
+        let level = match durability {
+            Durability::PowerLoss => "FULL",
+            Durability::ProcessCrash => "NORMAL",
+        };
+        self.conn
+            .pragma_update(None, "synchronous", level)
+            .map_err(|e| self.err("setting the durability", e))
     }
 
     /// Sets the run's status.

@@ -105,3 +105,17 @@ pub struct StoredEvent {
     /// Structured details; `null` when there are none.
     pub data: serde_json::Value,
 }
+
+/// How hard a commit works to survive failures (SQLite's `synchronous` in WAL mode).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Durability {
+    /// `synchronous=FULL` (the default, DESIGN §6): every commit is fsynced before
+    /// `commit_sample` returns; survives the process being killed and the machine losing power.
+    #[default]
+    PowerLoss,
+    /// `synchronous=NORMAL`: survives the process being killed at any instant (the WAL is in
+    /// the OS's hands), but a power cut may lose the last commits. For scratch runs such as the
+    /// trade-off study's, where fsync per sample would dominate wall time.
+    ProcessCrash,
+}
