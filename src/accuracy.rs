@@ -11,7 +11,8 @@ use crate::sample::Sample;
 /// `max_theta_deg` in `step_deg` steps, φd from 0° to 180° in `step_deg` steps.
 pub fn validation_poses(max_theta_deg: f64, step_deg: f64) -> Vec<Pose> {
     let step = step_deg.max(0.5);
-    let thetas: Vec<f64> = (0..).map(|k| 2.5 + k as f64 * step).take_while(|t| *t <= max_theta_deg).collect();
+    let thetas: Vec<f64> =
+        (0..).map(|k| 2.5 + k as f64 * step).take_while(|t| *t <= max_theta_deg).collect();
     let phis: Vec<f64> = (0..).map(|k| k as f64 * step).take_while(|p| *p <= 180.0).collect();
     let mut out = Vec::with_capacity(thetas.len() * thetas.len() * phis.len());
     for &ti in &thetas {
@@ -45,7 +46,11 @@ pub fn rms_relative_error(model: &dyn Brdf, truth: &dyn Brdf, poses: &[Pose]) ->
             }
         }
     }
-    if n == 0 { f64::NAN } else { (sum / n as f64).sqrt() }
+    if n == 0 {
+        f64::NAN
+    } else {
+        (sum / n as f64).sqrt()
+    }
 }
 
 /// RMS relative error of measured samples against `truth` at their actual angles (unflagged

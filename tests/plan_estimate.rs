@@ -11,7 +11,12 @@ async fn rig_time_vs_estimate(spec: StrategySpec) -> (f64, f64, usize) {
     let plan = Planner::new(&config).plan(&spec).unwrap();
     let estimate = plan.estimate.clone().unwrap();
     let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-    let job = CaptureJob { plan: plan.clone(), out: dir.path().join("run.gonio"), label: "red-plastic".into(), resume: false };
+    let job = CaptureJob {
+        plan: plan.clone(),
+        out: dir.path().join("run.gonio"),
+        label: "red-plastic".into(),
+        resume: false,
+    };
     let (tx, _rx) = tokio::sync::broadcast::channel(16);
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
     assert_eq!(summary.outcome, "completed");
@@ -23,17 +28,33 @@ async fn rig_time_vs_estimate(spec: StrategySpec) -> (f64, f64, usize) {
 #[tokio::test(start_paused = true)]
 #[ignore = "estimate not yet tuned to the engine (about -11 %)"]
 async fn grid_estimate_matches_the_simulated_rig_time_within_2_percent() {
-    let spec = StrategySpec::Grid(GridSpec { theta_i_step_deg: 15.0, theta_o_step_deg: 15.0, phi_d_step_deg: 45.0, in_plane: false, theta_max_deg: Some(75.0) });
+    let spec = StrategySpec::Grid(GridSpec {
+        theta_i_step_deg: 15.0,
+        theta_o_step_deg: 15.0,
+        phi_d_step_deg: 45.0,
+        in_plane: false,
+        theta_max_deg: Some(75.0),
+    });
     let (rig, est, n) = rig_time_vs_estimate(spec).await;
-    eprintln!("grid: {n} poses, rig {rig:.1} s, estimate {est:.1} s ({:+.2} %)", 100.0 * (est - rig) / rig);
+    eprintln!(
+        "grid: {n} poses, rig {rig:.1} s, estimate {est:.1} s ({:+.2} %)",
+        100.0 * (est - rig) / rig
+    );
     assert!(((est - rig) / rig).abs() < 0.02, "estimate {est:.1} s vs rig time {rig:.1} s");
 }
 
 #[tokio::test(start_paused = true)]
 #[ignore = "estimate not yet tuned to the engine (about -11 %)"]
 async fn rusinkiewicz_estimate_matches_the_simulated_rig_time_within_2_percent() {
-    let spec = StrategySpec::Rusinkiewicz(RusinkiewiczSpec { theta_h_bins: 8, theta_d_bins: 6, phi_d_bins: 4 });
+    let spec = StrategySpec::Rusinkiewicz(RusinkiewiczSpec {
+        theta_h_bins: 8,
+        theta_d_bins: 6,
+        phi_d_bins: 4,
+    });
     let (rig, est, n) = rig_time_vs_estimate(spec).await;
-    eprintln!("rusinkiewicz: {n} poses, rig {rig:.1} s, estimate {est:.1} s ({:+.2} %)", 100.0 * (est - rig) / rig);
+    eprintln!(
+        "rusinkiewicz: {n} poses, rig {rig:.1} s, estimate {est:.1} s ({:+.2} %)",
+        100.0 * (est - rig) / rig
+    );
     assert!(((est - rig) / rig).abs() < 0.02, "estimate {est:.1} s vs rig time {rig:.1} s");
 }

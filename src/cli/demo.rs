@@ -32,7 +32,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let run_path = dir.join("run.gonio");
     if run_path.exists() {
         if !args.force {
-            anyhow::bail!("{} exists; pass --force to replace it or --out another directory", run_path.display());
+            anyhow::bail!(
+                "{} exists; pass --force to replace it or --out another directory",
+                run_path.display()
+            );
         }
         for ext in ["", "-wal", "-shm"] {
             let p = PathBuf::from(format!("{}{ext}", run_path.display()));
@@ -43,21 +46,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let mut config = RigConfig::default_rig();
     config.sim.material = args.material.clone();
-    let truth = gonio_brdf::Material::resolve(&args.material).map_err(|e| anyhow::anyhow!("--material: {e}"))?;
+    let truth = gonio_brdf::Material::resolve(&args.material)
+        .map_err(|e| anyhow::anyhow!("--material: {e}"))?;
 
     // Plan: a full isotropic grid, 10° in θ, 30° in φd — a few hundred poses.
-    let spec = StrategySpec::Grid(GridSpec { theta_i_step_deg: 10.0, theta_o_step_deg: 10.0, phi_d_step_deg: 30.0, in_plane: false, theta_max_deg: Some(80.0) });
+    let spec = StrategySpec::Grid(GridSpec {
+        theta_i_step_deg: 10.0,
+        theta_o_step_deg: 10.0,
+        phi_d_step_deg: 30.0,
+        in_plane: false,
+        theta_max_deg: Some(80.0),
+    });
     let plan = Planner::new(&config).plan(&spec)?;
     let plan_path = dir.join("plan.json");
     plan.save(&plan_path)?;
-    println!("plan: {} poses ({} rejected), estimated rig time {}", plan.poses.len(), plan.rejected.len(),
-        plan.estimate.as_ref().map_or("?".into(), |e| super::capture::hms(e.total_s)));
+    println!(
+        "plan: {} poses ({} rejected), estimated rig time {}",
+        plan.poses.len(),
+        plan.rejected.len(),
+        plan.estimate.as_ref().map_or("?".into(), |e| super::capture::hms(e.total_s))
+    );
 
-    let job = CaptureJob { plan, out: run_path.clone(), label: args.material.clone(), resume: false };
+    let job =
+        CaptureJob { plan, out: run_path.clone(), label: args.material.clone(), resume: false };
     let summary = super::capture::run_job(&config, &job, false)?;
     if summary.outcome != "completed" {
-        anyhow::bail!("capture {}: {}/{} poses; resume with `gonio capture --resume --plan {} --out {}`",
-            summary.outcome, summary.done, summary.total, plan_path.display(), run_path.display());
+        anyhow::bail!(
+            "capture {}: {}/{} poses; resume with `gonio capture --resume --plan {} --out {}`",
+            summary.outcome,
+            summary.done,
+            summary.total,
+            plan_path.display(),
+            run_path.display()
+        );
     }
     let store = RunStore::open(&run_path)?;
     let samples = store.samples()?;
@@ -74,10 +95,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fit_error = match &fitted {
         Ok(outcome) => {
             let p = dir.join("fit.json");
-            std::fs::write(&p, outcome.to_json()).with_context(|| format!("writing {}", p.display()))?;
+            std::fs::write(&p, outcome.to_json())
+                .with_context(|| format!("writing {}", p.display()))?;
             wrote.push(p.clone());
             let fitted_merl = dir.join("fitted.binary");
-            crate::export::write_merl_from_material(&outcome.material, Some(&store), Some(&p), &fitted_merl)?;
+            crate::export::write_merl_from_material(
+                &outcome.material,
+                Some(&store),
+                Some(&p),
+                &fitted_merl,
+            )?;
             wrote.push(fitted_merl);
             let poses = accuracy::validation_poses(80.0, 5.0);
             Some(accuracy::rms_relative_error(&outcome.material, &truth, &poses))
@@ -100,12 +127,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!();
     println!("material:        {}", args.material);
     println!("poses measured:  {}", summary.done);
-    println!("rig time:        {} ({:.0} s)", super::capture::hms(summary.rig_time_s), summary.rig_time_s);
-    println!("wall time:       {:.2} s ({:.0}× faster than the rig)", summary.wall_time_s, summary.rig_time_s / summary.wall_time_s.max(1e-9));
-    println!("samples vs truth: RMS relative error {:.3} %, {:.1} % within 3σ", 100.0 * err.rms_relative, 100.0 * err.within_3_sigma);
+    println!(
+        "rig time:        {} ({:.0} s)",
+        super::capture::hms(summary.rig_time_s),
+        summary.rig_time_s
+    );
+    println!(
+        "wall time:       {:.2} s ({:.0}× faster than the rig)",
+        summary.wall_time_s,
+        summary.rig_time_s / summary.wall_time_s.max(1e-9)
+    );
+    println!(
+        "samples vs truth: RMS relative error {:.3} %, {:.1} % within 3σ",
+        100.0 * err.rms_relative,
+        100.0 * err.within_3_sigma
+    );
     println!("MERL bins filled: {}", fill_summary(&fill));
     if let (Some(e), Ok(o)) = (fit_error, &fitted) {
-        println!("fit:             {} — RMS relative error of f·cos θi on a 5° validation set {:.3} %", o.report.model, 100.0 * e);
+        println!(
+            "fit:             {} — RMS relative error of f·cos θi on a 5° validation set {:.3} %",
+            o.report.model,
+            100.0 * e
+        );
     }
     show_dir(dir);
     Ok(())
