@@ -25,12 +25,18 @@ impl Pose {
 
     /// Unit vector towards the light.
     pub fn wi(&self) -> DVec3 {
-        gonio_brdf::coords::spherical_to_vec(self.theta_i_deg.to_radians(), self.phi_i_deg.to_radians())
+        gonio_brdf::coords::spherical_to_vec(
+            self.theta_i_deg.to_radians(),
+            self.phi_i_deg.to_radians(),
+        )
     }
 
     /// Unit vector towards the camera.
     pub fn wo(&self) -> DVec3 {
-        gonio_brdf::coords::spherical_to_vec(self.theta_o_deg.to_radians(), self.phi_o_deg.to_radians())
+        gonio_brdf::coords::spherical_to_vec(
+            self.theta_o_deg.to_radians(),
+            self.phi_o_deg.to_radians(),
+        )
     }
 
     /// The pose whose directions are `wi`, `wo` (need not be normalized).
@@ -42,6 +48,8 @@ impl Pose {
 
     /// True when every angle is a finite number.
     pub fn is_finite(&self) -> bool {
-        [self.theta_i_deg, self.phi_i_deg, self.theta_o_deg, self.phi_o_deg].iter().all(|a| a.is_finite())
+        [self.theta_i_deg, self.phi_i_deg, self.theta_o_deg, self.phi_o_deg]
+            .iter()
+            .all(|a| a.is_finite())
     }
 }
