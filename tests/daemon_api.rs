@@ -308,3 +308,105 @@ fn bad_requests_get_a_4xx_json_error_naming_the_problem() {
     // None of it broke the daemon.
     assert_eq!(raw(&d.url, "GET", "/v1/status", tok, None).0, 200);
 }
+
+/// Runs a `gonio` CLI verb against the daemon; returns (success, stdout, stderr).
+fn gonio(d: &Daemon, args: &[&str], env_state: bool) -> (bool, String, String) {
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"));
+    cmd.args(args).args(["--daemon", &d.url]);
+    if env_state {
+        // The default token file: $GONIO_STATE/token.
+        cmd.env("GONIO_STATE", &d.state).env_remove("XDG_STATE_HOME");
+    } else {
+        cmd.arg("--token-file").arg(d.state.join("token")).env_remove("GONIO_STATE");
+    }
+    let out = cmd.output().unwrap();
+    let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    (out.status.success(), text(&out.stdout), text(&out.stderr))
+}
+
+#[test]
+fn cli_verbs_submit_jobs_watch_pause_resume_abort_estop() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Daemon::start(&dir.path().join("state"), &["--virtual-clock"]);
+    let c = d.client();
+    let plan_path = dir.path().join("plan.json");
+    std::fs::write(
+        &plan_path,
+        r#"[{"theta_i_deg": 20, "theta_o_deg": 40, "phi_o_deg": 180},
+        {"theta_i_deg": 40, "theta_o_deg": 20, "phi_o_deg": 180}]"#,
+    )
+    .unwrap();
+    // submit --plan … --watch: the bar runs to the end and the verb succeeds.
+    let (ok, out, err) = gonio(
+        &d,
+        &["submit", "--plan", plan_path.to_str().unwrap(), "--name", "p", "--watch"],
+        true,
+    );
+    assert!(ok, "{out}\n{err}");
+    assert!(out.contains("job 1 completed: 2/2 poses"), "{out}");
+    // watch on a finished job replays and exits 0.
+    let (ok, out, _) = gonio(&d, &["watch", "1"], false);
+    assert!(ok && out.contains("completed"), "{out}");
+
+    // A long strategy job: pause, resume, abort (watch then fails), resume to completion.
+    let args = [
+        "submit",
+        "--strategy",
+        "grid",
+        "--param",
+        "in_plane=true",
+        "--param",
+        "theta_i_step_deg=5",
+        "--param",
+        "theta_o_step_deg=5",
+        "--name",
+        "g",
+    ];
+    let (ok, out, err) = gonio(&d, &args, false);
+    assert!(ok, "{out}\n{err}");
+    assert!(out.starts_with("job 2 queued: g ("), "{out}");
+    wait_job(&c, "2", "running", |j| j.state == JobState::Running && j.done >= 1);
+    assert!(gonio(&d, &["pause", "2"], false).0);
+    let paused = wait_job(&c, "2", "paused", |j| j.state == JobState::Paused);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert_eq!(c.job("2").unwrap().done, paused.done, "a paused job measures nothing");
+    let (ok, out, _) = gonio(&d, &["jobs"], false);
+    assert!(ok && out.lines().any(|l| l.contains(" 2 ") && l.contains("paused")), "{out}");
+    assert!(gonio(&d, &["resume", "2"], false).0);
+    wait_job(&c, "2", "running again", |j| j.state == JobState::Running);
+    assert!(gonio(&d, &["abort", "2"], false).0);
+    let aborted = wait_job(&c, "2", "aborted", is_final);
+    assert_eq!(aborted.state, JobState::Aborted);
+    assert!(aborted.done < aborted.total);
+    let (ok, _, err) = gonio(&d, &["watch", "2"], false);
+    assert!(!ok && err.contains("aborted"), "watch of an aborted job fails: {err}");
+    assert!(gonio(&d, &["resume", "2"], false).0);
+    let (ok, out, err) = gonio(&d, &["watch", "2"], false);
+    assert!(ok, "{out}\n{err}");
+    let j = c.job("2").unwrap();
+    assert_eq!((j.state, j.done, j.attempts), (JobState::Completed, j.total, 2));
+    let idx = RunStore::open(d.state.join("runs/g.gonio")).unwrap().measured_indices().unwrap();
+    assert_eq!(idx.len(), j.total, "each plan index once across the abort");
+
+    // estop: the running job is interrupted and the queue is held.
+    let spec = [
+        "--strategy",
+        "grid",
+        "--param",
+        "in_plane=true",
+        "--param",
+        "theta_i_step_deg=5",
+        "--param",
+        "theta_o_step_deg=5",
+    ];
+    assert!(gonio(&d, &[&["submit"][..], &spec, &["--name", "e1"]].concat(), false).0);
+    assert!(gonio(&d, &[&["submit"][..], &spec, &["--name", "e2"]].concat(), false).0);
+    wait_job(&c, "3", "running", |j| j.state == JobState::Running);
+    let (ok, out, _) = gonio(&d, &["estop"], false);
+    assert!(ok && out.contains("job 3 stopped") && out.contains("1 queued job(s) held"), "{out}");
+    assert_eq!(wait_job(&c, "3", "stopped", is_final).state, JobState::Interrupted);
+    assert_eq!(c.job("4").unwrap().state, JobState::Interrupted, "held, not started");
+    // Errors are the daemon's words.
+    let (ok, _, err) = gonio(&d, &["pause", "99"], false);
+    assert!(!ok && err.contains("404") && err.contains("99"), "{err}");
+}

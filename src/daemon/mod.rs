@@ -125,17 +125,17 @@ pub async fn serve(
     create_private_dir(&opts.state_dir)?;
     create_private_dir(&opts.state_dir.join("runs"))?;
     let token = auth::Token::load_or_create(&opts.token_path())?;
-    if !opts.listen.ip().is_loopback() {
-        tracing::warn!(
-            "listening on {} — not loopback: anyone who can reach it and has the token can move the rig",
-            opts.listen
-        );
-    }
     let listener = tokio::net::TcpListener::bind(opts.listen)
         .await
         .map_err(|source| DaemonError::Bind { addr: opts.listen, source })?;
     let addr =
         listener.local_addr().map_err(|source| DaemonError::Bind { addr: opts.listen, source })?;
+    if !opts.listen.ip().is_loopback() {
+        tracing::warn!(
+            "listening on {} — not loopback: anyone who can reach it and has the token can move the rig",
+            addr
+        );
+    }
     let info = serde_json::json!({
         "version": env!("CARGO_PKG_VERSION"),
         "listen": addr.to_string(),
