@@ -59,12 +59,12 @@ pub fn sample_error(samples: &[Sample], truth: &dyn Brdf) -> SampleError {
     let (mut sum, mut n, mut within) = (0.0, 0usize, 0usize);
     for s in samples.iter().filter(|s| s.flags == 0) {
         let f = truth.eval(s.measured.wi(), s.measured.wo());
-        for c in 0..3 {
-            if f[c] > 0.0 {
-                let r = (s.brdf[c] - f[c]) / f[c];
+        for ((&t, &v), &e) in f.iter().zip(&s.brdf).zip(&s.std) {
+            if t > 0.0 {
+                let r = (v - t) / t;
                 sum += r * r;
                 n += 1;
-                if (s.brdf[c] - f[c]).abs() <= 3.0 * s.std[c] {
+                if (v - t).abs() <= 3.0 * e {
                     within += 1;
                 }
             }
