@@ -92,8 +92,9 @@ fn a_small_study_writes_its_files_and_its_errors_behave() {
         assert!(num(r, "rms_error") < 0.01, "{r:?}");
         assert!(num(r, "m_error") < 0.01 && num(r, "kd_error") < 0.02, "{r:?}");
     }
-    // Error falls with budget for the grid (seed 1; also checked on seeds 1…8, where the RMS
-    // error fell 8/8 with the smallest margin 4 %, and m and n errors fell by ≥ 1.5× 8/8).
+    // Error falls with budget for the grid (seed 1; checked on seeds 1…8 with `gonio tradeoff
+    // --strategies grid --budgets 30,150 --repeats 8`: from 30 to 150 the RMS error fell 8/8
+    // by ≥ 1.2×, the m error by ≥ 1.1× and the n error by ≥ 1.2×).
     let (small, large) =
         (find(&rows, "grid", "budget", "30"), find(&rows, "grid", "budget", "150"));
     for col in ["rms_error", "m_error", "n_error"] {

@@ -103,6 +103,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!();
         print!("{}", RoughnessTable(&outcome.roughness));
     }
+    let uncharted: Vec<String> = outcome
+        .tradeoff
+        .iter()
+        .chain(&outcome.roughness)
+        .filter(|r| r.rms_error.is_none())
+        .map(|r| match r.roughness {
+            Some(m) => format!("  {} m={m} budget {}: {}", r.strategy, r.budget, r.fit_status),
+            None => format!(
+                "  {} budget {} repeat {}: {}",
+                r.strategy, r.budget, r.repeat, r.fit_status
+            ),
+        })
+        .collect();
+    if !uncharted.is_empty() {
+        println!();
+        println!("Not on the charts (no fit, so no error):");
+        for line in &uncharted {
+            println!("{line}");
+        }
+    }
     if let Some(why) = &outcome.roughness_skipped {
         println!();
         println!("roughness sweep skipped: {why}");

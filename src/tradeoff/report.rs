@@ -161,9 +161,11 @@ pub fn aggregate(rows: &[StudyRow]) -> Vec<Aggregate> {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Reach {
     /// Interpolated in log-log (log rig time against log error) between the bracketing budgets.
-    Interpolated { rig_s: f64, from_budget: u32, to_budget: u32 },
+    /// `above_again`: the first larger budget whose error is above the target once more (the
+    /// error does not fall monotonically), if any.
+    Interpolated { rig_s: f64, from_budget: u32, to_budget: u32, above_again: Option<u32> },
     /// Already at or below the target at the smallest budget with a fit: at most `rig_s`.
-    AtFirst { rig_s: f64, budget: u32 },
+    AtFirst { rig_s: f64, budget: u32, above_again: Option<u32> },
     /// No budget reached it; the smallest error seen, if any fit succeeded.
     NotReached { best: Option<f64> },
 }
@@ -177,16 +179,18 @@ pub fn reach_target(summary: &[Aggregate], strategy: &str, target: f64) -> Reach
         .filter_map(|a| a.error.filter(|e| *e > 0.0).map(|e| (a.rig_s, e, a.budget)))
         .collect();
     pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let above_after = |i: usize| pts[i + 1..].iter().find(|p| p.1 > target).map(|p| p.2);
     let Some(&(r0, e0, b0)) = pts.first() else { return Reach::NotReached { best: None } };
     if e0 <= target {
-        return Reach::AtFirst { rig_s: r0, budget: b0 };
+        return Reach::AtFirst { rig_s: r0, budget: b0, above_again: above_after(0) };
     }
-    for w in pts.windows(2) {
+    for (i, w) in pts.windows(2).enumerate() {
         let ((ra, ea, ba), (rb, eb, bb)) = (w[0], w[1]);
         if ea > target && eb <= target {
             let t = (target.ln() - ea.ln()) / (eb.ln() - ea.ln());
             let rig_s = (ra.ln() + t * (rb.ln() - ra.ln())).exp();
-            return Reach::Interpolated { rig_s, from_budget: ba, to_budget: bb };
+            let above_again = above_after(i + 1);
+            return Reach::Interpolated { rig_s, from_budget: ba, to_budget: bb, above_again };
         }
     }
     Reach::NotReached { best: pts.iter().map(|p| p.1).reduce(f64::min) }
@@ -204,17 +208,28 @@ fn pct(v: Option<f64>) -> String {
 
 impl fmt::Display for Reach {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let again = |f: &mut fmt::Formatter<'_>, a: &Option<u32>| match a {
+            Some(b) => write!(f, "; but above the target again at budget {b}"),
+            None => Ok(()),
+        };
         match self {
-            Reach::Interpolated { rig_s, from_budget, to_budget } => write!(
-                f,
-                "{rig_s:.0} s ({}), interpolated between budgets {from_budget} and {to_budget}",
-                hms(*rig_s)
-            ),
-            Reach::AtFirst { rig_s, budget } => write!(
-                f,
-                "≤ {rig_s:.0} s ({}): already reached at budget {budget}, the smallest with a fit",
-                hms(*rig_s)
-            ),
+            Reach::Interpolated { rig_s, from_budget, to_budget, above_again } => {
+                write!(
+                    f,
+                    "{rig_s:.0} s ({}), interpolated between budgets {from_budget} and {to_budget}",
+                    hms(*rig_s)
+                )?;
+                again(f, above_again)
+            }
+            Reach::AtFirst { rig_s, budget, above_again } => {
+                write!(
+                    f,
+                    "≤ {rig_s:.0} s ({}): already reached at budget {budget}, the smallest with a \
+                     fit",
+                    hms(*rig_s)
+                )?;
+                again(f, above_again)
+            }
             Reach::NotReached { best: Some(e) } => {
                 write!(f, "not reached (best {:.2} %)", 100.0 * e)
             }
@@ -335,7 +350,7 @@ pub fn write_outputs(
         let csv = dir.join("roughness.csv");
         write_csv(&csv, roughness, true)?;
         written.push(csv);
-        let rows: Vec<RoughnessRow> = aggregate(roughness)
+        let mut rows: Vec<RoughnessRow> = aggregate(roughness)
             .into_iter()
             .filter_map(|a| {
                 Some(RoughnessRow {
@@ -345,6 +360,10 @@ pub fn write_outputs(
                 })
             })
             .collect();
+        // The chart colours strategies in first-seen order: keep the study's order even when a
+        // strategy's first (smallest m) fit failed, so both charts colour a strategy alike.
+        let order = |name: &str| roughness.iter().position(|r| r.strategy == name);
+        rows.sort_by_key(|r| order(&r.strategy));
         let png = dir.join("roughness.png");
         if rows.is_empty() {
             remove_stale(&png)?;
@@ -389,22 +408,29 @@ mod tests {
     fn the_target_is_interpolated_in_log_log_between_the_bracketing_budgets() {
         // error ∝ 1/rig: 0.1 at 100 s, 0.025 at 400 s → 0.05 at exactly 200 s.
         let s = [agg("g", 50, 100.0, Some(0.1)), agg("g", 200, 400.0, Some(0.025))];
-        let Reach::Interpolated { rig_s, from_budget, to_budget } = reach_target(&s, "g", 0.05)
+        let Reach::Interpolated { rig_s, from_budget, to_budget, above_again } =
+            reach_target(&s, "g", 0.05)
         else {
             panic!()
         };
         assert!((rig_s - 200.0).abs() < 1e-9, "{rig_s}");
-        assert_eq!((from_budget, to_budget), (50, 200));
+        assert_eq!((from_budget, to_budget, above_again), (50, 200, None));
+        // Not monotone: reached at 200, above again at 500.
+        let s = [s[0].clone(), s[1].clone(), agg("g", 500, 900.0, Some(0.08))];
+        let Reach::Interpolated { above_again, .. } = reach_target(&s, "g", 0.05) else { panic!() };
+        assert_eq!(above_again, Some(500));
     }
 
     #[test]
     fn reached_at_once_not_reached_and_failed_budgets_are_told_apart() {
         let s = [agg("g", 50, 100.0, Some(0.01))];
-        assert_eq!(reach_target(&s, "g", 0.05), Reach::AtFirst { rig_s: 100.0, budget: 50 });
+        let first = Reach::AtFirst { rig_s: 100.0, budget: 50, above_again: None };
+        assert_eq!(reach_target(&s, "g", 0.05), first);
         let s = [agg("g", 50, 100.0, Some(0.2)), agg("g", 100, 200.0, Some(0.1))];
         assert_eq!(reach_target(&s, "g", 0.05), Reach::NotReached { best: Some(0.1) });
         let s = [agg("g", 50, 100.0, None), agg("g", 100, 200.0, Some(0.01))];
-        assert_eq!(reach_target(&s, "g", 0.05), Reach::AtFirst { rig_s: 200.0, budget: 100 });
+        let first = Reach::AtFirst { rig_s: 200.0, budget: 100, above_again: None };
+        assert_eq!(reach_target(&s, "g", 0.05), first);
         assert_eq!(reach_target(&s, "other", 0.05), Reach::NotReached { best: None });
     }
 
