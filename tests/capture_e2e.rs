@@ -5,6 +5,15 @@
 //!
 //! Ground truth for a sample is the mounted material evaluated at the sample's actual (encoder)
 //! angles: the measurement reports the patch-centre value (measure::patch), not the patch mean.
+//!
+//! The patch is 5 mm here, not the default 20 mm. The lecture's V-cavity G = min(1, …) has a
+//! kink where the masking term reaches 1 — in the plane, opposite sides, at θo = (180° + θi)/3
+//! (and its reciprocal) — and this grid lands on it exactly: 0/60, 15/65, 30/70, 45/75, 75/45.
+//! A smooth (quadratic) patch fit cannot resolve a kink: over a 20 mm patch (±1.4° of
+//! incidence) its centre value there is 0.2–0.3 % low, 4–8 standard errors of these very
+//! precise values (checked with noise off; everywhere else the bias is < 0.05 %). The bias
+//! scales with the patch width; at 5 mm it is ≈ 0.075 %, under 2σ. Nothing else is biased: the
+//! calibration constant is right to 1e-5 with noise off, cos θi is taken at the actual angles.
 
 use gonio::config::RigConfig;
 use gonio::engine::{capture, CaptureJob, Event, JobControl};
@@ -25,12 +34,18 @@ fn in_plane_grid() -> StrategySpec {
 #[tokio::test(start_paused = true)]
 async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
     let dir = tempfile::tempdir().unwrap();
-    let config = RigConfig::default_rig();
+    let mut config = RigConfig::default_rig();
     assert_eq!(config.bus.port, "sim");
+    config.sample.size_mm = 5.0;
     let plan = Planner::new(&config).plan(&in_plane_grid()).unwrap();
     assert!(plan.poses.len() > 60, "grid too small: {}", plan.poses.len());
     let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-    let job = CaptureJob { plan: plan.clone(), out: dir.path().join("run.gonio"), label: "red-plastic".into(), resume: false };
+    let job = CaptureJob {
+        plan: plan.clone(),
+        out: dir.path().join("run.gonio"),
+        label: "red-plastic".into(),
+        resume: false,
+    };
     let (tx, mut rx) = tokio::sync::broadcast::channel(4096);
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
     assert_eq!(summary.outcome, "completed");
@@ -39,10 +54,14 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
     // Calibration constant against the closed form of the simulator's sensor and light.
     let spec = rig.sim().unwrap().spec().clone();
     let d_m = spec.geometry.light_distance_mm / 1000.0;
-    let k_true = spec.sensor.gain * spec.light.intensity_w_sr * config.light.intensity / (d_m * d_m);
+    let k_true =
+        spec.sensor.gain * spec.light.intensity_w_sr * config.light.intensity / (d_m * d_m);
     for c in 0..3 {
         let k = summary.calibration.rig_constant[c];
-        assert!(((k - k_true) / k_true).abs() < 0.005, "channel {c}: K = {k}, closed form {k_true}");
+        assert!(
+            ((k - k_true) / k_true).abs() < 0.005,
+            "channel {c}: K = {k}, closed form {k_true}"
+        );
     }
 
     // Every sample against the truth at its actual angles.
@@ -60,7 +79,10 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
             if z.abs() <= 3.0 {
                 within += 1;
             } else {
-                eprintln!("index {} ch {c}: measured {} ± {}, truth {} (z = {z:.1}) at {:?}", s.plan_index, s.brdf[c], s.std[c], f, s.measured);
+                eprintln!(
+                    "index {} ch {c}: measured {} ± {}, truth {} (z = {z:.1}) at {:?}",
+                    s.plan_index, s.brdf[c], s.std[c], f, s.measured
+                );
             }
         }
     }

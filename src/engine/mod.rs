@@ -3,7 +3,7 @@
 //! pause/abort/e-stop and a stream of events. Owns no HTTP (daemon) and no file formats (store).
 //!
 //! CONTRACT (lead): `Event`, `JobControl` and `capture` below are the interface the daemon and
-//! the CLI use. The body of `capture` is being written; its signature is stable.
+//! the CLI use; their signatures are stable.
 
 use serde::Serialize;
 use tokio::sync::watch;
@@ -15,20 +15,41 @@ use crate::sample::Sample;
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {
     /// The job started (or resumed) with `done` of `total` poses already measured.
-    Started { run: String, done: usize, total: usize },
+    Started {
+        run: String,
+        done: usize,
+        total: usize,
+    },
     /// A calibration finished (white reference).
-    Calibrated { rig_constant: [f64; 3] },
+    Calibrated {
+        rig_constant: [f64; 3],
+    },
     /// After each committed pose.
-    Progress { done: usize, total: usize, rig_time_s: f64, wall_time_s: f64, eta_rig_s: f64 },
+    Progress {
+        done: usize,
+        total: usize,
+        rig_time_s: f64,
+        wall_time_s: f64,
+        eta_rig_s: f64,
+    },
     /// The sample just committed.
     Sample(Sample),
     /// A recoverable problem (a retry, a flagged sample).
-    Warning { message: String },
+    Warning {
+        message: String,
+    },
     /// The job paused / resumed by request.
     Paused,
     Resumed,
     /// The job ended: `outcome` is "completed", "aborted", "stopped" (signal or e-stop) or "failed".
-    Finished { outcome: String, done: usize, total: usize, rig_time_s: f64, wall_time_s: f64, message: Option<String> },
+    Finished {
+        outcome: String,
+        done: usize,
+        total: usize,
+        rig_time_s: f64,
+        wall_time_s: f64,
+        message: Option<String>,
+    },
 }
 
 /// What the controller of a job has asked for.
@@ -92,6 +113,8 @@ impl JobControl {
 }
 
 mod calibrate;
+mod open;
 mod run;
 
+pub use calibrate::{combine, WHITE_POSE, WHITE_REPEATS};
 pub use run::{capture, CaptureJob, EngineError, Summary};

@@ -8,12 +8,14 @@ use std::time::Instant;
 
 use tokio::sync::broadcast;
 
+use super::open::{self, open_store, POSITION_KEY};
 use super::{calibrate, Command, Event, JobControl};
+use crate::bus::BusCounters;
 use crate::measure::{BracketPolicy, Calibration, DarkCache, MeasureError};
 use crate::plan::{Plan, Planner, StrategySpec};
 use crate::rig::{Rig, RigError};
 use crate::sample::{flags, Sample};
-use crate::store::{RunInfo, RunStatus, RunStore, StoreError};
+use crate::store::{RunStatus, RunStore, StoreError};
 
 /// One capture job: a plan into a run file.
 #[derive(Clone, Debug)]
@@ -41,6 +43,17 @@ pub struct Summary {
     /// Bus retries and timeouts in this session.
     pub retries: u64,
     pub timeouts: u64,
+    /// Everything the bus client counted in this session.
+    pub bus: BusCounters,
+    /// Rig time of this session spent moving and settling (poses and calibration), seconds.
+    pub motion_s: f64,
+    /// Rig time of this session spent measuring poses (light, lit and dark frames), seconds.
+    pub measure_s: f64,
+    /// Σ of the lit poses' exposure times of this session, seconds (the shutter open).
+    pub exposure_s: f64,
+    /// Lit and dark frames taken for poses in this session.
+    pub frames: usize,
+    pub dark_frames: usize,
     pub calibration: Calibration,
 }
 
@@ -74,9 +87,15 @@ struct Session<'a> {
     /// Rig time the run had already used before this session (resumed runs).
     rig_offset: f64,
     wall_start: Instant,
-    bus_start: (u64, u64),
+    bus_start: BusCounters,
     /// Poses the run file already held when this session began.
     done_before: usize,
+    /// Rig seconds moving/settling and measuring, Σ exposure, frames (see `Summary`).
+    motion_s: f64,
+    measure_s: f64,
+    exposure_s: f64,
+    frames: usize,
+    dark_frames: usize,
 }
 
 impl Session<'_> {
@@ -105,16 +124,24 @@ pub async fn capture(
     control: &JobControl,
     events: &broadcast::Sender<Event>,
 ) -> Result<Summary, EngineError> {
+    if !job.resume {
+        // A new run: a plan that cannot run creates no run file.
+        if job.plan.poses.is_empty() {
+            return Err(EngineError::Plan("the plan has no poses (nothing to measure)".into()));
+        }
+        check_plan(rig, &job.plan)?;
+    }
     let (store, plan) = open_store(rig, job)?;
-    for (index, pose) in plan.poses.iter().enumerate() {
-        if let Err(reason) = rig.kinematics().check(pose) {
-            return Err(EngineError::Unreachable { index, reason: reason.to_string() });
+    if job.resume {
+        check_plan(rig, &plan)?;
+        if let Some(last) = open::last_known(&store) {
+            rig.set_last_known(last);
         }
     }
-    let counters = rig.bus().counters();
     let mut s = Session {
         rig_start: rig.now_s(),
         rig_offset: store.samples()?.iter().map(|x| x.rig_time_s).fold(0.0, f64::max),
+        bus_start: rig.bus().counters(),
         rig,
         store,
         control,
@@ -122,8 +149,12 @@ pub async fn capture(
         policy: policy_for(job),
         darks: DarkCache::default(),
         wall_start: Instant::now(),
-        bus_start: (counters.retries, counters.timeouts),
         done_before: 0,
+        motion_s: 0.0,
+        measure_s: 0.0,
+        exposure_s: 0.0,
+        frames: 0,
+        dark_frames: 0,
     };
     s.done_before = s.store.measured_count()? as usize;
     s.store.set_status(RunStatus::Running)?;
@@ -142,26 +173,38 @@ pub async fn capture(
             if let Err(stop) = s.rig.stop_motion().await {
                 tracing::warn!("could not stop motion after an error: {stop}");
             }
-            if matches!(e, EngineError::Rig(RigError::Axis { .. } | RigError::Bus(_))) {
+            if matches!(
+                e,
+                EngineError::Rig(
+                    RigError::Axis { .. } | RigError::Bus(_) | RigError::NotSettled { .. }
+                )
+            ) {
                 let _ = s.rig.torque_off().await;
             }
-            s.log("error", &e.to_string(), serde_json::Value::Null);
+            let data = serde_json::json!({ POSITION_KEY: s.rig.last_known() });
+            s.log("error", &e.to_string(), data);
             (RunStatus::Failed, "failed".to_string())
         }
     };
     s.store.set_status(status)?;
     let done = s.store.measured_count()? as usize;
     let total = s.store.plan_len()? as usize;
-    let counters = s.rig.bus().counters();
-    let retries = counters.retries - s.bus_start.0;
-    let timeouts = counters.timeouts - s.bus_start.1;
+    let bus = delta(s.rig.bus().counters(), s.bus_start);
+    let rig_time_s = s.rig_time();
+    let wall_time_s = s.wall_start.elapsed().as_secs_f64();
     s.log(
         "finished",
         &outcome,
-        serde_json::json!({ "done": done, "total": total, "bus_retries": retries, "bus_timeouts": timeouts }),
+        serde_json::json!({
+            "done": done,
+            "total": total,
+            "bus_retries": bus.retries,
+            "bus_timeouts": bus.timeouts,
+            "bus": bus,
+            "rig_time_s": rig_time_s,
+            POSITION_KEY: s.rig.last_known(),
+        }),
     );
-    let rig_time_s = s.rig_time();
-    let wall_time_s = s.wall_start.elapsed().as_secs_f64();
     s.emit(Event::Finished {
         outcome: outcome.clone(),
         done,
@@ -182,36 +225,50 @@ pub async fn capture(
         measured_now: done - s.done_before,
         rig_time_s,
         wall_time_s,
-        retries,
-        timeouts,
+        retries: bus.retries,
+        timeouts: bus.timeouts,
+        bus,
+        motion_s: s.motion_s,
+        measure_s: s.measure_s,
+        exposure_s: s.exposure_s,
+        frames: s.frames,
+        dark_frames: s.dark_frames,
         calibration,
     })
+}
+
+/// Every pose of the plan reachable on this rig, with motor targets inside every axis's range,
+/// before anything moves.
+fn check_plan(rig: &Rig, plan: &Plan) -> Result<(), EngineError> {
+    let kin = rig.kinematics();
+    let home = kin.home_ticks();
+    for (index, pose) in plan.poses.iter().enumerate() {
+        if let Err(reason) = kin.to_ticks(pose, &home) {
+            return Err(EngineError::Unreachable { index, reason: reason.to_string() });
+        }
+    }
+    Ok(())
+}
+
+/// Field-wise `now − then` of two snapshots of the (monotonic) bus counters.
+pub(super) fn delta(now: BusCounters, then: BusCounters) -> BusCounters {
+    BusCounters {
+        transactions: now.transactions.saturating_sub(then.transactions),
+        retries: now.retries.saturating_sub(then.retries),
+        timeouts: now.timeouts.saturating_sub(then.timeouts),
+        crc_errors: now.crc_errors.saturating_sub(then.crc_errors),
+        decode_errors: now.decode_errors.saturating_sub(then.decode_errors),
+        echoes: now.echoes.saturating_sub(then.echoes),
+        stale: now.stale.saturating_sub(then.stale),
+        device_errors: now.device_errors.saturating_sub(then.device_errors),
+        alerts: now.alerts.saturating_sub(then.alerts),
+        fast_fallbacks: now.fast_fallbacks.saturating_sub(then.fast_fallbacks),
+    }
 }
 
 fn policy_for(job: &CaptureJob) -> BracketPolicy {
     let _ = job;
     BracketPolicy::default()
-}
-
-/// Creates the run file, or opens it to resume (its own plan then wins).
-fn open_store(rig: &Rig, job: &CaptureJob) -> Result<(RunStore, Plan), EngineError> {
-    if job.resume {
-        let store = RunStore::open(&job.out)?;
-        let plan: Plan = Plan::from_json_str(&store.plan_json()?, &job.out.display().to_string())
-            .map_err(|e| EngineError::Plan(e.to_string()))?;
-        let mut plan = plan;
-        // Poses appended by adaptive passes live in the store.
-        plan.poses = store.plan_poses()?;
-        return Ok((store, plan));
-    }
-    let config_toml = toml::to_string(rig.config()).map_err(|e| EngineError::Io(e.to_string()))?;
-    let info = RunInfo {
-        material_label: job.label.clone(),
-        config_toml,
-        plan_json: job.plan.to_json(),
-        plan_poses: job.plan.poses.clone(),
-    };
-    Ok((RunStore::create(&job.out, &info)?, job.plan.clone()))
 }
 
 /// Calibrates (unless the run already has one), then measures every unmeasured plan index in
@@ -222,9 +279,12 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
     let run = s.store.path().display().to_string();
     s.emit(Event::Started { run, done, total: plan.poses.len() });
     let calibration = match s.store.calibration()? {
-        Some(v) => serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?,
+        Some(v) => {
+            serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?
+        }
         None => {
             let cal = calibrate::white_reference(s.rig, &s.policy, &mut s.darks).await?;
+
             let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
             s.store.set_calibration(&v)?;
             s.log("calibrated", "white reference measured", v);
@@ -244,7 +304,8 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
     loop {
         let poses = s.store.plan_poses()?;
         let total = poses.len();
-        let measured: std::collections::HashSet<u32> = s.store.measured_indices()?.into_iter().collect();
+        let measured: std::collections::HashSet<u32> =
+            s.store.measured_indices()?.into_iter().collect();
         for (index, pose) in poses.iter().enumerate() {
             if measured.contains(&(index as u32)) {
                 continue;
@@ -253,14 +314,28 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
                 return Ok(outcome);
             }
             let rx = s.control.subscribe();
+            let bus_before = s.rig.bus().counters();
+            let t_move = s.rig.now_s();
             let settled = match s.rig.move_to(pose, Some(&rx)).await {
                 Ok(x) => x,
                 Err(RigError::Stopped) => return Ok(stopped_word(s.control.current())),
                 Err(e) => return Err(e.into()),
             };
+            let t_measure = s.rig.now_s();
+            s.motion_s += t_measure - t_move;
             let (camera, mut light) = s.rig.optics();
-            let m = crate::measure::measure_pose_from(camera, &mut light, &s.policy, &mut s.darks, next_exposure)
-                .await?;
+            let m = crate::measure::measure_pose_from(
+                camera,
+                &mut light,
+                &s.policy,
+                &mut s.darks,
+                next_exposure,
+            )
+            .await?;
+            s.measure_s += s.rig.now_s() - t_measure;
+            s.exposure_s += m.exposures_us.iter().map(|&t| f64::from(t) * 1e-6).sum::<f64>();
+            s.frames += m.frames;
+            s.dark_frames += m.dark_frames;
             next_exposure = m.next_start_us().unwrap_or(next_exposure);
             let mut f = [0.0; 3];
             let mut std = [0.0; 3];
@@ -285,13 +360,17 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
                 rig_time_s: s.rig_offset + s.rig_time(),
             };
             s.store.commit_sample(&sample)?;
+            let pose_bus = delta(s.rig.bus().counters(), bus_before);
+            note_bus_trouble(s, index, pose_bus);
             if sample_flags != 0 {
-                let message = format!("plan index {index}: {}", crate::measure::describe_flags(sample_flags));
+                let message =
+                    format!("plan index {index}: {}", crate::measure::describe_flags(sample_flags));
                 s.emit(Event::Warning { message });
             }
             let done = s.store.measured_count()? as usize;
             let rig_time_s = s.rig_time();
-            let eta_rig_s = if done > 0 { rig_time_s / done as f64 * (total - done) as f64 } else { 0.0 };
+            let eta_rig_s =
+                if done > 0 { rig_time_s / done as f64 * (total - done) as f64 } else { 0.0 };
             s.emit(Event::Sample(sample));
             s.emit(Event::Progress {
                 done,
@@ -324,6 +403,19 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
         tracing::warn!("could not switch the light off: {e}");
     }
     Ok("completed".into())
+}
+
+/// Logs (and reports) the retries and timeouts one pose needed, when it needed any.
+fn note_bus_trouble(s: &mut Session<'_>, index: usize, d: BusCounters) {
+    if d.retries == 0 && d.timeouts == 0 {
+        return;
+    }
+    let message = format!(
+        "plan index {index}: {} bus retries ({} timeouts, {} CRC errors, {} other framing errors)",
+        d.retries, d.timeouts, d.crc_errors, d.decode_errors
+    );
+    s.log("bus_retry", &message, serde_json::json!({ "plan_index": index, "bus": d }));
+    s.emit(Event::Warning { message });
 }
 
 fn stopped_word(c: Command) -> String {

@@ -3,6 +3,7 @@
 //! Owns bring-up, motion commands with soft limits checked first, settling and status; does not
 //! own planning (plan), radiometry (measure) or the per-pose loop (engine).
 
+mod bringup;
 mod light;
 mod mover;
 
@@ -18,6 +19,7 @@ use crate::config::{CameraBackend, RigConfig};
 use crate::kinematics::{Kinematics, Unreachable};
 use crate::motion::MotionModel;
 
+pub use bringup::LastKnown;
 pub use light::RigLight;
 pub use mover::Settled;
 
@@ -80,9 +82,17 @@ pub struct Rig {
     sim: Option<gonio_sim::SimRig>,
     /// Axis IDs in config order (the order of every tick vector).
     ids: Vec<u8>,
-    /// Last read present positions, config order.
+    /// Last read present positions, config order, in the rig's frame (servo ticks + `turns`).
     ticks: Vec<i32>,
+    /// Last commanded goals, rig frame.
     goals: Vec<i32>,
+    /// Per axis, rig ticks − servo ticks: whole motor turns an extended-position servo lost
+    /// in a REBOOT (0 until then). Every read adds it, every Goal Position subtracts it.
+    turns: Vec<i32>,
+    /// `ticks`/`goals` hold positions read in this session.
+    known: bool,
+    /// Where an earlier session left the axes (from the run file), until this one reads them.
+    reference: Option<LastKnown>,
     light_on: bool,
     torque: bool,
     epoch: tokio::time::Instant,
@@ -109,7 +119,8 @@ impl Rig {
             retries: config.bus.retries,
         };
         let (bus, camera, sim) = if config.bus.port == "sim" {
-            let spec = crate::sim_spec::sim_spec(config).map_err(|e| RigError::Sim(e.to_string()))?;
+            let spec =
+                crate::sim_spec::sim_spec(config).map_err(|e| RigError::Sim(e.to_string()))?;
             let sim = gonio_sim::SimRig::start_scaled(spec, time_scale)
                 .map_err(|e| RigError::Sim(e.to_string()))?;
             let bus = BusClient::new(sim.connect(), timing);
@@ -146,6 +157,9 @@ impl Rig {
             ids: config.axes.iter().map(|a| a.id).collect(),
             ticks: vec![0; n],
             goals: vec![0; n],
+            turns: vec![0; n],
+            known: false,
+            reference: None,
             light_on: false,
             torque: false,
             epoch: tokio::time::Instant::now(),
@@ -206,72 +220,7 @@ impl Rig {
         }
     }
 
-    /// Brings the rig up without moving it: pings every axis and the light, checks models,
-    /// fixes operating mode (torque off only when it must change), sets the motion profile,
-    /// sets Goal Position := Present Position and enables torque (holding where it is).
-    /// A latched hardware error is an error naming the axis unless `reboot_alerted`, in which
-    /// case that servo is REBOOTed first (an explicit user request, e.g. `--resume`).
-    pub async fn prepare(&mut self, reboot_alerted: bool) -> Result<(), RigError> {
-        let axes = self.config.axes.clone();
-        for axis in &axes {
-            let info = self.bus.ping(axis.id).await.map_err(|e| self.axis_error(e))?;
-            if gonio_protocol::table::table_for_model(info.model).is_none_or(|t| t.name.contains("Light")) {
-                return Err(RigError::WrongDevice {
-                    id: axis.id,
-                    found: info.model_name().map_or(format!("model {}", info.model), str::to_string),
-                    expected: "an X-series servo",
-                });
-            }
-            let hw = match self.bus.read_u8(axis.id, x_series::HARDWARE_ERROR_STATUS.addr).await {
-                Ok(v) => v,
-                Err(BusError::HardwareAlert { bits, .. }) => bits.0,
-                Err(e) => return Err(self.axis_error(e)),
-            };
-            if hw != 0 {
-                if !reboot_alerted {
-                    return Err(self.axis_error(BusError::HardwareAlert {
-                        id: axis.id,
-                        bits: crate::bus::HardwareErrorBits(hw),
-                        error: None,
-                    }));
-                }
-                tracing::warn!("{}: rebooting to clear hardware error {hw:#04x}", axis.name);
-                self.bus.reboot(axis.id).await.map_err(|e| self.axis_error(e))?;
-            }
-            let mode = match axis.mode {
-                crate::config::AxisMode::Position => x_series::MODE_POSITION,
-                crate::config::AxisMode::Extended => x_series::MODE_EXTENDED_POSITION,
-            };
-            let current = self.bus.read_u8(axis.id, x_series::OPERATING_MODE.addr).await.map_err(|e| self.axis_error(e))?;
-            if current != mode {
-                self.bus.write_u8(axis.id, x_series::TORQUE_ENABLE.addr, 0).await.map_err(|e| self.axis_error(e))?;
-                self.bus.write_u8(axis.id, x_series::OPERATING_MODE.addr, mode).await.map_err(|e| self.axis_error(e))?;
-            }
-            let m = crate::motion::AxisMotion::from_config(axis);
-            self.bus.write_u32(axis.id, x_series::PROFILE_ACCELERATION.addr, m.profile_acceleration).await.map_err(|e| self.axis_error(e))?;
-            self.bus.write_u32(axis.id, x_series::PROFILE_VELOCITY.addr, m.profile_velocity).await.map_err(|e| self.axis_error(e))?;
-        }
-        let light = self.config.light.id;
-        self.bus.ping(light).await.map_err(|e| self.axis_error(e))?;
-        let permille = (self.config.light.intensity.clamp(0.0, 1.0) * 1000.0).round() as u16;
-        self.bus
-            .write_u16(light, gonio_protocol::table::light::INTENSITY.addr, permille)
-            .await
-            .map_err(|e| self.axis_error(e))?;
-        // Hold where we are: goal := present, then torque on (X-series does the same itself).
-        let present = self.read_present().await?;
-        let entries: Vec<(u8, i32)> = self.ids.iter().copied().zip(present.iter().copied()).collect();
-        self.bus.sync_write_i32(x_series::GOAL_POSITION.addr, &entries).await.map_err(|e| self.axis_error(e))?;
-        for &id in &self.ids.clone() {
-            self.bus.write_u8(id, x_series::TORQUE_ENABLE.addr, 1).await.map_err(|e| self.axis_error(e))?;
-        }
-        self.torque = true;
-        self.goals = present;
-        self.publish_status(&[]);
-        Ok(())
-    }
-
-    /// Reads every axis's Present Position (config order) and remembers it.
+    /// Reads every axis's Present Position (config order, rig frame) and remembers it.
     pub async fn read_present(&mut self) -> Result<Vec<i32>, RigError> {
         let ids = self.ids.clone();
         let r = self
@@ -279,25 +228,72 @@ impl Rig {
             .sync_read_i32(x_series::PRESENT_POSITION.addr, &ids)
             .await
             .map_err(|e| self.axis_error(e))?;
-        self.ticks = r.into_iter().map(|(_, v)| v).collect();
+        self.ticks = r.iter().enumerate().map(|(i, &(_, v))| self.from_servo(i, v)).collect();
+        self.known = true;
         Ok(self.ticks.clone())
     }
 
-    /// Stops all motion now: Goal Position := Present Position on every axis. Best effort on a
-    /// failing bus (the error is returned after trying every axis).
+    /// Rig ticks of a servo reading on axis `i`.
+    pub(crate) fn from_servo(&self, i: usize, servo_ticks: i32) -> i32 {
+        servo_ticks + self.turns.get(i).copied().unwrap_or(0)
+    }
+
+    /// The Goal Position register value that puts axis `i` at rig ticks `ticks`.
+    pub(crate) fn to_servo(&self, i: usize, ticks: i32) -> i32 {
+        ticks - self.turns.get(i).copied().unwrap_or(0)
+    }
+
+    /// Stops all motion now: Goal Position := Present Position on every axis — nothing but
+    /// present positions is sent. Best effort on a failing bus: when the group read fails each
+    /// axis is read alone; an axis whose position cannot be read gets its torque dropped
+    /// instead (a servo with a latched shutdown error has none already). The first error is
+    /// returned after every axis was dealt with.
     pub async fn stop_motion(&mut self) -> Result<(), RigError> {
-        let present = self.read_present().await?;
-        let entries: Vec<(u8, i32)> = self.ids.iter().copied().zip(present.iter().copied()).collect();
-        self.bus.sync_write_i32(x_series::GOAL_POSITION.addr, &entries).await.map_err(|e| self.axis_error(e))?;
-        self.goals = present;
+        let ids = self.ids.clone();
+        let mut first_err = None;
+        let raw: Vec<Option<i32>> =
+            match self.bus.sync_read_i32(x_series::PRESENT_POSITION.addr, &ids).await {
+                Ok(r) => r.into_iter().map(|(_, v)| Some(v)).collect(),
+                Err(e) => {
+                    first_err = Some(self.axis_error(e));
+                    let mut each = Vec::with_capacity(ids.len());
+                    for &id in &ids {
+                        each.push(
+                            self.bus.read_i32(id, x_series::PRESENT_POSITION.addr).await.ok(),
+                        );
+                    }
+                    each
+                }
+            };
+        let entries: Vec<(u8, i32)> =
+            ids.iter().zip(&raw).filter_map(|(&id, r)| r.map(|v| (id, v))).collect();
+        if let Err(e) = self.bus.sync_write_i32(x_series::GOAL_POSITION.addr, &entries).await {
+            first_err.get_or_insert(self.axis_error(e));
+        }
+        for (i, r) in raw.iter().enumerate() {
+            match r {
+                Some(v) => {
+                    self.ticks[i] = self.from_servo(i, *v);
+                    self.goals[i] = self.ticks[i];
+                }
+                None => {
+                    // Cannot hold it where it is: let it go rather than leave a goal pending.
+                    // (A latched alert makes the reply an error even though the write happens.)
+                    let _ = self.bus.write_u8(ids[i], x_series::TORQUE_ENABLE.addr, 0).await;
+                }
+            }
+        }
         self.publish_status(&[]);
-        Ok(())
+        first_err.map_or(Ok(()), Err)
     }
 
     /// Drops torque on every axis (after an error the servos stop holding).
     pub async fn torque_off(&mut self) -> Result<(), RigError> {
         let entries: Vec<(u8, [u8; 1])> = self.ids.iter().map(|&id| (id, [0u8])).collect();
-        self.bus.sync_write(x_series::TORQUE_ENABLE.addr, 1, &entries).await.map_err(|e| self.axis_error(e))?;
+        self.bus
+            .sync_write(x_series::TORQUE_ENABLE.addr, 1, &entries)
+            .await
+            .map_err(|e| self.axis_error(e))?;
         self.torque = false;
         self.publish_status(&[]);
         Ok(())
@@ -309,7 +305,8 @@ impl Rig {
         self.read_present().await?;
         let mut extra = Vec::new();
         for &id in &self.ids.clone() {
-            let temp = self.bus.read_u8(id, x_series::PRESENT_TEMPERATURE.addr).await.ok().map(f64::from);
+            let temp =
+                self.bus.read_u8(id, x_series::PRESENT_TEMPERATURE.addr).await.ok().map(f64::from);
             let hw = match self.bus.hardware_error_status(id).await {
                 Ok(bits) if bits.0 != 0 => Some(bits.to_string()),
                 Ok(_) => None,
@@ -369,4 +366,3 @@ fn command_camera(config: &RigConfig) -> Result<Camera, RigError> {
     })?;
     Ok(Camera::command(CommandCameraConfig::new(line))?)
 }
-

@@ -43,7 +43,8 @@ impl Rig {
     ) -> Result<Settled, RigError> {
         let targets = self.kin.to_ticks(pose, &self.ticks)?;
         let mv = self.motion.move_time(&self.ticks, &targets);
-        let entries: Vec<(u8, i32)> = self.ids.iter().copied().zip(targets.iter().copied()).collect();
+        let entries: Vec<(u8, i32)> =
+            (0..self.ids.len()).map(|i| (self.ids[i], self.to_servo(i, targets[i]))).collect();
         self.bus
             .sync_write_i32(x_series::GOAL_POSITION.addr, &entries)
             .await
@@ -59,8 +60,11 @@ impl Rig {
         let ids = self.ids.clone();
         let mut polls = 0;
         loop {
-            let replies =
-                self.bus.sync_read(POLL_ADDR, POLL_LEN, &ids).await.map_err(|e| self.axis_error(e))?;
+            let replies = self
+                .bus
+                .sync_read(POLL_ADDR, POLL_LEN, &ids)
+                .await
+                .map_err(|e| self.axis_error(e))?;
             polls += 1;
             let mut still = true;
             for (i, (_, data)) in replies.iter().enumerate() {
@@ -71,6 +75,7 @@ impl Rig {
                     .and_then(|b| b.try_into().ok())
                     .map(i32::from_le_bytes)
                     .ok_or_else(|| RigError::Sim(format!("short poll reply from ID {}", ids[i])))?;
+                let present = self.from_servo(i, present);
                 self.ticks[i] = present;
                 if moving || (present - targets[i]).abs() > TOLERANCE_TICKS {
                     still = false;
@@ -81,9 +86,8 @@ impl Rig {
                 break;
             }
             if self.now_s() - start > timeout.as_secs_f64() {
-                let i = (0..ids.len())
-                    .max_by_key(|&i| (self.ticks[i] - targets[i]).abs())
-                    .unwrap_or(0);
+                let i =
+                    (0..ids.len()).max_by_key(|&i| (self.ticks[i] - targets[i]).abs()).unwrap_or(0);
                 return Err(RigError::NotSettled {
                     axis: self.axis_name(ids[i]),
                     id: ids[i],
