@@ -158,6 +158,7 @@ fn far_side_plan() -> Plan {
     ])
 }
 
+#[allow(clippy::needless_range_loop)] // three channels indexed in step
 fn assert_matches_truth(samples: &[Sample], what: &str) {
     let truth = Material::preset("red-plastic").unwrap();
     for s in samples {

@@ -44,10 +44,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Plan::load(&args.plan).with_context(|| format!("reading plan {}", args.plan.display()))?
     };
     if !args.resume {
-        Planner::new(&config).check(&plan).context("the plan cannot run on this rig; nothing moved")?;
+        Planner::new(&config)
+            .check(&plan)
+            .context("the plan cannot run on this rig; nothing moved")?;
     }
     let label = args.label.clone().unwrap_or_else(|| {
-        if config.bus.port == "sim" { config.sim.material.clone() } else { "sample".into() }
+        if config.bus.port == "sim" {
+            config.sim.material.clone()
+        } else {
+            "sample".into()
+        }
     });
     let job = CaptureJob { plan, out: args.out.clone(), label, resume: args.resume };
     let summary = run_job(&config, &job, args.quiet)?;

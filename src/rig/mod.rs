@@ -228,18 +228,19 @@ impl Rig {
             .sync_read_i32(x_series::PRESENT_POSITION.addr, &ids)
             .await
             .map_err(|e| self.axis_error(e))?;
-        self.ticks = r.iter().enumerate().map(|(i, &(_, v))| self.from_servo(i, v)).collect();
+        self.ticks =
+            r.iter().enumerate().map(|(i, &(_, v))| self.servo_to_rig_ticks(i, v)).collect();
         self.known = true;
         Ok(self.ticks.clone())
     }
 
     /// Rig ticks of a servo reading on axis `i`.
-    pub(crate) fn from_servo(&self, i: usize, servo_ticks: i32) -> i32 {
+    pub(crate) fn servo_to_rig_ticks(&self, i: usize, servo_ticks: i32) -> i32 {
         servo_ticks + self.turns.get(i).copied().unwrap_or(0)
     }
 
     /// The Goal Position register value that puts axis `i` at rig ticks `ticks`.
-    pub(crate) fn to_servo(&self, i: usize, ticks: i32) -> i32 {
+    pub(crate) fn rig_to_servo_ticks(&self, i: usize, ticks: i32) -> i32 {
         ticks - self.turns.get(i).copied().unwrap_or(0)
     }
 
@@ -273,7 +274,7 @@ impl Rig {
         for (i, r) in raw.iter().enumerate() {
             match r {
                 Some(v) => {
-                    self.ticks[i] = self.from_servo(i, *v);
+                    self.ticks[i] = self.servo_to_rig_ticks(i, *v);
                     self.goals[i] = self.ticks[i];
                 }
                 None => {

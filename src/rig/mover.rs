@@ -43,8 +43,9 @@ impl Rig {
     ) -> Result<Settled, RigError> {
         let targets = self.kin.to_ticks(pose, &self.ticks)?;
         let mv = self.motion.move_time(&self.ticks, &targets);
-        let entries: Vec<(u8, i32)> =
-            (0..self.ids.len()).map(|i| (self.ids[i], self.to_servo(i, targets[i]))).collect();
+        let entries: Vec<(u8, i32)> = (0..self.ids.len())
+            .map(|i| (self.ids[i], self.rig_to_servo_ticks(i, targets[i])))
+            .collect();
         self.bus
             .sync_write_i32(x_series::GOAL_POSITION.addr, &entries)
             .await
@@ -75,7 +76,7 @@ impl Rig {
                     .and_then(|b| b.try_into().ok())
                     .map(i32::from_le_bytes)
                     .ok_or_else(|| RigError::Sim(format!("short poll reply from ID {}", ids[i])))?;
-                let present = self.from_servo(i, present);
+                let present = self.servo_to_rig_ticks(i, present);
                 self.ticks[i] = present;
                 if moving || (present - targets[i]).abs() > TOLERANCE_TICKS {
                     still = false;
