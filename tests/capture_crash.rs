@@ -1,0 +1,121 @@
+//! SIGKILL the real `gonio capture` at random (seeded) moments, at least 20 times over one
+//! capture, resuming after each (DESIGN §6: killing the process at any instant loses at most
+//! the pose in flight; resume continues at the first unmeasured plan index — never a duplicate,
+//! never a gap). Independent truth: the run file itself, read by the store after every kill,
+//! and SQLite's own integrity check at the end.
+//!
+//! Each child runs the in-process simulated rig (paused clock), so every resume starts a fresh
+//! simulator with the arms at home; the rig re-prepares. Kills land 50–400 ms after the spawn —
+//! during start-up, run-file creation, calibration or the capture loop — and the upper bound is
+//! lowered as the run nears its end so that 20 kills always fit in one capture.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use gonio::config::RigConfig;
+use gonio::plan::{GridSpec, Planner, StrategySpec};
+use gonio::store::{RunStatus, RunStore};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const KILLS: usize = 20;
+
+fn spawn(plan: &Path, out: &Path) -> std::process::Child {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_gonio"));
+    cmd.arg("capture").arg("--plan").arg(plan).arg("--out").arg(out).arg("--quiet");
+    if out.exists() {
+        cmd.arg("--resume");
+    }
+    cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
+    cmd.spawn().expect("spawn gonio capture")
+}
+
+/// The measured plan indices, which must always be 0..n (no gap) with n ≤ plan length.
+fn measured_prefix(out: &Path, plan_len: usize) -> usize {
+    if !out.exists() {
+        return 0;
+    }
+    let store =
+        RunStore::open(out).unwrap_or_else(|e| panic!("run file unreadable after a kill: {e}"));
+    let got = store.measured_indices().unwrap();
+    let n = got.len();
+    assert!(n <= plan_len);
+    assert_eq!(got, (0..n as u32).collect::<Vec<_>>(), "a gap or a stray index after a kill");
+    assert_eq!(store.samples().unwrap().len(), n);
+    n
+}
+
+#[test]
+fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = RigConfig::default_rig();
+    let plan = Planner::new(&config)
+        .plan(&StrategySpec::Grid(GridSpec {
+            theta_i_step_deg: 10.0,
+            theta_o_step_deg: 5.0,
+            phi_d_step_deg: 30.0,
+            in_plane: false,
+            theta_max_deg: Some(70.0),
+        }))
+        .unwrap();
+    let n = plan.poses.len();
+    assert!(n >= 500, "{n}");
+    let plan_path = dir.path().join("plan.json");
+    plan.save(&plan_path).unwrap();
+    let out = dir.path().join("run.gonio");
+
+    let mut rng = ChaCha8Rng::seed_from_u64(0x5EED_0005);
+    let (mut kills, mut spawns, mut kills_mid_loop) = (0, 0, 0);
+    let mut done = 0;
+    // Wall seconds per pose of a child, an upper bound learnt as we go (start-up included).
+    let mut per_pose = f64::INFINITY;
+    while kills < KILLS {
+        spawns += 1;
+        assert!(spawns < 200, "could not land {KILLS} kills");
+        // Spread the work left over the kills still to come (at half the observed speed).
+        let guess = if per_pose.is_finite() { 0.5 * per_pose } else { 0.001 };
+        let room_ms = 50.0 + 1e3 * guess * (n - done) as f64 / (KILLS - kills + 1) as f64;
+        let delay_ms = rng.random_range(50.0..room_ms.clamp(60.0, 400.0));
+        let started = Instant::now();
+        let mut child = spawn(&plan_path, &out);
+        std::thread::sleep(Duration::from_secs_f64(delay_ms / 1e3));
+        let finished = child.try_wait().unwrap();
+        if finished.is_none() {
+            child.kill().unwrap(); // SIGKILL
+            kills += 1;
+        }
+        let status = child.wait().unwrap();
+        let elapsed = started.elapsed().as_secs_f64();
+        let now = measured_prefix(&out, n);
+        if now > done {
+            per_pose = per_pose.min(elapsed / (now - done) as f64);
+            kills_mid_loop += usize::from(done > 0);
+        }
+        done = now;
+        if let Some(status) = finished {
+            assert!(status.success(), "a child failed on its own: {status:?}");
+            panic!("the capture finished after only {kills} kills ({spawns} spawns)");
+        }
+    }
+    // Kills landed inside the capture loop, not only during start-up.
+    assert!(kills_mid_loop >= 5, "only {kills_mid_loop} kills interrupted a capturing child");
+    assert!(done < n, "finished before the last kill");
+
+    // The last resume runs to the end.
+    let status = spawn(&plan_path, &out).wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    let store = RunStore::open(&out).unwrap();
+    assert_eq!(store.measured_indices().unwrap(), (0..n as u32).collect::<Vec<_>>());
+    let samples = store.samples().unwrap();
+    assert_eq!(samples.len(), n);
+    for (k, s) in samples.iter().enumerate() {
+        assert_eq!(s.plan_index as usize, k);
+        assert_eq!(s.nominal, plan.poses[k], "index {k}: the run's plan pose");
+        assert!(s.brdf.iter().all(|v| v.is_finite()));
+    }
+    assert_eq!(store.status().unwrap(), RunStatus::Completed);
+    store.integrity_check().unwrap();
+    assert!(store.calibration().unwrap().is_some());
+    eprintln!("{kills} kills ({kills_mid_loop} mid-capture) over {spawns} spawns; {n} poses");
+}
