@@ -72,8 +72,7 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
     let (mut within, mut n) = (0, 0);
     for s in &samples {
         let truth_f = truth.eval(s.measured.wi(), s.measured.wo());
-        for c in 0..3 {
-            let f = truth_f[c];
+        for (c, &f) in truth_f.iter().enumerate() {
             n += 1;
             let z = (s.brdf[c] - f) / s.std[c];
             if z.abs() <= 3.0 {
