@@ -85,7 +85,7 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
             child.kill().unwrap(); // SIGKILL
             kills += 1;
         }
-        let status = child.wait().unwrap();
+        let _status = child.wait().unwrap();
         let elapsed = started.elapsed().as_secs_f64();
         let now = measured_prefix(&out, n);
         if now > done {
