@@ -271,3 +271,61 @@ async fn a_turntable_overload_names_it_and_the_resumed_run_keeps_the_cable_withi
     assert!((believed - table.arm_deg).abs() < 0.05, "rig {believed}° vs servo {}°", table.arm_deg);
     assert!((-180.05..=540.05).contains(&table.arm_deg), "{table:?}");
 }
+
+/// E-stop and abort mid-move: the servos stop where they are (goal = present, not moving,
+/// between the two poses), the run is left resumable, and resuming measures every pose once.
+#[tokio::test(start_paused = true)]
+async fn estop_and_abort_mid_move_stop_the_arms_and_leave_the_run_resumable() {
+    use gonio::engine::Event;
+    use std::time::Duration;
+    for (word, status) in [("stopped", RunStatus::Interrupted), ("aborted", RunStatus::Aborted)] {
+        let dir = tempfile::tempdir().unwrap();
+        let plan = Plan::from_poses(vec![
+            Pose::new(10.0, 0.0, 30.0, 180.0),
+            Pose::new(70.0, 0.0, 20.0, 180.0), // the light arm travels 60°: ~2.5 s
+            Pose::new(40.0, 0.0, 20.0, 0.0),
+        ]);
+        let mut rig = Rig::open(&config_with("")).await.unwrap();
+        let job = CaptureJob {
+            plan: plan.clone(),
+            out: dir.path().join("run.gonio"),
+            label: "red-plastic".into(),
+            resume: false,
+        };
+        let (tx, _keep) = tokio::sync::broadcast::channel(4096);
+        let control = JobControl::new();
+        let (stopper, mut events) = (control.clone(), tx.subscribe());
+        let stop = async move {
+            while let Ok(e) = events.recv().await {
+                if matches!(e, Event::Sample(_)) {
+                    break;
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(800)).await; // mid-way to pose 1
+            if word == "stopped" {
+                stopper.estop()
+            } else {
+                stopper.abort()
+            }
+        };
+        let (summary, ()) = tokio::join!(capture(&mut rig, &job, &control, &tx), stop);
+        let summary = summary.unwrap();
+        assert_eq!((summary.outcome.as_str(), summary.done), (word, 1));
+        // Let the arms decelerate from the stop, then look at the servos themselves.
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let sim = rig.sim().unwrap().clone();
+        for s in sim.servos() {
+            assert!(!s.moving && s.goal == s.present, "{word}: {s:?}");
+        }
+        let arm = sim.servo(1).unwrap().arm_deg;
+        assert!(arm > 12.0 && arm < 68.0, "{word}: light arm at {arm}°, not stopped mid-way");
+        let store = RunStore::open(&job.out).unwrap();
+        assert_eq!(store.status().unwrap(), status, "{word}");
+        drop(store);
+        let resume = CaptureJob { resume: true, ..job };
+        let summary = capture(&mut rig, &resume, &JobControl::new(), &tx).await.unwrap();
+        assert_eq!((summary.outcome.as_str(), summary.measured_now), ("completed", 2));
+        let store = RunStore::open(&resume.out).unwrap();
+        assert_eq!(store.measured_indices().unwrap(), vec![0, 1, 2]);
+    }
+}

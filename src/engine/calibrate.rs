@@ -3,6 +3,9 @@
 //! measurements, restore the sample. Owns the choice of calibration pose and repeats; the
 //! radiometry is `measure` (`measure_pose`, `Calibration::from_white`).
 
+use tokio::sync::watch;
+
+use super::Command;
 use crate::measure::{self, BracketPolicy, Calibration, DarkCache, PoseMeasurement};
 use crate::pose::Pose;
 use crate::rig::{Rig, RigError};
@@ -22,15 +25,17 @@ pub const WHITE_REPEATS: usize = 8;
 
 /// Measures the white reference and returns the calibration. On the simulator the white
 /// reference is mounted through its API and the sample put back afterwards; on hardware the
-/// user is asked (on stderr/stdin) to place it, and to put the sample back.
+/// user is asked (on stderr/stdin) to place it, and to put the sample back. Abort or e-stop
+/// during the move to the white pose stops motion and returns `RigError::Stopped`.
 pub async fn white_reference(
     rig: &mut Rig,
     policy: &BracketPolicy,
     darks: &mut DarkCache,
+    control: &watch::Receiver<Command>,
 ) -> Result<Calibration, EngineError> {
     let albedo = rig.config().sample.white_reference_albedo;
     swap_white(rig, true)?;
-    let result = measure_white(rig, policy, darks, albedo).await;
+    let result = measure_white(rig, policy, darks, albedo, control).await;
     swap_white(rig, false)?;
     result
 }
@@ -40,8 +45,9 @@ async fn measure_white(
     policy: &BracketPolicy,
     darks: &mut DarkCache,
     albedo: f64,
+    control: &watch::Receiver<Command>,
 ) -> Result<Calibration, EngineError> {
-    let settled = rig.move_to(&WHITE_POSE, None).await?;
+    let settled = rig.move_to(&WHITE_POSE, Some(control)).await?;
     let (camera, mut light) = rig.optics();
     let mut ms = Vec::with_capacity(WHITE_REPEATS);
     let mut start = policy.initial_exposure_us;

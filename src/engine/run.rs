@@ -186,6 +186,11 @@ pub async fn capture(
             (RunStatus::Failed, "failed".to_string())
         }
     };
+    // Whatever the outcome (motion is stopped by now), the light goes off.
+    let (_, mut light) = s.rig.optics();
+    if let Err(e) = crate::measure::Light::set_on(&mut light, false).await {
+        tracing::warn!("could not switch the light off: {e}");
+    }
     s.store.set_status(status)?;
     let done = s.store.measured_count()? as usize;
     let total = s.store.plan_len()? as usize;
@@ -283,7 +288,13 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
             serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?
         }
         None => {
-            let cal = calibrate::white_reference(s.rig, &s.policy, &mut s.darks).await?;
+            let rx = s.control.subscribe();
+            let cal = match calibrate::white_reference(s.rig, &s.policy, &mut s.darks, &rx).await {
+                Err(EngineError::Rig(RigError::Stopped)) => {
+                    return Ok(stopped_word(s.control.current()))
+                }
+                r => r?,
+            };
 
             let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
             s.store.set_calibration(&v)?;
@@ -397,10 +408,6 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
         );
         pass_budget_left = pass_budget_left.saturating_sub(fresh.len());
         passes_left -= 1;
-    }
-    let (_, mut light) = s.rig.optics();
-    if let Err(e) = crate::measure::Light::set_on(&mut light, false).await {
-        tracing::warn!("could not switch the light off: {e}");
     }
     Ok("completed".into())
 }
