@@ -53,8 +53,11 @@ proptest! {
                 let (g, w) = (out[j][ch], want[ch]);
                 // The scalar Beckmann exponent (cos² − 1)/(cos² m²) carries an absolute
                 // rounding error of ~ε/m² (cos² − 1 cancels); the kernel's −tan²θh/m² does
-                // not. So they agree to 1e-12 relative plus 4ε/m² (4e-10 at m = 1e-3).
-                let tol = (1e-12 + 4.0 * f64::EPSILON / (m.roughness * m.roughness)) * w.abs();
+                // not. So they agree to 1e-12 relative plus 4ε/m² (4e-10 at m = 1e-3). The
+                // Fresnel factors (g ± c) with g = √(n² + c² − 1) → n at normal incidence lose
+                // ~ε/n to cancellation for tiny n (seen: 1.6e-12 at n = 2e-4), hence 8ε/n.
+                let n_term = 8.0 * f64::EPSILON / m.ior.min(1.0);
+                let tol = (1e-12 + 4.0 * f64::EPSILON / (m.roughness * m.roughness) + n_term) * w.abs();
                 prop_assert!((g - w).abs() <= tol || (g == 0.0 && w == 0.0),
                     "pair {j} ch {ch}: batch {g:e} vs eval {w:e} for {m:?} at {:?} {:?}", wi[j], wo[j]);
             }
