@@ -3,7 +3,7 @@
 //! faults it injected, its servos' registers (torque, hardware error, the arm's physical angle)
 //! and the mounted material at the measured angles.
 //!
-//! - Each reply fault (flip, drop, truncate, late) at 5 % of status packets, and echo: the run
+//! - Each reply fault (flip, drop, truncate, late) at 6 % of status packets, and echo: the run
 //!   completes with the clean run's values, and its event log counts the retries the faults
 //!   caused (each failed attempt has ≥ 1 injected fault, a group read retries ≤ 3 at once).
 //! - An overload stops the job with an error naming the axis and the overload, motion stopped
@@ -21,7 +21,7 @@ use gonio_brdf::{Brdf, Material};
 
 fn grid_plan(config: &RigConfig) -> Plan {
     let spec = StrategySpec::Grid(GridSpec {
-        theta_i_step_deg: 30.0,
+        theta_i_step_deg: 15.0,
         theta_o_step_deg: 5.0,
         phi_d_step_deg: 180.0,
         in_plane: true,
@@ -96,13 +96,13 @@ async fn every_reply_fault_kind_leaves_the_values_unchanged_and_is_counted() {
     let dir = tempfile::tempdir().unwrap();
     let clean_config = config_with("");
     let plan = grid_plan(&clean_config);
-    assert!(plan.poses.len() >= 25, "{}", plan.poses.len());
+    assert!(plan.poses.len() >= 100, "{}", plan.poses.len());
     let clean = run(&clean_config, &plan, dir.path(), "clean.gonio").await;
     let clean_summary = clean.summary.unwrap();
     assert_eq!((clean_summary.outcome.as_str(), clean_summary.retries), ("completed", 0));
 
     for kind in ["flip", "drop", "truncate", "late"] {
-        let config = config_with(&format!("{kind}=0.05"));
+        let config = config_with(&format!("{kind}=0.06"));
         let got = run(&config, &plan, dir.path(), &format!("{kind}.gonio")).await;
         let summary = got.summary.unwrap_or_else(|e| panic!("{kind}: {e}"));
         assert_eq!(summary.outcome, "completed", "{kind}");
@@ -125,6 +125,7 @@ async fn every_reply_fault_kind_leaves_the_values_unchanged_and_is_counted() {
         // happened in bring-up and calibration).
         assert!(per_pose > 0 && per_pose <= retries, "{kind}: {per_pose} of {retries}");
         let timeouts = finished["bus_timeouts"].as_u64().unwrap();
+        eprintln!("{kind}: {injected} faults injected, {retries} retries ({per_pose} while measuring poses), {timeouts} timeouts");
         match kind {
             "drop" | "late" | "truncate" => assert!(timeouts > 0, "{kind}: no timeouts logged"),
             _ => assert!(

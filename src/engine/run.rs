@@ -54,6 +54,8 @@ pub struct Summary {
     /// Lit and dark frames taken for poses in this session.
     pub frames: usize,
     pub dark_frames: usize,
+    /// Sync Reads the pose moves of this session needed to see the axes still.
+    pub polls: u64,
     pub calibration: Calibration,
 }
 
@@ -96,6 +98,7 @@ struct Session<'a> {
     exposure_s: f64,
     frames: usize,
     dark_frames: usize,
+    polls: u64,
 }
 
 impl Session<'_> {
@@ -155,6 +158,7 @@ pub async fn capture(
         exposure_s: 0.0,
         frames: 0,
         dark_frames: 0,
+        polls: 0,
     };
     s.done_before = s.store.measured_count()? as usize;
     s.store.set_status(RunStatus::Running)?;
@@ -238,6 +242,7 @@ pub async fn capture(
         exposure_s: s.exposure_s,
         frames: s.frames,
         dark_frames: s.dark_frames,
+        polls: s.polls,
         calibration,
     })
 }
@@ -334,6 +339,7 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
             };
             let t_measure = s.rig.now_s();
             s.motion_s += t_measure - t_move;
+            s.polls += u64::from(settled.polls);
             let (camera, mut light) = s.rig.optics();
             let m = crate::measure::measure_pose_from(
                 camera,

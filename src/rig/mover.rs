@@ -1,6 +1,8 @@
 //! Moving the rig to a pose: kinematics (every soft limit and rule checked before any Goal
-//! Position is sent), one Sync Write for all axes, then polling Moving and Present Position by
-//! Sync Read until settled, with a timeout derived from the move's estimate. Owns no radiometry.
+//! Position is sent), one Sync Write for all axes, a sleep through the travel the motion model
+//! predicts, then polling Moving and Present Position by Sync Read until still (with a timeout
+//! derived from the move's estimate), and settling counted from the poll that found the axes
+//! still. Owns no radiometry.
 
 use std::time::Duration;
 
@@ -14,8 +16,13 @@ use crate::pose::Pose;
 /// Moving (122) through Present Position (132..136) in one Sync Read.
 const POLL_ADDR: u16 = x_series::MOVING.addr;
 const POLL_LEN: u16 = x_series::PRESENT_POSITION.addr + 4 - x_series::MOVING.addr;
-/// Polling interval once the estimated end of the move is near.
+/// Polling interval when the first poll after the estimated end still finds an axis moving.
 const POLL_EVERY: Duration = Duration::from_millis(2);
+/// Wire bytes of a Sync Write (header, ID, length, instruction, address, data length, CRC)
+/// and per axis (ID + 4 data bytes); of a Sync Read before its one byte per ID (Protocol 2.0).
+const SYNC_WRITE_BYTES: usize = 14;
+const SYNC_WRITE_PER_AXIS: usize = 5;
+const SYNC_READ_BYTES: usize = 14;
 /// A settled axis is within this many ticks of its goal.
 const TOLERANCE_TICKS: i32 = 2;
 
@@ -53,14 +60,22 @@ impl Rig {
         self.goals = targets.clone();
         let timeout = mv.total() * 2 + Duration::from_secs(2);
         let start = self.now_s();
-        // Sleep through most of the travel the model predicts, then poll closely.
-        let quiet = mv.travel.saturating_sub(Duration::from_millis(5));
-        if !quiet.is_zero() {
-            self.sleep_watching(quiet, control).await?;
-        }
+        // The servos start once the Sync Write is on the wire; sleep through the travel the
+        // model predicts from then, so that one poll usually finds the move over.
+        let timing = self.bus.timing();
+        let n = self.ids.len();
+        let arrive =
+            |bytes: usize| (timing.wire_time(bytes) + timing.adapter_latency).as_secs_f64();
+        let travel_end =
+            start + arrive(SYNC_WRITE_BYTES + SYNC_WRITE_PER_AXIS * n) + mv.travel.as_secs_f64();
+        self.sleep_until(travel_end, control).await?;
         let ids = self.ids.clone();
         let mut polls = 0;
+        // The latest moment the servos can have sampled the poll that first finds them still:
+        // the move ended before it, so settling counts from it.
+        let mut sampled;
         loop {
+            sampled = self.now_s() + arrive(SYNC_READ_BYTES + n);
             let replies = self
                 .bus
                 .sync_read(POLL_ADDR, POLL_LEN, &ids)
@@ -100,7 +115,7 @@ impl Rig {
             self.sleep_watching(POLL_EVERY, control).await?;
         }
         if !mv.settle.is_zero() {
-            self.sleep_watching(mv.settle, control).await?;
+            self.sleep_until(sampled + mv.settle.as_secs_f64(), control).await?;
         }
         Ok(Settled {
             actual: self.kin.to_pose(&self.ticks),
@@ -108,6 +123,20 @@ impl Rig {
             estimate_s: mv.total().as_secs_f64(),
             polls,
         })
+    }
+
+    /// Sleeps until rig time `t` (seconds, [`Rig::now_s`]), watching `control` as
+    /// [`Rig::sleep_watching`] does; returns at once when `t` has passed.
+    async fn sleep_until(
+        &mut self,
+        t: f64,
+        control: Option<&watch::Receiver<Command>>,
+    ) -> Result<(), RigError> {
+        let d = t - self.now_s();
+        if d > 0.0 {
+            self.sleep_watching(Duration::from_secs_f64(d), control).await?;
+        }
+        Ok(())
     }
 
     /// Sleeps `d` on the rig's clock unless Abort or EStop arrives; then stops all motion.
