@@ -330,3 +330,41 @@ async fn estop_and_abort_mid_move_stop_the_arms_and_leave_the_run_resumable() {
         assert_eq!(store.measured_indices().unwrap(), vec![0, 1, 2]);
     }
 }
+
+/// After an overload the controller restarts (a new `Rig` on the same, still alerted servos,
+/// knowing nothing of the first): it reads the shut-down servo's position before the REBOOT
+/// (the Alert bit flags the error, the read still answers) and restores its motor turn, so the
+/// light arm at −60° is not taken for +60°.
+#[tokio::test(start_paused = true)]
+async fn a_restarted_controller_resumes_after_an_overload_on_the_right_turn() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = far_side_plan();
+    let config = config_with("overload=light-arm@3");
+    let mut first = Rig::open(&config).await.unwrap();
+    let sim = first.sim().unwrap().clone();
+    let out = dir.path().join("run.gonio");
+    let job = CaptureJob {
+        plan: plan.clone(),
+        out: out.clone(),
+        label: "red-plastic".into(),
+        resume: false,
+    };
+    let (tx, _rx) = tokio::sync::broadcast::channel(4096);
+    let err = capture(&mut first, &job, &JobControl::new(), &tx).await.unwrap_err().to_string();
+    assert!(err.contains("light-arm") && err.contains("overload"), "{err}");
+    drop(first);
+
+    // Without --resume (no REBOOT asked for) the new controller refuses, naming the alert.
+    let mut second = Rig::with_sim(&config, sim.clone(), 1.0).unwrap();
+    let e = second.prepare(false).await.unwrap_err().to_string();
+    assert!(e.contains("light-arm") && e.contains("overload") && e.contains("REBOOT"), "{e}");
+    assert!(!sim.servo(1).unwrap().torque_enabled);
+
+    let resume = CaptureJob { resume: true, ..job };
+    let summary = capture(&mut second, &resume, &JobControl::new(), &tx).await.unwrap();
+    assert_eq!((summary.outcome.as_str(), summary.done), ("completed", plan.poses.len()));
+    assert_matches_truth(&RunStore::open(&out).unwrap().samples().unwrap(), "restarted");
+    let arm = sim.servo(1).unwrap();
+    let believed = second.status_watch().borrow().axes[0].position_deg;
+    assert!((believed - arm.arm_deg).abs() < 0.05, "rig {believed}° vs servo {}°", arm.arm_deg);
+}

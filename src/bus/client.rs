@@ -360,6 +360,28 @@ impl BusClient {
         self.check("read", s).await
     }
 
+    /// Reads `len` bytes at `addr` of `id` also while the device has a latched hardware error:
+    /// the Alert bit only flags the latched error, the device still executed the read, so the
+    /// data is returned with the flag (`true` = Alert set). Error numbers are still errors. For
+    /// the position of a servo that shut down, before a REBOOT forgets its multi-turn count.
+    pub async fn read_with_alert(
+        &mut self,
+        id: u8,
+        addr: u16,
+        len: u16,
+    ) -> Result<(Vec<u8>, bool), BusError> {
+        let n = self.encoded("read", |b| encode::read(b, id, addr, len))?;
+        let s = self.transact_one("read", n, id, len as usize).await?;
+        if let Some(error) = s.error.error {
+            self.counters.device_errors += 1;
+            return Err(BusError::Device { id, what: "read", error });
+        }
+        if s.error.alert {
+            self.counters.alerts += 1;
+        }
+        Ok((s.data, s.error.alert))
+    }
+
     pub async fn read_u8(&mut self, id: u8, addr: u16) -> Result<u8, BusError> {
         Ok(le(&self.read(id, addr, 1).await?)[0])
     }

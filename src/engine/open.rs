@@ -1,18 +1,14 @@
 //! Opening a job's run file: a new run is created under a temporary name and linked into place
 //! only once its creation is durable, so a process killed while creating it never leaves a
 //! half-made file at `--out` (resume then finds either no run or a complete one); a resumed run
-//! is opened with its own plan. Also where the run file remembers the rig's last known axis
-//! positions for a later REBOOT. Owns no schema (store) and no loop (run).
+//! is opened with its own plan. Owns no schema (store) and no loop (run).
 
 use std::path::{Path, PathBuf};
 
 use super::{CaptureJob, EngineError};
 use crate::plan::Plan;
-use crate::rig::{LastKnown, Rig};
+use crate::rig::Rig;
 use crate::store::{RunInfo, RunStore, StoreError};
-
-/// Event kind whose data holds `{"last_known": LastKnown}`.
-pub(super) const POSITION_KEY: &str = "last_known";
 
 /// Creates the run file, or opens it to resume (its own plan then wins, with the poses
 /// adaptive passes appended).
@@ -74,14 +70,4 @@ fn sqlite_files(p: &Path) -> [PathBuf; 3] {
         PathBuf::from(o)
     };
     [p.to_path_buf(), side("-wal"), side("-shm")]
-}
-
-/// The axis positions the run's latest event recorded (see [`POSITION_KEY`]), if any.
-pub(super) fn last_known(store: &RunStore) -> Option<LastKnown> {
-    let events = store.events().ok()?;
-    events
-        .iter()
-        .rev()
-        .find_map(|e| e.data.get(POSITION_KEY))
-        .and_then(|v| serde_json::from_value(v.clone()).ok())
 }

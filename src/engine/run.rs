@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use tokio::sync::broadcast;
 
-use super::open::{self, open_store, POSITION_KEY};
+use super::open::open_store;
 use super::{calibrate, Command, Event, JobControl};
 use crate::bus::BusCounters;
 use crate::measure::{BracketPolicy, Calibration, DarkCache, MeasureError};
@@ -137,9 +137,6 @@ pub async fn capture(
     let (store, plan) = open_store(rig, job)?;
     if job.resume {
         check_plan(rig, &plan)?;
-        if let Some(last) = open::last_known(&store) {
-            rig.set_last_known(last);
-        }
     }
     let mut s = Session {
         rig_start: rig.now_s(),
@@ -185,8 +182,7 @@ pub async fn capture(
             ) {
                 let _ = s.rig.torque_off().await;
             }
-            let data = serde_json::json!({ POSITION_KEY: s.rig.last_known() });
-            s.log("error", &e.to_string(), data);
+            s.log("error", &e.to_string(), serde_json::Value::Null);
             (RunStatus::Failed, "failed".to_string())
         }
     };
@@ -211,7 +207,6 @@ pub async fn capture(
             "bus_timeouts": bus.timeouts,
             "bus": bus,
             "rig_time_s": rig_time_s,
-            POSITION_KEY: s.rig.last_known(),
         }),
     );
     s.emit(Event::Finished {

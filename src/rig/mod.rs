@@ -19,7 +19,6 @@ use crate::config::{CameraBackend, RigConfig};
 use crate::kinematics::{Kinematics, Unreachable};
 use crate::motion::MotionModel;
 
-pub use bringup::LastKnown;
 pub use light::RigLight;
 pub use mover::Settled;
 
@@ -89,10 +88,6 @@ pub struct Rig {
     /// Per axis, rig ticks − servo ticks: whole motor turns an extended-position servo lost
     /// in a REBOOT (0 until then). Every read adds it, every Goal Position subtracts it.
     turns: Vec<i32>,
-    /// `ticks`/`goals` hold positions read in this session.
-    known: bool,
-    /// Where an earlier session left the axes (from the run file), until this one reads them.
-    reference: Option<LastKnown>,
     light_on: bool,
     torque: bool,
     epoch: tokio::time::Instant,
@@ -112,60 +107,70 @@ impl Rig {
     /// As [`Rig::open`], the simulator's clock running `time_scale` × tokio's (ignored for
     /// hardware).
     pub async fn open_scaled(config: &RigConfig, time_scale: f64) -> Result<Rig, RigError> {
-        let timing = BusTiming {
-            baud: config.bus.baud,
-            adapter_latency: Duration::from_secs_f64(config.bus.adapter_latency_ms.max(0.0) / 1e3),
-            return_delay: Duration::from_secs_f64(config.bus.return_delay_us.max(0.0) / 1e6),
-            retries: config.bus.retries,
-        };
-        let (bus, camera, sim) = if config.bus.port == "sim" {
+        if config.bus.port == "sim" {
             let spec =
                 crate::sim_spec::sim_spec(config).map_err(|e| RigError::Sim(e.to_string()))?;
             let sim = gonio_sim::SimRig::start_scaled(spec, time_scale)
                 .map_err(|e| RigError::Sim(e.to_string()))?;
-            let bus = BusClient::new(sim.connect(), timing);
-            let camera = match config.camera.backend {
-                CameraBackend::Sim => Camera::sim(sim.camera()),
-                CameraBackend::Command => command_camera(config)?,
-            };
-            (bus, camera, Some(sim))
-        } else {
-            let port = crate::bus::open_serial(&config.bus.port, config.bus.baud)
-                .map_err(|source| RigError::Port { port: config.bus.port.clone(), source })?;
-            let camera = match config.camera.backend {
-                CameraBackend::Command => command_camera(config)?,
-                CameraBackend::Sim => {
-                    return Err(RigError::Config(format!(
-                        "camera.backend = \"sim\" needs bus.port = \"sim\" (port is {:?}); \
-                         use backend = \"command\" with real hardware",
-                        config.bus.port
-                    )))
-                }
-            };
-            (BusClient::new(port, timing), camera, None)
+            return Self::with_sim(config, sim, time_scale);
+        }
+        let port = crate::bus::open_serial(&config.bus.port, config.bus.baud)
+            .map_err(|source| RigError::Port { port: config.bus.port.clone(), source })?;
+        let camera = match config.camera.backend {
+            CameraBackend::Command => command_camera(config)?,
+            CameraBackend::Sim => {
+                return Err(RigError::Config(format!(
+                    "camera.backend = \"sim\" needs bus.port = \"sim\" (port is {:?}); \
+                     use backend = \"command\" with real hardware",
+                    config.bus.port
+                )))
+            }
         };
+        Ok(Self::assemble(config, BusClient::new(port, bus_timing(config)), camera, None, 1.0))
+    }
+
+    /// A rig over an already running simulator (`sim` must simulate `config`'s rig; a second
+    /// controller process on the same simulated hardware, e.g. after a restart). Nothing moves.
+    pub fn with_sim(
+        config: &RigConfig,
+        sim: gonio_sim::SimRig,
+        time_scale: f64,
+    ) -> Result<Rig, RigError> {
+        let bus = BusClient::new(sim.connect(), bus_timing(config));
+        let camera = match config.camera.backend {
+            CameraBackend::Sim => Camera::sim(sim.camera()),
+            CameraBackend::Command => command_camera(config)?,
+        };
+        Ok(Self::assemble(config, bus, camera, Some(sim), time_scale))
+    }
+
+    fn assemble(
+        config: &RigConfig,
+        bus: BusClient,
+        camera: Camera,
+        sim: Option<gonio_sim::SimRig>,
+        time_scale: f64,
+    ) -> Rig {
         let kin = Kinematics::new(config);
         let n = kin.axis_count();
         let status = RigStatus { port: config.bus.port.clone(), ..RigStatus::default() };
-        Ok(Rig {
+        Rig {
             config: config.clone(),
             motion: MotionModel::new(config),
             kin,
             bus,
             camera,
-            sim,
             ids: config.axes.iter().map(|a| a.id).collect(),
             ticks: vec![0; n],
             goals: vec![0; n],
             turns: vec![0; n],
-            known: false,
-            reference: None,
             light_on: false,
             torque: false,
             epoch: tokio::time::Instant::now(),
-            time_scale: if config.bus.port == "sim" { time_scale } else { 1.0 },
+            time_scale: if sim.is_some() { time_scale } else { 1.0 },
+            sim,
             status_tx: watch::channel(status).0,
-        })
+        }
     }
 
     pub fn config(&self) -> &RigConfig {
@@ -230,7 +235,6 @@ impl Rig {
             .map_err(|e| self.axis_error(e))?;
         self.ticks =
             r.iter().enumerate().map(|(i, &(_, v))| self.servo_to_rig_ticks(i, v)).collect();
-        self.known = true;
         Ok(self.ticks.clone())
     }
 
@@ -259,9 +263,10 @@ impl Rig {
                     first_err = Some(self.axis_error(e));
                     let mut each = Vec::with_capacity(ids.len());
                     for &id in &ids {
-                        each.push(
-                            self.bus.read_i32(id, x_series::PRESENT_POSITION.addr).await.ok(),
-                        );
+                        // A servo with a latched error still reports where it is.
+                        let r = self.bus.read_with_alert(id, x_series::PRESENT_POSITION.addr, 4);
+                        let v = r.await.ok().and_then(|(d, _)| d.get(..4)?.try_into().ok());
+                        each.push(v.map(i32::from_le_bytes));
                     }
                     each
                 }
@@ -358,6 +363,16 @@ impl Rig {
 
     pub fn camera(&mut self) -> &mut Camera {
         &mut self.camera
+    }
+}
+
+/// The bus timing the config describes.
+fn bus_timing(config: &RigConfig) -> BusTiming {
+    BusTiming {
+        baud: config.bus.baud,
+        adapter_latency: Duration::from_secs_f64(config.bus.adapter_latency_ms.max(0.0) / 1e3),
+        return_delay: Duration::from_secs_f64(config.bus.return_delay_us.max(0.0) / 1e6),
+        retries: config.bus.retries,
     }
 }
 
