@@ -11,9 +11,11 @@
 //! (and its reciprocal) — and this grid lands on it exactly: 0/60, 15/65, 30/70, 45/75, 75/45.
 //! A smooth (quadratic) patch fit cannot resolve a kink: over a 20 mm patch (±1.4° of
 //! incidence) its centre value there is 0.2–0.3 % low, 4–8 standard errors of these very
-//! precise values (checked with noise off; everywhere else the bias is < 0.05 %). The bias
-//! scales with the patch width; at 5 mm it is ≈ 0.075 %, under 2σ. Nothing else is biased: the
-//! calibration constant is right to 1e-5 with noise off, cos θi is taken at the actual angles.
+//! precise values (rendered without noise; a quartic fit still leaves 0.19 %: the bias falls
+//! only as the width, not as a power of it). Elsewhere the 20 mm bias stays ≤ 0.13 % (the
+//! curvature of the grazing specular peak, 75°/75°). At 5 mm the kink bias is ≈ 0.075 %, under
+//! 2σ, the rest negligible. Nothing else is biased: the calibration constant is right to 1e-5
+//! without noise, and cos θi is taken at the actual angles.
 
 use gonio::config::RigConfig;
 use gonio::engine::{capture, CaptureJob, Event, JobControl};

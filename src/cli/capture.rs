@@ -148,6 +148,10 @@ fn print_summary(s: &Summary, out: &std::path::Path) {
         s.wall_time_s,
         s.rig_time_s / s.wall_time_s.max(1e-9)
     );
+    println!(
+        "rig use:    moving {:.1} s, measuring {:.1} s (shutter open {:.1} s, {} frames)",
+        s.motion_s, s.measure_s, s.exposure_s, s.frames
+    );
     println!("bus:        {} retries, {} timeouts", s.retries, s.timeouts);
     let k = s.calibration.rig_constant;
     println!("rig const:  [{:.4e}, {:.4e}, {:.4e}] DN·sr/s", k[0], k[1], k[2]);
