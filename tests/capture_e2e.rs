@@ -16,6 +16,10 @@
 //! curvature of the grazing specular peak, 75°/75°). At 5 mm the kink bias is ≈ 0.075 %, under
 //! 2σ, the rest negligible. Nothing else is biased: the calibration constant is right to 1e-5
 //! without noise, and cos θi is taken at the actual angles.
+//!
+//! A sample's `std` is its own noise only; against absolute truth a value also carries the
+//! white calibration's scale error (common to the whole run, kept in the calibration), so each
+//! value is judged by both in quadrature (`Calibration::total_std`).
 
 use gonio::config::RigConfig;
 use gonio::engine::{capture, CaptureJob, Event, JobControl};
@@ -72,17 +76,21 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
     let samples = store.samples().unwrap();
     assert_eq!(samples.len(), plan.poses.len());
     let (mut within, mut n) = (0, 0);
+    let calibration =
+        gonio::measure::Calibration::from_stored(&store.calibration().unwrap().unwrap()).unwrap();
+    assert_eq!(calibration, summary.calibration);
     for s in &samples {
         let truth_f = truth.eval(s.measured.wi(), s.measured.wo());
+        let sigma = calibration.total_std(s.brdf, s.std);
         for (c, &f) in truth_f.iter().enumerate() {
             n += 1;
-            let z = (s.brdf[c] - f) / s.std[c];
+            let z = (s.brdf[c] - f) / sigma[c];
             if z.abs() <= 3.0 {
                 within += 1;
             } else {
                 eprintln!(
                     "index {} ch {c}: measured {} ± {}, truth {} (z = {z:.1}) at {:?}",
-                    s.plan_index, s.brdf[c], s.std[c], f, s.measured
+                    s.plan_index, s.brdf[c], sigma[c], f, s.measured
                 );
             }
         }

@@ -2,9 +2,11 @@
 //! of known σ at rig-like angles (`gonio::fit::synthetic`). Fitted parameters within 3 reported
 //! σ and 5 % of the truth, reduced χ² near 1 (the noise is known), `auto` choosing Lambert for a
 //! matte sample and Cook–Torrance for a plastic, and degenerate data reported, not fitted.
+//! The calibration's run-wide scale error against its closed form (Lambert: ε_c·kd_c) and
+//! against the parameter shifts of the same data really rescaled.
 
 use gonio::fit::synthetic::{noisy_samples, rig_poses};
-use gonio::fit::{fit, FitError, FitModel, FitOutcome, ModelChoice};
+use gonio::fit::{fit, fit_calibrated, FitError, FitModel, FitOutcome, ModelChoice};
 use gonio::pose::Pose;
 use gonio::sample::flags;
 use gonio_brdf::{CookTorrance, Diffuse, FresnelKind, Material, Normalization};
@@ -163,6 +165,85 @@ fn fit_json_is_a_material_file() {
     for key in ["model", "chi2_reduced", "n_samples", "params", "converged", "starts", "bic"] {
         assert!(v["fit"].get(key).is_some(), "fit.{key}");
     }
+    // With a calibration error: both parts in the document, and read back the same.
+    let out = fit_calibrated(&samples, ModelChoice::Auto, Some([1e-3; 3])).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&out.to_json()).unwrap();
+    assert!(v["fit"]["params"]["ks"]["std_stat"].is_number(), "{}", v["fit"]["params"]);
+    assert!(v["fit"]["params"]["ks"]["std_calibration"].is_number());
+    assert!(v["fit"]["calibration_scale_std_rel"].is_array());
+    let doc: gonio::fit::FitDocument = serde_json::from_str(&out.to_json()).unwrap();
+    assert_eq!(doc.fit, out.report);
+}
+
+#[test]
+fn lambert_calibration_error_is_the_scale_error_times_kd() {
+    // f = kd/π: a factor (1 + ε_c) on channel c's values moves kd_c by exactly ε_c·kd_c.
+    let truth = Material::preset("grey-card").unwrap();
+    let samples = noisy_samples(&truth, &rig_poses(200, 21), 0.02, 1e-3, 22);
+    let stat = fit(&samples, ModelChoice::Fixed(FitModel::Lambert)).unwrap();
+    let eps = [1e-3, 2e-3, 5e-4];
+    let out = fit_calibrated(&samples, ModelChoice::Fixed(FitModel::Lambert), Some(eps)).unwrap();
+    assert_eq!(out.report.calibration_scale_std_rel, Some(eps));
+    for (c, name) in ["kd_r", "kd_g", "kd_b"].into_iter().enumerate() {
+        let p = out.report.params[name];
+        let s = stat.report.params[name];
+        assert_eq!((p.value, p.std_stat), (s.value, s.std), "{name}: same fit, same σ_stat");
+        assert_eq!(s.std_calibration, None, "{name}: no calibration given, no such part");
+        let cal = p.std_calibration.unwrap();
+        assert!((cal / (eps[c] * p.value) - 1.0).abs() < 1e-5, "{name}: {cal} vs ε·kd");
+        let total = p.std.unwrap();
+        assert!((total - s.std.unwrap().hypot(cal)).abs() <= 1e-12 * total, "{name}: {p:?}");
+    }
+}
+
+/// The samples with channel `c`'s values and errors times `factor` (what a calibration off by
+/// that factor in channel c produces).
+fn rescaled(
+    samples: &[gonio::sample::Sample],
+    c: usize,
+    factor: f64,
+) -> Vec<gonio::sample::Sample> {
+    let mut out = samples.to_vec();
+    for s in &mut out {
+        s.brdf[c] *= factor;
+        s.std[c] *= factor;
+    }
+    out
+}
+
+#[test]
+fn cook_torrance_calibration_error_matches_the_shift_of_rescaled_data() {
+    // Truth for the propagation: fit the same samples with one channel really rescaled by
+    // (1 + δ) (a fresh multi-start fit) and take the parameters' shift; the reported
+    // calibration σ for ε = δ in that channel alone must equal |shift| (linear to ~δ).
+    let truth = red_plastic();
+    let samples = noisy_samples(&truth, &rig_poses(400, 23), 0.02, 1e-3, 24);
+    let model = ModelChoice::Fixed(FitModel::CookTorrance);
+    let base = fit(&samples, model).unwrap().report.params;
+    let delta = 2e-3;
+    let mut ks_sum = 0.0;
+    for c in 0..3 {
+        let moved = fit(&rescaled(&samples, c, 1.0 + delta), model).unwrap().report.params;
+        let mut eps = [0.0; 3];
+        eps[c] = delta;
+        let out = fit_calibrated(&samples, model, Some(eps)).unwrap().report.params;
+        for (name, p) in &out {
+            let shift = (moved[name].value - base[name].value).abs();
+            let cal = p.std_calibration.unwrap();
+            assert!(
+                (cal - shift).abs() <= 0.01 * shift + 1e-9 * base[name].value,
+                "channel {c}, {name}: calibration σ {cal:e} vs shift {shift:e}"
+            );
+        }
+        ks_sum += moved["ks"].value - base["ks"].value;
+    }
+    // f(λ·kd, λ·ks) = λ·f: the shifts of ks from the three channels add up to δ·ks.
+    let ks = base["ks"].value;
+    assert!(
+        (ks_sum / (delta * ks) - 1.0).abs() < 0.01,
+        "Σ_c Δks = {ks_sum:e}, δ·ks = {:e}",
+        delta * ks
+    );
 }
 
 #[test]

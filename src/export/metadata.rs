@@ -6,6 +6,7 @@ use serde_json::{json, Map, Value};
 
 use super::csv_out::CSV_COLUMNS;
 use super::ExportError;
+use crate::measure::Calibration;
 use crate::store::RunStore;
 
 /// The `format` field of the everything-export.
@@ -79,8 +80,19 @@ fn header_fields(store: &RunStore) -> Result<Map<String, Value>, ExportError> {
     m.insert("material_label".into(), h.material_label.into());
     m.insert("config".into(), config_value(&h.config_toml));
     m.insert("config_toml".into(), h.config_toml.into());
-    m.insert("calibration".into(), store.calibration()?.unwrap_or(Value::Null));
+    let calibration = store.calibration()?;
+    m.insert("calibration_scale_std_rel".into(), scale_std_rel(calibration.as_ref()));
+    m.insert("calibration".into(), calibration.unwrap_or(Value::Null));
     Ok(m)
+}
+
+/// The calibration's relative scale error per channel (`Calibration::scale_std_rel`), the
+/// error common to every sample of the run that the samples' `std` leaves out; `null` when the
+/// run has no calibration or a stored one of another shape.
+fn scale_std_rel(calibration: Option<&Value>) -> Value {
+    calibration
+        .and_then(|v| Calibration::from_stored(v).ok())
+        .map_or(Value::Null, |c| json!(c.scale_std_rel()))
 }
 
 /// Sidecar metadata of a CSV export: everything but the samples and events.
@@ -98,7 +110,11 @@ pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
             "frame": "z = sample normal, x = azimuth 0; theta from z, phi from x",
             "nominal": "theta_*_deg, phi_*_deg: commanded pose",
             "measured": "*_meas_deg: encoder-read pose after settling; brdf belongs to these",
-            "brdf": "f per RGB channel, linear, 1/sr; std is its standard error",
+            "brdf": "f per RGB channel, linear, 1/sr; std is the standard error of the \
+                     sample's own noise (independent between samples)",
+            "calibration_scale_std_rel": "relative standard error of the white calibration per \
+                     channel: one factor common to every value of the run, not in std; a single \
+                     value against absolute truth has sqrt(std^2 + (eps*brdf)^2)",
             "flags": "bits: 1 few frames, 2 saturated, 4 under noise floor, 8 occluded, 16 position warning",
         }),
     );

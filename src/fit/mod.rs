@@ -16,10 +16,14 @@
 //! - `auto` fits lambert, cook-torrance and cook-torrance-walter and takes the simplest model
 //!   whose BIC is within 2 of the lowest. Classic and Walter are one family
 //!   (f_classic(ks) = f_walter(4 ks)), so they tie and the lecture's classic form is chosen.
+//! - A sample's σ is its own, independent noise; the white calibration's scale error is common
+//!   to the whole run and given separately ([`fit_calibrated`]): each parameter reports a
+//!   statistical and a calibration part and their quadrature sum (`scale`).
 
 pub mod model;
 pub mod problem;
 pub mod report;
+pub mod scale;
 pub mod synthetic;
 
 use std::collections::BTreeMap;
@@ -99,8 +103,22 @@ impl FitOutcome {
     }
 }
 
-/// Fits `samples` (their measured angles and values) with the chosen model.
+/// Fits `samples` (their measured angles and values) with the chosen model. The standard
+/// errors are statistical only — from the samples' own σ; for a run's absolute scale use
+/// [`fit_calibrated`].
 pub fn fit(samples: &[Sample], choice: ModelChoice) -> Result<FitOutcome, FitError> {
+    fit_calibrated(samples, choice, None)
+}
+
+/// [`fit`], and with `scale_std_rel` = Some(ε) (the calibration's relative scale error per
+/// channel, `Calibration::scale_std_rel`) each parameter's error also gets the calibration
+/// part: the run-wide factor (1 + ε_c) on channel c carried onto the parameters by re-fitting
+/// (see `FitReport::calibration_scale_std_rel`). `std` is then both parts in quadrature.
+pub fn fit_calibrated(
+    samples: &[Sample],
+    choice: ModelChoice,
+    scale_std_rel: Option<[f64; 3]>,
+) -> Result<FitOutcome, FitError> {
     if samples.is_empty() {
         return Err(FitError::NoSamples);
     }
@@ -108,39 +126,52 @@ pub fn fit(samples: &[Sample], choice: ModelChoice) -> Result<FitOutcome, FitErr
     if obs.is_empty() {
         return Err(FitError::AllExcluded { offered: obs.offered, excluded: obs.excluded });
     }
-    match choice {
-        ModelChoice::Fixed(m) => fit_model(&obs, m),
-        ModelChoice::Auto => auto(&obs),
+    let (mut outcome, m, u) = match choice {
+        ModelChoice::Fixed(m) => fit_model_at(&obs, m)?,
+        ModelChoice::Auto => auto(&obs)?,
+    };
+    if let Some(eps) = scale_std_rel {
+        let sigma = scale::propagate(&scale::sensitivity(&obs, m, &u)?, eps);
+        for (name, s) in m.param_names().iter().zip(sigma) {
+            if let Some(p) = outcome.report.params.get_mut(*name) {
+                *p = p.with_calibration(s);
+            }
+        }
+        outcome.report.calibration_scale_std_rel = Some(eps);
     }
+    Ok(outcome)
 }
 
-fn auto(obs: &Observations) -> Result<FitOutcome, FitError> {
+/// A fit, the model it used and the optimum in u.
+type Fitted = (FitOutcome, FitModel, DVector<f64>);
+
+fn auto(obs: &Observations) -> Result<Fitted, FitError> {
     let mut fitted = Vec::new();
     let mut rejected = BTreeMap::new();
     for m in FitModel::ALL {
-        match fit_model(obs, m) {
-            Ok(o) => fitted.push((m, o)),
+        match fit_model_at(obs, m) {
+            Ok((o, _, u)) => fitted.push((m, o, u)),
             Err(e) => {
                 rejected.insert(m.name().to_string(), e.to_string());
             }
         }
     }
     let bic: BTreeMap<String, f64> =
-        fitted.iter().map(|(m, o)| (m.name().to_string(), o.report.bic[m.name()])).collect();
+        fitted.iter().map(|(m, o, _)| (m.name().to_string(), o.report.bic[m.name()])).collect();
     let Some(best) = bic.values().copied().reduce(f64::min) else {
         return Err(FitError::NoModel(
             rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join("; "),
         ));
     };
     // ok: `best` is the minimum over `fitted`, so some entry is within 2 of it
-    let (_, mut chosen) = fitted
+    let (m, mut chosen, u) = fitted
         .into_iter()
-        .find(|(m, _)| bic[m.name()] <= best + 2.0)
+        .find(|(m, _, _)| bic[m.name()] <= best + 2.0)
         .expect("the minimum is within 2 of itself");
     chosen.report.requested = "auto".into();
     chosen.report.bic = bic;
     chosen.report.rejected = rejected;
-    Ok(chosen)
+    Ok((chosen, m, u))
 }
 
 /// Starting kd per channel: π × a low quantile of the measured f (off-specular samples sit
@@ -182,8 +213,14 @@ fn starts(obs: &Observations, m: FitModel) -> Vec<Start> {
         .collect()
 }
 
-/// Fits one model: every start, the best converged one, its statistics.
+/// Fits one model: every start, the best converged one, its statistics (statistical errors
+/// only).
 pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError> {
+    fit_model_at(obs, m).map(|(o, _, _)| o)
+}
+
+/// `fit_model`, and the optimum in u.
+fn fit_model_at(obs: &Observations, m: FitModel) -> Result<Fitted, FitError> {
     let k = m.n_params();
     let needed = 2 * k;
     if obs.len() < needed {
@@ -247,7 +284,7 @@ pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError
         .map(|(i, name)| {
             let std =
                 free.iter().position(|&f| f == i).map(|c| slopes[i].abs() * cov[(c, c)].sqrt());
-            (name.to_string(), ParamEstimate { value: values[i], std })
+            (name.to_string(), ParamEstimate::statistical(values[i], std))
         })
         .collect();
     let material = model::material(m, u.as_slice());
@@ -263,6 +300,7 @@ pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError
         n_residuals: n_res,
         excluded: obs.excluded.clone(),
         params,
+        calibration_scale_std_rel: None,
         ks_shared: m != FitModel::Lambert,
         starts: reports,
         bic: BTreeMap::from([(m.name().to_string(), report::bic(chi2, k, n_res))]),
@@ -274,5 +312,5 @@ pub fn fit_model(obs: &Observations, m: FitModel) -> Result<FitOutcome, FitError
              f > {LOG_SNR}σ; (f_model − f)/σ elsewhere"
         ),
     };
-    Ok(FitOutcome { material, report })
+    Ok((FitOutcome { material, report }, m, u))
 }

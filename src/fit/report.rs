@@ -10,11 +10,41 @@ use serde::{Deserialize, Serialize};
 use super::problem::Excluded;
 
 /// One fitted parameter: value and standard error (same units; kd, ks, m, n dimensionless).
-/// `std` is null for a parameter at a bound of its range (see `FitReport::at_bound`).
+/// The errors are null for a parameter at a bound of its range (see `FitReport::at_bound`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamEstimate {
     pub value: f64,
+    /// The standard error to judge the value by: `std_stat` and `std_calibration` in
+    /// quadrature (just `std_stat` when no calibration error was given).
     pub std: Option<f64>,
+    /// Statistical part, from the samples' own (independent) errors: the Jacobian's
+    /// covariance (see `FitReport::params`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_stat: Option<f64>,
+    /// Calibration part: the run-wide scale error of each channel (common to every sample,
+    /// so it does not shrink with more samples) carried onto the parameter; see
+    /// `FitReport::calibration_scale_std_rel`. Absent when the fit was given no calibration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_calibration: Option<f64>,
+}
+
+impl ParamEstimate {
+    /// A parameter with its statistical error only (`None` at a bound).
+    pub fn statistical(value: f64, std_stat: Option<f64>) -> Self {
+        Self { value, std: std_stat, std_stat, std_calibration: None }
+    }
+
+    /// Adds the calibration part in quadrature (no change at a bound).
+    pub fn with_calibration(self, std_calibration: f64) -> Self {
+        match self.std_stat {
+            Some(s) => Self {
+                std: Some(s.hypot(std_calibration)),
+                std_calibration: Some(std_calibration),
+                ..self
+            },
+            None => self,
+        }
+    }
 }
 
 /// One start of the multi-start search.
@@ -54,9 +84,18 @@ pub struct FitReport {
     /// Samples left out, by reason.
     pub excluded: Excluded,
     /// Fitted parameters by name (kd_r, kd_g, kd_b, and for Cook–Torrance ks, roughness, ior).
-    /// Standard errors: covariance (JᵀJ)⁻¹·χ²_red in the unbounded coordinates, mapped to the
-    /// physical ones by the transform's derivative (delta method).
+    /// Statistical standard errors: covariance (JᵀJ)⁻¹·χ²_red in the unbounded coordinates,
+    /// mapped to the physical ones by the transform's derivative (delta method). Calibration
+    /// standard errors: see `calibration_scale_std_rel`.
     pub params: BTreeMap<String, ParamEstimate>,
+    /// The calibration's relative scale error per channel (R, G, B) the fit was given: every
+    /// value of channel c is off by one common factor (1 + ε_c), ε_c of this standard
+    /// deviation, independent between channels. Each parameter's `std_calibration` is
+    /// √Σ_c (∂p/∂ε_c · ε_c)², the sensitivity ∂p/∂ε_c measured by re-fitting with channel c's
+    /// values and errors scaled by 1 ± 0.1 % (kd_c scales with its channel, ks with all,
+    /// roughness and ior hardly at all). Absent: no calibration error was given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_scale_std_rel: Option<[f64; 3]>,
     /// ks is one grey value for all channels (dielectric specular reflection is achromatic).
     pub ks_shared: bool,
     pub starts: Vec<StartReport>,

@@ -1,6 +1,7 @@
 //! White-reference calibration (DESIGN.md §5): the rig constant from a measured white reference
-//! of known albedo, stored in the run file as JSON, and the conversion of a pose's signal rate
-//! into a BRDF value with its propagated error. Mounting the reference is the rig's job.
+//! of known albedo, stored in the run file as JSON, the conversion of a pose's signal rate into
+//! a BRDF value with the pose's own error, and the run-wide scale error kept apart from it.
+//! Mounting the reference is the rig's job.
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -111,14 +112,17 @@ impl Calibration {
         })
     }
 
-    /// f = r / (K cos θi) per channel (1/sr), and its standard error
+    /// f = r / (K cos θi) per channel (1/sr), and the standard error of the pose's own noise
     ///
-    ///   σf² = (σr / (K cos θi))² + (f · σK / K)²,
+    ///   σf = σr / (K cos θi),
     ///
-    /// i.e. the pose's own noise plus the calibration's relative error (white-frame noise and
-    /// albedo error). The calibration term is the same for every sample of a run — a common
-    /// scale error, not independent noise; it is included so each value's error bar is honest
-    /// against absolute truth. Angle errors (encoder quantization, ~0.03°) are not included.
+    /// i.e. the error that is independent from sample to sample — what a sample's `std` and the
+    /// CSV's `std_*` columns carry. The calibration's error (white-frame noise and albedo error,
+    /// [`scale_std_rel`](Self::scale_std_rel)) is deliberately not folded in: it is one scale
+    /// factor (1 + ε_c) common to every sample of a run, so it must not average away when many
+    /// samples are combined (a fit, a table). Against absolute truth a single value's error is
+    /// [`total_std`](Self::total_std). Angle errors (encoder quantization, ~0.03°) are not
+    /// included.
     pub fn brdf(
         &self,
         signal_rate: [f64; 3],
@@ -130,12 +134,29 @@ impl Calibration {
         }
         let f: [f64; 3] =
             std::array::from_fn(|c| signal_rate[c] / (self.rig_constant[c] * cos_theta_i));
-        let s: [f64; 3] = std::array::from_fn(|c| {
-            let noise = std[c] / (self.rig_constant[c] * cos_theta_i);
-            let scale = f[c] * self.rig_constant_std[c] / self.rig_constant[c];
-            noise.hypot(scale)
-        });
+        let s: [f64; 3] = std::array::from_fn(|c| std[c] / (self.rig_constant[c] * cos_theta_i));
         Ok((f, s))
+    }
+
+    /// The calibration's relative scale error per channel, ε_c = σK/K (white-frame noise and
+    /// albedo error in quadrature; dimensionless). Every BRDF value of the run is off by the
+    /// same factor (1 + ε_c) in channel c; the channels' errors are independent of each other
+    /// (the white frames' noise is per channel; an albedo error is taken per channel too).
+    pub fn scale_std_rel(&self) -> [f64; 3] {
+        std::array::from_fn(|c| self.rig_constant_std[c] / self.rig_constant[c])
+    }
+
+    /// A single value's standard error against absolute truth: its own noise `std` and the
+    /// calibration's scale error in quadrature, √(σ² + (ε_c·f)²) per channel (1/sr). Right
+    /// for one value on its own; for many values of one run combined, carry ε_c separately.
+    pub fn total_std(&self, f: [f64; 3], std: [f64; 3]) -> [f64; 3] {
+        let eps = self.scale_std_rel();
+        std::array::from_fn(|c| std[c].hypot(eps[c] * f[c]))
+    }
+
+    /// The calibration as the run store keeps it (`RunStore::calibration`'s JSON).
+    pub fn from_stored(value: &serde_json::Value) -> Result<Self, serde_json::Error> {
+        Self::deserialize(value)
     }
 
     /// `brdf` of a measurement taken at `actual` (encoder) angles.
@@ -198,10 +219,33 @@ mod tests {
         assert!((cal.rig_constant_std[0] / 1e3 - 1.0).abs() < 1e-9);
         let (f, s) = cal.brdf([1e5; 3], [100.0; 3], 0.5).unwrap();
         assert!((f[1] / 0.2 - 1.0).abs() < 1e-12, "{f:?}");
-        // σf = sqrt((100/(1e6·0.5))² + (0.2·1e-3)²) = sqrt(4e-8 + 4e-8).
-        assert!((s[2] / 8e-8f64.sqrt() - 1.0).abs() < 1e-9, "{s:?}");
+        // The sample's own error: σf = 100/(1e6·0.5) = 2e-4.
+        assert!((s[2] / 2e-4 - 1.0).abs() < 1e-9, "{s:?}");
+        // The calibration's scale error separately: σK/K = 1e-3 (white noise, albedo exact) …
+        assert!((cal.scale_std_rel()[0] / 1e-3 - 1.0).abs() < 1e-9);
+        // … and against absolute truth: sqrt((2e-4)² + (0.2·1e-3)²) = sqrt(8e-8).
+        let t = cal.total_std(f, s);
+        assert!((t[1] / 8e-8f64.sqrt() - 1.0).abs() < 1e-9, "{t:?}");
         let json = serde_json::to_string(&cal).unwrap();
         assert_eq!(serde_json::from_str::<Calibration>(&json).unwrap(), cal);
+        let stored = serde_json::to_value(&cal).unwrap();
+        assert_eq!(Calibration::from_stored(&stored).unwrap(), cal);
+    }
+
+    #[test]
+    fn albedo_error_enters_the_scale_error_in_quadrature() {
+        // White noise 0.3 %, albedo 0.9 ± 0.0036 (0.4 %): ε = 0.5 %.
+        let r = 1000.0;
+        let cal = Calibration::from_white(
+            &white([r; 3], [3.0; 3], 0),
+            Pose::new(0.0, 0.0, 30.0, 0.0),
+            [0.9; 3],
+            [0.0036; 3],
+        )
+        .unwrap();
+        for e in cal.scale_std_rel() {
+            assert!((e / 5e-3 - 1.0).abs() < 1e-9, "{e}");
+        }
     }
 
     #[test]
