@@ -346,23 +346,58 @@ fn estimate_components_add_up() {
     let planner = Planner::new(&c);
     let plan = planner.plan(&StrategySpec::Grid(GridSpec::default())).unwrap();
     let e = plan.estimate.as_ref().unwrap();
-    let n = plan.poses.len() as f64;
-    // Bus per pose at 1 Mbit/s, 1 ms latency, 0.5 ms return delay, 3 servos (by hand):
-    // goal Sync Write 29 B → 1.29 ms; Moving Sync Read 17 + 3·12 B + 3 delays → 3.03 ms;
-    // position Sync Read 17 + 3·15 B → 3.12 ms; 2 light Writes 13 + 11 B + 1 delay → 2·1.74 ms.
-    let bus_per_pose = (1.29 + 3.03 + 3.12 + 3.48) / 1000.0;
-    assert!((e.bus_s - n * bus_per_pose).abs() < 1e-9, "{} vs {}", e.bus_s, n * bus_per_pose);
-    assert!((e.exposure_s - n * 3.0 * 0.02).abs() < 1e-9);
-    let moves = travel_s(&c, &plan.poses);
-    assert!((e.travel_s + e.settle_s - moves).abs() < 1e-6);
-    assert!(
-        (e.total_s - (e.travel_s + e.settle_s + e.exposure_s + e.camera_overhead_s + e.bus_s))
-            .abs()
-            < 1e-9
-    );
+    // Bus per move at 1 Mbit/s, 1 ms latency, 3 servos (by hand): the goal Sync Write of
+    // 14 + 5·3 = 29 B is sent (1.29 ms) and waited for at the servos (1.29 ms), and the poll of
+    // 14 + 3 = 17 B counts until the servos have it (1.17 ms): 3.75 ms.
+    let per_move = (1.29 + 1.29 + 1.17) / 1000.0;
+    assert!((e.bus_s - e.moves as f64 * per_move).abs() < 1e-9, "{} vs {}", e.bus_s, per_move);
+    // The poses' moves start at the white reference's pose, after the white-reference step.
+    let k = Kinematics::new(&c);
+    let white = k.to_ticks(&gonio::engine::WHITE_POSE, &k.home_ticks()).unwrap();
+    let moves = planner.travel(&plan.poses, &white).unwrap();
+    assert!((e.travel_s + e.settle_s - moves.total_s()).abs() < 1e-6);
+    assert_eq!(e.moves, moves.moves);
+    let parts = e.travel_s
+        + e.settle_s
+        + e.exposure_s
+        + e.camera_overhead_s
+        + e.dark_s
+        + e.light_s
+        + e.bus_s
+        + e.calibration_s
+        + e.bring_up_s;
+    assert!((e.total_s - parts).abs() < 1e-9);
     assert!((e.lower_bound_s - (e.travel_s + e.settle_s + e.exposure_s)).abs() < 1e-9);
     assert!(e.lower_bound_s <= e.total_s);
     assert_eq!(e.poses, plan.poses.len());
+    // The forecast's frames: 20 ms readout each (the simulated camera), ≥ 2 per pose.
+    let m = &e.exposure_model;
+    assert_eq!(m.source, "forecast");
+    assert!((e.camera_overhead_s - e.frames as f64 * 0.02).abs() < 1e-9);
+    assert!(e.frames >= 2 * e.poses, "{} frames for {} poses", e.frames, e.poses);
+    assert!((m.frames_per_pose - e.frames as f64 / e.poses as f64).abs() < 1e-9);
+    // Dark frames come in sets of 4, one set per ladder rung, at most all ten rungs.
+    assert_eq!(e.dark_frames % 4, 0);
+    assert!(e.dark_frames <= 40);
+    // The white-reference step: its move, and 8 brackets of ≥ 2 frames of ≥ 20 ms readout.
+    let cal_move = planner.travel(&[gonio::engine::WHITE_POSE], &k.home_ticks()).unwrap();
+    assert!(e.calibration_s > cal_move.total_s() + 8.0 * 2.0 * 0.02);
+}
+
+#[test]
+fn an_unknown_camera_gets_the_assumed_model() {
+    let mut c = RigConfig::default_rig();
+    c.camera.backend = gonio::config::CameraBackend::Command;
+    c.camera.command = Some("cam {exposure_us} {out}".into());
+    let planner = Planner::new(&c);
+    assert!(planner.forecast.is_none());
+    let plan = planner.plan(&StrategySpec::Grid(GridSpec::default())).unwrap();
+    let e = plan.estimate.as_ref().unwrap();
+    let n = plan.poses.len() as f64;
+    // 3 frames × 20 ms a pose, the default assumption.
+    assert!((e.exposure_s - n * 3.0 * 0.02).abs() < 1e-9, "{}", e.exposure_s);
+    assert_eq!(e.exposure_model.source, "assumed");
+    assert!(e.basis.contains("assumed"), "{}", e.basis);
 }
 
 /// A glossy test BRDF: a 4° lobe around the mirror direction on a dim diffuse floor.

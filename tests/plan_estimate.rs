@@ -6,15 +6,18 @@ use gonio::engine::{capture, CaptureJob, JobControl};
 use gonio::plan::{GridSpec, Planner, RusinkiewiczSpec, StrategySpec};
 
 async fn rig_time_vs_estimate(spec: StrategySpec) -> (f64, f64, usize) {
+    rig_time_vs_estimate_on(RigConfig::default_rig(), spec).await
+}
+
+async fn rig_time_vs_estimate_on(config: RigConfig, spec: StrategySpec) -> (f64, f64, usize) {
     let dir = tempfile::tempdir().unwrap();
-    let config = RigConfig::default_rig();
     let plan = Planner::new(&config).plan(&spec).unwrap();
     let estimate = plan.estimate.clone().unwrap();
     let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
     let job = CaptureJob {
         plan: plan.clone(),
         out: dir.path().join("run.gonio"),
-        label: "red-plastic".into(),
+        label: config.sim.material.clone(),
         resume: false,
     };
     let (tx, _rx) = tokio::sync::broadcast::channel(16);
@@ -23,10 +26,7 @@ async fn rig_time_vs_estimate(spec: StrategySpec) -> (f64, f64, usize) {
     (summary.rig_time_s, estimate.total_s, plan.poses.len())
 }
 
-// Not yet true: the estimate's exposure model (3 frames × 20 ms, no readout, no dark frames, no
-// calibration) is untuned and comes out ~11 % short (issue 6 stays open). Run with --ignored.
 #[tokio::test(start_paused = true)]
-#[ignore = "estimate not yet tuned to the engine (about -11 %)"]
 async fn grid_estimate_matches_the_simulated_rig_time_within_2_percent() {
     let spec = StrategySpec::Grid(GridSpec {
         theta_i_step_deg: 15.0,
@@ -44,7 +44,6 @@ async fn grid_estimate_matches_the_simulated_rig_time_within_2_percent() {
 }
 
 #[tokio::test(start_paused = true)]
-#[ignore = "estimate not yet tuned to the engine (about -11 %)"]
 async fn rusinkiewicz_estimate_matches_the_simulated_rig_time_within_2_percent() {
     let spec = StrategySpec::Rusinkiewicz(RusinkiewiczSpec {
         theta_h_bins: 8,
@@ -54,6 +53,27 @@ async fn rusinkiewicz_estimate_matches_the_simulated_rig_time_within_2_percent()
     let (rig, est, n) = rig_time_vs_estimate(spec).await;
     eprintln!(
         "rusinkiewicz: {n} poses, rig {rig:.1} s, estimate {est:.1} s ({:+.2} %)",
+        100.0 * (est - rig) / rig
+    );
+    assert!(((est - rig) / rig).abs() < 0.02, "estimate {est:.1} s vs rig time {rig:.1} s");
+}
+
+/// A darker, glossier sample: brackets climb to long exposures off the peak and drop to short
+/// ones on it, so the forecast is tested away from red-plastic's mid-range exposures.
+#[tokio::test(start_paused = true)]
+async fn glossy_black_estimate_matches_the_simulated_rig_time_within_2_percent() {
+    let mut config = RigConfig::default_rig();
+    config.sim.material = "glossy-black".into();
+    let spec = StrategySpec::Grid(GridSpec {
+        theta_i_step_deg: 20.0,
+        theta_o_step_deg: 10.0,
+        phi_d_step_deg: 60.0,
+        in_plane: false,
+        theta_max_deg: Some(70.0),
+    });
+    let (rig, est, n) = rig_time_vs_estimate_on(config, spec).await;
+    eprintln!(
+        "glossy-black grid: {n} poses, rig {rig:.1} s, estimate {est:.1} s ({:+.2} %)",
         100.0 * (est - rig) / rig
     );
     assert!(((est - rig) / rig).abs() < 0.02, "estimate {est:.1} s vs rig time {rig:.1} s");

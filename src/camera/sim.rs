@@ -19,23 +19,27 @@ impl SimCameraBackend {
         Ok(self.camera.expose(exposure_us).await?.image)
     }
 
-    /// The sensor as the measurement sees it. Pixels clip at the full well (plus the dark
-    /// offset) when that is below the ADC's full scale, so that is the `max_dn` saturation
-    /// thresholds are taken from.
+    /// The sensor as the measurement sees it (`info_of`).
     pub fn info(&self) -> CameraInfo {
-        let s = self.camera.sensor();
-        let clip = (s.full_well_dn + s.dark_offset_dn).floor();
-        let max_dn = if clip.is_finite() && clip >= 1.0 && clip < f64::from(s.max_dn) {
-            clip as u16
-        } else {
-            s.max_dn
-        };
-        CameraInfo {
-            backend: "sim".into(),
-            max_dn,
-            dark_hint_dn: Some(s.dark_offset_dn),
-            read_noise_dn: Some(s.read_noise_dn),
-            frame_overhead_s: s.readout_s,
-        }
+        info_of(&self.camera.sensor())
+    }
+}
+
+/// A simulated sensor as the measurement sees it. Pixels clip at the full well (plus the dark
+/// offset) when that is below the ADC's full scale, so that is the `max_dn` saturation
+/// thresholds are taken from.
+pub fn info_of(s: &gonio_sim::SensorInfo) -> CameraInfo {
+    let clip = (s.full_well_dn + s.dark_offset_dn).floor();
+    let max_dn = if clip.is_finite() && clip >= 1.0 && clip < f64::from(s.max_dn) {
+        clip as u16
+    } else {
+        s.max_dn
+    };
+    CameraInfo {
+        backend: "sim".into(),
+        max_dn,
+        dark_hint_dn: Some(s.dark_offset_dn),
+        read_noise_dn: Some(s.read_noise_dn),
+        frame_overhead_s: s.readout_s,
     }
 }

@@ -143,6 +143,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(ms) = args.frame_overhead_ms {
         planner.exposure.frame_overhead_s = ms / 1000.0;
     }
+    if args.frames_per_pose.is_some()
+        || args.exposure_ms.is_some()
+        || args.frame_overhead_ms.is_some()
+    {
+        planner.assume_exposures("as given on the command line");
+    }
     if args.study {
         let rows = study::run(&planner, &study::study_specs())?;
         print!("{}", study::StudyTable(&rows));

@@ -1,27 +1,17 @@
 //! The white-reference step of a run: mount (simulator) or ask for (hardware) the white
 //! reference, move to the calibration pose, measure it `WHITE_REPEATS` times and combine the
-//! measurements, restore the sample. Owns the choice of calibration pose and repeats; the
-//! radiometry is `measure` (`measure_pose`, `Calibration::from_white`).
+//! measurements, restore the sample. Owns the step's sequence; the pose and repeats are
+//! `measure::white`'s, the radiometry `measure`'s (`measure_pose`, `Calibration::from_white`).
 
 use tokio::sync::watch;
 
 use super::Command;
 use crate::measure::{self, BracketPolicy, Calibration, DarkCache, PoseMeasurement};
-use crate::pose::Pose;
 use crate::rig::{Rig, RigError};
 
 use super::EngineError;
 
-/// Where the white reference is measured: light 30° off the normal, camera on the normal —
-/// far from the specular direction, well inside every limit of the default rig.
-pub const WHITE_POSE: Pose =
-    Pose { theta_i_deg: 30.0, phi_i_deg: 0.0, theta_o_deg: 0.0, phi_o_deg: 0.0 };
-
-/// White measurements averaged into the rig constant. The constant scales every sample of
-/// the run, so its error is common to all of them: one measurement's noise (≈ a sample's)
-/// would shift a whole run by up to ~2σ of each value. Eight repeats cost about a second of rig
-/// time and cut that error by √8.
-pub const WHITE_REPEATS: usize = 8;
+pub use crate::measure::white::{WHITE_POSE, WHITE_PRESET, WHITE_REPEATS};
 
 /// Measures the white reference and returns the calibration. On the simulator the white
 /// reference is mounted through its API and the sample put back afterwards; on hardware the
@@ -93,11 +83,8 @@ pub fn combine(ms: &[PoseMeasurement]) -> Option<PoseMeasurement> {
 fn swap_white(rig: &mut Rig, white: bool) -> Result<(), EngineError> {
     match rig.sim() {
         Some(sim) => {
-            let what = if white {
-                "white-reference".to_string()
-            } else {
-                rig.config().sim.material.clone()
-            };
+            let what =
+                if white { WHITE_PRESET.to_string() } else { rig.config().sim.material.clone() };
             sim.mount_resolved(&what).map_err(|e| EngineError::Rig(RigError::Sim(e.to_string())))
         }
         None => {

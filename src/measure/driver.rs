@@ -9,7 +9,7 @@ use tokio::time::{Duration, Instant};
 use super::bracket::BracketSearch;
 use super::calibration::Calibration;
 use super::dark::DarkCache;
-use super::hdr::{judge, merge, Exposed, MergeSettings};
+use super::hdr::{judge, merge, Exposed};
 use super::policy::BracketPolicy;
 use super::{Light, MeasureError, PoseMeasurement};
 use crate::camera::{Camera, Frame};
@@ -47,13 +47,7 @@ pub async fn measure_pose_from<L: Light>(
     policy.validate()?;
     let began = Instant::now();
     let info = camera.info();
-    let th = MergeSettings {
-        saturation_dn: policy.saturation_fraction * f64::from(info.max_dn),
-        noise_floor_k: policy.noise_floor_k,
-        min_valid_frames: policy.min_valid_frames,
-        noise_bin_px: policy.noise_bin_px,
-        estimate: policy.patch_estimate,
-    };
+    let th = policy.merge_settings(info.max_dn);
     let ladder = policy.ladder();
     let start = BracketPolicy::rung_near(&ladder, start_us);
     let mut search =

@@ -11,6 +11,7 @@ pub mod hdr;
 pub mod noise;
 pub mod patch;
 pub mod policy;
+pub mod white;
 
 use std::future::Future;
 use std::time::Duration;
@@ -66,13 +67,20 @@ impl PoseMeasurement {
     /// A good first exposure for a similar next pose: the longest exposure valid in every
     /// channel, else the longest valid in any, else the last one tried.
     pub fn next_start_us(&self) -> Option<u32> {
-        let all = |s: &[FrameState; 3]| s.iter().all(|&x| x == FrameState::Valid);
-        let any = |s: &[FrameState; 3]| s.contains(&FrameState::Valid);
-        let longest = |pred: &dyn Fn(&[FrameState; 3]) -> bool| {
-            self.frame_states.iter().filter(|(_, s)| pred(s)).map(|(t, _)| *t).max()
-        };
-        longest(&all).or_else(|| longest(&any)).or_else(|| self.exposures_us.last().copied())
+        next_start_us(&self.frame_states)
     }
+}
+
+/// The rule of [`PoseMeasurement::next_start_us`] on a bracket's per-frame states (exposure in
+/// µs and per-channel state, ascending by exposure): the longest exposure valid in every
+/// channel, else the longest valid in any, else the longest tried.
+pub fn next_start_us(frame_states: &[(u32, [FrameState; 3])]) -> Option<u32> {
+    let all = |s: &[FrameState; 3]| s.iter().all(|&x| x == FrameState::Valid);
+    let any = |s: &[FrameState; 3]| s.contains(&FrameState::Valid);
+    let longest = |pred: &dyn Fn(&[FrameState; 3]) -> bool| {
+        frame_states.iter().filter(|(_, s)| pred(s)).map(|(t, _)| *t).max()
+    };
+    longest(&all).or_else(|| longest(&any)).or_else(|| frame_states.iter().map(|(t, _)| *t).max())
 }
 
 /// Everything that can go wrong measuring.

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::hdr::MergeSettings;
 use super::patch::PatchEstimate;
 
 /// How a pose's exposures are chosen and judged (DESIGN.md §5). Carried in the rig config as
@@ -128,6 +129,17 @@ impl BracketPolicy {
         self.max_exposure_us = max_us;
         self.initial_exposure_us = self.initial_exposure_us.clamp(min_us, max_us.max(min_us));
         self
+    }
+
+    /// How frames are judged and merged under this policy on a camera of full scale `max_dn`.
+    pub fn merge_settings(&self, max_dn: u16) -> MergeSettings {
+        MergeSettings {
+            saturation_dn: self.saturation_fraction * f64::from(max_dn),
+            noise_floor_k: self.noise_floor_k,
+            min_valid_frames: self.min_valid_frames,
+            noise_bin_px: self.noise_bin_px,
+            estimate: self.patch_estimate,
+        }
     }
 
     /// The exposure ladder, ascending and without duplicates (µs). Call on a validated policy.

@@ -90,15 +90,46 @@ impl fmt::Display for PlanSummary<'_> {
             Some(e) => {
                 writeln!(
                     f,
-                    "estimate:   {} rig time = travel {} + settle {} + exposure {} + camera {} + bus {} ({} moves)",
+                    "estimate:   {} rig time for a fresh run = travel {} + settle {} + exposure {} \
+                     + readout {} + dark frames {} + light {} + bus {} + white reference {} \
+                     + bring-up {}",
                     duration(e.total_s),
                     duration(e.travel_s),
                     duration(e.settle_s),
                     duration(e.exposure_s),
                     duration(e.camera_overhead_s),
+                    duration(e.dark_s),
+                    duration(e.light_s),
                     duration(e.bus_s),
-                    e.moves
+                    duration(e.calibration_s),
+                    duration(e.bring_up_s),
                 )?;
+                let m = &e.exposure_model;
+                writeln!(
+                    f,
+                    "exposures:  {} moves, {} lit frames ({:.2} a pose, mean {:.1} ms), {} dark \
+                     frames; {}",
+                    e.moves,
+                    e.frames,
+                    m.frames_per_pose,
+                    m.mean_exposure_s * 1e3,
+                    e.dark_frames,
+                    if e.basis.is_empty() { m.source.as_str() } else { e.basis.as_str() }
+                )?;
+                if let StrategySpec::Adaptive(a) = &p.strategy {
+                    let more = (a.budget as usize).saturating_sub(p.poses.len());
+                    if more > 0 && e.poses > 0 {
+                        let per_pose =
+                            (e.total_s - e.calibration_s - e.bring_up_s) / e.poses as f64;
+                        writeln!(
+                            f,
+                            "later passes: up to {more} more poses, about {} at this pass's \
+                             {:.2} s a pose (an extrapolation: their poses are not known yet)",
+                            duration(more as f64 * per_pose),
+                            per_pose
+                        )?;
+                    }
+                }
                 write!(
                     f,
                     "lower bound: {} (motion-limited: travel + settle + exposure)",

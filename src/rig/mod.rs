@@ -4,7 +4,7 @@
 //! own planning (plan), radiometry (measure) or the per-pose loop (engine).
 
 mod bringup;
-mod light;
+pub mod light;
 mod mover;
 
 use std::time::Duration;

@@ -1,0 +1,259 @@
+//! The exposure forecast: which exposures a pose's bracket will take, found by running the
+//! engine's own bracket search (`measure::BracketSearch`, judged by `measure::hdr::judge`) on the
+//! frame the camera is expected to give — the expected material over the patch (centre, edges,
+//! corners, as the config's geometry places them) times the rig's radiometric constant K, its
+//! brightest pixel raised by the noise peak of a region of interest. Owns only that prediction;
+//! its cost in rig time is `estimate`'s, and the frames themselves the camera's.
+
+use glam::DVec3;
+use gonio_brdf::{Brdf, Material};
+
+use crate::camera::{CameraInfo, Frame};
+use crate::config::{CameraBackend, RigConfig};
+use crate::measure::hdr::judge;
+use crate::measure::{BracketPolicy, BracketSearch, DarkFrame, FrameState, MergeSettings};
+use crate::pose::Pose;
+
+/// One forecast bracket: each lit frame's exposure (µs) and per-channel state, ascending.
+pub type Bracket = Vec<(u32, [FrameState; 3])>;
+
+/// What the planner knows of the camera and the sample for forecasting brackets.
+#[derive(Clone, Debug)]
+pub struct ExposureForecast {
+    /// The camera as the measurement sees it (full scale, dark level, read noise, readout).
+    pub camera: CameraInfo,
+    /// K per channel, DN·sr/s: the signal rate of a BRDF of 1/sr at normal incidence
+    /// (DESIGN.md §5; `measure::Calibration`).
+    pub rig_constant: [f64; 3],
+    /// The sample expected on the rig.
+    pub material: Material,
+    /// Name of the expected material, for the plan summary.
+    pub material_label: String,
+    pub policy: BracketPolicy,
+    /// Where light and camera sit and how large the patch is, for the spread over the patch.
+    pub patch: PatchGeometry,
+    /// Electrons per DN (shot noise) and pixels in the region of interest, for the noise peak;
+    /// `None`: no noise peak.
+    pub noise: Option<(f64, u32)>,
+    settings: MergeSettings,
+    ladder: Vec<u32>,
+}
+
+impl ExposureForecast {
+    /// The forecast for the built-in simulated camera (`camera.backend = "sim"`): the simulated
+    /// sensor's data sheet (gain, full well, dark level, read noise, readout), the light's
+    /// intensity at the configured setting, and the `[sim] material` as the expected sample.
+    /// `Ok(None)` for other cameras, whose response the planner does not know; `Err` names
+    /// what in the config stops the forecast.
+    pub fn for_rig(config: &RigConfig, policy: &BracketPolicy) -> Result<Option<Self>, String> {
+        if config.camera.backend != CameraBackend::Sim {
+            return Ok(None);
+        }
+        let spec = crate::sim_spec::sim_spec(config).map_err(|e| e.to_string())?;
+        let sensor = gonio_sim::SensorInfo::new(&spec.sensor, spec.noise);
+        let camera = crate::camera::sim::info_of(&sensor);
+        // The rig writes the setting in ‰ (rig::bringup); the light emits that fraction.
+        let setting = (config.light.intensity.clamp(0.0, 1.0) * 1000.0).round() / 1000.0;
+        let d_m = config.light.distance_mm * 1e-3;
+        let k = sensor.gain * spec.light.intensity_w_sr * setting / (d_m * d_m);
+        let patch = PatchGeometry {
+            light_distance_m: d_m,
+            camera_distance_m: config.camera.distance_mm * 1e-3,
+            size_m: config.sample.size_mm * 1e-3,
+        };
+        let mut f = Self::new(camera, [k; 3], spec.material, &config.sim.material, policy, patch);
+        if sensor.noise {
+            f.noise = Some((sensor.electrons_per_dn, sensor.width * sensor.height));
+        }
+        Ok(Some(f))
+    }
+
+    /// A forecast from a camera description, K and an expected material.
+    pub fn new(
+        camera: CameraInfo,
+        rig_constant: [f64; 3],
+        material: Material,
+        material_label: &str,
+        policy: &BracketPolicy,
+        patch: PatchGeometry,
+    ) -> Self {
+        let settings = policy.merge_settings(camera.max_dn);
+        Self {
+            camera,
+            rig_constant,
+            material,
+            material_label: material_label.to_string(),
+            policy: policy.clone(),
+            patch,
+            noise: None,
+            settings,
+            ladder: policy.ladder(),
+        }
+    }
+
+    /// The exposure ladder the brackets walk, µs.
+    pub fn ladder(&self) -> &[u32] {
+        &self.ladder
+    }
+
+    /// Expected signal rate above dark, DN/s per channel, of `brdf` at `pose` at the patch
+    /// centre: r = K · f(ωi, ωo) · cos θi (zero for a light below the sample).
+    pub fn signal_rate(&self, brdf: &dyn Brdf, pose: &Pose) -> [f64; 3] {
+        self.rate_at(brdf, pose, 0.0, 0.0)
+    }
+
+    /// The expected rate at point (x, y) of the patch (metres from its centre): the light at
+    /// its distance along ωi, the camera along ωo, r = K · d² · f(ωi', ωo') · cos θi' / r'².
+    fn rate_at(&self, brdf: &dyn Brdf, pose: &Pose, x: f64, y: f64) -> [f64; 3] {
+        let g = &self.patch;
+        let p = DVec3::new(x, y, 0.0);
+        let to_light = pose.wi() * g.light_distance_m - p;
+        let r2 = to_light.length_squared();
+        let wi = to_light.normalize_or_zero();
+        let wo = (pose.wo() * g.camera_distance_m - p).normalize_or_zero();
+        if wi.z <= 0.0 || wo.z <= 0.0 || r2 <= 0.0 {
+            return [0.0; 3];
+        }
+        let e = g.light_distance_m * g.light_distance_m * wi.z / r2;
+        let f = brdf.eval(wi, wo);
+        std::array::from_fn(|c| self.rig_constant[c] * f[c].max(0.0) * e)
+    }
+
+    /// The bracket the engine takes of `brdf` at `pose` when it starts at the rung nearest
+    /// `start_us`: the bracket search judging, at every rung it asks for, a 3 × 3 frame of the
+    /// expected rates at the patch's centre, edge midpoints and corners, against the camera's
+    /// dark level and read noise; per channel the brightest pixel is raised by the expected
+    /// maximum of the region of interest's noise (√(2 ln N) standard deviations of N pixels).
+    pub fn bracket(&self, brdf: &dyn Brdf, pose: &Pose, start_us: u32) -> Bracket {
+        let h = 0.5 * self.patch.size_m;
+        let rates: Vec<[f64; 3]> = [-h, 0.0, h]
+            .iter()
+            .flat_map(|&y| [-h, 0.0, h].map(|x| (x, y)))
+            .map(|(x, y)| self.rate_at(brdf, pose, x, y))
+            .collect();
+        let p = &self.policy;
+        let start = BracketPolicy::rung_near(&self.ladder, start_us);
+        let mut search =
+            BracketSearch::new(self.ladder.clone(), start, p.min_valid_frames, p.max_frames);
+        let dark_dn = self.camera.dark_hint_dn.unwrap_or(0.0);
+        let read_noise = self.camera.read_noise_dn.unwrap_or(0.0);
+        let full = f64::from(self.camera.max_dn);
+        let mut states = Vec::new();
+        while let Some(rung) = search.next_rung() {
+            let t_us = self.ladder[rung];
+            let frame = self.frame(&rates, f64::from(t_us) * 1e-6, dark_dn, read_noise, full);
+            let dark = DarkFrame::hint(t_us, [dark_dn; 3], [read_noise; 3]);
+            let j = judge(&frame, &dark, &self.settings);
+            search.record(rung, j);
+            states.push((t_us, j.states));
+        }
+        states.sort_by_key(|&(t, _)| t);
+        states
+    }
+
+    /// The expected 3 × 3 frame of `rates` exposed for `t_s`, DN.
+    fn frame(&self, rates: &[[f64; 3]], t_s: f64, dark: f64, read: f64, full: f64) -> Frame {
+        let mut dn: Vec<[f64; 3]> = rates.iter().map(|r| r.map(|x| x * t_s)).collect();
+        if let Some((e_per_dn, pixels)) = self.noise {
+            let z = (2.0 * f64::from(pixels.max(2)).ln()).sqrt();
+            for c in 0..3 {
+                let peak = (0..dn.len()).max_by(|&a, &b| dn[a][c].total_cmp(&dn[b][c]));
+                if let Some(i) = peak {
+                    let s = dn[i][c].max(0.0);
+                    dn[i][c] += z * (s / e_per_dn + read * read).sqrt();
+                }
+            }
+        }
+        let mut frame = Frame::new(3, 3);
+        for (px, v) in frame.pixels_mut().zip(&dn) {
+            px.0 = v.map(|x| (dark + x).round().clamp(0.0, full) as u16);
+        }
+        frame
+    }
+}
+
+/// Where the light and the camera sit and the patch they see, metres (from the rig config).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PatchGeometry {
+    pub light_distance_m: f64,
+    pub camera_distance_m: f64,
+    /// Edge of the square patch.
+    pub size_m: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gonio_brdf::models::Lambert;
+
+    /// A noise-free camera: full scale 4000 DN (saturation at 0.95 × = 3800), dark 100 DN, read
+    /// noise 2 DN (noise floor 10 × 2 = 20 DN), on a point-sized patch.
+    fn forecast(rate_at_normal: f64) -> (ExposureForecast, Material) {
+        let camera = CameraInfo {
+            backend: "test".into(),
+            max_dn: 4000,
+            dark_hint_dn: Some(100.0),
+            read_noise_dn: Some(2.0),
+            frame_overhead_s: 0.02,
+        };
+        let kd = 0.5;
+        let k = rate_at_normal / (kd / std::f64::consts::PI);
+        let patch = PatchGeometry { light_distance_m: 0.5, camera_distance_m: 0.5, size_m: 0.0 };
+        let f = ExposureForecast::new(
+            camera,
+            [k; 3],
+            Material::Lambert(Lambert { kd: [kd; 3] }),
+            "test",
+            &BracketPolicy::default(),
+            patch,
+        );
+        let m = f.material.clone();
+        (f, m)
+    }
+
+    fn exposures(rate: f64, pose: &Pose) -> Vec<u32> {
+        let (f, m) = forecast(rate);
+        f.bracket(&m, pose, f.policy.initial_exposure_us).iter().map(|x| x.0).collect()
+    }
+
+    #[test]
+    fn signal_rate_is_k_f_cos_theta_i() {
+        let (f, m) = forecast(1e5);
+        let p = Pose::new(60.0, 0.0, 20.0, 90.0);
+        let r = f.signal_rate(&m, &p);
+        assert!((r[0] - 1e5 * 0.5).abs() < 1e-6, "{r:?}");
+    }
+
+    #[test]
+    fn brackets_follow_the_ladder_rules_worked_by_hand() {
+        // Ladder 20, 39, 156, 625, 2500, 10 000, 40 000, 160 000, 640 000, 2 000 000 µs; start
+        // at 10 ms. Rates in DN/s above dark at normal incidence.
+        let normal = Pose::new(0.0, 0.0, 30.0, 0.0);
+        // 1e5: 10 ms → 1000 DN valid, headroom 3700/1000 = 3.7 < 4 (no way up), floor margin
+        // 50 → 2.5 ms: 250 DN valid. Two valid frames.
+        assert_eq!(exposures(1e5, &normal), [2500, 10_000]);
+        // 5e4: 10 ms → 500 DN, headroom 7.4 → 40 ms: 2000 DN valid.
+        assert_eq!(exposures(5e4, &normal), [10_000, 40_000]);
+        // 1e7: 10 ms, 2.5 ms and 625 µs saturate; 156 µs → 1560 DN valid (headroom 2.4);
+        // 39 µs → 390 DN valid.
+        assert_eq!(exposures(1e7, &normal), [39, 156, 625, 2500, 10_000]);
+        // Black: the bracket climbs to the longest exposure.
+        assert_eq!(exposures(0.0, &normal), [10_000, 40_000, 160_000, 640_000, 2_000_000]);
+    }
+
+    #[test]
+    fn the_noise_peak_can_saturate_a_frame_whose_mean_does_not() {
+        // 9.4e4 DN/s for 40 ms → 3760 DN, below the 3800 DN threshold; with shot noise at 5 e⁻/DN over 1024 pixels the peak is
+        // 3760 + √(2 ln 1024) · √(3760/5 + 4) ≈ 3760 + 3.72 · 27.5 ≈ 3862 ≥ 3800: saturated.
+        let (mut f, m) = forecast(9.4e4);
+        let p = Pose::new(0.0, 0.0, 30.0, 0.0);
+        let quiet = f.bracket(&m, &p, 40_000);
+        assert_eq!(quiet.first().map(|x| x.1[0]), Some(FrameState::Valid), "{quiet:?}");
+        f.noise = Some((5.0, 1024));
+        let noisy = f.bracket(&m, &p, 40_000);
+        assert_eq!(
+            noisy.iter().find(|x| x.0 == 40_000).map(|x| x.1[0]),
+            Some(FrameState::Saturated)
+        );
+    }
+}
