@@ -54,12 +54,24 @@ pub fn rms_relative_error(model: &dyn Brdf, truth: &dyn Brdf, poses: &[Pose]) ->
 }
 
 /// RMS relative error of measured samples against `truth` at their actual angles (unflagged
-/// samples only), and the fraction of values within 3 standard errors.
+/// samples only), and the fraction of values within 3 of their own standard errors.
 pub fn sample_error(samples: &[Sample], truth: &dyn Brdf) -> SampleError {
+    sample_error_calibrated(samples, truth, [0.0; 3])
+}
+
+/// As [`sample_error`], each value's error against absolute truth taking in the run's
+/// calibration scale error too: √(σ² + (ε_c·f)²) (`Calibration::total_std`), ε_c from
+/// `Calibration::scale_std_rel`.
+pub fn sample_error_calibrated(
+    samples: &[Sample],
+    truth: &dyn Brdf,
+    scale_std_rel: [f64; 3],
+) -> SampleError {
     let (mut sum, mut n, mut within) = (0.0, 0usize, 0usize);
     for s in samples.iter().filter(|s| s.flags == 0) {
         let f = truth.eval(s.measured.wi(), s.measured.wo());
-        for ((&t, &v), &e) in f.iter().zip(&s.brdf).zip(&s.std) {
+        for (c, ((&t, &v), &own)) in f.iter().zip(&s.brdf).zip(&s.std).enumerate() {
+            let e = own.hypot(scale_std_rel[c] * v);
             if t > 0.0 {
                 let r = (v - t) / t;
                 sum += r * r;

@@ -354,11 +354,14 @@ async fn white_reference_then_red_plastic_match_the_simulator() {
         reused_darks |= m.dark_frames == 0;
         assert_eq!(m.flags, 0, "pose {ti}/{to}/{po}: {m:?}");
         assert!(m.valid_frames.iter().all(|&v| v >= 2));
-        let (f, s) = cal.brdf_at(&m, &actual).unwrap();
+        let (f, own) = cal.brdf_at(&m, &actual).unwrap();
+        // Against absolute truth a value's error is its own noise and the calibration's scale
+        // error, common to the whole run, in quadrature.
+        let s = cal.total_std(f, own);
         for c in 0..3 {
             let at = format!("pose {ti}/{to}/{po} channel {c}");
             // Within the reported errors: the signal against the closed form, f against truth
-            // (f's error includes the calibration's, common to the whole run). 4.5σ per value:
+            // (with the calibration's error, `s` above). 4.5σ per value:
             // ~130 values with estimated variances, so a 4σ bound would trip by chance ~1 % of
             // seeds (checked over 16 seeds: all |z| < 4.1).
             let zr = z(m.signal_rate[c], rate_true[c], m.std[c]);

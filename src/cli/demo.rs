@@ -91,7 +91,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fill = crate::export::write_merl_from_samples(&store, &merl, Default::default())?;
     wrote.push(merl);
 
-    let fitted = fit::fit(&samples, ModelChoice::Auto);
+    let scale = fit::run_scale_std_rel(&store).map_err(anyhow::Error::msg)?;
+    let fitted = fit::fit_calibrated(&samples, ModelChoice::Auto, scale);
     let fit_error = match &fitted {
         Ok(outcome) => {
             let p = dir.join("fit.json");
@@ -118,7 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let charts = crate::chart::run_charts(&samples, fit_brdf, dir)?;
     wrote.extend(charts.written.iter().cloned());
 
-    let err = accuracy::sample_error(&samples, &truth);
+    let err = accuracy::sample_error_calibrated(&samples, &truth, scale.unwrap_or([0.0; 3]));
     println!();
     println!("wrote:");
     for p in &wrote {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::fit::{fit, ModelChoice};
+use crate::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
 use crate::store::RunStore;
 
 #[derive(Debug, clap::Args)]
@@ -29,9 +29,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let samples = RunStore::open(&args.run)?.samples()?;
-    let out =
-        fit(&samples, args.model).with_context(|| format!("fitting {}", args.run.display()))?;
+    let store = RunStore::open(&args.run)?;
+    let samples = store.samples()?;
+    let scale = run_scale_std_rel(&store).map_err(anyhow::Error::msg)?;
+    let out = fit_calibrated(&samples, args.model, scale)
+        .with_context(|| format!("fitting {}", args.run.display()))?;
     std::fs::write(&args.out, out.to_json())
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     let r = &out.report;

@@ -110,6 +110,18 @@ pub fn fit(samples: &[Sample], choice: ModelChoice) -> Result<FitOutcome, FitErr
     fit_calibrated(samples, choice, None)
 }
 
+/// The calibration scale error ε_c (`Calibration::scale_std_rel`) of the run in `store`, for
+/// [`fit_calibrated`]; `None` when the run has no calibration yet. The error names the run.
+pub fn run_scale_std_rel(store: &crate::store::RunStore) -> Result<Option<[f64; 3]>, String> {
+    let at = |e: &dyn std::fmt::Display| format!("{}: calibration: {e}", store.path().display());
+    match store.calibration().map_err(|e| at(&e))? {
+        None => Ok(None),
+        Some(v) => crate::measure::Calibration::from_stored(&v)
+            .map(|c| Some(c.scale_std_rel()))
+            .map_err(|e| at(&e)),
+    }
+}
+
 /// [`fit`], and with `scale_std_rel` = Some(ε) (the calibration's relative scale error per
 /// channel, `Calibration::scale_std_rel`) each parameter's error also gets the calibration
 /// part: the run-wide factor (1 + ε_c) on channel c carried onto the parameters by re-fitting
