@@ -54,6 +54,36 @@ enum Command {
     Tradeoff(cli::tradeoff::Args),
 }
 
+impl Command {
+    /// Verbs that only read files or a daemon and print: a closed stdout (`gonio plan … | head`)
+    /// may end them as it ends any Unix filter. Verbs that drive a rig or serve (capture, demo,
+    /// daemon, sim, and the daemon's job verbs) keep SIGPIPE ignored: a vanished reader must not
+    /// kill a process mid-move or mid-commit; they see the write error instead.
+    fn moves_nothing_and_owns_no_socket(&self) -> bool {
+        matches!(
+            self,
+            Command::Init(_)
+                | Command::Scan(_)
+                | Command::Eval(_)
+                | Command::Plan(_)
+                | Command::Jobs(_)
+                | Command::Export(_)
+                | Command::Fit(_)
+                | Command::Chart(_)
+        )
+    }
+}
+
+/// Restores the default action of SIGPIPE (Rust ignores it, so `println!` to a closed pipe
+/// panics): the process ends quietly, like `cat`, when its reader goes away.
+fn quiet_broken_pipe() {
+    #[cfg(unix)]
+    // SAFETY: signal(2) with SIG_DFL installs no handler; called before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -63,6 +93,9 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    if cli.command.moves_nothing_and_owns_no_socket() {
+        quiet_broken_pipe();
+    }
     let result = match cli.command {
         Command::Init(a) => cli::init::run(a),
         Command::Scan(a) => cli::scan::run(a),
