@@ -59,12 +59,12 @@ fn tradeoff_chart_is_a_png_of_the_requested_size_with_points_where_the_axes_say(
                 strategy: name.into(),
                 budget: b,
                 rig_s: f64::from(b) * 3.0 * (1.0 + k),
-                error: k * 2.0 / f64::from(b).sqrt(),
+                error: Some(k * 2.0 / f64::from(b).sqrt()),
             })
         })
         .collect();
     let path = dir.path().join("tradeoff.png");
-    let map = chart::tradeoff_chart_sized(&rows, &path, (900, 600)).unwrap();
+    let map = chart::tradeoff_chart_sized(&rows, &path, (900, 600), &[], None).unwrap();
     let img = decode(&path);
     assert_eq!(img.dimensions(), (900, 600));
     assert!(non_white(&img) > 5_000, "chart is not blank");
@@ -72,7 +72,7 @@ fn tradeoff_chart_is_a_png_of_the_requested_size_with_points_where_the_axes_say(
     // Each strategy's points in its colour at the mapped pixel (k-th strategy, k-th colour).
     for (k, name) in ["grid", "rusinkiewicz", "adaptive"].iter().enumerate() {
         for r in rows.iter().filter(|r| r.strategy == *name) {
-            let at = map.to_pixel(r.rig_s, r.error);
+            let at = map.to_pixel(r.rig_s, r.error.unwrap());
             assert!(
                 color_near(&img, at, 2, rgb(chart::series_color(k))),
                 "{name} budget {} not drawn at {at:?}",
@@ -95,7 +95,7 @@ fn pareto_front_on_a_known_set() {
         strategy: s.into(),
         budget: 1,
         rig_s: rig,
-        error: err,
+        error: Some(err),
     };
     let rows = vec![
         row("a", 10.0, 0.5),      // 0: front (fastest)
@@ -107,6 +107,167 @@ fn pareto_front_on_a_known_set() {
         row("c", 5.0, 0.9),       // 6: front (fastest of all)
     ];
     assert_eq!(chart::pareto_front(&rows), vec![6, 0, 1, 4]);
+    // A failed cell (no error) takes no part, however fast.
+    let mut with_failed = rows.clone();
+    with_failed.push(TradeoffRow { strategy: "d".into(), budget: 1, rig_s: 1.0, error: None });
+    assert_eq!(chart::pareto_front(&with_failed), vec![6, 0, 1, 4]);
+}
+
+/// The front by a different algorithm: sort by (rig time, error), sweep keeping the running
+/// minimum error; a point is on the front when its error is below everything faster.
+fn front_by_sweep(rows: &[TradeoffRow]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].error.is_some()).collect();
+    let key = |i: usize| (rows[i].rig_s, rows[i].error.unwrap());
+    idx.sort_by(|&a, &b| key(a).partial_cmp(&key(b)).unwrap());
+    let mut best = f64::INFINITY;
+    let mut out = Vec::new();
+    let mut k = 0;
+    while k < idx.len() {
+        // Rows with the same rig time: only the smallest error (and its exact ties) can count.
+        let t = rows[idx[k]].rig_s;
+        let group: Vec<usize> =
+            idx[k..].iter().copied().take_while(|&i| rows[i].rig_s == t).collect();
+        let e_min = rows[group[0]].error.unwrap();
+        if e_min < best {
+            out.extend(group.iter().copied().filter(|&i| rows[i].error.unwrap() == e_min));
+            best = e_min;
+        }
+        k += group.len();
+    }
+    out
+}
+
+#[test]
+fn pareto_front_matches_a_sweep_on_pseudo_random_sets() {
+    // A fixed LCG so the sets are reproducible; coarse values so ties in time and error occur.
+    let mut state = 12345u64;
+    let mut next = |n: u64| {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 33) % n
+    };
+    for _ in 0..200 {
+        let rows: Vec<TradeoffRow> = (0..12)
+            .map(|_| TradeoffRow {
+                strategy: "s".into(),
+                budget: 1,
+                rig_s: 1.0 + next(8) as f64,
+                error: (next(5) != 0).then(|| (1 + next(10)) as f64 / 100.0),
+            })
+            .collect();
+        let mut got = chart::pareto_front(&rows);
+        let mut want = front_by_sweep(&rows);
+        got.sort_unstable();
+        want.sort_unstable();
+        assert_eq!(got, want, "{rows:?}");
+    }
+}
+
+const PALETTE: [&str; 3] = ["grid", "rusinkiewicz", "adaptive"];
+
+fn study_rows(failed: &[&str], absent: &[&str]) -> Vec<TradeoffRow> {
+    PALETTE
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| !absent.contains(n))
+        .flat_map(|(k, &name)| {
+            [50u32, 200, 1000].map(|b| TradeoffRow {
+                strategy: name.into(),
+                budget: b,
+                rig_s: f64::from(b) * (2.0 + k as f64),
+                error: (!failed.contains(&name))
+                    .then(|| 0.004 * (1.0 + k as f64) / f64::from(b).sqrt()),
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn a_strategys_colour_is_fixed_by_its_name_in_both_charts() {
+    let dir = tempfile::tempdir().unwrap();
+    // All three plotted; grid's cells all failed; grid not in the study at all.
+    for (case, failed, absent) in [
+        ("all", &[][..], &[][..]),
+        ("grid-failed", &["grid"][..], &[][..]),
+        ("no-grid", &[][..], &["grid"][..]),
+    ] {
+        let rows = study_rows(failed, absent);
+        let path = dir.path().join(format!("{case}.png"));
+        let map =
+            chart::tradeoff_chart_sized(&rows, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+        let img = decode(&path);
+        for r in rows.iter().filter(|r| r.error.is_some()) {
+            let k = PALETTE.iter().position(|p| *p == r.strategy).unwrap();
+            let at = map.to_pixel(r.rig_s, r.error.unwrap());
+            assert!(
+                color_near(&img, at, 2, rgb(chart::series_color(k))),
+                "{case}: {r:?} at {at:?}"
+            );
+        }
+        // The roughness chart keys colours the same way.
+        let rrows: Vec<RoughnessRow> = rows
+            .iter()
+            .map(|r| RoughnessRow {
+                strategy: r.strategy.clone(),
+                roughness: f64::from(r.budget) / 1250.0,
+                error: r.error,
+            })
+            .collect();
+        let path = dir.path().join(format!("{case}-m.png"));
+        let map =
+            chart::roughness_chart_sized(&rrows, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+        let img = decode(&path);
+        for r in rrows.iter().filter(|r| r.error.is_some()) {
+            let k = PALETTE.iter().position(|p| *p == r.strategy).unwrap();
+            let at = map.to_pixel(r.roughness, r.error.unwrap());
+            assert!(
+                color_near(&img, at, 2, rgb(chart::series_color(k))),
+                "{case}: {r:?} at {at:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn failed_cells_are_crosses_on_the_top_edge_in_their_strategys_colour() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rows = study_rows(&[], &[]);
+    rows[4].error = None; // rusinkiewicz, budget 200: failed
+    let failed = rows[4].clone();
+    let path = dir.path().join("tradeoff.png");
+    let map = chart::tradeoff_chart_sized(&rows, &path, (900, 600), &PALETTE, None).unwrap();
+    let img = decode(&path);
+    let red = rgb(chart::series_color(1));
+    let col = map.to_pixel(failed.rig_s, map.y.1).0;
+    assert!(color_near(&img, (col, map.py.0 + 10), 4, red), "no cross at column {col}");
+    // Nothing red in the top band away from the cross (the other crosses would be there).
+    let far = map.to_pixel(rows[0].rig_s, map.y.1).0;
+    assert!(!color_near(&img, (far, map.py.0 + 10), 4, red));
+    // The y range keeps every plotted point below the band.
+    for r in rows.iter().filter(|r| r.error.is_some()) {
+        assert!(map.to_pixel(r.rig_s, r.error.unwrap()).1 > map.py.0 + 20, "{r:?}");
+    }
+    // Every cell failed: still a chart, of crosses only (not "no data").
+    let all_failed: Vec<TradeoffRow> =
+        rows.iter().cloned().map(|r| TradeoffRow { error: None, ..r }).collect();
+    let map =
+        chart::tradeoff_chart_sized(&all_failed, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+    let img = decode(&path);
+    for r in &all_failed {
+        let k = PALETTE.iter().position(|p| *p == r.strategy).unwrap();
+        let col = map.to_pixel(r.rig_s, map.y.1).0;
+        assert!(color_near(&img, (col, map.py.0 + 10), 4, rgb(chart::series_color(k))), "{r:?}");
+    }
+    // Failed roughness cells likewise, at their m.
+    let rrows = vec![
+        RoughnessRow { strategy: "grid".into(), roughness: 0.02, error: None },
+        RoughnessRow { strategy: "grid".into(), roughness: 0.1, error: Some(0.01) },
+        RoughnessRow { strategy: "grid".into(), roughness: 0.4, error: Some(0.001) },
+    ];
+    let map =
+        chart::roughness_chart_sized(&rrows, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+    let img = decode(&path);
+    let col = map.to_pixel(0.02, map.y.1).0;
+    assert!(color_near(&img, (col, map.py.0 + 10), 4, rgb(chart::series_color(0))));
 }
 
 #[test]
@@ -120,16 +281,16 @@ fn roughness_chart_renders_each_strategy() {
             ms.map(|m| RoughnessRow {
                 strategy: name.to_string(),
                 roughness: m,
-                error: 0.01 / m * (k as f64 + 1.0),
+                error: Some(0.01 / m * (k as f64 + 1.0)),
             })
         })
         .collect();
     let path = dir.path().join("roughness.png");
-    let map = chart::roughness_chart_sized(&rows, &path, (800, 500)).unwrap();
+    let map = chart::roughness_chart_sized(&rows, &path, (800, 500), &[], None).unwrap();
     let img = decode(&path);
     assert_eq!(img.dimensions(), (800, 500));
     for (k, r) in rows.iter().enumerate() {
-        let at = map.to_pixel(r.roughness, r.error);
+        let at = map.to_pixel(r.roughness, r.error.unwrap());
         assert!(
             color_near(&img, at, 2, rgb(chart::series_color(k / ms.len()))),
             "row {k} at {at:?}"
@@ -239,9 +400,9 @@ fn residuals_are_normalized_by_the_standard_error() {
 fn bad_sizes_and_empty_data_are_errors_not_panics() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("x.png");
-    let rows = [TradeoffRow { strategy: "grid".into(), budget: 1, rig_s: 1.0, error: 0.1 }];
+    let rows = [TradeoffRow { strategy: "grid".into(), budget: 1, rig_s: 1.0, error: Some(0.1) }];
     assert!(matches!(
-        chart::tradeoff_chart_sized(&rows, &path, (10, 10)),
+        chart::tradeoff_chart_sized(&rows, &path, (10, 10), &[], None),
         Err(ChartError::Size { .. })
     ));
     assert!(matches!(chart::tradeoff_chart(&[], &path), Err(ChartError::NoData { .. })));

@@ -11,7 +11,7 @@ use std::path::Path;
 use gonio::store::RunStore;
 use gonio::tradeoff::{self, StrategyKind, Study, ROUGHNESS_HEADER, TRADEOFF_HEADER};
 
-const TRADEOFF_COLUMNS: [&str; 14] = [
+const TRADEOFF_COLUMNS: [&str; 15] = [
     "strategy",
     "budget",
     "repeat",
@@ -25,6 +25,7 @@ const TRADEOFF_COLUMNS: [&str; 14] = [
     "m_error",
     "n_error",
     "fit_model",
+    "status",
     "fit_status",
 ];
 
@@ -77,7 +78,7 @@ fn a_small_study_writes_its_files_and_its_errors_behave() {
     assert_eq!(TRADEOFF_HEADER, TRADEOFF_COLUMNS);
     assert_eq!(rows.len(), 4);
     for r in &rows {
-        assert_eq!(r["fit_status"], "ok", "{r:?}");
+        assert_eq!((r["status"].as_str(), r["fit_status"].as_str()), ("ok", "ok"), "{r:?}");
         assert_eq!(r["fit_model"], "cook-torrance");
         // Poses as the run file holds them, near the budget.
         let run = dir.path().join(format!("runs/{}-b{}-r0.gonio", r["strategy"], r["budget"]));
@@ -117,6 +118,7 @@ fn a_small_study_writes_its_files_and_its_errors_behave() {
         assert!(num(narrow, "rms_error") > 10.0 * num(broad, "rms_error"), "{narrow:?}");
     } else {
         assert!(narrow["fit_status"].starts_with("fit failed: "), "{narrow:?}");
+        assert_eq!((narrow["status"].as_str(), narrow["rms_error"].as_str()), ("fit_failed", ""));
     }
 
     // Charts: valid PNGs of the requested size.
@@ -124,7 +126,43 @@ fn a_small_study_writes_its_files_and_its_errors_behave() {
         assert_eq!(png_size(&dir.path().join(name)), (640, 480), "{name}");
     }
     assert_eq!(outcome.summary.len(), 4);
+
+    // The 5 % figures: every fit here is under 1 %, so each strategy reaches the target at its
+    // smallest budget, and the grid's sweep holds at m = 0.4 (and fails at 0.02 if it failed).
     assert_eq!(outcome.reach.len(), 2);
+    for (name, reach) in &outcome.reach {
+        let first = find(&rows, name, "budget", "30");
+        let want = tradeoff::Reach::Reached {
+            budget: 30,
+            rig_s: num(first, "rig_s"),
+            error: num(first, "rms_error"),
+            at_smallest: true,
+            above_again: None,
+        };
+        assert_eq!(reach.budget, want, "{name}");
+        let (budget, crossing) = reach.roughness.as_ref().unwrap();
+        assert_eq!(*budget, 100);
+        let narrow = find(&rrows, name, "roughness", "0.02");
+        let narrow_ok = narrow["fit_status"] == "ok" && num(narrow, "rms_error") <= 0.05;
+        let want = if narrow_ok {
+            tradeoff::RoughnessReach::Holds { down_to: 0.02 }
+        } else {
+            tradeoff::RoughnessReach::FailsBelow {
+                holds_to: 0.4,
+                fails_at: 0.02,
+                error_there: narrow["rms_error"].parse().ok(),
+                ok_again_below: None,
+            }
+        };
+        assert_eq!(*crossing, want, "{name}");
+    }
+    // summary.txt holds the same figures as the printed report.
+    let text = std::fs::read_to_string(dir.path().join("summary.txt")).unwrap();
+    assert!(text.contains("Rig time to reach 5 % RMS error"), "{text}");
+    for (name, reach) in &outcome.reach {
+        assert!(text.contains(&format!("{name:<13} {reach}")), "{name}: {text}");
+    }
+    assert!(outcome.written.contains(&dir.path().join("summary.txt")));
 }
 
 #[test]
@@ -142,9 +180,15 @@ fn a_cell_that_cannot_be_fitted_is_a_row_saying_why() {
     assert!(status.starts_with("fit failed: ") && status.contains("12"), "{status}");
     assert_eq!(rows[0]["rms_error"], "");
     assert!(num(&rows[0], "poses") < 12.0);
-    // Nothing plottable: no chart, and no "reached" claim.
-    assert!(!dir.path().join("tradeoff.png").exists());
-    assert_eq!(outcome.reach[0].1, tradeoff::Reach::NotReached { best: None });
+    assert_eq!(rows[0]["status"], "fit_failed");
+    // No "reached" claim; the cell is on the chart as a cross (it has a rig time) and listed
+    // in summary.txt.
+    assert_eq!(outcome.reach[0].1.budget, tradeoff::Reach::NotReached { best: None });
+    assert_eq!(png_size(&dir.path().join("tradeoff.png")), gonio::chart::STUDY_CHART_SIZE);
+    assert!(num(&rows[0], "rig_s") > 0.0);
+    let text = std::fs::read_to_string(dir.path().join("summary.txt")).unwrap();
+    assert!(text.contains("not reached (no fit succeeded)"), "{text}");
+    assert!(text.contains("grid budget 5 repeat 0: fit_failed: fit failed: "), "{text}");
 }
 
 #[test]

@@ -9,7 +9,7 @@ use std::time::Instant;
 use gonio_brdf::Material;
 
 use super::truth::{param_errors, ParamErrors};
-use super::StudyRow;
+use super::{CellStatus, StudyRow};
 use crate::accuracy::{rms_relative_error, sample_error};
 use crate::config::RigConfig;
 use crate::engine::{capture, CaptureJob, JobControl};
@@ -71,6 +71,7 @@ pub async fn measure(cell: Cell<'_>) -> StudyRow {
     let (summary, samples) = match outcome {
         Ok(x) => x,
         Err(e) => {
+            row.status = CellStatus::CaptureFailed;
             row.fit_status = format!("capture failed: {e}");
             row.wall_s = t0.elapsed().as_secs_f64();
             return row;
@@ -81,6 +82,7 @@ pub async fn measure(cell: Cell<'_>) -> StudyRow {
     let se = sample_error(&samples, cell.truth).rms_relative;
     row.sample_rms_error = se.is_finite().then_some(se);
     if summary.outcome != "completed" {
+        row.status = CellStatus::CaptureIncomplete;
         row.fit_status =
             format!("capture {}: {}/{} poses", summary.outcome, summary.done, summary.total);
     } else {
@@ -90,14 +92,16 @@ pub async fn measure(cell: Cell<'_>) -> StudyRow {
                 row.rms_error = e.is_finite().then_some(e);
                 row.params = param_errors(&o.material, cell.truth);
                 row.fit_model = o.report.model.clone();
-                row.fit_status = if e.is_finite() {
-                    "ok".into()
+                (row.status, row.fit_status) = if e.is_finite() {
+                    (CellStatus::Ok, "ok".into())
                 } else {
-                    "fit gave a material with no finite error on the validation set".into()
+                    let why = "fit gave a material with no finite error on the validation set";
+                    (CellStatus::NoError, why.into())
                 };
             }
             Err(e) => {
                 row.params = ParamErrors::default();
+                row.status = CellStatus::FitFailed;
                 row.fit_status = format!("fit failed: {e}");
             }
         }

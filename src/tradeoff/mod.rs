@@ -1,11 +1,12 @@
 //! The speed-vs-accuracy study (`gonio tradeoff`, issue 8, DESIGN §8): for each strategy ×
 //! budget (× repeat) plan, capture on the in-process simulator under a paused clock, fit, and
 //! measure the fit against the truth; then the failure sweep over Beckmann m at one budget.
-//! Owns the study's sequencing and its files (CSV, charts); planning, capture, fitting, error
+//! Owns the study's sequencing and its files (CSV, charts, summary.txt); planning, capture, fitting, error
 //! metrics and drawing are `plan`, `engine`, `fit`, `accuracy` and `chart`'s.
 
 pub mod budget;
 mod cell;
+pub mod reach;
 pub mod report;
 pub mod truth;
 
@@ -15,7 +16,8 @@ use std::path::PathBuf;
 use gonio_brdf::Material;
 
 pub use budget::spec_for_budget;
-pub use report::{aggregate, reach_target, Aggregate, Reach, ROUGHNESS_HEADER, TRADEOFF_HEADER};
+pub use reach::{reach_target, roughness_crossing, Reach, RoughnessReach, StrategyReach};
+pub use report::{aggregate, Aggregate, ROUGHNESS_HEADER, TRADEOFF_HEADER};
 pub use truth::ParamErrors;
 
 use crate::config::RigConfig;
@@ -127,6 +129,40 @@ impl Study {
     }
 }
 
+/// A cell's outcome, the `status` column of the CSVs: only `Ok` has an error.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum CellStatus {
+    /// Not run yet (a row is never written like this).
+    #[default]
+    NotRun,
+    Ok,
+    /// No plan of about the budget (e.g. adaptive: the coarsest grid is over the budget).
+    PlanFailed,
+    /// The capture did not start or broke off with an error.
+    CaptureFailed,
+    /// The capture ended before its last pose (aborted, stopped).
+    CaptureIncomplete,
+    /// The fit failed (too few samples, degenerate data, no start converged).
+    FitFailed,
+    /// The fit gave a material with no finite error on the validation set.
+    NoError,
+}
+
+impl CellStatus {
+    /// The word in the CSV.
+    pub fn name(self) -> &'static str {
+        match self {
+            CellStatus::NotRun => "not_run",
+            CellStatus::Ok => "ok",
+            CellStatus::PlanFailed => "plan_failed",
+            CellStatus::CaptureFailed => "capture_failed",
+            CellStatus::CaptureIncomplete => "capture_incomplete",
+            CellStatus::FitFailed => "fit_failed",
+            CellStatus::NoError => "no_error",
+        }
+    }
+}
+
 /// One run of the study: a row of tradeoff.csv or roughness.csv.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct StudyRow {
@@ -148,6 +184,8 @@ pub struct StudyRow {
     pub params: ParamErrors,
     /// The model fitted (or asked for, when the fit failed).
     pub fit_model: String,
+    /// The outcome in one word; `Ok` exactly when `rms_error` is set.
+    pub status: CellStatus,
     /// "ok", or why this row has no fit ("fit failed: …", "capture failed: …", "plan failed: …").
     pub fit_status: String,
 }
@@ -166,8 +204,9 @@ pub struct StudyOutcome {
     pub roughness: Vec<StudyRow>,
     /// The trade-off rows per (strategy, budget) over repeats.
     pub summary: Vec<Aggregate>,
-    /// Per strategy, the rig time to reach `target_error`.
-    pub reach: Vec<(String, Reach)>,
+    /// Per strategy (in `--strategies` order): the smallest measured rig time with an error at
+    /// or below `target_error`, and where the roughness sweep's error crosses it.
+    pub reach: Vec<(String, StrategyReach)>,
     /// Why the roughness sweep did not run, if it did not.
     pub roughness_skipped: Option<String>,
     pub written: Vec<PathBuf>,
@@ -328,6 +367,7 @@ pub fn run(
         };
         let row = match plan {
             Err(e) => {
+                row.status = CellStatus::PlanFailed;
                 row.fit_status = format!("plan failed: {e}");
                 row
             }
@@ -356,13 +396,39 @@ pub fn run(
     }
 
     let summary = aggregate(&tradeoff);
-    let reach = study
+    let sweep = aggregate(&roughness);
+    let target = study.target_error;
+    let reach: Vec<(String, StrategyReach)> = study
         .strategies
         .iter()
-        .map(|k| (k.name().to_string(), reach_target(&summary, k.name(), study.target_error)))
+        .map(|k| {
+            let budget = reach_target(&summary, k.name(), target);
+            let roughness = (!roughness.is_empty())
+                .then(|| (study.roughness_budget, roughness_crossing(&sweep, k.name(), target)));
+            (k.name().to_string(), StrategyReach { budget, roughness })
+        })
         .collect();
-    let written =
-        report::write_outputs(&study.out, &tradeoff, &roughness, &summary, study.chart_size)?;
+    // Colours by strategy name: the same in both charts and in every study.
+    let palette = StrategyKind::ALL.map(StrategyKind::name);
+    let charts =
+        report::ChartSpec { size: study.chart_size, palette: &palette, target: Some(target) };
+    let mut written = report::write_outputs(&study.out, &tradeoff, &roughness, &summary, &charts)?;
+    let failed: Vec<&StudyRow> =
+        tradeoff.iter().chain(&roughness).filter(|r| r.status != CellStatus::Ok).collect();
+    let text = report::SummaryText {
+        material: &study.material,
+        validation_step_deg: study.validation_step_deg,
+        repeats: study.repeats,
+        target,
+        summary: &summary,
+        reach: &reach,
+        roughness: &roughness,
+        roughness_budget: study.roughness_budget,
+        failed: &failed,
+    };
+    let path = study.out.join("summary.txt");
+    std::fs::write(&path, text.to_string()).map_err(io_err(&path))?;
+    written.push(path);
     Ok(StudyOutcome { tradeoff, roughness, summary, reach, roughness_skipped, written })
 }
 

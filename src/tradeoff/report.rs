@@ -1,16 +1,21 @@
 //! The study's outputs: tradeoff.csv and roughness.csv (csv crate, one header row), the two
-//! charts (drawn by `chart`), the rows summarized over repeats, the rig time to reach a target
-//! error, and the tables the CLI prints. Running the study is `mod`'s.
+//! charts (drawn by `chart`), the rows summarized over repeats, summary.txt and the tables the
+//! CLI prints. Running the study is `mod`'s; the target-error crossings are `reach`'s.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use super::reach::StrategyReach;
 use super::{StudyRow, TradeoffError};
-use crate::chart::{roughness_chart_sized, tradeoff_chart_sized, RoughnessRow, TradeoffRow};
+use crate::chart::{
+    roughness_chart_sized, tradeoff_chart_sized, ChartError, RoughnessRow, TradeoffRow,
+};
 
 /// Header of tradeoff.csv. Errors are fractions (0.05 = 5 %), blank where undefined; the
 /// parameter errors are relative (|fit − truth| / truth, largest channel for kd and ks).
-pub const TRADEOFF_HEADER: [&str; 14] = [
+/// `status` is the cell's outcome in one word (see [`super::CellStatus`]), `fit_status` the same in
+/// words ("ok", or why there is no error: "fit failed: …", "plan failed: …").
+pub const TRADEOFF_HEADER: [&str; 15] = [
     "strategy",
     "budget",
     "repeat",
@@ -24,11 +29,12 @@ pub const TRADEOFF_HEADER: [&str; 14] = [
     "m_error",
     "n_error",
     "fit_model",
+    "status",
     "fit_status",
 ];
 
 /// Header of roughness.csv: the trade-off columns with the sweep's Beckmann m after `budget`.
-pub const ROUGHNESS_HEADER: [&str; 15] = [
+pub const ROUGHNESS_HEADER: [&str; 16] = [
     "strategy",
     "budget",
     "roughness",
@@ -43,6 +49,7 @@ pub const ROUGHNESS_HEADER: [&str; 15] = [
     "m_error",
     "n_error",
     "fit_model",
+    "status",
     "fit_status",
 ];
 
@@ -67,6 +74,7 @@ fn record(r: &StudyRow, with_roughness: bool) -> Vec<String> {
         opt(r.params.m),
         opt(r.params.n),
         r.fit_model.clone(),
+        r.status.name().to_string(),
         r.fit_status.clone(),
     ]);
     out
@@ -157,85 +165,14 @@ pub fn aggregate(rows: &[StudyRow]) -> Vec<Aggregate> {
         .collect()
 }
 
-/// The rig time a strategy needs to reach a target error.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Reach {
-    /// Interpolated in log-log (log rig time against log error) between the bracketing budgets.
-    /// `above_again`: the first larger budget whose error is above the target once more (the
-    /// error does not fall monotonically), if any.
-    Interpolated { rig_s: f64, from_budget: u32, to_budget: u32, above_again: Option<u32> },
-    /// Already at or below the target at the smallest budget with a fit: at most `rig_s`.
-    AtFirst { rig_s: f64, budget: u32, above_again: Option<u32> },
-    /// No budget reached it; the smallest error seen, if any fit succeeded.
-    NotReached { best: Option<f64> },
-}
-
-/// Where `strategy`'s error (median over repeats, budgets in rig-time order) first falls to
-/// `target`. Budgets whose fits all failed take no part.
-pub fn reach_target(summary: &[Aggregate], strategy: &str, target: f64) -> Reach {
-    let mut pts: Vec<(f64, f64, u32)> = summary
-        .iter()
-        .filter(|a| a.strategy == strategy && a.roughness.is_none() && a.rig_s > 0.0)
-        .filter_map(|a| a.error.filter(|e| *e > 0.0).map(|e| (a.rig_s, e, a.budget)))
-        .collect();
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let above_after = |i: usize| pts[i + 1..].iter().find(|p| p.1 > target).map(|p| p.2);
-    let Some(&(r0, e0, b0)) = pts.first() else { return Reach::NotReached { best: None } };
-    if e0 <= target {
-        return Reach::AtFirst { rig_s: r0, budget: b0, above_again: above_after(0) };
-    }
-    for (i, w) in pts.windows(2).enumerate() {
-        let ((ra, ea, ba), (rb, eb, bb)) = (w[0], w[1]);
-        if ea > target && eb <= target {
-            let t = (target.ln() - ea.ln()) / (eb.ln() - ea.ln());
-            let rig_s = (ra.ln() + t * (rb.ln() - ra.ln())).exp();
-            let above_again = above_after(i + 1);
-            return Reach::Interpolated { rig_s, from_budget: ba, to_budget: bb, above_again };
-        }
-    }
-    Reach::NotReached { best: pts.iter().map(|p| p.1).reduce(f64::min) }
-}
-
 /// `h:mm:ss` of seconds.
-fn hms(s: f64) -> String {
+pub(crate) fn hms(s: f64) -> String {
     let s = s.max(0.0).round() as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 fn pct(v: Option<f64>) -> String {
     v.map_or("—".into(), |x| format!("{:.3} %", 100.0 * x))
-}
-
-impl fmt::Display for Reach {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let again = |f: &mut fmt::Formatter<'_>, a: &Option<u32>| match a {
-            Some(b) => write!(f, "; but above the target again at budget {b}"),
-            None => Ok(()),
-        };
-        match self {
-            Reach::Interpolated { rig_s, from_budget, to_budget, above_again } => {
-                write!(
-                    f,
-                    "{rig_s:.0} s ({}), interpolated between budgets {from_budget} and {to_budget}",
-                    hms(*rig_s)
-                )?;
-                again(f, above_again)
-            }
-            Reach::AtFirst { rig_s, budget, above_again } => {
-                write!(
-                    f,
-                    "≤ {rig_s:.0} s ({}): already reached at budget {budget}, the smallest with a \
-                     fit",
-                    hms(*rig_s)
-                )?;
-                again(f, above_again)
-            }
-            Reach::NotReached { best: Some(e) } => {
-                write!(f, "not reached (best {:.2} %)", 100.0 * e)
-            }
-            Reach::NotReached { best: None } => write!(f, "not reached (no fit succeeded)"),
-        }
-    }
 }
 
 /// One progress line of a finished row.
@@ -314,15 +251,40 @@ impl fmt::Display for RoughnessTable<'_> {
     }
 }
 
-/// Writes tradeoff.csv/png and (when there are rows) roughness.csv/png into `dir`, the charts
-/// `size` pixels; returns the paths written. A chart with nothing plottable (every fit failed)
-/// is left out — and a stale one from an earlier study removed — not an error: the CSV says why.
+/// How the study's charts are drawn: size in pixels, the colour key (strategy names, colour by
+/// position: the same strategy has the same colour in both charts and in every study), and the
+/// target error drawn as a dashed line (a fraction).
+pub struct ChartSpec<'a> {
+    pub size: (u32, u32),
+    pub palette: &'a [&'a str],
+    pub target: Option<f64>,
+}
+
+/// Draws one chart, or removes a stale one when there is nothing to draw (every cell failed
+/// before capturing): the CSV says why. `true` when the chart was written.
+fn chart_or_remove(
+    path: &Path,
+    drawn: Result<crate::chart::AxesMap, ChartError>,
+) -> Result<bool, TradeoffError> {
+    match drawn {
+        Ok(_) => Ok(true),
+        Err(ChartError::NoData { .. }) => {
+            remove_stale(path)?;
+            Ok(false)
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Writes tradeoff.csv/png and (when there are rows) roughness.csv/png into `dir`; returns the
+/// paths written. Failed cells are rows of the CSVs (`status`, `fit_status`) and crosses on
+/// the charts' top edge.
 pub fn write_outputs(
     dir: &Path,
     tradeoff: &[StudyRow],
     roughness: &[StudyRow],
     summary: &[Aggregate],
-    size: (u32, u32),
+    charts: &ChartSpec<'_>,
 ) -> Result<Vec<PathBuf>, TradeoffError> {
     let mut written = Vec::new();
     let csv = dir.join("tradeoff.csv");
@@ -330,49 +292,88 @@ pub fn write_outputs(
     written.push(csv);
     let rows: Vec<TradeoffRow> = summary
         .iter()
-        .filter_map(|a| {
-            a.error.map(|error| TradeoffRow {
-                strategy: a.strategy.clone(),
-                budget: a.budget,
-                rig_s: a.rig_s,
-                error,
-            })
+        .map(|a| TradeoffRow {
+            strategy: a.strategy.clone(),
+            budget: a.budget,
+            rig_s: a.rig_s,
+            error: a.error,
         })
         .collect();
     let png = dir.join("tradeoff.png");
-    if rows.is_empty() {
-        remove_stale(&png)?;
-    } else {
-        tradeoff_chart_sized(&rows, &png, size)?;
+    let (size, palette, target) = (charts.size, charts.palette, charts.target);
+    if chart_or_remove(&png, tradeoff_chart_sized(&rows, &png, size, palette, target))? {
         written.push(png);
     }
     if !roughness.is_empty() {
         let csv = dir.join("roughness.csv");
         write_csv(&csv, roughness, true)?;
         written.push(csv);
-        let mut rows: Vec<RoughnessRow> = aggregate(roughness)
+        let rows: Vec<RoughnessRow> = aggregate(roughness)
             .into_iter()
             .filter_map(|a| {
-                Some(RoughnessRow {
-                    strategy: a.strategy,
-                    roughness: a.roughness?,
-                    error: a.error?,
-                })
+                Some(RoughnessRow { strategy: a.strategy, roughness: a.roughness?, error: a.error })
             })
             .collect();
-        // The chart colours strategies in first-seen order: keep the study's order even when a
-        // strategy's first (smallest m) fit failed, so both charts colour a strategy alike.
-        let order = |name: &str| roughness.iter().position(|r| r.strategy == name);
-        rows.sort_by_key(|r| order(&r.strategy));
         let png = dir.join("roughness.png");
-        if rows.is_empty() {
-            remove_stale(&png)?;
-        } else {
-            roughness_chart_sized(&rows, &png, size)?;
+        if chart_or_remove(&png, roughness_chart_sized(&rows, &png, size, palette, target))? {
             written.push(png);
         }
     }
     Ok(written)
+}
+
+/// summary.txt: what the CLI prints after the progress lines — the trade-off table, each
+/// strategy's rig time to the target error and roughness crossing, the sweep's table, and the
+/// cells with no error.
+pub struct SummaryText<'a> {
+    pub material: &'a str,
+    pub validation_step_deg: f64,
+    pub repeats: u32,
+    pub target: f64,
+    pub summary: &'a [Aggregate],
+    pub reach: &'a [(String, StrategyReach)],
+    pub roughness: &'a [StudyRow],
+    pub roughness_budget: u32,
+    pub failed: &'a [&'a StudyRow],
+}
+
+impl fmt::Display for SummaryText<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "Trade-off on {} (fit error: RMS relative error of f·cos θi on a {}° validation set; \
+             median over {} repeat(s)):\n",
+            self.material, self.validation_step_deg, self.repeats
+        )?;
+        writeln!(f, "{}", TradeoffTable(self.summary))?;
+        writeln!(
+            f,
+            "Rig time to reach {} % RMS error (smallest measured rig time at or below it):",
+            100.0 * self.target
+        )?;
+        for (name, reach) in self.reach {
+            writeln!(f, "  {name:<13} {reach}")?;
+        }
+        if !self.roughness.is_empty() {
+            writeln!(
+                f,
+                "\nWhere strategies fail (error against roughness m, budget {}):\n",
+                self.roughness_budget
+            )?;
+            write!(f, "{}", RoughnessTable(self.roughness))?;
+        }
+        if !self.failed.is_empty() {
+            writeln!(f, "\nCells with no error (crosses on the charts' top edge):")?;
+            for r in self.failed {
+                let at = match r.roughness {
+                    Some(m) => format!("m={m} budget {}", r.budget),
+                    None => format!("budget {} repeat {}", r.budget, r.repeat),
+                };
+                writeln!(f, "  {} {at}: {}: {}", r.strategy, r.status.name(), r.fit_status)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 fn remove_stale(path: &Path) -> Result<(), TradeoffError> {
@@ -386,53 +387,6 @@ fn remove_stale(path: &Path) -> Result<(), TradeoffError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn agg(strategy: &str, budget: u32, rig_s: f64, error: Option<f64>) -> Aggregate {
-        Aggregate {
-            strategy: strategy.into(),
-            budget,
-            roughness: None,
-            runs: 1,
-            fits_ok: usize::from(error.is_some()),
-            poses: budget as f64,
-            rig_s,
-            wall_s: 0.1,
-            error,
-            sample_error: None,
-            m_error: None,
-            failure: None,
-        }
-    }
-
-    #[test]
-    fn the_target_is_interpolated_in_log_log_between_the_bracketing_budgets() {
-        // error ∝ 1/rig: 0.1 at 100 s, 0.025 at 400 s → 0.05 at exactly 200 s.
-        let s = [agg("g", 50, 100.0, Some(0.1)), agg("g", 200, 400.0, Some(0.025))];
-        let Reach::Interpolated { rig_s, from_budget, to_budget, above_again } =
-            reach_target(&s, "g", 0.05)
-        else {
-            panic!()
-        };
-        assert!((rig_s - 200.0).abs() < 1e-9, "{rig_s}");
-        assert_eq!((from_budget, to_budget, above_again), (50, 200, None));
-        // Not monotone: reached at 200, above again at 500.
-        let s = [s[0].clone(), s[1].clone(), agg("g", 500, 900.0, Some(0.08))];
-        let Reach::Interpolated { above_again, .. } = reach_target(&s, "g", 0.05) else { panic!() };
-        assert_eq!(above_again, Some(500));
-    }
-
-    #[test]
-    fn reached_at_once_not_reached_and_failed_budgets_are_told_apart() {
-        let s = [agg("g", 50, 100.0, Some(0.01))];
-        let first = Reach::AtFirst { rig_s: 100.0, budget: 50, above_again: None };
-        assert_eq!(reach_target(&s, "g", 0.05), first);
-        let s = [agg("g", 50, 100.0, Some(0.2)), agg("g", 100, 200.0, Some(0.1))];
-        assert_eq!(reach_target(&s, "g", 0.05), Reach::NotReached { best: Some(0.1) });
-        let s = [agg("g", 50, 100.0, None), agg("g", 100, 200.0, Some(0.01))];
-        let first = Reach::AtFirst { rig_s: 200.0, budget: 100, above_again: None };
-        assert_eq!(reach_target(&s, "g", 0.05), first);
-        assert_eq!(reach_target(&s, "other", 0.05), Reach::NotReached { best: None });
-    }
 
     #[test]
     fn repeats_aggregate_to_medians_of_the_successful_fits() {
