@@ -79,8 +79,28 @@ fn study(config: &RigConfig) {
             1e3 * model.mean_exposure_s
         ),
     );
-    row("plan estimate (+ camera, bus)", est.total_s, String::new());
-    row("rig time of the capture", s.rig_time_s, over(s.rig_time_s, est.lower_bound_s));
+    row(
+        "plan estimate (all of a fresh run)",
+        est.total_s,
+        format!(
+            "+ readout {:.1}, darks {:.1}, light {:.1}, bus {:.1}, white {:.1}, bring-up {:.2}",
+            est.camera_overhead_s,
+            est.dark_s,
+            est.light_s,
+            est.bus_s,
+            est.calibration_s,
+            est.bring_up_s
+        ),
+    );
+    row(
+        "rig time of the capture",
+        s.rig_time_s,
+        format!(
+            "{} over the bound, estimate {} off",
+            over(s.rig_time_s, est.lower_bound_s),
+            over(est.total_s, s.rig_time_s)
+        ),
+    );
     row("  bring-up + white calibration", setup_s, String::new());
     row(
         "  moving + settling",
