@@ -118,7 +118,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .collect();
     if !uncharted.is_empty() {
         println!();
-        println!("Not on the charts (no fit, so no error):");
+        println!("Cells with no error (crosses on the charts' top edge, or listed under them):");
         for line in &uncharted {
             println!("{line}");
         }
