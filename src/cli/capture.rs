@@ -55,9 +55,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "sample".into()
         }
     });
+    let estimate = plan.estimate.clone();
+    let adaptive = matches!(plan.strategy, crate::plan::StrategySpec::Adaptive(_));
     let job = CaptureJob { plan, out: args.out.clone(), label, resume: args.resume };
     let summary = run_job(&config, &job, args.quiet)?;
     print_summary(&summary, &args.out);
+    // The plan's estimate is of a fresh, whole run of its poses: compare only that.
+    let whole = !args.resume && !adaptive && summary.outcome == "completed";
+    if let (Some(e), true) = (estimate, whole && summary.measured_now == summary.total) {
+        println!(
+            "estimate:   {} in the plan ({:+.2} % against the rig time)",
+            hms(e.total_s),
+            100.0 * (e.total_s - summary.rig_time_s) / summary.rig_time_s.max(1e-9)
+        );
+    }
     match summary.outcome.as_str() {
         "completed" => Ok(()),
         other => anyhow::bail!(
