@@ -229,3 +229,22 @@ fn syntax_error_has_line_and_column() {
     let e = error_of(&text);
     assert_eq!(e.line(), Some(line_of(&text, "retries = = 3", 0)), "{e}");
 }
+
+#[test]
+fn a_relative_sim_material_path_is_the_file_beside_the_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("materials");
+    std::fs::create_dir(&sub).unwrap();
+    std::fs::write(sub.join("mat.toml"), "model = \"lambert\"\nkd = [0.25, 0.5, 0.75]\n").unwrap();
+    let config_path = dir.path().join("rig.toml");
+    std::fs::write(&config_path, edit("material =", "material = \"materials/mat.toml\"")).unwrap();
+    // The test's working directory is the crate root, where materials/mat.toml does not exist.
+    assert!(!std::path::Path::new("materials/mat.toml").exists());
+    let c = RigConfig::load(&config_path).unwrap();
+    assert_eq!(std::path::Path::new(&c.sim.material), sub.join("mat.toml"));
+    let m = gonio_brdf::Material::resolve(&c.sim.material).unwrap();
+    assert_eq!(m.model_name(), "lambert");
+    // Presets stay names.
+    std::fs::write(&config_path, edit("material =", "material = \"glossy-black\"")).unwrap();
+    assert_eq!(RigConfig::load(&config_path).unwrap().sim.material, "glossy-black");
+}

@@ -90,7 +90,9 @@ impl RigConfig {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path)
             .map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let mut config = Self::from_toml_str(&text, &path.display().to_string())?;
+        config.sim.material = beside(path, &config.sim.material);
+        Ok(config)
     }
 
     /// Parse and validate config text; `origin` names it in errors (a file name, `<default>`).
@@ -138,3 +140,17 @@ impl RigConfig {
 }
 
 pub use validate::Invalid;
+
+/// A `[sim] material` that names a file by a relative path means the file beside the config
+/// (as paths in config files do), not one in the working directory. Presets and absolute paths
+/// are kept as written.
+fn beside(config_path: &Path, material: &str) -> String {
+    let m = Path::new(material);
+    if gonio_brdf::Material::preset(material).is_ok() || m.is_absolute() {
+        return material.to_string();
+    }
+    match config_path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir.join(m).display().to_string(),
+        _ => material.to_string(),
+    }
+}
