@@ -27,7 +27,6 @@ pub use summary::PlanSummary;
 
 use crate::config::RigConfig;
 use crate::kinematics::{Kinematics, Unreachable};
-use crate::measure::white::{WHITE_POSE, WHITE_PRESET, WHITE_REPEATS};
 use crate::measure::BracketPolicy;
 use crate::motion::MotionModel;
 use crate::pose::Pose;
@@ -354,79 +353,6 @@ impl Planner {
             cur = next;
         }
         Ok(Travel { moves, travel_s, settle_s, end_ticks: cur })
-    }
-
-    /// The rig-time estimate of a fresh run measuring `poses` in order, the axes starting at
-    /// `start_ticks`: bring-up, the white-reference step (its move from the start, its
-    /// `WHITE_REPEATS` brackets), then the poses from the white reference's pose.
-    pub fn estimate(&self, poses: &[Pose], start_ticks: &[i32]) -> Result<Estimate, PlanError> {
-        let white = [WHITE_POSE];
-        let cal = self.travel(&white, start_ticks)?;
-        let t = self.travel(poses, &cal.end_ticks)?;
-        let moves =
-            |t: &Travel| Moves { moves: t.moves, travel_s: t.travel_s, settle_s: t.settle_s };
-        let mut model = self.exposure.clone();
-        let mut m = Measuring::default();
-        let (calibration, basis) = match &self.forecast {
-            Some(f) => {
-                model.source = "forecast".into();
-                model.frame_overhead_s = f.camera.frame_overhead_s;
-                model.dark_frames_per_exposure = f.policy.dark_frames;
-                let white_material = gonio_brdf::Material::preset(WHITE_PRESET).map_err(|e| {
-                    PlanError::BadSpec { field: "white reference".into(), message: e.to_string() }
-                })?;
-                let mut start = f.policy.initial_exposure_us;
-                for _ in 0..WHITE_REPEATS {
-                    let b = f.bracket(&white_material, &WHITE_POSE, start);
-                    let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
-                    m.bracket(&exposures, 1.0, &model, &self.bus);
-                    start = crate::measure::next_start_us(&b).unwrap_or(start);
-                }
-                let calibration = m.clone();
-                // The engine starts the first pose's bracket afresh (engine::run).
-                let mut start = f.policy.initial_exposure_us;
-                for pose in poses {
-                    let b = f.bracket(&f.material, pose, start);
-                    let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
-                    m.bracket(&exposures, 1.0, &model, &self.bus);
-                    start = crate::measure::next_start_us(&b).unwrap_or(start);
-                }
-                let frames = m.frames - calibration.frames;
-                if poses.is_empty() {
-                    model.frames_per_pose = 0.0;
-                    model.mean_exposure_s = 0.0;
-                } else {
-                    model.frames_per_pose = frames / poses.len() as f64;
-                    model.mean_exposure_s =
-                        (m.exposure_s - calibration.exposure_s) / frames.max(1.0);
-                }
-                (
-                    calibration,
-                    format!("brackets forecast for {} on the simulated camera", f.material_label),
-                )
-            }
-            None => {
-                let mean_us = (model.mean_exposure_s * 1e6).round() as u32;
-                for _ in 0..WHITE_REPEATS {
-                    m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
-                }
-                let calibration = m.clone();
-                for _ in poses {
-                    m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
-                }
-                (calibration, format!("exposures assumed ({})", self.assumed_because))
-            }
-        };
-        Ok(Estimate::new(
-            poses.len(),
-            moves(&cal),
-            &calibration,
-            moves(&t),
-            &m,
-            model,
-            &self.bus,
-            basis,
-        ))
     }
 
     /// Every pose of `plan` is reachable on this rig; else the first that is not.
