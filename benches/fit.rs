@@ -6,7 +6,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gonio::fit::synthetic::{noisy_samples, rig_poses};
-use gonio::fit::{fit, FitModel, ModelChoice};
+use gonio::fit::{fit, fit_calibrated, FitModel, ModelChoice};
 use gonio_brdf::Material;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -30,6 +30,14 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("cook_torrance_6_starts", |b| {
         b.iter(|| fit(black_box(&samples), ModelChoice::Fixed(FitModel::CookTorrance)).unwrap())
+    });
+    // As `gonio fit` runs it on a run file: plus the calibration's scale error carried onto the
+    // parameters (six local re-fits from the optimum, `fit::scale`).
+    g.bench_function("cook_torrance_6_starts_with_calibration_error", |b| {
+        b.iter(|| {
+            let m = ModelChoice::Fixed(FitModel::CookTorrance);
+            fit_calibrated(black_box(&samples), m, Some([2e-4; 3])).unwrap()
+        })
     });
     g.bench_function("auto_3_models", |b| {
         b.iter(|| fit(black_box(&samples), ModelChoice::Auto).unwrap())
