@@ -15,7 +15,8 @@ pub use crate::measure::white::{WHITE_POSE, WHITE_PRESET, WHITE_REPEATS};
 
 /// Measures the white reference and returns the calibration. On the simulator the white
 /// reference is mounted through its API and the sample put back afterwards; on hardware the
-/// user is asked (on stderr/stdin) to place it, and to put the sample back. Abort or e-stop
+/// user is asked (on stderr/stdin) to place it, and to put the sample back — refused with a
+/// clear error, before anything moves, when stdin is not a terminal. Abort or e-stop
 /// during the move to the white pose stops motion and returns `RigError::Stopped`.
 pub async fn white_reference(
     rig: &mut Rig,
@@ -88,11 +89,27 @@ fn swap_white(rig: &mut Rig, white: bool) -> Result<(), EngineError> {
             sim.mount_resolved(&what).map_err(|e| EngineError::Rig(RigError::Sim(e.to_string())))
         }
         None => {
+            use std::io::IsTerminal;
             let what = if white { "the white reference" } else { "the sample" };
+            // Without an operator at a terminal (the daemon, a pipe) nobody can swap the
+            // reference: calibrating whatever is on the stage would scale the run wrongly.
+            let no_operator = || {
+                EngineError::Io(format!(
+                    "calibration needs an operator to place {what}, and stdin is not a terminal; \
+                     run `gonio capture` in a terminal for a rig without a simulator"
+                ))
+            };
+            if !std::io::stdin().is_terminal() {
+                return Err(no_operator());
+            }
             eprintln!("gonio: place {what} on the stage and press Enter");
             let mut line = String::new();
-            std::io::stdin().read_line(&mut line).map_err(|e| EngineError::Io(e.to_string()))?;
-            Ok(())
+            let read = std::io::stdin().read_line(&mut line);
+            match read {
+                Ok(0) => Err(no_operator()),
+                Ok(_) => Ok(()),
+                Err(e) => Err(EngineError::Io(format!("reading the operator's Enter: {e}"))),
+            }
         }
     }
 }
