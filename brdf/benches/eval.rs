@@ -1,5 +1,5 @@
 //! Cook–Torrance evaluations per second (DESIGN.md §8): one pair at a time, and a batch of
-//! 1M direction pairs. The batch is written to $GONIO_BENCH_DIR (default: the temp dir) as
+//! 1M direction pairs (on one thread, and on every core). The batch is written to $GONIO_BENCH_DIR (default: the temp dir) as
 //! raw little-endian f64 (`wi.f64`, `wo.f64`: N×3; `f.f64`: N×3 values) so that
 //! `benches/numpy_ct.py` times numpy on the same pairs and checks it computes the same f.
 
@@ -70,6 +70,13 @@ fn bench(c: &mut Criterion) {
     // The output buffer is reused (written, never allocated, inside the timed loop).
     g.bench_function("batch_1M", |bch| {
         bch.iter(|| m.eval_batch(black_box(&wi), black_box(&wo), black_box(&mut out)))
+    });
+    // The same batch split over every core (`available_parallelism()` threads: 2 here).
+    let Material::CookTorrance(ct) = &m else { panic!("red-plastic is a Cook–Torrance") };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    eprintln!("batch_1M_parallel runs on {threads} threads");
+    g.bench_function("batch_1M_parallel", |bch| {
+        bch.iter(|| ct.eval_batch_parallel(black_box(&wi), black_box(&wo), black_box(&mut out)))
     });
     // The same batch through the generic per-pair loop (`eval` in a loop), for comparison.
     g.bench_function("batch_1M_scalar_loop", |bch| {

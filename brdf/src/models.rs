@@ -168,6 +168,39 @@ impl CookTorrance {
             Term::G => geometry(hv.cos_h, hv.cos_i, hv.cos_o, hv.c),
         })
     }
+
+    /// Batches shorter than this stay on one thread in [`CookTorrance::eval_batch_parallel`]
+    /// (below it, spawning threads costs more than it saves).
+    pub const PARALLEL_MIN_PAIRS: usize = 1 << 16;
+
+    /// [`Brdf::eval_batch`] split over `std::thread::available_parallelism()` scoped threads
+    /// for batches of at least [`Self::PARALLEL_MIN_PAIRS`] pairs: bit for bit the same values.
+    /// `eval_batch` itself stays on the caller's thread (callers may already run one batch per
+    /// core); use this one when the batch is the only work.
+    pub fn eval_batch_parallel(&self, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        self.eval_batch_threads(wi, wo, out, threads)
+    }
+
+    /// [`Brdf::eval_batch`] on `threads` threads (contiguous slices; the caller's thread takes
+    /// one), bit for bit the same values; one thread for fewer than
+    /// [`Self::PARALLEL_MIN_PAIRS`] pairs or `threads` ≤ 1.
+    pub fn eval_batch_threads(
+        &self,
+        wi: &[DVec3],
+        wo: &[DVec3],
+        out: &mut [[f64; 3]],
+        threads: usize,
+    ) {
+        crate::kernel::cook_torrance_batch_threads(
+            self,
+            wi,
+            wo,
+            out,
+            threads,
+            Self::PARALLEL_MIN_PAIRS,
+        )
+    }
 }
 
 impl Brdf for CookTorrance {

@@ -86,3 +86,86 @@ fn material_batch_dispatches_for_every_model() {
         }
     }
 }
+
+/// splitmix64 → uniform in [0, 1): the parallel tests' pairs, reproducible.
+fn uniform(state: &mut u64) -> f64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// `n` pairs, θ in [0°, 100°] (a tenth below the horizon, so the zero lanes are covered).
+fn pairs(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
+    let mut s = seed;
+    let mut dir = || {
+        let t = uniform(&mut s) * 100f64.to_radians();
+        spherical_to_vec(t, uniform(&mut s) * TAU)
+    };
+    (0..n).map(|_| (dir(), dir())).unzip()
+}
+
+fn bits(v: &[[f64; 3]]) -> Vec<[u64; 3]> {
+    v.iter().map(|x| x.map(f64::to_bits)).collect()
+}
+
+/// The split over threads changes no bit: `eval_batch_threads` (2, 3 and 7 threads, so slices
+/// of unequal length and empty ones) and `eval_batch_parallel` equal the one-thread
+/// `eval_batch` at the chunk edges (63/64/65), around the parallel threshold and at 1M, for
+/// every kernel variant; the entries past the shortest slice are left untouched.
+#[test]
+fn parallel_batch_is_bit_identical_to_serial() {
+    let t = CookTorrance::PARALLEL_MIN_PAIRS;
+    let red = match Material::preset("red-plastic").unwrap() {
+        Material::CookTorrance(m) => m,
+        other => panic!("red-plastic is {other:?}"),
+    };
+    let variants = [
+        red.clone(),
+        CookTorrance {
+            fresnel: FresnelKind::Schlick,
+            diffuse: Diffuse::FresnelWeighted,
+            normalization: Normalization::Walter,
+            ior: 0.7,
+            ..red.clone()
+        },
+        CookTorrance { diffuse: Diffuse::FresnelWeighted, roughness: 1e-3, ..red.clone() },
+        CookTorrance { fresnel: FresnelKind::Schlick, roughness: 1.0, ..red.clone() },
+    ];
+    let (wi_all, wo_all) = pairs(1_000_000, 7);
+    for (v, m) in variants.iter().enumerate() {
+        let sizes: &[usize] = if v == 0 {
+            &[0, 1, 63, 64, 65, t - 1, t, t + 1, 3 * t + 65, 1_000_000]
+        } else {
+            &[0, 1, 65, t - 1, t + 1, 2 * t + 63]
+        };
+        for &n in sizes {
+            // wo one longer than wi: the batch is the shortest length.
+            let (wi, wo) = (&wi_all[..n], &wo_all[..(n + 1).min(wo_all.len())]);
+            let mut serial = vec![[f64::NAN; 3]; n + 1];
+            m.eval_batch(wi, wo, &mut serial);
+            assert!(serial[n][0].is_nan(), "n = {n}: wrote past the batch");
+            for threads in [2, 3, 7] {
+                let mut par = vec![[f64::NAN; 3]; n + 1];
+                m.eval_batch_threads(wi, wo, &mut par, threads);
+                assert!(
+                    bits(&par) == bits(&serial),
+                    "variant {v}, n = {n}, {threads} threads differ from serial"
+                );
+            }
+            let mut par = vec![[f64::NAN; 3]; n + 1];
+            m.eval_batch_parallel(wi, wo, &mut par);
+            assert!(bits(&par) == bits(&serial), "variant {v}, n = {n}: eval_batch_parallel");
+        }
+    }
+    // And the values are right, not just the same: a sample of the 1M against `eval`.
+    let mut out = vec![[0.0; 3]; 1_000_000];
+    red.eval_batch_parallel(&wi_all, &wo_all, &mut out);
+    for j in (0..out.len()).step_by(997) {
+        let want = red.eval(wi_all[j], wo_all[j]);
+        for ch in 0..3 {
+            assert!((out[j][ch] - want[ch]).abs() <= 1e-12 * want[ch].abs(), "pair {j} ch {ch}");
+        }
+    }
+}
