@@ -57,7 +57,22 @@ proptest! {
                 // Fresnel factors (g ± c) with g = √(n² + c² − 1) → n at normal incidence lose
                 // ~ε/n to cancellation for tiny n (seen: 1.6e-12 at n = 2e-4), hence 8ε/n.
                 let n_term = 8.0 * f64::EPSILON / m.ior.min(1.0);
-                let tol = (1e-12 + 4.0 * f64::EPSILON / (m.roughness * m.roughness) + n_term) * w.abs();
+                // Near total internal reflection (n < 1, exact Fresnel) F and 1 − F (the
+                // Fresnel-weighted diffuse) vary like g = √(n² + c² − 1) → 0, so the rounding
+                // of c² and n² (c = ωo·h, computed differently by the two paths) moves them by
+                // up to ~ε(c² + n²)/g² relative — the problem's conditioning, not either code's
+                // error. Measured for 1 − F: 0.50 × that for g² from 1e-13 to 5e-5 at n = 2/3;
+                // seen failing at g² = 4.6e-5 (diffuse, n = 2/3) and 4.6e-6 (specular,
+                // n = 0.017). Bound 4×.
+                let tir_term = if m.fresnel == FresnelKind::Exact {
+                    let h = (wi[j] + wo[j]).normalize_or_zero();
+                    let c = wo[j].dot(h).clamp(-1.0, 1.0);
+                    let g2 = m.ior * m.ior + c * c - 1.0;
+                    if g2 > 0.0 { 4.0 * f64::EPSILON * (c * c + m.ior * m.ior) / g2 } else { 0.0 }
+                } else {
+                    0.0
+                };
+                let tol = (1e-12 + 4.0 * f64::EPSILON / (m.roughness * m.roughness) + n_term + tir_term) * w.abs();
                 prop_assert!((g - w).abs() <= tol || (g == 0.0 && w == 0.0),
                     "pair {j} ch {ch}: batch {g:e} vs eval {w:e} for {m:?} at {:?} {:?}", wi[j], wo[j]);
             }
