@@ -7,7 +7,7 @@ use std::path::Path;
 use gonio_brdf::Brdf;
 use plotters::prelude::*;
 
-use super::slices::{fitted_curve, in_plane_slices, MAX_SLICES};
+use super::slices::{charted_slices, fitted_curve};
 use super::{caption_style, label_style, render_png, series_color, AxesMap, ChartError};
 use crate::sample::Sample;
 
@@ -24,13 +24,7 @@ pub fn polar_chart(
     path: &Path,
     size: (u32, u32),
 ) -> Result<AxesMap, ChartError> {
-    let slices = in_plane_slices(samples, MAX_SLICES);
-    if slices.is_empty() {
-        return Err(ChartError::NoData {
-            path: path.to_path_buf(),
-            reason: "no θi has two or more in-plane samples (φo − φi = 0° or 180°)".into(),
-        });
-    }
+    let slices = charted_slices(samples, path)?;
     render_png(path, size, |root| {
         let area = root.titled("Polar plot: radius = f / max f of each slice", caption_style())?;
         // Equal scales on x and y, so circles stay circles: widen whichever span is short.

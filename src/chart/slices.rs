@@ -58,6 +58,19 @@ fn mean_rgb(v: [f64; 3]) -> f64 {
     (v[0] + v[1] + v[2]) / 3.0
 }
 
+/// The slices a chart of `samples` at `path` draws (`in_plane_slices`, at most `MAX_SLICES`),
+/// or `NoData` when there are none.
+pub(crate) fn charted_slices(samples: &[Sample], path: &Path) -> Result<Vec<Slice>, ChartError> {
+    let slices = in_plane_slices(samples, MAX_SLICES);
+    if slices.is_empty() {
+        return Err(ChartError::NoData {
+            path: path.to_path_buf(),
+            reason: "no θi has two or more in-plane samples (φo − φi = 0° or 180°)".into(),
+        });
+    }
+    Ok(slices)
+}
+
 /// Groups the in-plane samples (by their nominal pose) into slices of equal nominal θi, keeping
 /// slices of ≥ 2 points, at most `max_slices` of them evenly spread over θi.
 pub fn in_plane_slices(samples: &[Sample], max_slices: usize) -> Vec<Slice> {
@@ -122,13 +135,7 @@ pub fn slices_chart(
     path: &Path,
     size: (u32, u32),
 ) -> Result<AxesMap, ChartError> {
-    let slices = in_plane_slices(samples, MAX_SLICES);
-    if slices.is_empty() {
-        return Err(ChartError::NoData {
-            path: path.to_path_buf(),
-            reason: "no θi has two or more in-plane samples (φo − φi = 0° or 180°)".into(),
-        });
-    }
+    let slices = charted_slices(samples, path)?;
     let curves: Vec<Vec<(f64, f64)>> = match fit {
         Some(m) => slices.iter().map(|s| fitted_curve(m, s.theta_i_deg)).collect(),
         None => Vec::new(),

@@ -146,7 +146,8 @@ pub async fn capture(
         store,
         control,
         events,
-        policy: policy_for(job),
+        // The default policy: the one `Planner::new` forecasts brackets with.
+        policy: BracketPolicy::default(),
         darks: DarkCache::default(),
         wall_start: Instant::now(),
         done_before: 0,
@@ -269,11 +270,6 @@ pub(super) fn delta(now: BusCounters, then: BusCounters) -> BusCounters {
         alerts: now.alerts.saturating_sub(then.alerts),
         fast_fallbacks: now.fast_fallbacks.saturating_sub(then.fast_fallbacks),
     }
-}
-
-fn policy_for(job: &CaptureJob) -> BracketPolicy {
-    let _ = job;
-    BracketPolicy::default()
 }
 
 /// Calibrates (unless the run already has one), then measures every unmeasured plan index in

@@ -175,11 +175,12 @@ fn auto(obs: &Observations) -> Result<Fitted, FitError> {
             rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join("; "),
         ));
     };
-    // ok: `best` is the minimum over `fitted`, so some entry is within 2 of it
+    // `best` is the minimum over `fitted`, so some entry is within 2 of it — unless every BIC
+    // is NaN (data with non-finite values), which is reported rather than assumed away.
     let (m, mut chosen, u) = fitted
         .into_iter()
         .find(|(m, _, _)| bic[m.name()] <= best + 2.0)
-        .expect("the minimum is within 2 of itself");
+        .ok_or_else(|| FitError::NoModel(format!("no model has a finite BIC ({bic:?})")))?;
     chosen.report.requested = "auto".into();
     chosen.report.bic = bic;
     chosen.report.rejected = rejected;

@@ -173,16 +173,12 @@ impl BusModel {
         let read = transaction("read ready", 1.0, 14, 1, 12);
         let arrive = |t: &BusTransaction| t.tx_bytes as f64 * 10.0 / self.baud.max(1) as f64;
         let on_since = arrive(&write) + self.adapter_latency_s;
-        let mut t = self.transaction_s(&write);
-        for _ in 0..10_000 {
-            let sampled = t + arrive(&read) + self.adapter_latency_s;
-            t += self.transaction_s(&read);
-            if sampled - on_since >= warm_up_s {
-                break;
-            }
-            t += poll_s;
-        }
-        t
+        let (first, period) = (self.transaction_s(&write), self.transaction_s(&read) + poll_s);
+        // Read k starts at first + k·period and samples Ready arrive(read) + latency later;
+        // the first k whose sample is warm-up after `on_since` ends the wait.
+        let sampled_0 = first + arrive(&read) + self.adapter_latency_s;
+        let k = ((on_since + warm_up_s - sampled_0) / period.max(1e-9)).ceil().max(0.0);
+        first + k * period + self.transaction_s(&read)
     }
 }
 
@@ -371,22 +367,20 @@ impl Planner {
                 let white_material = gonio_brdf::Material::preset(WHITE_PRESET).map_err(|e| {
                     PlanError::BadSpec { field: "white reference".into(), message: e.to_string() }
                 })?;
-                let mut start = f.policy.initial_exposure_us;
-                for _ in 0..WHITE_REPEATS {
-                    let b = f.bracket(&white_material, &WHITE_POSE, start);
-                    let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
-                    m.bracket(&exposures, 1.0, &model, &self.bus);
-                    start = crate::measure::next_start_us(&b).unwrap_or(start);
-                }
+                // A stretch of brackets as the engine takes them: each starts where the one
+                // before suggests, the stretch itself afresh (engine::calibrate, engine::run).
+                let walk = |m: &mut Measuring, brdf: &dyn gonio_brdf::Brdf, stretch: &[Pose]| {
+                    let mut start = f.policy.initial_exposure_us;
+                    for pose in stretch {
+                        let b = f.bracket(brdf, pose, start);
+                        let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
+                        m.bracket(&exposures, 1.0, &model, &self.bus);
+                        start = crate::measure::next_start_us(&b).unwrap_or(start);
+                    }
+                };
+                walk(&mut m, &white_material, &[WHITE_POSE; WHITE_REPEATS]);
                 let calibration = m.clone();
-                // The engine starts the first pose's bracket afresh (engine::run).
-                let mut start = f.policy.initial_exposure_us;
-                for pose in poses {
-                    let b = f.bracket(&f.material, pose, start);
-                    let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
-                    m.bracket(&exposures, 1.0, &model, &self.bus);
-                    start = crate::measure::next_start_us(&b).unwrap_or(start);
-                }
+                walk(&mut m, &f.material, poses);
                 let frames = m.frames - calibration.frames;
                 if poses.is_empty() {
                     model.frames_per_pose = 0.0;
