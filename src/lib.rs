@@ -6,7 +6,6 @@ pub mod accuracy;
 pub mod bus;
 pub mod camera;
 pub mod chart;
-pub mod cli;
 pub mod client;
 pub mod config;
 pub mod daemon;

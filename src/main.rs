@@ -1,7 +1,8 @@
-//! The `gonio` binary: parses the command line and dispatches to `gonio::cli`.
+//! The `gonio` binary: parses the command line and dispatches to `cli`, one module per verb
+//! (the CLI lives here, above the library; the library knows nothing of it).
 
 use clap::{Parser, Subcommand};
-use gonio::cli;
+mod cli;
 
 /// Controller for gonioreflectometers: drives light and camera arms on a Dynamixel
 /// Protocol 2.0 bus (or the built-in simulated rig) and measures BRDF tables.

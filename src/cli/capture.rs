@@ -6,10 +6,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::config::RigConfig;
-use crate::engine::{self, CaptureJob, Event, JobControl, Summary};
-use crate::plan::{Plan, Planner};
-use crate::rig::Rig;
+use gonio::config::RigConfig;
+use gonio::engine::{self, CaptureJob, Event, JobControl, Summary};
+use gonio::plan::{Plan, Planner};
+use gonio::rig::Rig;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -56,7 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     });
     let estimate = plan.estimate.clone();
-    let adaptive = matches!(plan.strategy, crate::plan::StrategySpec::Adaptive(_));
+    let adaptive = matches!(plan.strategy, gonio::plan::StrategySpec::Adaptive(_));
     let job = CaptureJob { plan, out: args.out.clone(), label, resume: args.resume };
     let summary = run_job(&config, &job, args.quiet)?;
     print_summary(&summary, &args.out);
@@ -96,7 +96,7 @@ pub fn run_job(config: &RigConfig, job: &CaptureJob, quiet: bool) -> anyhow::Res
         let progress = tokio::spawn(show_progress(rx, quiet));
         let stopper = control.clone();
         let signals = tokio::spawn(async move {
-            crate::daemon::signals::terminate().await;
+            gonio::daemon::signals::terminate().await;
             eprintln!("\ngonio: stopping (motion stopped, the run stays resumable)…");
             stopper.abort();
         });

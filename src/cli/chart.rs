@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::chart;
-use crate::store::RunStore;
+use gonio::chart;
+use gonio::store::RunStore;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -8,9 +8,9 @@ use std::sync::Arc;
 
 use anyhow::Context;
 
-use crate::config::RigConfig;
-use crate::daemon::runner::SimClock;
-use crate::daemon::{self, Options};
+use gonio::config::RigConfig;
+use gonio::daemon::runner::SimClock;
+use gonio::daemon::{self, Options};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::accuracy;
-use crate::config::RigConfig;
-use crate::engine::CaptureJob;
-use crate::fit::{self, ModelChoice};
-use crate::plan::{GridSpec, Planner, StrategySpec};
-use crate::store::RunStore;
+use gonio::accuracy;
+use gonio::config::RigConfig;
+use gonio::engine::CaptureJob;
+use gonio::fit::{self, ModelChoice};
+use gonio::plan::{GridSpec, Planner, StrategySpec};
+use gonio::store::RunStore;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -86,9 +86,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let csv = dir.join("run.csv");
     wrote.push(csv.clone());
-    wrote.push(crate::export::write_csv(&store, &csv)?);
+    wrote.push(gonio::export::write_csv(&store, &csv)?);
     let merl = dir.join("measured.binary");
-    let fill = crate::export::write_merl_from_samples(&store, &merl, Default::default())?;
+    let fill = gonio::export::write_merl_from_samples(&store, &merl, Default::default())?;
     wrote.push(merl);
 
     let scale = fit::run_scale_std_rel(&store).map_err(anyhow::Error::msg)?;
@@ -100,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .with_context(|| format!("writing {}", p.display()))?;
             wrote.push(p.clone());
             let fitted_merl = dir.join("fitted.binary");
-            crate::export::write_merl_from_material(
+            gonio::export::write_merl_from_material(
                 &outcome.material,
                 Some(&store),
                 Some(&p),
@@ -116,7 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let fit_brdf = fitted.as_ref().ok().map(|o| &o.material as &dyn gonio_brdf::Brdf);
-    let charts = crate::chart::run_charts(&samples, fit_brdf, dir)?;
+    let charts = gonio::chart::run_charts(&samples, fit_brdf, dir)?;
     wrote.extend(charts.written.iter().cloned());
 
     let err = accuracy::sample_error_calibrated(&samples, &truth, scale.unwrap_or([0.0; 3]));
@@ -155,7 +155,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn fill_summary(fill: &crate::export::MerlFill) -> String {
+fn fill_summary(fill: &gonio::export::MerlFill) -> String {
     format!(
         "{} from {} samples, {} more from neighbours (the rest −1: no data)",
         fill.bins_with_samples, fill.samples_used, fill.bins_from_neighbours

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use gonio_brdf::{Brdf, Material, Term};
 
-use crate::pose::Pose;
+use gonio::pose::Pose;
 
 /// The four direction columns every input row needs (degrees, DESIGN.md §2).
 const DIRECTION_COLUMNS: [&str; 4] = ["theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg"];

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 
-use crate::export::{self, MerlBinning};
-use crate::store::RunStore;
+use gonio::export::{self, MerlBinning};
+use gonio::store::RunStore;
 
 /// Output format of `gonio export`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
-use crate::store::RunStore;
+use gonio::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
+use gonio::store::RunStore;
 
 #[derive(Debug, clap::Args)]
 #[command(after_help = "\
@@ -60,8 +60,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fit::synthetic::{noisy_samples, rig_poses};
-    use crate::store::RunInfo;
+    use gonio::fit::synthetic::{noisy_samples, rig_poses};
+    use gonio::store::RunInfo;
     use gonio_brdf::Material;
 
     #[test]

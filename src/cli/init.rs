@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::config::{default_config_toml, RigConfig};
+use gonio::config::{default_config_toml, RigConfig};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::config::RigConfig;
-use crate::plan::{
+use gonio::config::RigConfig;
+use gonio::plan::{
     study, AdaptiveSpec, GridSpec, ListSpec, Plan, Planner, RusinkiewiczSpec, StrategySpec,
 };
 

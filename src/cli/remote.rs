@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use serde_json::Value;
 
-use crate::client::{Client, ControlVerb, DEFAULT_URL};
-use crate::daemon::{default_state_dir, JobRequest, JobState, JobView, TOKEN_FILE};
+use gonio::client::{Client, ControlVerb, DEFAULT_URL};
+use gonio::daemon::{default_state_dir, JobRequest, JobState, JobView, TOKEN_FILE};
 
 /// How to reach the daemon (every remote verb takes these).
 #[derive(Debug, Clone, clap::Args)]
@@ -89,7 +89,7 @@ pub struct EstopArgs {
 /// The strategy spec for `--strategy` with `--param` overrides on its defaults.
 fn strategy_spec(kind: super::plan::Strategy, params: &[String]) -> anyhow::Result<Value> {
     use super::plan::Strategy;
-    use crate::plan::{AdaptiveSpec, GridSpec, RusinkiewiczSpec, StrategySpec};
+    use gonio::plan::{AdaptiveSpec, GridSpec, RusinkiewiczSpec, StrategySpec};
     let base = match kind {
         Strategy::Grid => StrategySpec::Grid(GridSpec::default()),
         Strategy::Rusinkiewicz => StrategySpec::Rusinkiewicz(RusinkiewiczSpec::default()),

@@ -2,7 +2,7 @@
 //! model, firmware) — the first thing to do with a new rig. Thin: the bus client does the work.
 //! `--port sim` scans the built-in simulated rig.
 
-use crate::bus::{BusClient, BusTiming, PingInfo, SerialTransport};
+use gonio::bus::{BusClient, BusTiming, PingInfo, SerialTransport};
 use anyhow::Context;
 use std::time::Duration;
 

@@ -38,8 +38,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let (mut spec, what) = match &args.config {
         Some(path) => {
-            let config = crate::config::RigConfig::load(path)?;
-            let spec = crate::sim_spec::sim_spec(&config)
+            let config = gonio::config::RigConfig::load(path)?;
+            let spec = gonio::sim_spec::sim_spec(&config)
                 .with_context(|| format!("rig config {}", path.display()))?;
             (spec, format!("the rig of {}", path.display()))
         }

@@ -6,10 +6,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::config::RigConfig;
-use crate::fit::ModelChoice;
-use crate::tradeoff::report::{ProgressLine, RoughnessTable, TradeoffTable};
-use crate::tradeoff::{self, StrategyKind, Study};
+use gonio::config::RigConfig;
+use gonio::fit::ModelChoice;
+use gonio::tradeoff::report::{ProgressLine, RoughnessTable, TradeoffTable};
+use gonio::tradeoff::{self, StrategyKind, Study};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -3,7 +3,7 @@
 //! parameters are full of `FF FF FD` runs; valid packets interleaved with noise all come out in
 //! order; arbitrary bytes never panic the decoder, the parser, the Fast splitter or a device.
 
-mod common;
+use crate::common;
 use common::{owned, Owned};
 use gonio_protocol::device::{handle, SimpleDevice};
 use gonio_protocol::encode::{self, PacketWriter};

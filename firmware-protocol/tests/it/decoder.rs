@@ -2,7 +2,7 @@
 //! rejection (CRC, reserved byte, ID, length bounds) followed by the next packet, a packet
 //! hidden inside a rejected candidate, timeouts (`resync`), and chunking independence.
 
-mod common;
+use crate::common;
 use common::{decode_all, hex, Owned};
 use gonio_protocol::{DecodeError, Decoder};
 

@@ -262,7 +262,6 @@ fn correlated_pixel_noise_needs_binning() {
 // ---------------------------------------------------------------------------------------------
 // The simulated rig
 
-#[path = "measure/rig.rs"]
 mod rig;
 
 use gonio_sim::{Mounted, SimRig};

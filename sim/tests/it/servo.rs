@@ -1,7 +1,7 @@
 //! The simulated X-series servo through the bus, checked against the e-manual's semantics and
 //! the closed-form trapezoidal profile (computed here from the register units, not by the sim).
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

@@ -3,7 +3,7 @@
 //! calibration recovers f within 0.5 %, and blocked/off light, warm-up, saturation, readout time
 //! and mounting behave as specified. Geometry here is the test's own (DESIGN §2/§4).
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 use std::time::Duration;

@@ -6,7 +6,7 @@
 //! resumable. Truth: the run file (`RunStore`) and
 //! the servos' own registers.
 
-mod daemon_support;
+use crate::daemon_support;
 
 use std::time::Duration;
 

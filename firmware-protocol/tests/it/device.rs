@@ -3,7 +3,7 @@
 //! Length, Data Range, Data Limit, Status Return Level, broadcast, Reg Write/Action, reboot,
 //! factory reset, the Alert bit — each checked on both the reply and the memory.
 
-mod common;
+use crate::common;
 use common::{decode_one, hex, Owned};
 use gonio_protocol::device::{handle, Device, Memory, Reply, SimpleDevice};
 use gonio_protocol::table::{light, x_series as x};

@@ -5,7 +5,7 @@
 //! time equal (to float rounding), the total equal up to the simulator's 1 ms timer tick. Truth:
 //! the rig time the engine reports and the run file's per-sample rig times.
 
-mod daemon_support;
+use crate::daemon_support;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

@@ -2,7 +2,7 @@
 //! Return Level, wire timing (bytes × 10 / baud + return delay), the 1.5 ms byte-gap rule and
 //! Fast Sync Read — checked with gonio-protocol's encoders/decoder and the reference's numbers.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

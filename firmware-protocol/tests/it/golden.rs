@@ -3,7 +3,7 @@
 //! vectors the e-manual prints wrong (Backup restore, Fast Bulk Read), the stuffed Write and the
 //! CRC check value.
 
-mod common;
+use crate::common;
 use common::{decode_one, hex, Owned};
 use gonio_protocol::instruction::code;
 use gonio_protocol::{crc, encode, BackupOp, FactoryResetOption, Instruction, StatusError};

@@ -3,7 +3,7 @@
 //! client. Truth: the run file read directly with `RunStore`, the CSV parsed back with the csv
 //! crate, the file system's permission bits, and the HTTP status codes the issue prescribes.
 
-mod daemon_support;
+use crate::daemon_support;
 
 use std::os::unix::fs::PermissionsExt;
 

@@ -2,7 +2,7 @@
 //! the flipped bit, the missing reply, the short reply, the late reply, the echo — and over
 //! many transactions the client's own classification matches the simulator's counters.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

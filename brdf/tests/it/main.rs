@@ -1,0 +1,10 @@
+//! Integration tests of `gonio-brdf`: one test binary (one link of the crate and its
+//! dependencies) with a module per area; shared helpers are modules too.
+
+mod batch;
+mod coords;
+mod material;
+mod merl;
+mod oracles;
+mod stability;
+mod terms;

@@ -1,0 +1,27 @@
+//! Integration tests of `gonio`: one test binary (one link of the crate and its
+//! dependencies) with a module per area; shared helpers are modules too.
+
+mod daemon_support;
+
+mod bus_client;
+mod camera_command;
+mod capture_bad_input;
+mod capture_crash;
+mod capture_e2e;
+mod capture_faults;
+mod chart;
+mod config;
+mod daemon_api;
+mod daemon_load;
+mod daemon_restart;
+mod export;
+mod fit;
+mod fit_roundtrip;
+mod kinematics;
+mod measure;
+mod plan;
+mod plan_adaptive_capture;
+mod plan_estimate;
+mod sdk_conformance;
+mod store;
+mod tradeoff;
