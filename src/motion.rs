@@ -5,32 +5,9 @@
 
 use std::time::Duration;
 
+use gonio_protocol::units::{ACCELERATION_UNIT_REV_MIN2, TICKS_PER_REV, VELOCITY_UNIT_RPM};
+
 use crate::config::{AxisConfig, RigConfig};
-
-/// Encoder ticks per motor revolution.
-pub const TICKS_PER_REV: f64 = 4096.0;
-/// One Profile Velocity unit (control table 112): 0.229 rev/min.
-pub const PROFILE_VELOCITY_UNIT_RPM: f64 = 0.229;
-/// One Profile Acceleration unit (control table 108): 214.577 rev/min².
-pub const PROFILE_ACCELERATION_UNIT_RPM2: f64 = 214.577;
-/// Largest Profile Velocity the servo accepts: Velocity Limit (44) ranges 0…1023 and caps it.
-/// (The XM430-W350's motor reaches about 46 rpm = 200 units at 12 V no-load.)
-pub const MAX_PROFILE_VELOCITY_UNITS: u32 = 1023;
-/// Largest Profile Acceleration: Acceleration Limit (40) ranges 0…32767.
-pub const MAX_PROFILE_ACCELERATION_UNITS: u32 = 32767;
-
-/// Profile Velocity register value for the axis: the arm's °/s × gear, in 0.229 rpm, rounded.
-pub fn profile_velocity_units(axis: &AxisConfig) -> u32 {
-    let motor_rpm = axis.profile_velocity_deg_s * axis.gear_ratio() / 6.0;
-    (motor_rpm / PROFILE_VELOCITY_UNIT_RPM).round().clamp(0.0, u32::MAX as f64) as u32
-}
-
-/// Profile Acceleration register value: the arm's °/s² × gear, in 214.577 rev/min², rounded.
-pub fn profile_acceleration_units(axis: &AxisConfig) -> u32 {
-    // °/s² → rev/min²: / 360 · 3600 = · 10.
-    let motor_rpm2 = axis.profile_accel_deg_s2 * axis.gear_ratio() * 10.0;
-    (motor_rpm2 / PROFILE_ACCELERATION_UNIT_RPM2).round().clamp(0.0, u32::MAX as f64) as u32
-}
 
 /// One axis's motion as the servo executes it: the quantized profile registers and settling.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,20 +24,20 @@ impl AxisMotion {
     /// The servo's motion for an axis of the config.
     pub fn from_config(axis: &AxisConfig) -> Self {
         AxisMotion {
-            profile_velocity: profile_velocity_units(axis),
-            profile_acceleration: profile_acceleration_units(axis),
+            profile_velocity: axis.profile_velocity_units(),
+            profile_acceleration: axis.profile_acceleration_units(),
             settle: Duration::from_secs_f64(axis.settle_ms.max(0.0) / 1000.0),
         }
     }
 
     /// Cruise speed v in motor ticks/s: PV · 0.229 rev/min · 4096 / 60.
     pub fn velocity_ticks_per_s(&self) -> f64 {
-        self.profile_velocity as f64 * PROFILE_VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0
+        self.profile_velocity as f64 * VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0
     }
 
     /// Acceleration a in motor ticks/s²: PA · 214.577 rev/min² · 4096 / 3600.
     pub fn accel_ticks_per_s2(&self) -> f64 {
-        self.profile_acceleration as f64 * PROFILE_ACCELERATION_UNIT_RPM2 * TICKS_PER_REV / 3600.0
+        self.profile_acceleration as f64 * ACCELERATION_UNIT_REV_MIN2 * TICKS_PER_REV / 3600.0
     }
 
     /// Acceleration time t_a = v/a (≈ 64 · PV / PA ms, the e-manual's rule); zero for a
@@ -83,7 +60,7 @@ impl AxisMotion {
         if d == 0.0 {
             return 0.0;
         }
-        let v = self.velocity_ticks_per_s().max(PROFILE_VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0);
+        let v = self.velocity_ticks_per_s().max(VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0);
         if self.profile_acceleration == 0 {
             return d / v;
         }

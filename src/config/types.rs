@@ -2,6 +2,7 @@
 //! `deny_unknown_fields`). No behaviour beyond small derived quantities; checks are in
 //! `validate`, conversion into hardware/simulator settings in the modules that use them.
 
+use gonio_protocol::units;
 use serde::{Deserialize, Serialize};
 
 /// A whole rig: one bus, its axes, the light, the camera, the sample and the reachability rules.
@@ -164,6 +165,20 @@ impl AxisConfig {
     /// Motor turns per arm turn (3.0 for a 3:1 belt).
     pub fn gear_ratio(&self) -> f64 {
         self.ticks_per_deg * 360.0 / 4096.0
+    }
+
+    /// Profile Velocity register value for the axis: the arm's °/s × gear, in the servo's
+    /// 0.229 rpm units, rounded (saturating at 0 and `u32::MAX`; validation bounds it).
+    pub fn profile_velocity_units(&self) -> u32 {
+        let motor_deg_s = self.profile_velocity_deg_s * self.gear_ratio();
+        units::deg_s_to_velocity_units(motor_deg_s).round().clamp(0.0, u32::MAX as f64) as u32
+    }
+
+    /// Profile Acceleration register value: the arm's °/s² × gear, in the servo's
+    /// 214.577 rev/min² units, rounded (saturating as above).
+    pub fn profile_acceleration_units(&self) -> u32 {
+        let motor_deg_s2 = self.profile_accel_deg_s2 * self.gear_ratio();
+        units::deg_s2_to_acceleration_units(motor_deg_s2).round().clamp(0.0, u32::MAX as f64) as u32
     }
 }
 

@@ -2,8 +2,14 @@
 //! servo's tick range, IDs and coordinates unique, profiles representable in servo units.
 //! Reports the first problem with its field path; locating it in the text is `locate`'s job.
 
+use gonio_protocol::table::x_series;
+
 use super::types::{AxisConfig, AxisMode, CameraBackend, Coordinate, RigConfig, SimNoise};
-use crate::motion;
+
+/// The servo's Profile Velocity ceiling (Velocity Limit, control table 44) and the Profile
+/// Acceleration register's range (control table 108).
+const MAX_PV: u32 = x_series::VELOCITY_LIMIT.max as u32;
+const MAX_PA: u32 = x_series::PROFILE_ACCELERATION.max as u32;
 
 /// Baud rates an X-series servo can be set to (Baud Rate, control table 8).
 pub const SERVO_BAUD_RATES: [u32; 8] =
@@ -182,28 +188,26 @@ fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {
         }
     }
     positive(&format!("{p}.profile_velocity_deg_s"), a.profile_velocity_deg_s)?;
-    let pv = motion::profile_velocity_units(a);
-    if !(1..=motion::MAX_PROFILE_VELOCITY_UNITS).contains(&pv) {
+    let pv = a.profile_velocity_units();
+    if !(1..=MAX_PV).contains(&pv) {
         return Err(bad(
             format!("{p}.profile_velocity_deg_s"),
             format!(
                 "{} °/s at the arm is {pv} Profile Velocity units at the motor; the servo takes \
                  1…{}",
-                a.profile_velocity_deg_s,
-                motion::MAX_PROFILE_VELOCITY_UNITS
+                a.profile_velocity_deg_s, MAX_PV
             ),
         ));
     }
     in_range(&format!("{p}.profile_accel_deg_s2"), a.profile_accel_deg_s2, 0.0, f64::MAX)?;
-    let pa = motion::profile_acceleration_units(a);
-    if a.profile_accel_deg_s2 > 0.0 && !(1..=motion::MAX_PROFILE_ACCELERATION_UNITS).contains(&pa) {
+    let pa = a.profile_acceleration_units();
+    if a.profile_accel_deg_s2 > 0.0 && !(1..=MAX_PA).contains(&pa) {
         return Err(bad(
             format!("{p}.profile_accel_deg_s2"),
             format!(
                 "{} °/s² at the arm is {pa} Profile Acceleration units at the motor; the servo \
                  takes 1…{} (or 0 for a rectangular profile)",
-                a.profile_accel_deg_s2,
-                motion::MAX_PROFILE_ACCELERATION_UNITS
+                a.profile_accel_deg_s2, MAX_PA
             ),
         ));
     }

@@ -12,7 +12,7 @@ use gonio_protocol::table::x_series;
 use super::{Rig, RigError};
 use crate::bus::{BusError, HardwareErrorBits};
 use crate::config::AxisMode;
-use crate::motion::TICKS_PER_REV;
+use gonio_protocol::units::TICKS_PER_REV;
 
 /// One motor turn, ticks.
 const TURN: i32 = TICKS_PER_REV as i32;
