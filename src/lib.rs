@@ -8,6 +8,7 @@ pub mod camera;
 pub mod chart;
 pub mod client;
 pub mod config;
+pub mod control;
 pub mod daemon;
 pub mod engine;
 pub mod export;

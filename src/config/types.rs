@@ -194,6 +194,12 @@ pub struct LightConfig {
     pub distance_mm: f64,
 }
 
+impl LightConfig {
+    /// How often the controller polls the light's Ready flag while it warms up: the rig does it
+    /// (`rig::light`), the plan's estimate counts it.
+    pub const READY_POLL: std::time::Duration = std::time::Duration::from_millis(5);
+}
+
 /// Which camera backend takes the frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -54,7 +54,7 @@ impl Default for ExposureModel {
             frame_overhead_s: 0.0,
             dark_frames_per_exposure: crate::measure::BracketPolicy::default().dark_frames,
             light_warm_up_s: warm_up_default_s(),
-            ready_poll_s: crate::rig::light::READY_POLL.as_secs_f64(),
+            ready_poll_s: crate::config::LightConfig::READY_POLL.as_secs_f64(),
         }
     }
 }

@@ -7,8 +7,9 @@ use gonio_protocol::table::light;
 
 use crate::bus::{BusClient, BusError};
 
-/// How often Ready is polled while the light warms up, and how long it may take.
-pub const READY_POLL: Duration = Duration::from_millis(5);
+/// How often Ready is polled while the light warms up (the config's, which the plan's estimate
+/// also counts), and how long it may take.
+const READY_POLL: Duration = crate::config::LightConfig::READY_POLL;
 const READY_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// The light on the bus, borrowed from the rig for one measurement.

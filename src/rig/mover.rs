@@ -10,7 +10,7 @@ use gonio_protocol::table::x_series;
 use tokio::sync::watch;
 
 use super::{Rig, RigError};
-use crate::engine::Command;
+use crate::control::Command;
 use crate::pose::Pose;
 
 /// Moving (122) through Present Position (132..136) in one Sync Read.

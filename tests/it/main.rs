@@ -18,6 +18,7 @@ mod export;
 mod fit;
 mod fit_roundtrip;
 mod kinematics;
+mod layers;
 mod measure;
 mod plan;
 mod plan_adaptive_capture;
