@@ -10,8 +10,8 @@ use std::time::Duration;
 use gonio_protocol::table::x_series;
 
 use super::{Rig, RigError};
-use crate::bus::{BusError, HardwareErrorBits};
-use crate::config::AxisMode;
+use crate::bus::{BusClient, BusError, HardwareErrorBits};
+use crate::config::{AxisConfig, AxisMode};
 use gonio_protocol::units::TICKS_PER_REV;
 
 /// One motor turn, ticks.
@@ -37,129 +37,150 @@ impl Rig {
     pub async fn prepare(&mut self, reboot_alerted: bool) -> Result<(), RigError> {
         let axes = self.config.axes.clone();
         // Per rebooted axis, its Present Position (servo frame) just before the REBOOT.
-        let mut before_reboot: Vec<Option<i32>> = vec![None; axes.len()];
-        for (i, axis) in axes.iter().enumerate() {
-            let info = self.bus.ping(axis.id).await.map_err(|e| self.axis_error(e))?;
-            if gonio_protocol::table::table_for_model(info.model)
-                .is_none_or(|t| t.name.contains("Light"))
-            {
-                return Err(RigError::WrongDevice {
-                    id: axis.id,
-                    found: info
-                        .model_name()
-                        .map_or(format!("model {}", info.model), str::to_string),
-                    expected: "an X-series servo",
-                });
-            }
-            let hw = match self.bus.read_u8(axis.id, x_series::HARDWARE_ERROR_STATUS.addr).await {
-                Ok(v) => v,
-                Err(BusError::HardwareAlert { bits, .. }) => bits.0,
-                Err(e) => return Err(self.axis_error(e)),
-            };
-            if hw != 0 {
-                let alert = BusError::HardwareAlert {
-                    id: axis.id,
-                    bits: HardwareErrorBits(hw),
-                    error: None,
-                };
-                if !reboot_alerted {
-                    return Err(self.axis_error(alert));
-                }
-                tracing::warn!("{}: rebooting to clear hardware error {hw:#04x}", axis.name);
-                let (data, _) = self
-                    .bus
-                    .read_with_alert(axis.id, x_series::PRESENT_POSITION.addr, 4)
-                    .await
-                    .map_err(|e| self.axis_error(e))?;
-                let at = data.get(..4).and_then(|b| b.try_into().ok()).map(i32::from_le_bytes);
-                let at = at.ok_or_else(|| {
-                    RigError::Config(format!("{}: short Present Position reply", axis.name))
-                })?;
-                self.reboot_and_wait(axis.id).await?;
-                before_reboot[i] = Some(at);
-            }
-            let mode = match axis.mode {
-                AxisMode::Position => x_series::MODE_POSITION,
-                AxisMode::Extended => x_series::MODE_EXTENDED_POSITION,
-            };
-            let err = |rig: &Rig, e| rig.axis_error(e);
-            let current = self
-                .bus
-                .read_u8(axis.id, x_series::OPERATING_MODE.addr)
-                .await
-                .map_err(|e| err(self, e))?;
-            if current != mode {
-                self.bus
-                    .write_u8(axis.id, x_series::TORQUE_ENABLE.addr, 0)
-                    .await
-                    .map_err(|e| err(self, e))?;
-                self.bus
-                    .write_u8(axis.id, x_series::OPERATING_MODE.addr, mode)
-                    .await
-                    .map_err(|e| err(self, e))?;
-            }
-            let m = crate::motion::AxisMotion::from_config(axis);
-            self.bus
-                .write_u32(axis.id, x_series::PROFILE_ACCELERATION.addr, m.profile_acceleration)
-                .await
-                .map_err(|e| err(self, e))?;
-            self.bus
-                .write_u32(axis.id, x_series::PROFILE_VELOCITY.addr, m.profile_velocity)
-                .await
-                .map_err(|e| err(self, e))?;
+        let mut before_reboot: Vec<Option<i32>> = Vec::with_capacity(axes.len());
+        for axis in &axes {
+            self.check_model(axis).await?;
+            before_reboot.push(self.clear_latched_error(axis, reboot_alerted).await?);
+            self.set_mode_and_profile(axis).await?;
         }
-        let light = self.config.light.id;
-        self.bus.ping(light).await.map_err(|e| self.axis_error(e))?;
-        let permille = (self.config.light.intensity.clamp(0.0, 1.0) * 1000.0).round() as u16;
-        self.bus
-            .write_u16(light, gonio_protocol::table::light::INTENSITY.addr, permille)
-            .await
-            .map_err(|e| self.axis_error(e))?;
-
+        self.bring_up_light().await?;
         // Where the axes are, in the servos' own frame; then back on their turns.
         let ids = self.ids.clone();
         let raw: Vec<i32> = self
-            .bus
-            .sync_read_i32(x_series::PRESENT_POSITION.addr, &ids)
-            .await
-            .map_err(|e| self.axis_error(e))?
+            .wire(async |b| b.sync_read_i32(x_series::PRESENT_POSITION.addr, &ids).await)
+            .await?
             .into_iter()
             .map(|(_, v)| v)
             .collect();
-        for (i, &r) in raw.iter().enumerate() {
-            if let (Some(at), AxisMode::Extended) = (before_reboot[i], axes[i].mode) {
-                // Whole turns between the reading before and after: the count the REBOOT lost.
-                let lost = ((at - r) as f64 / f64::from(TURN)).round() as i32 * TURN;
-                if lost != 0 {
-                    tracing::info!("{}: multi-turn count restored ({lost:+} ticks)", axes[i].name);
-                }
-                self.turns[i] += lost;
-            }
-        }
+        self.restore_turns(&raw, &before_reboot);
         let present: Vec<i32> = raw.iter().zip(&self.turns).map(|(r, t)| r + t).collect();
         self.check_resting(&present)?;
-        // Hold where we are: goal := present (the servos' frame), then torque on.
-        let entries: Vec<(u8, i32)> = ids.iter().copied().zip(raw.iter().copied()).collect();
-        self.bus
-            .sync_write_i32(x_series::GOAL_POSITION.addr, &entries)
-            .await
-            .map_err(|e| self.axis_error(e))?;
-        for &id in &ids {
-            self.bus
-                .write_u8(id, x_series::TORQUE_ENABLE.addr, 1)
-                .await
-                .map_err(|e| self.axis_error(e))?;
-        }
-        self.torque = true;
+        self.hold_here(&raw).await?;
         self.ticks = present.clone();
         self.goals = present;
         self.publish_status(&[]);
         Ok(())
     }
 
+    /// One bus call, its error named by the axis (or light) it concerns — the one place the
+    /// rig maps bus errors.
+    pub(super) async fn wire<T>(
+        &mut self,
+        call: impl AsyncFnOnce(&mut BusClient) -> Result<T, BusError>,
+    ) -> Result<T, RigError> {
+        let result = call(&mut self.bus).await;
+        result.map_err(|e| self.axis_error(e))
+    }
+
+    /// Pings the axis and refuses a device that is not an X-series servo.
+    async fn check_model(&mut self, axis: &AxisConfig) -> Result<(), RigError> {
+        let info = self.wire(async |b| b.ping(axis.id).await).await?;
+        if gonio_protocol::table::table_for_model(info.model)
+            .is_none_or(|t| t.name.contains("Light"))
+        {
+            return Err(RigError::WrongDevice {
+                id: axis.id,
+                found: info.model_name().map_or(format!("model {}", info.model), str::to_string),
+                expected: "an X-series servo",
+            });
+        }
+        Ok(())
+    }
+
+    /// A latched hardware error: an error naming the axis, or (when `reboot_alerted`) a REBOOT
+    /// that clears it. Returns the Present Position read just before the REBOOT, if any.
+    async fn clear_latched_error(
+        &mut self,
+        axis: &AxisConfig,
+        reboot_alerted: bool,
+    ) -> Result<Option<i32>, RigError> {
+        let hw = match self.bus.read_u8(axis.id, x_series::HARDWARE_ERROR_STATUS.addr).await {
+            Ok(v) => v,
+            Err(BusError::HardwareAlert { bits, .. }) => bits.0,
+            Err(e) => return Err(self.axis_error(e)),
+        };
+        if hw == 0 {
+            return Ok(None);
+        }
+        if !reboot_alerted {
+            let bits = HardwareErrorBits(hw);
+            return Err(self.axis_error(BusError::HardwareAlert {
+                id: axis.id,
+                bits,
+                error: None,
+            }));
+        }
+        tracing::warn!("{}: rebooting to clear hardware error {hw:#04x}", axis.name);
+        let (data, _) = self
+            .wire(async |b| b.read_with_alert(axis.id, x_series::PRESENT_POSITION.addr, 4).await)
+            .await?;
+        let at = data.get(..4).and_then(|b| b.try_into().ok()).map(i32::from_le_bytes);
+        let at = at.ok_or_else(|| {
+            RigError::Config(format!("{}: short Present Position reply", axis.name))
+        })?;
+        self.reboot_and_wait(axis.id).await?;
+        Ok(Some(at))
+    }
+
+    /// The axis's operating mode (torque off only when it must change) and motion profile.
+    async fn set_mode_and_profile(&mut self, axis: &AxisConfig) -> Result<(), RigError> {
+        let id = axis.id;
+        let mode = match axis.mode {
+            AxisMode::Position => x_series::MODE_POSITION,
+            AxisMode::Extended => x_series::MODE_EXTENDED_POSITION,
+        };
+        let current =
+            self.wire(async |b| b.read_u8(id, x_series::OPERATING_MODE.addr).await).await?;
+        if current != mode {
+            self.wire(async |b| b.write_u8(id, x_series::TORQUE_ENABLE.addr, 0).await).await?;
+            self.wire(async |b| b.write_u8(id, x_series::OPERATING_MODE.addr, mode).await).await?;
+        }
+        let m = crate::motion::AxisMotion::from_config(axis);
+        let (pa, pv) = (m.profile_acceleration, m.profile_velocity);
+        self.wire(async |b| b.write_u32(id, x_series::PROFILE_ACCELERATION.addr, pa).await).await?;
+        self.wire(async |b| b.write_u32(id, x_series::PROFILE_VELOCITY.addr, pv).await).await
+    }
+
+    /// Pings the light controller and sets its intensity (in ‰ of full power).
+    async fn bring_up_light(&mut self) -> Result<(), RigError> {
+        let light = self.config.light.id;
+        self.wire(async |b| b.ping(light).await).await?;
+        let permille = (self.config.light.intensity.clamp(0.0, 1.0) * 1000.0).round() as u16;
+        let addr = gonio_protocol::table::light::INTENSITY.addr;
+        self.wire(async |b| b.write_u16(light, addr, permille).await).await
+    }
+
+    /// Puts every rebooted extended-position axis back on the motor turn it reported before
+    /// the REBOOT: the whole turns between the two readings are the count the REBOOT lost.
+    fn restore_turns(&mut self, raw: &[i32], before_reboot: &[Option<i32>]) {
+        for (i, &r) in raw.iter().enumerate() {
+            let axis = &self.config.axes[i];
+            if let (Some(at), AxisMode::Extended) = (before_reboot[i], axis.mode) {
+                let lost = ((at - r) as f64 / f64::from(TURN)).round() as i32 * TURN;
+                if lost != 0 {
+                    tracing::info!("{}: multi-turn count restored ({lost:+} ticks)", axis.name);
+                }
+                self.turns[i] += lost;
+            }
+        }
+    }
+
+    /// Holds every axis where it is: Goal Position := Present (`raw`, the servos' frame) in
+    /// one Sync Write, then torque on.
+    async fn hold_here(&mut self, raw: &[i32]) -> Result<(), RigError> {
+        let ids = self.ids.clone();
+        let entries: Vec<(u8, i32)> = ids.iter().copied().zip(raw.iter().copied()).collect();
+        self.wire(async |b| b.sync_write_i32(x_series::GOAL_POSITION.addr, &entries).await).await?;
+        for &id in &ids {
+            self.wire(async |b| b.write_u8(id, x_series::TORQUE_ENABLE.addr, 1).await).await?;
+        }
+        self.torque = true;
+        Ok(())
+    }
+
     /// REBOOT `id` and wait until it answers again.
     async fn reboot_and_wait(&mut self, id: u8) -> Result<(), RigError> {
-        self.bus.reboot(id).await.map_err(|e| self.axis_error(e))?;
+        self.wire(async |b| b.reboot(id).await).await?;
         let mut last = None;
         for _ in 0..REBOOT_PINGS {
             self.sleep(REBOOT_WAIT).await;
