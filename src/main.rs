@@ -85,14 +85,25 @@ fn quiet_broken_pipe() {
     }
 }
 
+/// Logs go to stderr, at `warn` unless `GONIO_LOG` says otherwise (`info`, `gonio=debug,warn`:
+/// tracing's target list; no regular expressions, so the build needs no regex engine).
+fn init_logging() {
+    use tracing_subscriber::filter::{LevelFilter, Targets};
+    use tracing_subscriber::prelude::*;
+    let default = || Targets::new().with_default(LevelFilter::WARN);
+    let filter = match std::env::var("GONIO_LOG") {
+        Err(_) => default(),
+        Ok(spec) => spec.parse::<Targets>().unwrap_or_else(|e| {
+            eprintln!("gonio: GONIO_LOG={spec:?} is not a log filter ({e}); logging warnings");
+            default()
+        }),
+    };
+    let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
+    tracing_subscriber::registry().with(stderr).with(filter).init();
+}
+
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("GONIO_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    init_logging();
     let cli = Cli::parse();
     if cli.command.moves_nothing_and_owns_no_socket() {
         quiet_broken_pipe();
