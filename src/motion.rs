@@ -183,11 +183,11 @@ mod tests {
         let rig = RigConfig::default_rig();
         // Light arm: 30 °/s at a 3:1 arm = 90 °/s = 15 rpm at the motor = 65.5 → 66 units;
         // 60 °/s² → 180 °/s² = 1800 rev/min² = 8.39 → 8 units.
-        assert_eq!(profile_velocity_units(&rig.axes[0]), 66);
-        assert_eq!(profile_acceleration_units(&rig.axes[0]), 8);
+        assert_eq!(rig.axes[0].profile_velocity_units(), 66);
+        assert_eq!(rig.axes[0].profile_acceleration_units(), 8);
         // Turntable (1:1): 60 °/s = 10 rpm = 43.7 → 44; 120 °/s² = 1200 rev/min² = 5.59 → 6.
-        assert_eq!(profile_velocity_units(&rig.axes[2]), 44);
-        assert_eq!(profile_acceleration_units(&rig.axes[2]), 6);
+        assert_eq!(rig.axes[2].profile_velocity_units(), 44);
+        assert_eq!(rig.axes[2].profile_acceleration_units(), 6);
     }
 
     #[test]
