@@ -62,6 +62,22 @@ pub enum ChartError {
 
 pub(crate) type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// Draws a chart's series legend at `position` in the house style: a white, slightly
+/// see-through box with a black border, in the label font.
+pub(crate) fn draw_legend<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+    position: SeriesLabelPosition,
+) -> DrawResult<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font(label_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
 /// Registers the embedded DejaVu Sans (regular and bold) under [`FONT`] once per process.
 fn register_fonts() -> Result<(), ChartError> {
     static DONE: OnceLock<Result<(), String>> = OnceLock::new();

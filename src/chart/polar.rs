@@ -82,13 +82,7 @@ pub fn polar_chart(
                 .label(format!("θi = {}° (max f = {:.3} 1/sr)", s.theta_i_deg, max))
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
+        super::draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         let area = chart.plotting_area().get_pixel_range();
         Ok(AxesMap::from_area(area, x, y, false, false))
     })

@@ -87,13 +87,7 @@ pub fn residuals_chart(
                 .label(name)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
+        super::draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         let area = chart.plotting_area().get_pixel_range();
         Ok(AxesMap::from_area(area, x, y, false, false))
     })

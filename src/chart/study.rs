@@ -129,6 +129,36 @@ struct Layout<'a> {
     x_ticks_at: Vec<f64>,
 }
 
+/// One cell of a study as its chart sees it.
+struct StudyCell {
+    /// Where it sits on the x axis (rig time, or m).
+    x: f64,
+    /// Its error; `None` when the cell failed.
+    error: Option<f64>,
+    /// The point's label (its budget), or empty.
+    label: String,
+    /// How to list a failed cell that has no x under the chart (`None`: not listed).
+    unplaced: Option<String>,
+}
+
+impl Layout<'_> {
+    /// Adds one strategy's line: cells with a plottable error join it in x order; a failed
+    /// cell with a usable x becomes a cross on the top edge, one without is listed under the
+    /// chart.
+    fn add_strategy(&mut self, name: String, color: RGBColor, cells: Vec<StudyCell>) {
+        let mut pts: Vec<(f64, f64, String)> = Vec::new();
+        for c in cells {
+            match point(c.x, c.error) {
+                Some((x, e)) => pts.push((x, e, c.label)),
+                None if c.x.is_finite() && c.x > 0.0 => self.failed.push((color, c.x, c.label)),
+                None => self.unplaced.extend(c.unplaced),
+            }
+        }
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        self.series.push((name, color, pts));
+    }
+}
+
 /// Draws a study chart of `layout` into `path`; the axes map of its plotting area.
 fn draw(layout: Layout<'_>, path: &Path, size: (u32, u32)) -> Result<AxesMap, ChartError> {
     let pts = || layout.series.iter().flat_map(|s| s.2.iter());
@@ -338,19 +368,17 @@ pub fn tradeoff_chart_sized(
         x_ticks_at: Vec::new(),
     };
     for (name, color) in colors {
-        let mine = || rows.iter().filter(|r| r.strategy == name);
-        let mut pts: Vec<(f64, f64, String)> = mine()
-            .filter_map(|r| point(r.rig_s, r.error).map(|(x, e)| (x, e, r.budget.to_string())))
+        let cells: Vec<StudyCell> = rows
+            .iter()
+            .filter(|r| r.strategy == name)
+            .map(|r| StudyCell {
+                x: r.rig_s,
+                error: r.error,
+                label: r.budget.to_string(),
+                unplaced: Some(format!("{} budget {}", r.strategy, r.budget)),
+            })
             .collect();
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for r in mine().filter(|r| point(r.rig_s, r.error).is_none()) {
-            if r.rig_s.is_finite() && r.rig_s > 0.0 {
-                layout.failed.push((color, r.rig_s, r.budget.to_string()));
-            } else {
-                layout.unplaced.push(format!("{} budget {}", r.strategy, r.budget));
-            }
-        }
-        layout.series.push((name, color, pts));
+        layout.add_strategy(name, color, cells);
     }
     draw(layout, path, size)
 }
@@ -389,17 +417,17 @@ pub fn roughness_chart_sized(
         x_ticks_at: ms,
     };
     for (name, color) in colors {
-        let mine = || rows.iter().filter(|r| r.strategy == name);
-        let mut pts: Vec<(f64, f64, String)> = mine()
-            .filter_map(|r| point(r.roughness, r.error).map(|(x, e)| (x, e, String::new())))
+        let cells: Vec<StudyCell> = rows
+            .iter()
+            .filter(|r| r.strategy == name)
+            .map(|r| StudyCell {
+                x: r.roughness,
+                error: r.error,
+                label: String::new(),
+                unplaced: None,
+            })
             .collect();
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for r in mine().filter(|r| point(r.roughness, r.error).is_none()) {
-            if r.roughness.is_finite() && r.roughness > 0.0 {
-                layout.failed.push((color, r.roughness, String::new()));
-            }
-        }
-        layout.series.push((name, color, pts));
+        layout.add_strategy(name, color, cells);
     }
     draw(layout, path, size)
 }

@@ -34,24 +34,22 @@ pub const TRADEOFF_HEADER: [&str; 15] = [
 ];
 
 /// Header of roughness.csv: the trade-off columns with the sweep's Beckmann m after `budget`.
-pub const ROUGHNESS_HEADER: [&str; 16] = [
-    "strategy",
-    "budget",
-    "roughness",
-    "repeat",
-    "poses",
-    "rig_s",
-    "wall_s",
-    "rms_error",
-    "sample_rms_error",
-    "kd_error",
-    "ks_error",
-    "m_error",
-    "n_error",
-    "fit_model",
-    "status",
-    "fit_status",
-];
+pub const ROUGHNESS_HEADER: [&str; 16] = with_roughness(TRADEOFF_HEADER);
+
+/// `header` with `roughness` inserted after its first two columns (strategy, budget).
+const fn with_roughness(header: [&'static str; 15]) -> [&'static str; 16] {
+    let mut out = [""; 16];
+    let mut i = 0;
+    while i < 16 {
+        out[i] = match i {
+            0 | 1 => header[i],
+            2 => "roughness",
+            _ => header[i - 1],
+        };
+        i += 1;
+    }
+    out
+}
 
 fn opt(v: Option<f64>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
