@@ -263,9 +263,35 @@ pub fn estop(args: EstopArgs) -> anyhow::Result<()> {
     let r = args.conn.client()?.estop()?;
     let job = r["stopped_job"].as_str().map(|j| format!("job {j} stopped; ")).unwrap_or_default();
     let held = r["held_jobs"].as_array().map_or(0, Vec::len);
-    println!(
-        "e-stop: {job}{held} queued job(s) held; motion {}",
-        r["motion"].as_str().unwrap_or("?")
-    );
+    println!("e-stop: {job}{held} queued job(s) held; motion {}", motion_line(&r["motion"]));
+    for a in r["motion"]["stopped"]["axes"].as_array().into_iter().flatten() {
+        println!(
+            "  {:<18} {:>9.3}°  goal {} present {} ticks{}",
+            a["name"].as_str().unwrap_or("?"),
+            a["position_deg"].as_f64().unwrap_or(f64::NAN),
+            a["goal_ticks"],
+            a["present_ticks"],
+            if a["moving"] == true { "  STILL MOVING" } else { "" }
+        );
+    }
+    if let Some(e) = r["motion"]["error"].as_str() {
+        bail!("e-stop: {e}");
+    }
     Ok(())
+}
+
+/// The e-stop answer's motion part in words: still (and how fast), still moving, or the error.
+fn motion_line(m: &Value) -> String {
+    let s = &m["stopped"];
+    match (s["still"].as_bool(), m["error"].as_str()) {
+        (Some(true), _) => match s["stop_ms"].as_f64() {
+            Some(ms) => {
+                format!("stopped: every axis still {ms:.1} ms (rig time) after the request")
+            }
+            None => "stopped: every axis still".to_owned(),
+        },
+        (Some(false), _) => "NOT confirmed still: an axis still moved at the last read".to_owned(),
+        (None, Some(e)) => format!("error: {e}"),
+        (None, None) => "unknown (no read-back in the answer)".to_owned(),
+    }
 }

@@ -2,19 +2,26 @@
 //! dedicated single-threaded tokio runtime, driven by commands (capture, refresh status, stop
 //! motion). HTTP load on the daemon's runtime cannot delay the rig's timing, and with a virtual
 //! clock (paused tokio time) a simulated capture's rig time is exact and independent of load.
+//! An e-stop does not wait for the engine: the capture is cut at its next await point (after a
+//! short grace in which the engine stops by itself), then motion is stopped and read back.
 //! Owns the thread and its command loop; what the commands mean is `engine` and `rig`.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use gonio_protocol::table::x_series;
 use serde_json::{json, Value};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
 use crate::config::RigConfig;
-use crate::engine::{self, CaptureJob, Event, JobControl, Summary};
+use crate::engine::{self, CaptureJob, Command, Event, JobControl};
 use crate::rig::{Rig, RigStatus};
+use crate::store::{RunStatus, RunStore};
+
+/// After an e-stop the engine may wind down by itself this long (rig time): while it moves it
+/// stops motion at once and returns within a few bus transactions. Past it (the engine is
+/// exposing or writing, nothing moves) the capture is cut where it waits.
+const CUT_AFTER: Duration = Duration::from_millis(20);
 
 /// How the simulated rig's clock runs (ignored for hardware).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,17 +39,30 @@ pub enum RigCmd {
         job: Box<CaptureJob>,
         control: JobControl,
         events: broadcast::Sender<Event>,
-        reply: oneshot::Sender<Result<Summary, String>>,
+        reply: oneshot::Sender<Result<CaptureEnd, String>>,
     },
     Refresh {
         reply: oneshot::Sender<Result<RigStatus, String>>,
     },
     /// Stop motion, then read it back until every axis is at rest or `settle_within` (wall
-    /// time) has passed.
+    /// time) has passed. Queued behind a running capture, which an e-stop cuts short.
     Stop {
         settle_within: Duration,
         reply: oneshot::Sender<Result<Value, String>>,
     },
+}
+
+/// How a capture attempt ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaptureEnd {
+    /// The engine's word: "completed", "aborted", "stopped" (e-stop or signal), "failed".
+    pub outcome: String,
+    pub done: usize,
+    pub total: usize,
+    pub rig_time_s: f64,
+    pub wall_time_s: f64,
+    /// Why it stopped, when the engine did not say it itself.
+    pub message: Option<String>,
 }
 
 /// The handle the daemon keeps: the command channel, the rig's status watch, whether a capture
@@ -113,72 +133,140 @@ async fn run(
     if open_tx.send(Ok((rig.status_watch(), rig.sim().cloned()))).is_err() {
         return;
     }
+    // Rig time at which the last capture saw its e-stop (the stop's request time).
+    let mut estop_seen: Option<f64> = None;
     while let Some(cmd) = rx.recv().await {
         match cmd {
             RigCmd::Capture { job, control, events, reply } => {
                 busy.store(true, Ordering::SeqCst);
-                let r = engine::capture(&mut rig, &job, &control, &events).await;
+                let (r, seen) = capture(&mut rig, &job, &control, &events, scale).await;
+                estop_seen = seen;
                 busy.store(false, Ordering::SeqCst);
                 drop(events); // the daemon's forwarder ends when every sender is gone
-                let _ = reply.send(r.map_err(|e| e.to_string()));
+                let _ = reply.send(r);
             }
             RigCmd::Refresh { reply } => {
                 let _ = reply.send(rig.refresh_status().await.map_err(|e| e.to_string()));
             }
             RigCmd::Stop { settle_within, reply } => {
-                let _ = reply.send(stop_and_read_back(&mut rig, settle_within).await);
+                let requested = estop_seen.take().unwrap_or_else(|| rig.now_s());
+                let within = settle_within.mul_f64(scale);
+                let _ = reply.send(stop_and_read_back(&mut rig, requested, within).await);
             }
         }
     }
 }
 
-/// Goal := present on every axis, then reads Goal Position, Present Position and Moving back
-/// from each servo (the devices' own registers, not the rig's bookkeeping) until every axis is
-/// at rest — a profile decelerates past the stop point and returns — or `settle_within` of wall
-/// time has passed. Each axis also says whether it was still moving right after the stop.
-async fn stop_and_read_back(rig: &mut Rig, settle_within: Duration) -> Result<Value, String> {
-    let t0 = std::time::Instant::now();
-    let rig_t0 = rig.now_s();
-    rig.stop_motion().await.map_err(|e| e.to_string())?;
-    let ids: Vec<u8> = rig.config().axes.iter().map(|a| a.id).collect();
-    let names: Vec<String> = rig.config().axes.iter().map(|a| a.name.clone()).collect();
-    let mut moving_at_stop: Option<Vec<bool>> = None;
-    loop {
-        let (goal, present, moving) = read_axes(rig, &ids).await?;
-        let first = moving_at_stop.get_or_insert_with(|| moving.clone()).clone();
-        if !moving.iter().any(|m| *m) || t0.elapsed() >= settle_within {
-            let axes: Vec<Value> = (0..ids.len())
-                .map(|i| {
-                    json!({
-                        "name": names[i],
-                        "id": ids[i],
-                        "goal_ticks": goal[i],
-                        "present_ticks": present[i],
-                        "moving": moving[i],
-                        "moving_at_stop": first[i],
-                    })
-                })
-                .collect();
-            return Ok(json!({ "axes": axes, "settle_rig_s": rig.now_s() - rig_t0 }));
+/// Runs one capture; an e-stop cuts it (see [`CUT_AFTER`]). Returns how it ended and the rig
+/// time the e-stop was seen at, if one came.
+async fn capture(
+    rig: &mut Rig,
+    job: &CaptureJob,
+    control: &JobControl,
+    events: &broadcast::Sender<Event>,
+    scale: f64,
+) -> (Result<CaptureEnd, String>, Option<f64>) {
+    let clock = rig.clock();
+    let (rig_start, wall_start) = (clock.now_s(), std::time::Instant::now());
+    let mut rx = control.subscribe();
+    let mut seen = None;
+    let ended = {
+        let cap = engine::capture(rig, job, control, events);
+        tokio::pin!(cap);
+        tokio::select! {
+            r = &mut cap => Some(r),
+            Ok(_) = rx.wait_for(|c| *c == Command::EStop) => {
+                seen = Some(clock.now_s());
+                tokio::time::timeout(CUT_AFTER.div_f64(scale), &mut cap).await.ok()
+            }
         }
-        rig.sleep(Duration::from_millis(10)).await;
+    };
+    let (done, total) = run_counts(job);
+    let rig_time_s = clock.now_s() - rig_start;
+    let wall_time_s = wall_start.elapsed().as_secs_f64();
+    let stopped = |message: Option<String>| CaptureEnd {
+        outcome: "stopped".into(),
+        done,
+        total,
+        rig_time_s,
+        wall_time_s,
+        message,
+    };
+    let end = match ended {
+        Some(Ok(s)) => Ok(CaptureEnd {
+            outcome: s.outcome,
+            done: s.done,
+            total: s.total,
+            rig_time_s: s.rig_time_s,
+            wall_time_s: s.wall_time_s,
+            message: None,
+        }),
+        // Stopped by the e-stop, then an error on the way out (e.g. a run stopped before its
+        // calibration was measured): still an e-stop, resumable.
+        Some(Err(e)) if seen.is_some() => Ok(stopped(Some(format!("e-stop ({e})")))),
+        Some(Err(e)) => Err(e.to_string()),
+        None => {
+            let message = "e-stop: the capture was cut while nothing moved; the pose in \
+                           flight is measured again on resume";
+            cut_capture(rig, job).await;
+            let end = stopped(Some(message.to_owned()));
+            let _ = events.send(Event::Finished {
+                outcome: end.outcome.clone(),
+                done,
+                total,
+                rig_time_s,
+                wall_time_s,
+                message: end.message.clone(),
+            });
+            Ok(end)
+        }
+    };
+    (end, seen)
+}
+
+/// After cutting a capture: motion stopped (it was not moving, but make sure), light off, the
+/// run file marked interrupted (resumable).
+async fn cut_capture(rig: &mut Rig, job: &CaptureJob) {
+    if let Err(e) = rig.stop_motion().await {
+        tracing::error!("e-stop: stopping motion: {e}");
+    }
+    let (_, mut light) = rig.optics();
+    if let Err(e) = crate::measure::Light::set_on(&mut light, false).await {
+        tracing::error!("e-stop: switching the light off: {e}");
+    }
+    if let Err(e) = RunStore::open(&job.out).and_then(|s| s.set_status(RunStatus::Interrupted)) {
+        tracing::warn!("e-stop: marking {} interrupted: {e}", job.out.display());
     }
 }
 
-/// Goal Position, Present Position and Moving of each axis, from the devices.
-async fn read_axes(rig: &mut Rig, ids: &[u8]) -> Result<(Vec<i32>, Vec<i32>, Vec<bool>), String> {
-    let bus = rig.bus();
-    let goal =
-        bus.sync_read_i32(x_series::GOAL_POSITION.addr, ids).await.map_err(|e| e.to_string())?;
-    let present =
-        bus.sync_read_i32(x_series::PRESENT_POSITION.addr, ids).await.map_err(|e| e.to_string())?;
-    let mut moving = Vec::with_capacity(ids.len());
-    for id in ids {
-        moving.push(bus.read_u8(*id, x_series::MOVING.addr).await.map_err(|e| e.to_string())? != 0);
-    }
-    Ok((
-        goal.into_iter().map(|g| g.1).collect(),
-        present.into_iter().map(|p| p.1).collect(),
-        moving,
-    ))
+/// Measured plan indices and plan length of the job's run file (0, the plan's length if it
+/// does not open).
+fn run_counts(job: &CaptureJob) -> (usize, usize) {
+    let store = RunStore::open(&job.out).ok();
+    let done = store.as_ref().and_then(|s| s.measured_count().ok()).unwrap_or(0) as usize;
+    let total = store.as_ref().and_then(|s| s.plan_len().ok()).map(|n| n as usize);
+    (done, total.unwrap_or(job.plan.poses.len()))
+}
+
+/// Stops motion ([`Rig::stop_motion`]) and reads it back until every axis is still
+/// ([`Rig::hold_still`], at most `within` of rig time). `requested` is the rig time of the
+/// request; the report gives it, the stop, and the read that found the rig still.
+async fn stop_and_read_back(
+    rig: &mut Rig,
+    requested: f64,
+    within: Duration,
+) -> Result<Value, String> {
+    let stop_rig_s = rig.now_s();
+    rig.stop_motion().await.map_err(|e| e.to_string())?;
+    let r = rig.hold_still(within).await.map_err(|e| e.to_string())?;
+    Ok(json!({
+        "axes": r.axes,
+        "still": r.still,
+        "request_rig_s": requested,
+        "stop_rig_s": stop_rig_s,
+        "still_rig_s": r.still_rig_s,
+        "stop_ms": (r.still_rig_s - requested) * 1e3,
+        "settle_rig_s": r.still_rig_s - stop_rig_s,
+        "reads": r.reads,
+    }))
 }

@@ -155,8 +155,9 @@ impl Backend for EngineBackend {
                 total: s.total,
                 rig_time_s: s.rig_time_s,
                 wall_time_s: s.wall_time_s,
-                message: (outcome == Outcome::Failed)
-                    .then(|| format!("engine outcome {:?}", s.outcome)),
+                message: s.message.or_else(|| {
+                    (outcome == Outcome::Failed).then(|| format!("engine outcome {:?}", s.outcome))
+                }),
             })
         })
     }

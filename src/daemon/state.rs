@@ -18,7 +18,7 @@ use super::jobs::{
 };
 use crate::engine::JobControl;
 
-/// How long an idle e-stop waits for the axes to come to rest before it answers.
+/// How long an e-stop waits for the axes to come to rest before it answers.
 const ESTOP_SETTLE: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Why a request on the job table was refused.
@@ -336,7 +336,8 @@ impl App {
     }
 
     /// Stops all motion now: e-stops the running job and holds the queue (queued jobs become
-    /// `interrupted`, so nothing starts moving after an e-stop). Returns what it stopped.
+    /// `interrupted`, so nothing starts moving after an e-stop); answers once the rig reads back
+    /// still, with every axis's goal and present position.
     pub async fn estop(&self, reason: &str) -> Value {
         let (running, held) = {
             let mut jobs = self.lock();
@@ -355,13 +356,11 @@ impl App {
             }
             (running, held)
         };
-        let motion = if running.is_none() {
-            match self.backend.stop_motion(ESTOP_SETTLE).await {
-                Ok(axes) => json!({"stopped": axes}),
-                Err(e) => json!({"error": format!("stop failed: {e}")}),
-            }
-        } else {
-            json!({"stopping": "with the running job"})
+        // Behind a running capture the rig thread cuts it first: the answer always comes
+        // after the read-back.
+        let motion = match self.backend.stop_motion(ESTOP_SETTLE).await {
+            Ok(axes) => json!({"stopped": axes}),
+            Err(e) => json!({"error": format!("stop failed: {e}")}),
         };
         json!({
             "stopped_job": running.map(|s| s.to_string()),

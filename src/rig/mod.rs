@@ -6,6 +6,7 @@
 mod bringup;
 pub mod light;
 mod mover;
+mod stop;
 
 use std::time::Duration;
 
@@ -21,6 +22,7 @@ use crate::motion::MotionModel;
 
 pub use light::RigLight;
 pub use mover::Settled;
+pub use stop::{AxisStop, StopReport};
 
 /// What went wrong with the rig.
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +71,24 @@ pub struct RigStatus {
     pub light_on: bool,
     pub rig_time_s: f64,
     pub torque_enabled: bool,
+}
+
+/// Rig time without the rig: the simulator's clock, or the wall clock since the rig was opened.
+/// Read it on the rig's own thread (a virtual clock is that runtime's).
+#[derive(Clone, Copy, Debug)]
+pub struct RigClock {
+    sim: Option<gonio_sim::Clock>,
+    epoch: tokio::time::Instant,
+}
+
+impl RigClock {
+    /// Rig seconds now.
+    pub fn now_s(&self) -> f64 {
+        match &self.sim {
+            Some(c) => c.now(),
+            None => self.epoch.elapsed().as_secs_f64(),
+        }
+    }
 }
 
 /// An open rig: bus, kinematics, motion model, camera, light.
@@ -195,10 +215,11 @@ impl Rig {
     }
     /// Rig time in seconds: the simulator's clock, or the wall clock since the rig was opened.
     pub fn now_s(&self) -> f64 {
-        match &self.sim {
-            Some(sim) => sim.rig_time_s(),
-            None => self.epoch.elapsed().as_secs_f64(),
-        }
+        self.clock().now_s()
+    }
+    /// The rig's clock, readable while something else borrows the rig.
+    pub fn clock(&self) -> RigClock {
+        RigClock { sim: self.sim.as_ref().map(|s| s.clock()), epoch: self.epoch }
     }
     /// Sleeps `d` of rig time.
     pub async fn sleep(&self, d: Duration) {
@@ -246,51 +267,6 @@ impl Rig {
     /// The Goal Position register value that puts axis `i` at rig ticks `ticks`.
     pub(crate) fn rig_to_servo_ticks(&self, i: usize, ticks: i32) -> i32 {
         ticks - self.turns.get(i).copied().unwrap_or(0)
-    }
-
-    /// Stops all motion now: Goal Position := Present Position on every axis — nothing but
-    /// present positions is sent. Best effort on a failing bus: when the group read fails each
-    /// axis is read alone; an axis whose position cannot be read gets its torque dropped
-    /// instead (a servo with a latched shutdown error has none already). The first error is
-    /// returned after every axis was dealt with.
-    pub async fn stop_motion(&mut self) -> Result<(), RigError> {
-        let ids = self.ids.clone();
-        let mut first_err = None;
-        let raw: Vec<Option<i32>> =
-            match self.bus.sync_read_i32(x_series::PRESENT_POSITION.addr, &ids).await {
-                Ok(r) => r.into_iter().map(|(_, v)| Some(v)).collect(),
-                Err(e) => {
-                    first_err = Some(self.axis_error(e));
-                    let mut each = Vec::with_capacity(ids.len());
-                    for &id in &ids {
-                        // A servo with a latched error still reports where it is.
-                        let r = self.bus.read_with_alert(id, x_series::PRESENT_POSITION.addr, 4);
-                        let v = r.await.ok().and_then(|(d, _)| d.get(..4)?.try_into().ok());
-                        each.push(v.map(i32::from_le_bytes));
-                    }
-                    each
-                }
-            };
-        let entries: Vec<(u8, i32)> =
-            ids.iter().zip(&raw).filter_map(|(&id, r)| r.map(|v| (id, v))).collect();
-        if let Err(e) = self.bus.sync_write_i32(x_series::GOAL_POSITION.addr, &entries).await {
-            first_err.get_or_insert(self.axis_error(e));
-        }
-        for (i, r) in raw.iter().enumerate() {
-            match r {
-                Some(v) => {
-                    self.ticks[i] = self.servo_to_rig_ticks(i, *v);
-                    self.goals[i] = self.ticks[i];
-                }
-                None => {
-                    // Cannot hold it where it is: let it go rather than leave a goal pending.
-                    // (A latched alert makes the reply an error even though the write happens.)
-                    let _ = self.bus.write_u8(ids[i], x_series::TORQUE_ENABLE.addr, 0).await;
-                }
-            }
-        }
-        self.publish_status(&[]);
-        first_err.map_or(Ok(()), Err)
     }
 
     /// Drops torque on every axis (after an error the servos stop holding).

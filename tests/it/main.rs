@@ -12,6 +12,7 @@ mod capture_faults;
 mod chart;
 mod config;
 mod daemon_api;
+mod daemon_estop;
 mod daemon_load;
 mod daemon_restart;
 mod export;
