@@ -35,6 +35,58 @@ pub struct Args {
     /// time exact and unaffected by load (CI, demos, studies).
     #[arg(long)]
     pub virtual_clock: bool,
+    /// Connections served in full at once; past them a reserve serves only the e-stop and the
+    /// status (both shrink to fit the descriptor limit).
+    #[arg(long, default_value_t = daemon::DEFAULT_MAX_CONNECTIONS)]
+    pub max_connections: usize,
+    /// Connections past --max-connections that may reach `POST /v1/estop` and `GET /v1/status`.
+    #[arg(long, default_value_t = daemon::DEFAULT_RESERVED_CONNECTIONS)]
+    pub reserved_connections: usize,
+    /// Close a connection that has not sent a complete request head this many seconds after it
+    /// opened or after its last answer (the idle timeout too).
+    #[arg(long, default_value_t = daemon::DEFAULT_HEADER_TIMEOUT.as_secs_f64())]
+    pub header_timeout_s: f64,
+    /// A request body must arrive within this many seconds of its head (else 408).
+    #[arg(long, default_value_t = daemon::DEFAULT_BODY_TIMEOUT.as_secs_f64())]
+    pub body_timeout_s: f64,
+    /// Most jobs waiting in the queue (else 429).
+    #[arg(long, default_value_t = daemon::DEFAULT_MAX_QUEUED)]
+    pub max_queued: usize,
+    /// Longest job label in bytes (else 422).
+    #[arg(long, default_value_t = daemon::DEFAULT_MAX_LABEL_BYTES)]
+    pub max_label_bytes: usize,
+}
+
+/// A positive, finite number of seconds from the command line.
+fn seconds(flag: &str, s: f64) -> anyhow::Result<std::time::Duration> {
+    if !(s.is_finite() && s > 0.0 && s <= 86_400.0) {
+        anyhow::bail!("--{flag} must be a number of seconds in (0, 86400], got {s}");
+    }
+    Ok(std::time::Duration::from_secs_f64(s))
+}
+
+/// The daemon's limits from the flags.
+fn limits(args: &Args) -> anyhow::Result<daemon::Limits> {
+    for (flag, n) in [
+        ("max-connections", args.max_connections),
+        ("reserved-connections", args.reserved_connections),
+        ("max-queued", args.max_queued),
+        ("max-label-bytes", args.max_label_bytes),
+    ] {
+        if n == 0 {
+            anyhow::bail!("--{flag} must be at least 1");
+        }
+    }
+    Ok(daemon::Limits {
+        connections: daemon::listener::ConnLimits {
+            max_connections: args.max_connections,
+            reserved: args.reserved_connections,
+            header_timeout: seconds("header-timeout-s", args.header_timeout_s)?,
+        },
+        body_timeout: seconds("body-timeout-s", args.body_timeout_s)?,
+        max_label_bytes: args.max_label_bytes,
+        max_queued: args.max_queued,
+    })
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -42,6 +94,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(path) => RigConfig::load(path)?,
         None => RigConfig::default_rig(),
     };
+    let lim = limits(&args)?;
     let state_dir = match args.state {
         Some(s) => s,
         None => daemon::default_state_dir()
@@ -53,6 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let clock =
         if args.virtual_clock { SimClock::Virtual } else { SimClock::Scaled(args.time_scale) };
     let mut opts = Options::new(args.listen, state_dir);
+    opts.limits = lim;
     opts.token_file = args.token_file;
     let token_path = opts.token_path();
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -1,6 +1,7 @@
 //! The HTTP/JSON API (axum): routes, handlers and the mapping of every refusal to a status code
 //! with a JSON body `{"error": "...", ...}` — bad JSON, unknown fields, unreachable plans,
-//! unknown ids, oversized bodies, wrong methods and unknown paths are 4xx, never 500.
+//! unknown ids, oversized bodies, wrong methods and unknown paths are 4xx, never 500; the limits
+//! of `Limits` answer 408 (slow body), 413 (body), 422 (label) and 429 (queue full).
 //! Owns no job logic (`state`) and no auth policy beyond wiring `auth::require_token` in.
 
 use std::sync::Arc;
@@ -17,6 +18,7 @@ use super::auth::{require_token, Token};
 use super::backend::{ExportFormat, PrepareError};
 use super::jobs::{check_name, JobRequest};
 use super::state::{App, JobError};
+use super::Limits;
 
 /// At most this many unreachable poses are listed in a 422 (the count says how many in all).
 const MAX_REASONS: usize = 100;
@@ -89,11 +91,12 @@ fn json_rejection(r: JsonRejection, limit: usize) -> ApiError {
 struct Ctx {
     app: Arc<App>,
     body_limit: usize,
+    limits: Limits,
 }
 
 /// Builds the API router. Every route, fallback and rejection answers JSON.
-pub fn router(app: Arc<App>, token: Token, body_limit: usize) -> Router {
-    let ctx = Ctx { app, body_limit };
+pub fn router(app: Arc<App>, token: Token, body_limit: usize, limits: Limits) -> Router {
+    let ctx = Ctx { app, body_limit, limits };
     Router::new()
         .route("/v1/status", get(status))
         .route("/v1/jobs", get(list).post(submit))
@@ -107,9 +110,70 @@ pub fn router(app: Arc<App>, token: Token, body_limit: usize) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(middleware::from_fn_with_state((body_limit, limits.body_timeout), read_body))
         .layer(middleware::from_fn_with_state(body_limit, reject_oversized))
         .layer(middleware::from_fn_with_state(token, require_token))
         .with_state(ctx)
+}
+
+/// The router of connections past the connection cap: the e-stop and the status (token
+/// required); anything else is 503. Each such connection serves one request.
+pub fn reserved_router(app: Arc<App>, token: Token, limits: Limits) -> Router {
+    let ctx = Ctx { app, body_limit: 0, limits };
+    Router::new()
+        .route("/v1/status", get(status))
+        .route("/v1/estop", post(estop))
+        .fallback(at_capacity)
+        .layer(DefaultBodyLimit::max(RESERVED_BODY_LIMIT))
+        .layer(middleware::from_fn_with_state(
+            (RESERVED_BODY_LIMIT, limits.body_timeout),
+            read_body,
+        ))
+        .layer(middleware::from_fn_with_state(token, require_token))
+        .with_state(ctx)
+}
+
+/// Bodies on a reserved connection (the e-stop takes none).
+const RESERVED_BODY_LIMIT: usize = 4096;
+
+async fn at_capacity(method: Method, uri: Uri) -> ApiError {
+    ApiError::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        format!(
+            "the daemon is at its connection limit: this connection serves only POST /v1/estop \
+             and GET /v1/status, not {method} {}; retry when other connections have closed",
+            uri.path()
+        ),
+    )
+}
+
+/// Middleware: reads the whole body within the body timeout (408 when it does not arrive: a
+/// client that sends a head and then trickles cannot hold the connection and a handler) and
+/// within the size limit (413), then hands the request on with the body in memory.
+async fn read_body(
+    State((limit, within)): State<(usize, std::time::Duration)>,
+    req: axum::extract::Request,
+    next: middleware::Next,
+) -> Response {
+    let (parts, body) = req.into_parts();
+    let bytes = match tokio::time::timeout(within, axum::body::to_bytes(body, limit)).await {
+        Ok(Ok(b)) => b,
+        Ok(Err(_)) => {
+            return ApiError::new(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                format!("request body is larger than the {limit}-byte limit"),
+            )
+            .into_response()
+        }
+        Err(_) => {
+            return ApiError::new(
+                StatusCode::REQUEST_TIMEOUT,
+                format!("the request body did not arrive within {} s", within.as_secs_f64()),
+            )
+            .into_response()
+        }
+    };
+    next.run(axum::extract::Request::from_parts(parts, axum::body::Body::from(bytes))).await
 }
 
 /// Middleware: 413 before reading anything when `Content-Length` is over the limit (so a client
@@ -174,9 +238,33 @@ async fn submit(
     body: Result<Json<JobRequest>, JsonRejection>,
 ) -> Result<Response, ApiError> {
     let Json(req) = body.map_err(|r| json_rejection(r, c.body_limit))?;
+    check_limits(&c, &req)?;
     let view = c.app.submit(req).await?;
     let location = format!("/v1/jobs/{}", view.id);
     Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(view)).into_response())
+}
+
+/// The label's length (422) and the queue's (429), before anything is planned or stored.
+fn check_limits(c: &Ctx, req: &JobRequest) -> Result<(), ApiError> {
+    let max = c.limits.max_label_bytes;
+    if let Some(label) = req.label.as_deref().filter(|l| l.len() > max) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("`label` is {} bytes; at most {max} are accepted", label.len()),
+        ));
+    }
+    let queued = c.app.list().iter().filter(|j| j.state == super::JobState::Queued).count();
+    if queued >= c.limits.max_queued {
+        return Err(ApiError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            format!(
+                "the queue is full ({queued} jobs waiting, at most {}); submit again when one \
+                 has started",
+                c.limits.max_queued
+            ),
+        ));
+    }
+    Ok(())
 }
 
 async fn job(State(c): State<Ctx>, Path(id): Path<String>) -> Result<Response, ApiError> {

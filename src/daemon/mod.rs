@@ -1,13 +1,16 @@
 //! The gonio daemon (DESIGN §6, issue 7): owns the rig through a `Backend`, queues capture
 //! jobs (one running), serves the bearer-token HTTP/JSON API with server-sent events, keeps job
 //! records in `<state>/jobs.db` so a restart lists interrupted jobs (which resume only when
-//! asked), and on SIGINT/SIGTERM stops motion and exits within 2 s. Owns no capture internals.
+//! asked), and on SIGINT/SIGTERM stops motion and exits within 2 s. What it accepts is bounded
+//! (`Limits`: connections, header and body time, label and queue sizes; `listener`, `api`).
+//! Owns no capture internals.
 
 pub mod api;
 pub mod auth;
 pub mod backend;
 pub mod hub;
 pub mod jobs;
+pub mod listener;
 pub mod rig_thread;
 pub mod runner;
 pub mod signals;
@@ -31,6 +34,19 @@ pub use jobs::{JobRequest, JobState, JobView};
 pub const DEFAULT_LISTEN: &str = "127.0.0.1:7878";
 /// Largest request body accepted (a plan of many thousands of poses fits).
 pub const DEFAULT_BODY_LIMIT: usize = 8 * 1024 * 1024;
+/// Connections served in full at once (more are served only the e-stop and the status).
+pub const DEFAULT_MAX_CONNECTIONS: usize = 128;
+/// Connections past the cap that reach `POST /v1/estop` and `GET /v1/status`.
+pub const DEFAULT_RESERVED_CONNECTIONS: usize = 16;
+/// A connection silent this long before a complete request head (or after its last answer) is
+/// closed.
+pub const DEFAULT_HEADER_TIMEOUT: Duration = Duration::from_secs(10);
+/// A request body must have arrived this long after its head.
+pub const DEFAULT_BODY_TIMEOUT: Duration = Duration::from_secs(30);
+/// Longest job label, bytes (it is stored in every run and job record).
+pub const DEFAULT_MAX_LABEL_BYTES: usize = 256;
+/// Most jobs waiting in the queue (the running one not counted).
+pub const DEFAULT_MAX_QUEUED: usize = 100;
 /// Token file name inside the state directory.
 pub const TOKEN_FILE: &str = "token";
 
@@ -50,11 +66,46 @@ pub struct Options {
     /// The token file; default `<state_dir>/token`.
     pub token_file: Option<PathBuf>,
     pub body_limit: usize,
+    pub limits: Limits,
+}
+
+/// What the daemon accepts from clients, so that none can starve it (issue 14).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Connections, and how long a silent one is kept (shrunk to the descriptor limit).
+    pub connections: listener::ConnLimits,
+    /// A request body must arrive within this of its head (else 408).
+    pub body_timeout: Duration,
+    /// Longest `label` of a job, bytes (else 422).
+    pub max_label_bytes: usize,
+    /// Most queued jobs (else 429).
+    pub max_queued: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            connections: listener::ConnLimits {
+                max_connections: DEFAULT_MAX_CONNECTIONS,
+                reserved: DEFAULT_RESERVED_CONNECTIONS,
+                header_timeout: DEFAULT_HEADER_TIMEOUT,
+            },
+            body_timeout: DEFAULT_BODY_TIMEOUT,
+            max_label_bytes: DEFAULT_MAX_LABEL_BYTES,
+            max_queued: DEFAULT_MAX_QUEUED,
+        }
+    }
 }
 
 impl Options {
     pub fn new(listen: SocketAddr, state_dir: PathBuf) -> Self {
-        Self { listen, state_dir, token_file: None, body_limit: DEFAULT_BODY_LIMIT }
+        Self {
+            listen,
+            state_dir,
+            token_file: None,
+            body_limit: DEFAULT_BODY_LIMIT,
+            limits: Limits::default(),
+        }
     }
 
     /// The token file in use.
@@ -142,13 +193,18 @@ pub async fn serve(
         "state_dir": opts.state_dir.display().to_string(),
     });
     let app = state::App::open(&opts.state_dir, backend, info)?;
-    let router = api::router(app.clone(), token, opts.body_limit);
-
-    let mut closing = app.shutdown_signal();
-    let server = axum::serve(listener, router).with_graceful_shutdown(async move {
-        let _ = closing.wait_for(|s| *s).await;
-    });
-    let mut server = tokio::spawn(async move { server.await });
+    let router = api::router(app.clone(), token.clone(), opts.body_limit, opts.limits);
+    let reserved = api::reserved_router(app.clone(), token, opts.limits);
+    let conns = opts.limits.connections.fit(listener::nofile_limit());
+    if conns != opts.limits.connections {
+        tracing::warn!(
+            "the descriptor limit allows {} connections (+{} for the e-stop and status only)",
+            conns.max_connections,
+            conns.reserved
+        );
+    }
+    let server = listener::serve(listener, router, reserved, conns, app.shutdown_signal());
+    let mut server = tokio::spawn(server);
     let mut worker = tokio::spawn(worker::run(app.clone()));
     on_ready(addr);
 

@@ -13,6 +13,7 @@ mod chart;
 mod config;
 mod daemon_api;
 mod daemon_estop;
+mod daemon_limits;
 mod daemon_load;
 mod daemon_restart;
 mod export;

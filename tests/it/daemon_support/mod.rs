@@ -24,9 +24,16 @@ impl Daemon {
     /// Starts `gonio daemon --state STATE --listen 127.0.0.1:0 EXTRA…` and waits (≤ 60 s) for
     /// the line that names the bound address.
     pub fn start(state: &Path, extra: &[&str]) -> Daemon {
+        Self::start_cmd(state, extra, |_| {})
+    }
+
+    /// As [`Daemon::start`], `prepare` adjusting the command first (e.g. a resource limit).
+    pub fn start_cmd(state: &Path, extra: &[&str], prepare: impl FnOnce(&mut Command)) -> Daemon {
         let log = state.with_extension("log");
         let err = std::fs::OpenOptions::new().create(true).append(true).open(&log).unwrap();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_gonio"))
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_gonio"));
+        prepare(&mut cmd);
+        let mut child = cmd
             .args(["daemon", "--listen", "127.0.0.1:0", "--state"])
             .arg(state)
             .args(extra)
