@@ -181,16 +181,11 @@ async fn capture(
             }
         }
     };
-    let (done, total) = run_counts(job);
     let rig_time_s = clock.now_s() - rig_start;
     let wall_time_s = wall_start.elapsed().as_secs_f64();
-    let stopped = |message: Option<String>| CaptureEnd {
-        outcome: "stopped".into(),
-        done,
-        total,
-        rig_time_s,
-        wall_time_s,
-        message,
+    let stopped = |message: Option<String>| {
+        let (done, total) = run_counts(job);
+        CaptureEnd { outcome: "stopped".into(), done, total, rig_time_s, wall_time_s, message }
     };
     let end = match ended {
         Some(Ok(s)) => Ok(CaptureEnd {
@@ -212,8 +207,8 @@ async fn capture(
             let end = stopped(Some(message.to_owned()));
             let _ = events.send(Event::Finished {
                 outcome: end.outcome.clone(),
-                done,
-                total,
+                done: end.done,
+                total: end.total,
                 rig_time_s,
                 wall_time_s,
                 message: end.message.clone(),
