@@ -6,6 +6,7 @@
 use crate::crc;
 use crate::error::{DecodeError, EncodeError};
 use crate::instruction::Instruction;
+use crate::length::fast_block_len;
 use crate::status::StatusError;
 use crate::{BROADCAST_ID, HEADER, PREFIX_LEN, STATUS_INST};
 
@@ -80,7 +81,7 @@ impl<'a> FastStatus<'a> {
         I::IntoIter: Clone,
     {
         let lens = lens.into_iter();
-        let expected: usize = lens.clone().map(|l| l as usize + 4).sum();
+        let expected: usize = lens.clone().map(|l| fast_block_len(l as usize)).sum();
         let layout_ok = expected == self.block_bytes();
         FastBlocks {
             packet: self.packet,
@@ -150,7 +151,7 @@ impl<'a, I: Iterator<Item = u16>> Iterator for FastBlocks<'a, I> {
 
 /// Block bytes (ERR, ID, data, CRC for each device) of a Fast Sync Read reply.
 pub fn fast_sync_block_bytes(count: usize, len: u16) -> usize {
-    count * (len as usize + 4)
+    count * fast_block_len(len as usize)
 }
 
 /// Builds a Fast reply into a caller buffer: the bus knows from the request how many block
@@ -190,7 +191,7 @@ impl<'b> FastReplyAssembler<'b> {
     ) -> Result<Option<Self>, EncodeError> {
         let bytes = match inst {
             Instruction::FastSyncRead { len, ids, .. } => fast_sync_block_bytes(ids.len(), *len),
-            Instruction::FastBulkRead(b) => b.entries().map(|e| e.2 as usize + 4).sum(),
+            Instruction::FastBulkRead(b) => b.entries().map(|e| fast_block_len(e.2 as usize)).sum(),
             _ => return Ok(None),
         };
         Self::new(buf, bytes).map(Some)

@@ -18,6 +18,7 @@ pub mod encode;
 pub mod error;
 pub mod fast;
 pub mod instruction;
+pub mod length;
 pub mod packet;
 pub mod status;
 pub mod stuffing;

@@ -2,9 +2,11 @@
 //! (if it listens at the line's baud), replies go out in the protocol's order — Sync/Bulk Read
 //! in request order, broadcast Ping by ID — each after its device's Return Delay Time and its
 //! transmission time (10 bits a byte), with the configured faults applied to status packets.
+//! The line runs at the host's rate (a host at another rate than a device's is not heard).
 //! Pure and synchronous: timing is computed, not slept; the byte streams are `link`'s.
 
 use gonio_protocol::device::{crc_error_reply, handle, Device, Reply};
+use gonio_protocol::length::{fast_block_len, fast_status_len};
 use gonio_protocol::{FastReplyAssembler, InstructionPacket, BROADCAST_ID};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -69,7 +71,9 @@ pub struct Bus {
     rng: ChaCha8Rng,
     pub stats: SimStats,
     byte_s: f64,
-    baud_code: u8,
+    line_baud: u32,
+    /// The line rate's Baud Rate register value (`None`: not a Dynamixel rate, nobody hears).
+    baud_code: Option<u8>,
     /// Rig time until which the line is busy with replies already scheduled.
     pub busy_until: f64,
 }
@@ -88,8 +92,9 @@ impl Bus {
             faults: FaultSpec::default(),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0xFA17_5EED),
             stats: SimStats::default(),
-            byte_s: 10.0 / baud as f64,
-            baud_code,
+            byte_s: gonio_protocol::length::byte_time_s(baud),
+            line_baud: baud,
+            baud_code: Some(baud_code),
             busy_until: 0.0,
         };
         bus.set_faults(faults);
@@ -99,6 +104,22 @@ impl Bus {
     /// Seconds one byte takes on the line (10 bits: start, 8 data, stop).
     pub fn byte_time(&self) -> f64 {
         self.byte_s
+    }
+
+    /// The line rate (bits/s) the host talks at.
+    pub fn line_baud(&self) -> u32 {
+        self.line_baud
+    }
+
+    /// The host now talks at `baud`: bytes take 10 / baud s, and only devices whose Baud Rate
+    /// register holds that rate hear them (as on a real bus, where the others see noise).
+    pub fn set_line_baud(&mut self, baud: u32) {
+        if baud == self.line_baud || baud == 0 {
+            return;
+        }
+        self.line_baud = baud;
+        self.byte_s = gonio_protocol::length::byte_time_s(baud);
+        self.baud_code = gonio_protocol::table::baud_code(baud);
     }
 
     /// The faults in force.
@@ -133,7 +154,7 @@ impl Bus {
 
     /// True when device `k` listens at the line's baud (Baud Rate register, address 8).
     fn listening(&self, k: usize) -> bool {
-        self.devices[k].mem().byte(gonio_protocol::table::addr::BAUD_RATE) == self.baud_code
+        Some(self.devices[k].mem().byte(gonio_protocol::table::addr::BAUD_RATE)) == self.baud_code
     }
 
     /// An instruction whose last byte was on the line at `t_end`: every listening device
@@ -237,7 +258,8 @@ impl Bus {
 /// The single Fast Sync/Bulk Read reply from the devices' blocks (none if one is missing).
 fn assemble_fast(pkt: &InstructionPacket<'_>, blocks: &[(usize, f64, Vec<u8>)]) -> Option<Vec<u8>> {
     let inst = pkt.instruction().ok()?;
-    let mut buf = vec![0u8; 8 + blocks.iter().map(|b| b.2.len() + 2).sum::<usize>() + 64];
+    let block_bytes = blocks.iter().map(|b| fast_block_len(b.2.len().saturating_sub(2))).sum();
+    let mut buf = vec![0u8; fast_status_len(block_bytes)];
     let mut asm = FastReplyAssembler::for_request(&mut buf, &inst).ok()??;
     for (_, _, b) in blocks {
         asm.push_block(b).ok()?;

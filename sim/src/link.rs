@@ -1,27 +1,76 @@
 //! One host connection to the bus over any byte stream (the in-process duplex, the pty
 //! master): timestamps incoming bytes on the rig clock, applies the 1.5 ms byte-gap rule and
 //! the adapter echo, decodes instructions with gonio-protocol, hands them to the bus and writes
-//! the replies when their last byte would have arrived. Owns the stream's task, not the devices.
+//! the replies when their last byte would have arrived (on the pty: exactly then, never
+//! before, at the line rate the client set). Owns the stream's task, not the devices.
 
 use std::sync::Arc;
 
 use gonio_protocol::{DecodeError, Decoder, Packet};
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, WriteHalf};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, DuplexStream, WriteHalf};
 use tokio::sync::Mutex as AsyncMutex;
 
 use crate::bus::Outgoing;
+use crate::clock::ExactTimer;
+use crate::pty::{BaudProbe, PtyMaster};
 use crate::rig::Shared;
 
 /// A gap longer than this between two bytes of one instruction makes the devices drop it.
 pub const BYTE_GAP_S: f64 = 1.5e-3;
+
+/// On a real-time link the simulator sees the host's bytes only when the OS schedules it, so
+/// a gap is judged with this much (real) time of allowance on top of [`BYTE_GAP_S`]: a
+/// loaded machine must not turn the simulator's own wake-up delay into a dropped packet.
+pub const REAL_TIME_GAP_ALLOWANCE_S: f64 = 20e-3;
+
+/// What a byte stream tells the link about the line under it.
+pub(crate) trait Line: AsyncRead + AsyncWrite + Send + Sized + 'static {
+    /// The line's real-time facts, `None` in-process (rig time on tokio's clock). Called once,
+    /// before the stream is split.
+    fn real_time(&mut self) -> Option<RealTime> {
+        None
+    }
+}
+
+impl Line for DuplexStream {}
+
+impl Line for PtyMaster {
+    fn real_time(&mut self) -> Option<RealTime> {
+        let timer = match ExactTimer::new() {
+            Ok(t) => Some(t),
+            Err(e) => {
+                tracing::warn!("pty: no exact timer ({e}); replies keep tokio's 1 ms ticks");
+                None
+            }
+        };
+        let probe = self.baud_probe().ok();
+        Some(RealTime { timer, probe })
+    }
+}
+
+/// A real-time line: replies at exact times, the client's line rate.
+pub(crate) struct RealTime {
+    timer: Option<ExactTimer>,
+    probe: Option<BaudProbe>,
+}
 
 /// Largest instruction the devices accept, wire bytes.
 const MAX_PACKET: usize = 1024;
 
 type Writer<S> = Arc<AsyncMutex<WriteHalf<S>>>;
 
-async fn deliver<S: AsyncWrite>(shared: &Shared, wr: &Writer<S>, o: &Outgoing) -> bool {
-    shared.clock.sleep_until_about(o.at).await;
+/// Delivers a reply held back by a `late` fault (tokio's timer rounds up: never early).
+async fn deliver<S: AsyncWrite>(
+    shared: &Shared,
+    wr: &Writer<S>,
+    o: &Outgoing,
+    exact: bool,
+) -> bool {
+    if exact {
+        shared.clock.sleep_until(o.at).await;
+    } else {
+        shared.clock.sleep_until_about(o.at).await;
+    }
     write(wr, &o.bytes).await
 }
 
@@ -31,22 +80,33 @@ async fn write<S: AsyncWrite>(wr: &Writer<S>, bytes: &[u8]) -> bool {
 }
 
 /// Writes in-line replies in time order, each when due; replies already due go out together
-/// in one write (one wake-up of the host instead of one per device).
+/// in one write (one wake-up of the host instead of one per device). With an exact timer a
+/// reply is due at its time; without, one tokio timer tick before it.
 async fn deliver_in_line<S: AsyncWrite>(
     shared: &Shared,
     wr: &Writer<S>,
     outs: &[Outgoing],
+    mut timer: Option<&mut ExactTimer>,
 ) -> bool {
+    let early = match timer {
+        Some(_) => 0.0,
+        None => crate::clock::TIMER_RESOLUTION_S * shared.clock.scale(),
+    };
     let mut pending: Vec<u8> = Vec::new();
     for o in outs {
-        let due =
-            o.at - crate::clock::TIMER_RESOLUTION_S * shared.clock.scale() <= shared.clock.now();
-        if !due {
+        if o.at - early > shared.clock.now() {
             if !pending.is_empty() && !write(wr, &pending).await {
                 return false;
             }
             pending.clear();
-            shared.clock.sleep_until_about(o.at).await;
+            match timer.as_deref_mut() {
+                Some(t) => {
+                    if t.sleep_until(&shared.clock, o.at).await.is_err() {
+                        shared.clock.sleep_until(o.at).await;
+                    }
+                }
+                None => shared.clock.sleep_until_about(o.at).await,
+            }
         }
         pending.extend_from_slice(&o.bytes);
     }
@@ -54,14 +114,19 @@ async fn deliver_in_line<S: AsyncWrite>(
 }
 
 /// Serves one host on `stream` until it closes or the rig shuts down.
-pub async fn serve<S>(shared: Arc<Shared>, stream: S)
-where
-    S: AsyncRead + AsyncWrite + Send + 'static,
-{
+pub(crate) async fn serve<S: Line>(shared: Arc<Shared>, mut stream: S) {
     let mut stop = shared.shutdown.subscribe();
     if *stop.borrow() {
         return;
     }
+    let real = stream.real_time();
+    let (mut timer, probe, gap_s) = match real {
+        Some(r) => {
+            (r.timer, r.probe, BYTE_GAP_S + REAL_TIME_GAP_ALLOWANCE_S * shared.clock.scale())
+        }
+        None => (None, None, BYTE_GAP_S),
+    };
+    let exact = probe.is_some() || timer.is_some();
     let (mut rd, wr) = tokio::io::split(stream);
     let wr: Writer<S> = Arc::new(AsyncMutex::new(wr));
     let mut dec = Decoder::<MAX_PACKET>::new();
@@ -79,11 +144,15 @@ where
             _ = stop.changed() => break,
         };
         let arrival = shared.clock.now();
+        let line_baud = probe.as_ref().and_then(BaudProbe::baud);
         let mut outs = {
             let mut st = shared.lock();
             let bus = &mut st.bus;
+            if let Some(b) = line_baud {
+                bus.set_line_baud(b);
+            }
             let byte_s = bus.byte_time();
-            if dec.is_mid_packet() && arrival - host_end > BYTE_GAP_S {
+            if dec.is_mid_packet() && arrival - host_end > gap_s {
                 dec.clear();
                 bus.stats.gap_drops += 1;
             }
@@ -123,10 +192,10 @@ where
         for o in late {
             let (shared, wr) = (shared.clone(), wr.clone());
             tokio::spawn(async move {
-                deliver(&shared, &wr, &o).await;
+                deliver(&shared, &wr, &o, exact).await;
             });
         }
-        if !deliver_in_line(&shared, &wr, &in_line).await {
+        if !deliver_in_line(&shared, &wr, &in_line, timer.as_mut()).await {
             return;
         }
     }

@@ -272,7 +272,7 @@ impl SimRig {
             move |error| SimError::Io { what, error }
         };
         let _guard = self.shared.runtime.enter();
-        let pty = PtyMaster::open().map_err(io("open pseudo-terminal"))?;
+        let pty = PtyMaster::open_at(self.shared.spec.baud).map_err(io("open pseudo-terminal"))?;
         let path = pty.slave_path().to_path_buf();
         let link = match link {
             Some(l) => {
