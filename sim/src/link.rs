@@ -20,8 +20,10 @@ pub const BYTE_GAP_S: f64 = 1.5e-3;
 
 /// On a real-time link the simulator sees the host's bytes only when the OS schedules it, so
 /// a gap is judged with this much (real) time of allowance on top of [`BYTE_GAP_S`]: a
-/// loaded machine must not turn the simulator's own wake-up delay into a dropped packet.
-pub const REAL_TIME_GAP_ALLOWANCE_S: f64 = 20e-3;
+/// loaded machine must not turn the simulator's own wake-up delay (or the tty layer's, which
+/// may hand one write over in two pieces) into a dropped packet. Measured stalls on a loaded
+/// 2-core machine reach ~20 ms; this is 5× that.
+pub const REAL_TIME_GAP_ALLOWANCE_S: f64 = 100e-3;
 
 /// What a byte stream tells the link about the line under it.
 pub(crate) trait Line: AsyncRead + AsyncWrite + Send + Sized + 'static {

@@ -3,11 +3,12 @@
 //! back-off on timeouts and corrupted replies, then turn error numbers and the Alert bit into
 //! typed errors. Single-device operations live here, group ones in `group`.
 
-use super::error::{BusError, HardwareErrorBits, Who};
-use super::timing::{status_len, BusTiming};
+use super::error::{BusError, HardwareErrorBits};
+use super::exchange::One;
+use super::timing::BusTiming;
 use super::Transport;
 use gonio_protocol::table::{addr, model_name};
-use gonio_protocol::{encode, DecodeError, Decoder, EncodeError, ErrorNumber, Packet, StatusError};
+use gonio_protocol::{encode, DecodeError, Decoder, EncodeError, Packet, StatusError};
 use gonio_protocol::{FactoryResetOption, BROADCAST_ID};
 use std::io;
 use std::time::Duration;
@@ -108,6 +109,8 @@ pub struct BusClient {
     rx_len: usize,
     pub(super) counters: BusCounters,
     pub(super) fast_unsupported: bool,
+    /// The transport's scheduling slack, added to every timeout.
+    pub(super) slack: Duration,
 }
 
 pub(super) fn le(data: &[u8]) -> [u8; 4] {
@@ -118,9 +121,15 @@ pub(super) fn le(data: &[u8]) -> [u8; 4] {
 }
 
 impl BusClient {
-    /// A client speaking over `transport` with `timing`.
-    pub fn new(transport: impl Transport + 'static, timing: BusTiming) -> Self {
+    /// A client speaking over `transport` with `timing`. Timeouts add the transport's
+    /// scheduling slack, and use the adapter latency the transport measured when that is
+    /// longer than `timing`'s (an FTDI latency timer left at 16 ms).
+    pub fn new(transport: impl Transport + 'static, mut timing: BusTiming) -> Self {
+        if let Some(l) = transport.adapter_latency() {
+            timing.adapter_latency = timing.adapter_latency.max(l);
+        }
         BusClient {
+            slack: transport.timeout_slack(),
             io: Box::new(transport),
             timing,
             decoder: Box::new(Decoder::new()),
@@ -141,6 +150,14 @@ impl BusClient {
     /// Changes the timing (e.g. after writing Return Delay Time 0 to every device).
     pub fn set_timing(&mut self, timing: BusTiming) {
         self.timing = timing;
+    }
+
+    /// Changes the line rate of the open port (and the timing with it), e.g. to scan every
+    /// baud rate on one port. Fails when the transport cannot (the in-process simulator).
+    pub fn set_baud(&mut self, baud: u32) -> Result<(), BusError> {
+        self.io.set_baud(baud)?;
+        self.timing.baud = baud;
+        Ok(())
     }
 
     /// Counters since creation.
@@ -216,13 +233,6 @@ impl BusClient {
         }
     }
 
-    /// Records a failed attempt in the counters.
-    pub(super) fn note_failure(&mut self, f: &Fail) {
-        if let Fail::Timeout { .. } = f {
-            self.counters.timeouts += 1;
-        }
-    }
-
     /// Sends the `n` encoded bytes and waits for one status from `id` with `len` data bytes
     /// (or an error status), retrying as [`BusTiming`] says.
     pub(super) async fn transact_one(
@@ -232,59 +242,15 @@ impl BusClient {
         id: u8,
         len: usize,
     ) -> Result<Status, BusError> {
-        self.counters.transactions += 1;
-        let timeout = self.timing.timeout(n, status_len(len), 1);
-        let attempts = self.timing.retries + 1;
-        let mut last = Fail::Timeout { missing: id };
-        for attempt in 0..attempts {
-            if attempt > 0 {
-                self.counters.retries += 1;
-                tokio::time::sleep(self.timing.backoff(attempt)).await;
-            }
-            self.send(n).await?;
-            let deadline = Instant::now() + timeout;
-            let got = self.await_one(deadline, id, len).await;
-            match got {
-                Ok(s) if s.error.error == Some(ErrorNumber::Crc) && attempt + 1 < attempts => {
-                    // The device saw our instruction corrupted: send it again.
-                    last = Fail::Corrupt {
-                        who: id,
-                        error: DecodeError::Crc { id, computed: 0, received: 0 },
-                    };
-                }
-                Ok(s) => return Ok(s),
-                Err(Fail::Io(e)) => return Err(e.into()),
-                Err(f) => {
-                    self.note_failure(&f);
-                    last = f;
-                }
-            }
-        }
-        Err(self.give_up(what, last, timeout, attempts, false))
+        self.transact(what, One { n, id, len }).await
     }
 
-    /// The error for a transaction whose every attempt failed with `f` last.
-    pub(super) fn give_up(
-        &self,
-        what: &'static str,
-        f: Fail,
-        timeout: Duration,
-        attempts: u32,
-        group: bool,
-    ) -> BusError {
-        match f {
-            Fail::Timeout { missing } => {
-                let who = if group { Who::Group { missing } } else { Who::Id(missing) };
-                BusError::Timeout { who, what, timeout, attempts }
-            }
-            Fail::Corrupt { who, error } => {
-                BusError::Corrupt { who: Who::Id(who), what, attempts, source: error }
-            }
-            Fail::Io(e) => BusError::Io(e),
-        }
-    }
-
-    async fn await_one(&mut self, deadline: Instant, id: u8, len: usize) -> Result<Status, Fail> {
+    pub(super) async fn await_one(
+        &mut self,
+        deadline: Instant,
+        id: u8,
+        len: usize,
+    ) -> Result<Status, Fail> {
         let mut corrupt = None;
         loop {
             match self.next_event(deadline).await.map_err(Fail::Io)? {

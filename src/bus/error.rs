@@ -124,6 +124,15 @@ pub enum Who {
     },
 }
 
+impl Who {
+    /// The ID named.
+    pub fn id(self) -> u8 {
+        match self {
+            Who::Id(id) | Who::Group { missing: id } => id,
+        }
+    }
+}
+
 impl fmt::Display for Who {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {

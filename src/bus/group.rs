@@ -5,17 +5,9 @@
 
 use super::client::{le, BusClient, Event, Fail, PingInfo, Status};
 use super::error::BusError;
-use super::timing::status_len;
+use super::exchange::{Fast, Group, Owed};
 use gonio_protocol::{encode, DecodeError, ErrorNumber, FastStatus, BROADCAST_ID};
 use tokio::time::Instant;
-
-/// What one device owes in a group read: its ID and data length.
-#[derive(Clone, Copy)]
-struct Owed {
-    index: usize,
-    id: u8,
-    len: usize,
-}
 
 impl BusClient {
     /// Sync Write: `len` bytes at `addr` for each `(id, data)`. No replies.
@@ -92,53 +84,14 @@ impl BusClient {
             return Ok(Vec::new());
         }
         unique_ids(what, entries)?;
-        self.counters.transactions += 1;
-        let mut got: Vec<Option<Status>> = vec![None; entries.len()];
-        let attempts = self.timing.retries + 1;
-        let mut last = Fail::Timeout { missing: entries[0].0 };
-        let mut timeout = Default::default();
-        for attempt in 0..attempts {
-            let owed: Vec<Owed> = (0..entries.len())
-                .filter(|&k| got[k].is_none())
-                .map(|k| Owed { index: k, id: entries[k].0, len: entries[k].2 as usize })
-                .collect();
-            if owed.is_empty() {
-                break;
-            }
-            if attempt > 0 {
-                self.counters.retries += 1;
-                tokio::time::sleep(self.timing.backoff(attempt)).await;
-            }
-            let ask: Vec<(u8, u16, u16)> = owed.iter().map(|o| entries[o.index]).collect();
-            let n = if sync {
-                let ids: Vec<u8> = ask.iter().map(|e| e.0).collect();
-                self.encoded(what, |b| encode::sync_read(b, ask[0].1, ask[0].2, &ids))?
-            } else {
-                self.encoded(what, |b| encode::bulk_read(b, &ask))?
-            };
-            let rx: usize = owed.iter().map(|o| status_len(o.len)).sum();
-            timeout = self.timing.timeout(n, rx, owed.len());
-            self.send(n).await?;
-            let deadline = Instant::now() + timeout;
-            match self.await_group(deadline, &owed, &mut got).await {
-                Ok(()) => {}
-                Err(Fail::Io(e)) => return Err(e.into()),
-                Err(f) => {
-                    self.note_failure(&f);
-                    last = f;
-                }
-            }
-        }
-        if got.iter().any(Option::is_none) {
-            return Err(self.give_up(what, last, timeout, attempts, true));
-        }
-        let statuses: Vec<Status> = got.into_iter().flatten().collect();
+        let got = vec![None; entries.len()];
+        let statuses = self.transact(what, Group { entries, sync, got }).await?;
         self.check_all(what, statuses).await
     }
 
     /// Collects owed replies into `got` (by request index) until all are in or `deadline`.
     /// A CRC Error status (the device saw a corrupted request) counts as missing.
-    async fn await_group(
+    pub(super) async fn await_group(
         &mut self,
         deadline: Instant,
         owed: &[Owed],
@@ -235,43 +188,24 @@ impl BusClient {
             return self.group_read(plain, entries, sync).await;
         }
         unique_ids(what, entries)?;
-        self.counters.transactions += 1;
         let n = if sync {
             let ids: Vec<u8> = entries.iter().map(|e| e.0).collect();
             self.encoded(what, |b| encode::fast_sync_read(b, entries[0].1, entries[0].2, &ids))?
         } else {
             self.encoded(what, |b| encode::fast_bulk_read(b, entries))?
         };
-        let rx = 10 + entries.iter().map(|e| e.2 as usize + 4).sum::<usize>();
-        let timeout = self.timing.timeout(n, rx, entries.len());
-        let attempts = self.timing.retries + 1;
-        let mut last = Fail::Timeout { missing: entries[0].0 };
-        for attempt in 0..attempts {
-            if attempt > 0 {
-                self.counters.retries += 1;
-                tokio::time::sleep(self.timing.backoff(attempt)).await;
-            }
-            self.send(n).await?;
-            let deadline = Instant::now() + timeout;
-            match self.await_fast(deadline, entries).await {
-                Ok(FastOutcome::Blocks(statuses)) => return self.check_all(what, statuses).await,
-                Ok(FastOutcome::Unsupported) => {
-                    self.fast_unsupported = true;
-                    self.counters.fast_fallbacks += 1;
-                    self.counters.transactions -= 1; // the plain read counts itself
-                    return self.group_read(plain, entries, sync).await;
-                }
-                Err(Fail::Io(e)) => return Err(e.into()),
-                Err(f) => {
-                    self.note_failure(&f);
-                    last = f;
-                }
+        match self.transact(what, Fast { n, entries }).await? {
+            FastOutcome::Blocks(statuses) => self.check_all(what, statuses).await,
+            FastOutcome::Unsupported => {
+                self.fast_unsupported = true;
+                self.counters.fast_fallbacks += 1;
+                self.counters.transactions -= 1; // the plain read counts itself
+                self.group_read(plain, entries, sync).await
             }
         }
-        Err(self.give_up(what, last, timeout, attempts, true))
     }
 
-    async fn await_fast(
+    pub(super) async fn await_fast(
         &mut self,
         deadline: Instant,
         entries: &[(u8, u16, u16)],
@@ -316,7 +250,7 @@ impl BusClient {
         let n = self.encoded("broadcast ping", |b| encode::ping(b, BROADCAST_ID))?;
         self.counters.transactions += 1;
         self.send(n).await?;
-        let deadline = Instant::now() + self.timing.broadcast_ping_window();
+        let deadline = Instant::now() + self.timing.broadcast_ping_window(self.slack);
         let mut found: Vec<PingInfo> = Vec::new();
         while let Some(ev) = self.next_event(deadline).await? {
             match ev {
@@ -340,7 +274,8 @@ impl BusClient {
     }
 }
 
-enum FastOutcome {
+/// How a Fast read ended: the blocks, or a device that does not know the instruction.
+pub(super) enum FastOutcome {
     Blocks(Vec<Status>),
     Unsupported,
 }

@@ -13,15 +13,19 @@
 
 mod client;
 mod error;
+mod exchange;
 mod group;
+mod return_delay;
 mod serial;
 mod timing;
 mod transport;
 
 pub use client::{BusClient, BusCounters, PingInfo, MAX_PACKET};
 pub use error::{BusError, HardwareErrorBits, Who};
-pub use serial::SerialTransport;
-pub use timing::{status_len, BusTiming, BASE_BACKOFF, MAX_BACKOFF, TIMEOUT_SLACK};
+pub use gonio_protocol::length::status_len;
+pub use return_delay::SlowReturnDelay;
+pub use serial::{latency_warning, SerialTransport, MAX_GOOD_LATENCY};
+pub use timing::{BusTiming, BASE_BACKOFF, MAX_BACKOFF, SERIAL_SLACK, TIMEOUT_SLACK};
 pub use transport::Transport;
 
 /// Opens the bus named by a config's `port`: `sim` is not handled here (the caller owns the

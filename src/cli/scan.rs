@@ -1,9 +1,10 @@
-//! `gonio scan`: broadcast-Ping a bus at one or more baud rates and list every device (ID,
-//! model, firmware) — the first thing to do with a new rig. Thin: the bus client does the work.
-//! `--port sim` scans the built-in simulated rig.
+//! `gonio scan`: broadcast-Ping a bus at one or more baud rates (one open port, its rate
+//! changed) and list every device (ID, model, firmware) with the baud it answered at — the
+//! first thing to do with a new rig. Exits 1 when nobody answered. Thin: the bus client does
+//! the work. `--port sim` scans the built-in simulated rig.
 
-use gonio::bus::{BusClient, BusTiming, PingInfo, SerialTransport};
 use anyhow::Context;
+use gonio::bus::{BusClient, BusTiming, PingInfo, SerialTransport};
 use std::time::Duration;
 
 /// Baud rates tried when none are given: the servos' factory default and gonio's usual rate.
@@ -50,28 +51,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             return scan_sim().await;
         }
         println!("scanning {}", args.port);
-        let mut total = 0;
+        // One open port for every rate: reopening would race the previous handle's lock.
+        let port = SerialTransport::open(&args.port, bauds[0])
+            .with_context(|| format!("opening {} at {} baud", args.port, bauds[0]))?;
+        for w in port.warnings() {
+            eprintln!("warning: {w}");
+        }
+        let timing = BusTiming {
+            baud: bauds[0],
+            adapter_latency: Duration::from_millis(args.latency_ms),
+            ..BusTiming::default()
+        };
+        let mut bus = BusClient::new(port, timing);
+        let mut answered: Vec<(u32, PingInfo)> = Vec::new();
         for &baud in &bauds {
-            let port = SerialTransport::open(&args.port, baud)
-                .with_context(|| format!("opening {} at {baud} baud", args.port))?;
-            let timing = BusTiming {
-                baud,
-                adapter_latency: Duration::from_millis(args.latency_ms),
-                ..BusTiming::default()
-            };
-            let mut bus = BusClient::new(port, timing);
+            bus.set_baud(baud).with_context(|| format!("setting {} to {baud} baud", args.port))?;
             let found = bus
                 .broadcast_ping()
                 .await
                 .with_context(|| format!("broadcast ping on {} at {baud} baud", args.port))?;
-            total += found.len();
             print_devices(baud, &found);
+            answered.extend(found.into_iter().map(|p| (baud, p)));
         }
-        if total == 0 {
-            println!(
-                "no devices answered: check power, wiring (A/B or TTL), the adapter and the baud rate"
+        if answered.is_empty() {
+            anyhow::bail!(
+                "no devices answered on {} at {}: check power, wiring (A/B or TTL), the adapter \
+                 and the baud rate",
+                args.port,
+                bauds.iter().map(|b| format!("{b} baud")).collect::<Vec<_>>().join(", ")
             );
         }
+        let list: Vec<String> =
+            answered.iter().map(|(b, p)| format!("ID {} at {b} baud", p.id)).collect();
+        println!("found {}: {}", answered.len(), list.join(", "));
         Ok(())
     })
 }

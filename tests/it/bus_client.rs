@@ -5,7 +5,8 @@
 //! with its bits, and Fast Sync Read falls back when a device answers Instruction Error (a
 //! scripted device built on gonio-protocol's handler).
 
-use gonio::bus::{BusClient, BusError, BusTiming, Who};
+use crate::sim_process::SimProcess;
+use gonio::bus::{BusClient, BusError, BusTiming, SerialTransport, Who};
 use gonio_protocol::device::{handle, Device, Reply, SimpleDevice};
 use gonio_protocol::instruction::code;
 use gonio_protocol::table::x_series as x;
@@ -295,27 +296,119 @@ async fn fast_sync_read_falls_back_on_instruction_error() {
 }
 
 /// The real-port path (serialport on OS threads) against the simulator's pseudo-terminal, in
-/// real time: what `gonio scan --port /dev/ttyUSB0` does on hardware.
+/// real time: what `gonio scan --port /dev/ttyUSB0` does on hardware. No pty: a failure.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn serial_transport_over_the_sim_pty() {
     let sim = SimRig::start(RigSpec::default_rig()).unwrap();
-    let pty = match sim.serve_pty(None) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("skipping: no pseudo-terminal available ({e})");
-            return;
-        }
-    };
+    let pty = sim.serve_pty(None).unwrap_or_else(|e| {
+        panic!("this test needs a pseudo-terminal (/dev/ptmx and a mounted /dev/pts): {e}")
+    });
     let path = pty.path.to_string_lossy().to_string();
     let port = gonio::bus::SerialTransport::open(&path, 1_000_000).expect("open the pty");
-    let t = BusTiming { adapter_latency: Duration::from_millis(20), ..timing(3) };
-    let mut bus = BusClient::new(port, t);
+    let mut bus = BusClient::new(port, timing(3));
     let ids: Vec<u8> = bus.broadcast_ping().await.unwrap().iter().map(|p| p.id).collect();
     assert_eq!(ids, vec![1, 2, 3, 10]);
     assert_eq!(bus.read_i32(3, 132).await.unwrap(), present(&sim, 3));
     bus.write_u8(10, 64, 1).await.unwrap();
     assert_eq!(bus.sync_read(64, 1, &[10]).await.unwrap(), vec![(10, vec![1])]);
     drop(pty);
+}
+
+/// The controller's serial path against the real `gonio sim` binary on a pty, with the
+/// default config's timing (1 Mbaud, 1 ms adapter latency, 500 µs return delay): over 1,000
+/// transactions of every kind with 0 retries and 0 timeouts, the values right; then, the port
+/// held open in silence, the simulator idles (it once burnt a whole core here).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_thousand_transactions_over_gonio_sim_without_a_retry() {
+    let sim = SimProcess::start::<&str>(&[]);
+    let port = SerialTransport::open(&sim.link.to_string_lossy(), 1_000_000).expect("open the pty");
+    let mut bus = BusClient::new(port, BusTiming::default());
+    let models: Vec<(u8, u16)> =
+        bus.broadcast_ping().await.unwrap().iter().map(|p| (p.id, p.model)).collect();
+    assert_eq!(models, vec![(1, 1020), (2, 1020), (3, 1020), (10, 0x6A10)]);
+    assert_eq!(bus.check_return_delay(&[1, 2, 3, 10]).await.unwrap(), vec![]);
+    for k in 0..170u32 {
+        let id = [1, 2, 3][k as usize % 3];
+        assert_eq!(bus.ping(id).await.unwrap().model, 1020);
+        let one = bus.read_i32(id, 132).await.unwrap();
+        let all = bus.sync_read_i32(132, &[1, 2, 3]).await.unwrap();
+        let fast = bus.fast_sync_read(132, 4, &[1, 2, 3]).await.unwrap();
+        // Nothing moves: every way of reading gives the same positions.
+        assert_eq!(all[id as usize - 1], (id, one), "sync read vs read of ID {id}");
+        let fast: Vec<(u8, i32)> = fast
+            .into_iter()
+            .map(|(i, d)| (i, i32::from_le_bytes([d[0], d[1], d[2], d[3]])))
+            .collect();
+        assert_eq!(fast, all, "fast sync read vs sync read");
+        let led = (k % 2) as u8;
+        bus.write_u8(10, 64, led).await.unwrap();
+        let back = bus.bulk_read(&[(10, 64, 1), (id, 132, 4)]).await.unwrap();
+        assert_eq!(back[0], (10, vec![led]), "LED written then read back");
+    }
+    let c = bus.counters();
+    assert!(c.transactions >= 1000, "{c:?}");
+    assert_eq!((c.retries, c.timeouts, c.crc_errors, c.stale), (0, 0, 0, 0), "{c:?}");
+    let cpu0 = crate::sim_process::cpu_time(sim.pid());
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let idle = crate::sim_process::cpu_time(sim.pid()) - cpu0;
+    assert!(idle < Duration::from_millis(200), "gonio sim used {idle:?} of CPU in 2 s idle");
+}
+
+/// A rig config's text at `baud` (the default config otherwise).
+fn config_at(baud: u32) -> String {
+    let text = gonio::config::default_config_toml();
+    assert!(text.contains("baud = 1000000 "), "the default config sets baud = 1000000");
+    text.replacen("baud = 1000000 ", &format!("baud = {baud} "), 1)
+}
+
+/// `gonio scan` on one open port at every rate: the rig simulated at 57 600 baud answers
+/// only there; with no rate that answers, exit 1 and the hint.
+#[test]
+fn scan_finds_the_rig_at_its_baud_on_one_open_port() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("rig.toml");
+    std::fs::write(&cfg, config_at(57_600)).unwrap();
+    let sim = SimProcess::start(&[std::ffi::OsStr::new("--config"), cfg.as_os_str()]);
+    let scan = |bauds: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+            .args(["scan", "--port"])
+            .arg(&sim.link)
+            .args(["--baud", bauds])
+            .output()
+            .expect("run gonio scan")
+    };
+    let out = scan("1000000,57600,115200");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    for line in [
+        "baud 1000000: no devices",
+        "baud 57600: 4 devices",
+        "ID   2  model  1020 (XM430-W350)  firmware 38",
+        "ID  10  model 27152 (gonio light controller)  firmware 1",
+        "baud 115200: no devices",
+        "found 4: ID 1 at 57600 baud, ID 2 at 57600 baud, ID 3 at 57600 baud, ID 10 at 57600 baud",
+    ] {
+        assert!(text.contains(line), "missing `{line}` in:\n{text}");
+    }
+    let none = scan("1000000");
+    assert!(!none.status.success(), "{}", String::from_utf8_lossy(&none.stdout));
+    let err = String::from_utf8_lossy(&none.stderr);
+    assert!(err.contains("no devices answered") && err.contains("1000000 baud"), "{err}");
+}
+
+/// Return Delay Time read at bring-up: devices slower than the timing assumes are named and
+/// the longer delay is adopted for timeouts.
+#[tokio::test(start_paused = true)]
+async fn a_return_delay_above_the_config_is_reported_and_adopted() {
+    let sim = SimRig::start(RigSpec::default_rig()).expect("sim starts"); // 500 µs
+    let mut bus =
+        BusClient::new(sim.connect(), BusTiming { return_delay: Duration::ZERO, ..timing(3) });
+    let slow = bus.check_return_delay(&[1, 10]).await.unwrap();
+    let got: Vec<(u8, Duration)> = slow.iter().map(|s| (s.id, s.device)).collect();
+    assert_eq!(got, vec![(1, Duration::from_micros(500)), (10, Duration::from_micros(500))]);
+    assert!(slow[0].to_string().contains("bus.return_delay_us = 500"), "{}", slow[0]);
+    assert_eq!(bus.timing().return_delay, Duration::from_micros(500));
+    assert_eq!(bus.check_return_delay(&[2, 3]).await.unwrap(), vec![], "now as configured");
 }
 
 #[test]

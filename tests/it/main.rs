@@ -2,6 +2,7 @@
 //! dependencies) with a module per area; shared helpers are modules too.
 
 mod daemon_support;
+mod sim_process;
 
 mod bus_client;
 mod camera_command;

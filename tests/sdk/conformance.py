@@ -5,13 +5,25 @@ Run by tests/sdk_conformance.rs against a running `gonio sim` (default rig): pin
 reads model numbers, enables torque, writes a goal and reads Present Position until it arrives,
 runs GroupSyncWrite + GroupSyncRead over all axes, a GroupBulkRead and a Fast Sync Read.
 Exit 0 and a final "PASS" line on success; "FAIL: ..." and exit 1 otherwise.
+
+The waits for motion are wall-clock deadlines only against a hang: each is an order of
+magnitude above what the move needs (under 2 s of rig time), so a loaded machine cannot fail it.
 """
 import argparse
 import sys
 import time
 
+import dynamixel_sdk.port_handler
 from dynamixel_sdk import (COMM_SUCCESS, GroupBulkRead, GroupSyncRead, GroupSyncWrite,
                            PacketHandler, PortHandler)
+
+# Against a hang only: every move here takes under 2 s; a loaded machine must not fail the test.
+MOTION_DEADLINE_S = 60
+# The SDK sizes each reply's timeout as bytes + 2 x LATENCY_TIMER + 2 ms (34 ms with its 16 ms
+# default). A reply on the pty needs under 1 ms, but a loaded machine can stall the simulator or
+# this script for tens of ms; 100 ms makes the SDK wait ~200 ms, an order of magnitude above
+# those stalls. It changes no protocol behaviour, only how long a lost reply is waited for.
+dynamixel_sdk.port_handler.LATENCY_TIMER = 100
 
 AXES = [1, 2, 3]
 LIGHT = 10
@@ -85,7 +97,7 @@ def main():
     ok(res, err, "present 2")
     goal = p0 + 600
     ok(*ph.write4ByteTxRx(port, 2, GOAL_POSITION, goal), "goal 2")
-    deadline = time.time() + 10
+    deadline = time.time() + MOTION_DEADLINE_S
     seen = set()
     while True:
         p, res, err = ph.read4ByteTxRx(port, 2, PRESENT_POSITION)
@@ -113,7 +125,7 @@ def main():
     for dxl_id in AXES:
         if not sr.addParam(dxl_id):
             fail("sync read addParam %d" % dxl_id)
-    deadline = time.time() + 15
+    deadline = time.time() + MOTION_DEADLINE_S
     reads = 0
     while True:
         res = sr.txRxPacket()
@@ -128,7 +140,7 @@ def main():
         if pos == goals:
             break
         if time.time() > deadline:
-            fail("sync goals not reached: %s vs %s" % (pos, goals))
+            fail("sync goals not reached in %d s: %s vs %s" % (MOTION_DEADLINE_S, pos, goals))
         time.sleep(0.01)
     print("GroupSyncWrite + GroupSyncRead: ok (%d reads)" % reads, flush=True)
 
