@@ -19,6 +19,14 @@ pub mod flags {
     pub const OCCLUDED: u32 = 1 << 3;
     /// The move settled only after retries or the position error exceeded tolerance.
     pub const POSITION_WARNING: u32 = 1 << 4;
+    /// Some frame of the bracket clipped below the configured saturation threshold: its pixels
+    /// piled up at one value (found from the data, `measure::datacheck::pile_up`). The frame
+    /// was dropped from the merge; `[camera] max_dn` is probably too high (65535 for 12-bit
+    /// data?).
+    pub const CLIPPED: u32 = 1 << 5;
+    /// Frames of the bracket disagreed in exposure-normalized rate beyond their noise (the
+    /// sensor is not linear there, or it clipped): the longer ones were dropped from the merge.
+    pub const NONLINEAR: u32 = 1 << 6;
 }
 
 /// One measured plan index.

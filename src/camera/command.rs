@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 use super::argv::CommandTemplate;
 use super::{CameraError, CameraInfo, Frame, Roi};
 
-/// The `[camera]` settings of a command camera (TOML/JSON).
+/// A command camera: its command line and its settings (TOML/JSON). In the rig config both are
+/// written in `[camera]` itself (`config::CameraConfig` embeds [`CommandSettings`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CommandCameraConfig {
@@ -21,59 +22,123 @@ pub struct CommandCameraConfig {
     /// into words like a shell would, but run without one,
     /// e.g. `libcamera-still --raw -n --shutter {exposure_us} --gain 1 -e png -o {out}`.
     pub command: String,
+    /// Everything else about the camera (full scale, region of interest, timeout, …).
+    #[serde(flatten)]
+    pub settings: CommandSettings,
+}
+
+/// The settings of a command camera beside its command line; every one has a default. One
+/// type for the camera and the rig config's `[camera]` table, which flattens it.
+///
+/// Each field is read through a function that names it in its errors: inside a flattened
+/// table serde's own messages lose the field's name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CommandSettings {
     /// Seconds one frame may take before the program is killed (beyond the exposure itself).
-    #[serde(default = "default_timeout_s")]
+    #[serde(deserialize_with = "de::timeout_s")]
     pub timeout_s: f64,
     /// Region of interest in the image (pixels); absent = the whole image.
-    #[serde(default)]
+    #[serde(skip_serializing_if = "Option::is_none", deserialize_with = "de::roi")]
     pub roi: Option<Roi>,
     /// Full-scale value of the written image in DN (65535 for full 16-bit data, 4095 for 12-bit
     /// data stored right-aligned). A pixel above it is an error: the setting is wrong.
-    #[serde(default = "default_max_dn")]
+    #[serde(deserialize_with = "de::max_dn")]
     pub max_dn: u16,
     /// File extension of `{out}` (`png`, `tif` or `tiff`); some tools pick the format from it.
-    #[serde(default = "default_extension")]
+    #[serde(deserialize_with = "de::extension")]
     pub extension: String,
     /// Known dark level in DN, if any (used until a dark frame is measured).
-    #[serde(default)]
+    #[serde(skip_serializing_if = "Option::is_none", deserialize_with = "de::dark_hint_dn")]
     pub dark_hint_dn: Option<f64>,
     /// Known read noise in DN, if any (informational).
-    #[serde(default)]
+    #[serde(skip_serializing_if = "Option::is_none", deserialize_with = "de::read_noise_dn")]
     pub read_noise_dn: Option<f64>,
 }
 
-fn default_timeout_s() -> f64 {
-    30.0
-}
-fn default_max_dn() -> u16 {
-    u16::MAX
-}
-fn default_extension() -> String {
-    "png".into()
+/// Deserializers of `CommandSettings`' fields whose errors name the field.
+mod de {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer};
+
+    use super::Roi;
+
+    fn named<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+        field: &str,
+        d: D,
+    ) -> Result<T, D::Error> {
+        T::deserialize(d).map_err(|e| D::Error::custom(format!("{field}: {e}")))
+    }
+
+    pub fn max_dn<'de, D: Deserializer<'de>>(d: D) -> Result<u16, D::Error> {
+        let v: i64 = named("max_dn", d)?;
+        u16::try_from(v).map_err(|_| {
+            D::Error::custom(format!(
+                "max_dn: must be a whole number of DN in 1…65535 (4095 for 12-bit data stored \
+                 right-aligned, 65535 for 16-bit), got {v}"
+            ))
+        })
+    }
+
+    pub fn timeout_s<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        named("timeout_s", d)
+    }
+
+    pub fn roi<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Roi>, D::Error> {
+        named::<D, Roi>("roi", d).map(Some)
+    }
+
+    pub fn extension<'de, D: Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+        named("extension", d)
+    }
+
+    pub fn dark_hint_dn<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        named::<D, f64>("dark_hint_dn", d).map(Some)
+    }
+
+    pub fn read_noise_dn<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        named::<D, f64>("read_noise_dn", d).map(Some)
+    }
 }
 
-impl CommandCameraConfig {
-    /// A config with defaults for everything but the command line.
-    pub fn new(command: impl Into<String>) -> Self {
+impl Default for CommandSettings {
+    fn default() -> Self {
         Self {
-            command: command.into(),
-            timeout_s: default_timeout_s(),
+            timeout_s: 30.0,
             roi: None,
-            max_dn: default_max_dn(),
-            extension: default_extension(),
+            max_dn: u16::MAX,
+            extension: "png".into(),
             dark_hint_dn: None,
             read_noise_dn: None,
         }
     }
+}
 
-    fn validate(&self) -> Result<CommandTemplate, CameraError> {
+impl CommandSettings {
+    /// The camera as the measurement sees it under these settings (`backend` names it; the
+    /// frame overhead is not known in advance: 0).
+    pub fn info(&self, backend: String) -> CameraInfo {
+        CameraInfo {
+            backend,
+            max_dn: self.max_dn,
+            dark_hint_dn: self.dark_hint_dn,
+            read_noise_dn: self.read_noise_dn,
+            frame_overhead_s: 0.0,
+        }
+    }
+
+    /// Checks every setting's range; a `CameraError::BadConfig` names the field.
+    pub fn check(&self) -> Result<(), CameraError> {
         let bad =
             |field, reason: &str| CameraError::BadConfig { field, reason: reason.to_string() };
         if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= 86_400.0) {
             return Err(bad("timeout_s", "must be a number of seconds in (0, 86400]"));
         }
         if self.max_dn == 0 {
-            return Err(bad("max_dn", "must be at least 1"));
+            return Err(bad(
+                "max_dn",
+                "must be at least 1 (4095 for 12-bit data, 65535 for 16-bit)",
+            ));
         }
         if !matches!(self.extension.as_str(), "png" | "tif" | "tiff") {
             return Err(bad("extension", "must be `png`, `tif` or `tiff`"));
@@ -90,6 +155,26 @@ impl CommandCameraConfig {
                 return Err(bad(field, "must be a finite number ≥ 0"));
             }
         }
+        if self.dark_hint_dn.is_some_and(|d| d >= f64::from(self.max_dn)) {
+            return Err(bad("dark_hint_dn", "must be below max_dn (the dark level is an offset)"));
+        }
+        Ok(())
+    }
+}
+
+impl CommandCameraConfig {
+    /// A config with defaults for everything but the command line.
+    pub fn new(command: impl Into<String>) -> Self {
+        Self { command: command.into(), settings: CommandSettings::default() }
+    }
+
+    /// Checks the command line and every setting; the error names what is wrong.
+    pub fn check(&self) -> Result<(), CameraError> {
+        self.validate().map(|_| ())
+    }
+
+    fn validate(&self) -> Result<CommandTemplate, CameraError> {
+        self.settings.check()?;
         CommandTemplate::parse(&self.command).map_err(CameraError::BadCommand)
     }
 }
@@ -117,19 +202,16 @@ impl CommandCamera {
 
     /// What the measurement needs to know about the sensor.
     pub fn info(&self) -> CameraInfo {
-        CameraInfo {
-            backend: self.template.program(),
-            max_dn: self.config.max_dn,
-            dark_hint_dn: self.config.dark_hint_dn,
-            read_noise_dn: self.config.read_noise_dn,
-            frame_overhead_s: 0.0,
-        }
+        self.config.settings.info(self.template.program())
     }
 
     /// Runs the program for one frame of `exposure_us` and reads the image it wrote.
     pub async fn capture(&mut self, exposure_us: u32) -> Result<Frame, CameraError> {
         self.frames += 1;
-        let out = self.dir.path.join(format!("frame-{:06}.{}", self.frames, self.config.extension));
+        let out = self
+            .dir
+            .path
+            .join(format!("frame-{:06}.{}", self.frames, self.config.settings.extension));
         // A leftover file would be mistaken for this frame's output.
         let _ = std::fs::remove_file(&out);
         let argv = self.template.render(exposure_us, &out);
@@ -147,7 +229,7 @@ impl CommandCamera {
             .spawn()
             .map_err(|source| CameraError::Spawn { program: program.clone(), source })?;
         let pid = child.id();
-        let limit = Duration::from_secs_f64(self.config.timeout_s)
+        let limit = Duration::from_secs_f64(self.config.settings.timeout_s)
             + Duration::from_micros(exposure_us.into());
         let output = match tokio::time::timeout(limit, child.wait_with_output()).await {
             // Dropping the future drops the child, and kill_on_drop kills it; the rest of its
@@ -170,7 +252,7 @@ impl CommandCamera {
         if !out.is_file() {
             return Err(CameraError::MissingOutput { program, path: out, stderr_tail: tail });
         }
-        let (roi, max_dn) = (self.config.roi, self.config.max_dn);
+        let (roi, max_dn) = (self.config.settings.roi, self.config.settings.max_dn);
         let read = out.clone();
         let frame = tokio::task::spawn_blocking(move || read_frame(&read, roi, max_dn))
             .await
@@ -253,12 +335,7 @@ pub fn read_frame(path: &Path, roi: Option<Roi>, max_dn: u16) -> Result<Frame, C
             return Err(unsupported(&format!("{:?}", other.color()), "write 16-bit RGB or gray"))
         }
     };
-    if let Some(v) = frame.as_raw().iter().copied().find(|&v| v > max_dn) {
-        return Err(CameraError::BadConfig {
-            field: "max_dn",
-            reason: format!("{} holds the value {v}, above max_dn = {max_dn}", path.display()),
-        });
-    }
+    super::check_full_scale(&frame, max_dn, &path.display().to_string())?;
     match roi {
         None => Ok(frame),
         Some(roi) => crop(&frame, roi),
@@ -328,10 +405,10 @@ mod tests {
     #[test]
     fn config_rejects_bad_fields_by_name() {
         let mut c = CommandCameraConfig::new("cam {exposure_us} {out}");
-        c.timeout_s = f64::NAN;
+        c.settings.timeout_s = f64::NAN;
         assert!(matches!(c.validate(), Err(CameraError::BadConfig { field: "timeout_s", .. })));
         let mut c = CommandCameraConfig::new("cam {exposure_us} {out}");
-        c.extension = "jpg".into();
+        c.settings.extension = "jpg".into();
         assert!(matches!(c.validate(), Err(CameraError::BadConfig { field: "extension", .. })));
         let c = CommandCameraConfig::new("cam {out}");
         assert!(matches!(c.validate(), Err(CameraError::BadCommand(_))));

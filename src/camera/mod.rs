@@ -13,7 +13,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-pub use command::{CommandCamera, CommandCameraConfig};
+pub use command::{CommandCamera, CommandCameraConfig, CommandSettings};
 pub use sim::SimCameraBackend;
 
 /// One linear frame of the region of interest: RGB, 16 bits per channel, values in DN
@@ -82,6 +82,23 @@ pub enum CameraError {
     RoiOutOfBounds { roi: Roi, width: u32, height: u32 },
     #[error("simulated camera: {0}")]
     Sim(#[from] gonio_sim::SimError),
+}
+
+/// Refuses a frame holding a value above the declared full scale `max_dn` (`source` names the
+/// frame in the error): the camera delivers more than the config says it can, so the setting is
+/// wrong and every saturation judgement made with it would be too.
+pub fn check_full_scale(frame: &Frame, max_dn: u16, source: &str) -> Result<(), CameraError> {
+    match frame.as_raw().iter().copied().find(|&v| v > max_dn) {
+        None => Ok(()),
+        Some(v) => Err(CameraError::BadConfig {
+            field: "max_dn",
+            reason: format!(
+                "{source} holds the value {v}, above max_dn = {max_dn}; set [camera] max_dn to \
+                 the image's full scale (4095 for 12-bit data stored right-aligned, 65535 for \
+                 16-bit data)"
+            ),
+        }),
+    }
 }
 
 /// A camera the measurement drives. An enum rather than a trait object because `capture` is

@@ -1,27 +1,49 @@
 //! The `sim` camera backend: the simulator's camera (`gonio_sim::SimCamera`) behind the gonio
 //! `Camera`. Its frame is already the region of interest (the patch resampled), so no cropping.
-//! Owns only the adaptation (errors, sensor description); rendering is the simulator's.
+//! Owns only the adaptation (errors, sensor description, or a command camera's description of
+//! it, right or wrong); rendering is the simulator's.
 
-use super::{CameraError, CameraInfo, Frame};
+use super::{check_full_scale, CameraError, CameraInfo, CommandSettings, Frame};
 
 /// The simulator's camera as a gonio camera backend.
 pub struct SimCameraBackend {
     camera: gonio_sim::SimCamera,
+    /// When set, the camera is described as a command camera with these settings would be
+    /// (`described_by`), instead of by the simulator's data sheet.
+    described: Option<CommandSettings>,
 }
 
 impl SimCameraBackend {
     pub fn new(camera: gonio_sim::SimCamera) -> Self {
-        Self { camera }
+        Self { camera, described: None }
+    }
+
+    /// The simulated camera as the measurement sees a `command` camera configured with
+    /// `settings`: its full scale is `settings.max_dn` (right or wrong), its dark level and read
+    /// noise are the settings' hints (usually unknown), and a frame holding a value above
+    /// `max_dn` is refused as the command backend refuses it. The simulator's pixels are what
+    /// they are — 12-bit, clipping at the full well — whatever the settings say, so this is the
+    /// hardware path's camera without a process per frame (and on the paused clock).
+    pub fn described_by(mut self, settings: CommandSettings) -> Self {
+        self.described = Some(settings);
+        self
     }
 
     /// Exposes for `exposure_us` (taking exposure + readout on the rig clock).
     pub async fn capture(&mut self, exposure_us: u32) -> Result<Frame, CameraError> {
-        Ok(self.camera.expose(exposure_us).await?.image)
+        let image = self.camera.expose(exposure_us).await?.image;
+        if let Some(s) = &self.described {
+            check_full_scale(&image, s.max_dn, "the simulated camera's frame")?;
+        }
+        Ok(image)
     }
 
-    /// The sensor as the measurement sees it (`info_of`).
+    /// The sensor as the measurement sees it (`info_of`, or the settings of `described_by`).
     pub fn info(&self) -> CameraInfo {
-        info_of(&self.camera.sensor())
+        match &self.described {
+            None => info_of(&self.camera.sensor()),
+            Some(s) => s.info("sim (described as a command camera)".into()),
+        }
     }
 }
 

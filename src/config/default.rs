@@ -1,6 +1,8 @@
 //! The default rig (DESIGN.md §4) twice: as the commented TOML `gonio init` writes, and as a
 //! value. A test parses the text and compares it with the value, so the two cannot drift.
 
+use crate::camera::CommandSettings;
+
 use super::types::{
     AxisConfig, AxisMode, BusConfig, CameraBackend, CameraConfig, Coordinate, LightConfig,
     RigConfig, SampleConfig, SimConfig, SimNoise,
@@ -87,6 +89,20 @@ backend = "sim"              # "sim", or "command" with e.g.
 distance_mm = 400.0          # sample centre to the pinhole
 exposure_min_us = 100.0
 exposure_max_us = 2000000.0
+# A "command" camera runs the program once per frame (no shell); it writes a 16-bit PNG or
+# TIFF at {out}. What gonio cannot learn from the file is said here (the "sim" camera knows
+# its sensor and ignores these):
+# max_dn = 4095              # full scale of the image, DN. 65535 (the default) for full 16-bit
+#                            # data; 4095 for 12-bit data stored right-aligned in a 16-bit file
+#                            # (libcamera --raw, most machine-vision tools); 16383 for 14-bit.
+#                            # A pixel above it is refused; clipping below it is found from the
+#                            # data (pixels piled up at one value) and flagged.
+# roi = { x = 900, y = 600, w = 64, h = 64 }   # pixels of the image that see the patch
+#                            # (default: the whole image)
+# timeout_s = 30.0           # a frame may take this long beyond its exposure, then it is killed
+# extension = "png"          # of {out}: png, tif or tiff (some tools choose the format by it)
+# dark_hint_dn = 64.0        # the black level, DN, if known (measured dark frames replace it)
+# read_noise_dn = 0.6        # read noise, DN RMS, if known (informational)
 
 [sample]
 size_mm = 20.0               # edge of the measured square patch
@@ -154,6 +170,7 @@ pub(super) fn default_rig() -> RigConfig {
             distance_mm: 400.0,
             exposure_min_us: 100.0,
             exposure_max_us: 2_000_000.0,
+            device: CommandSettings::default(),
         },
         sample: SampleConfig { size_mm: 20.0, white_reference_albedo: 0.99 },
         sim: SimConfig {

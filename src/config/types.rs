@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::camera::CommandSettings;
+
 /// A whole rig: one bus, its axes, the light, the camera, the sample and the reachability rules.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -205,6 +207,12 @@ pub struct CameraConfig {
     pub exposure_min_us: f64,
     /// Longest exposure the bracket may use, microseconds.
     pub exposure_max_us: f64,
+    /// The command backend's settings, written in `[camera]` itself: `max_dn` (full scale of
+    /// the image: 4095 for 12-bit data stored right-aligned in a 16-bit file), `roi`,
+    /// `timeout_s`, `extension`, `dark_hint_dn`, `read_noise_dn` (`camera::CommandSettings`,
+    /// the one type of them). The `sim` backend knows its sensor and ignores them.
+    #[serde(flatten)]
+    pub device: CommandSettings,
 }
 
 /// The sample and the white reference.

@@ -3,6 +3,7 @@
 //! Reports the first problem with its field path; locating it in the text is `locate`'s job.
 
 use super::types::{AxisConfig, AxisMode, CameraBackend, Coordinate, RigConfig, SimNoise};
+use crate::camera::{CameraError, CommandCameraConfig};
 use crate::motion;
 
 /// Baud rates an X-series servo can be set to (Baud Rate, control table 8).
@@ -115,15 +116,7 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
             ),
         ));
     }
-    match (&c.camera.backend, &c.camera.command) {
-        (CameraBackend::Command, None) => {
-            return Err(bad("camera.command", "backend \"command\" needs a command line"));
-        }
-        (CameraBackend::Command, Some(cmd)) if !cmd.contains("{out}") => {
-            return Err(bad("camera.command", "must contain the {out} placeholder"));
-        }
-        _ => {}
-    }
+    validate_camera_device(c)?;
 
     positive("sample.size_mm", c.sample.size_mm)?;
     in_range("sample.white_reference_albedo", c.sample.white_reference_albedo, 1e-3, 1.0)?;
@@ -135,6 +128,30 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
         in_range("sim.noise", l, 0.0, 1e3)?;
     }
     Ok(())
+}
+
+/// The command backend's part of `[camera]`: the command line (for `backend = "command"`) and
+/// every setting, checked by the camera's own rules (`CommandCameraConfig::check`).
+fn validate_camera_device(c: &RigConfig) -> Result<(), Invalid> {
+    let named = |e: CameraError| match e {
+        CameraError::BadConfig { field, reason } => bad(format!("camera.{field}"), reason),
+        CameraError::BadCommand(reason) => bad("camera.command", reason),
+        other => bad("camera", other.to_string()),
+    };
+    match (&c.camera.backend, &c.camera.command) {
+        (CameraBackend::Command, None) => {
+            Err(bad("camera.command", "backend \"command\" needs a command line"))
+        }
+        (CameraBackend::Command, Some(cmd)) if !cmd.contains("{out}") => {
+            Err(bad("camera.command", "must contain the {out} placeholder"))
+        }
+        (CameraBackend::Command, Some(cmd)) => {
+            let device =
+                CommandCameraConfig { command: cmd.clone(), settings: c.camera.device.clone() };
+            device.check().map_err(named)
+        }
+        (CameraBackend::Sim, _) => c.camera.device.check().map_err(named),
+    }
 }
 
 fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {

@@ -21,7 +21,8 @@ enum Dir {
 /// saturate at the next rung (longer exposures have better signal-to-noise; the sensor is
 /// linear, so the headroom predicts it), else downwards while the shortest is valid and its mean
 /// would stay above the noise floor at the rung below; without valid frames, go down
-/// from a saturated shortest exposure or up from an under-noise longest one. Channels wanting
+/// from a saturated (or clipped, or nonlinear) shortest exposure or up from an under-noise
+/// longest one. Channels wanting
 /// opposite directions are served by majority, ties going up. The captured rungs always form one
 /// contiguous run, so the search ends after at most `rungs` or `max_frames` frames — a black
 /// pose ends at the longest exposure, a blinding one at the shortest.
@@ -93,7 +94,7 @@ impl BracketSearch {
                 } else {
                     None
                 }
-            } else if lo_s[c] == FrameState::Saturated && can_down {
+            } else if lo_s[c].too_bright() && can_down {
                 Some(Dir::Down)
             } else if hi_s[c] == FrameState::UnderNoise && can_up {
                 Some(Dir::Up)

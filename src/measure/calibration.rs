@@ -59,15 +59,21 @@ pub enum CalibrationError {
 
 impl Calibration {
     /// Builds the calibration from a white-reference measurement taken at `white_pose` (actual
-    /// angles). Refuses measurements flagged saturated, under the noise floor or with too few
-    /// frames, non-positive rates, grazing θw and albedos outside (0, 1].
+    /// angles). Refuses measurements flagged saturated, under the noise floor, with too few
+    /// frames, clipped or nonlinear (a white reference the data do not trust would scale the
+    /// whole run), non-positive rates, grazing θw and albedos outside (0, 1].
     pub fn from_white(
         white: &PoseMeasurement,
         white_pose: Pose,
         albedo: [f64; 3],
         albedo_std: [f64; 3],
     ) -> Result<Self, CalibrationError> {
-        let bad_flags = white.flags & (flags::SATURATED | flags::UNDER_NOISE | flags::FEW_FRAMES);
+        let refused = flags::SATURATED
+            | flags::UNDER_NOISE
+            | flags::FEW_FRAMES
+            | flags::CLIPPED
+            | flags::NONLINEAR;
+        let bad_flags = white.flags & refused;
         if bad_flags != 0 {
             return Err(CalibrationError::BadWhite(describe_flags(bad_flags)));
         }
@@ -177,6 +183,15 @@ pub fn describe_flags(bits: u32) -> String {
         (flags::UNDER_NOISE, "under the noise floor even at the longest exposure"),
         (flags::OCCLUDED, "light occluded"),
         (flags::POSITION_WARNING, "position warning"),
+        (
+            flags::CLIPPED,
+            "pixels piled up at one value below the configured full scale (clipped: is [camera] \
+             max_dn too high, e.g. 65535 for 12-bit data?)",
+        ),
+        (
+            flags::NONLINEAR,
+            "the bracket's frames disagree beyond their noise (nonlinear or clipped response)",
+        ),
     ];
     let parts: Vec<&str> = names.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
     if parts.is_empty() {

@@ -4,6 +4,7 @@
 //! `bracket`; capturing is the driver in `pose`.
 
 use super::dark::DarkFrame;
+use super::datacheck::{check_linearity, pile_up};
 use super::noise::{pixel_noise_var, Welford};
 use super::patch::{weights, PatchEstimate};
 use super::MeasureError;
@@ -15,10 +16,23 @@ use crate::sample::flags;
 pub enum FrameState {
     /// Some region-of-interest pixel reached the saturation threshold.
     Saturated,
+    /// Below the threshold, but pixels pile up at one value near the frame's top: clipped
+    /// where the configured full scale says it cannot be (`datacheck::pile_up`).
+    Clipped,
+    /// Its exposure-normalized rate disagrees with the bracket's shorter frames beyond their
+    /// noise (`datacheck::check_linearity`).
+    Nonlinear,
     /// The mean signal above dark is below the noise floor.
     UnderNoise,
     /// Usable for the merge.
     Valid,
+}
+
+impl FrameState {
+    /// Saturated, clipped or nonlinear: too bright to use, a shorter exposure may serve.
+    pub fn too_bright(self) -> bool {
+        matches!(self, FrameState::Saturated | FrameState::Clipped | FrameState::Nonlinear)
+    }
 }
 
 /// One frame judged, per channel, with what predicts its neighbours on the ladder (the sensor
@@ -69,14 +83,16 @@ pub struct HdrMerge {
     /// Standard deviation of the merged per-pixel rates across the region, DN/s: geometry
     /// across the patch plus noise — a description of the patch, not an error bar.
     pub patch_spread: [f64; 3],
-    /// Bits of `crate::sample::flags`: FEW_FRAMES, SATURATED, UNDER_NOISE.
+    /// Bits of `crate::sample::flags`: FEW_FRAMES, SATURATED, UNDER_NOISE, CLIPPED, NONLINEAR.
     pub flags: u32,
-    /// Per-channel state of every input frame, in input order.
+    /// Per-channel state of every input frame, in input order (after the linearity check).
     pub states: Vec<[FrameState; 3]>,
 }
 
 /// Judges each channel of `frame` against `dark`: saturated if any pixel ≥ `saturation_dn`
-/// (raw value), else under the noise floor if mean(S) − dark level < k · read noise, else valid.
+/// (raw value), else clipped if its pixels pile up at one value (`datacheck::pile_up`: the
+/// data say it saturated, whatever the full scale), else under the noise floor if mean(S) −
+/// dark level < k · read noise, else valid. A clipped channel's headroom is taken from its pile.
 pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
     let mut max = [0u16; 3];
     let mut sum = [0.0f64; 3];
@@ -89,10 +105,15 @@ pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
     let n = f64::from(frame.width()) * f64::from(frame.height());
     let net: [f64; 3] = std::array::from_fn(|c| sum[c] / n - dark.level[c]);
     let floor: [f64; 3] = std::array::from_fn(|c| th.noise_floor_k * dark.read_noise[c]);
+    let saturated: [bool; 3] = std::array::from_fn(|c| f64::from(max[c]) >= th.saturation_dn);
+    let pile: [Option<u16>; 3] =
+        std::array::from_fn(|c| if saturated[c] { None } else { pile_up(frame, c, dark) });
     Judgement {
         states: std::array::from_fn(|c| {
-            if f64::from(max[c]) >= th.saturation_dn {
+            if saturated[c] {
                 FrameState::Saturated
+            } else if pile[c].is_some() {
+                FrameState::Clipped
             } else if net[c] < floor[c] {
                 FrameState::UnderNoise
             } else {
@@ -101,8 +122,9 @@ pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
         }),
         headroom: std::array::from_fn(|c| {
             let peak = f64::from(max[c]) - dark.level[c];
+            let top = pile[c].map_or(th.saturation_dn, f64::from);
             if peak > 0.0 {
-                (th.saturation_dn - dark.level[c]) / peak
+                (top - dark.level[c]) / peak
             } else {
                 f64::INFINITY
             }
@@ -119,10 +141,12 @@ pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
 
 /// Merges a bracket (DESIGN.md §5), channel by channel.
 ///
-/// Frames used for channel c: the valid ones; if none, every frame not saturated in c (all under
-/// the noise floor: UNDER_NOISE, the value is the best estimate there is, near zero); if every
-/// frame is saturated, only the shortest (SATURATED: the value is a lower bound). Fewer valid
-/// frames than wanted sets FEW_FRAMES.
+/// Frames used for channel c: the valid ones; if none, every frame not too bright in c (all
+/// under the noise floor: UNDER_NOISE, the value is the best estimate there is, near zero); if
+/// every frame is too bright, only the shortest (SATURATED: the value is a lower bound). Fewer
+/// valid frames than wanted sets FEW_FRAMES. Frames clipped by the data's own evidence
+/// (`FrameState::Clipped`, flag CLIPPED) and frames whose rate disagrees with the shorter
+/// frames' (`check_linearity`, `FrameState::Nonlinear`, flag NONLINEAR) are not valid.
 ///
 /// Per pixel p, with exposures t_k (s): R_p = Σ_k t_k · (S_kp − D_kp)/t_k / Σ_k t_k, the
 /// exposure-weighted mean rate (inverse-variance weights when shot noise dominates). D is the
@@ -146,8 +170,9 @@ pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, Mea
     }
     let c_p = weights(th.estimate, w, h);
     let sum_c2: f64 = c_p.iter().map(|c| c * c).sum();
-    let states: Vec<[FrameState; 3]> =
+    let mut states: Vec<[FrameState; 3]> =
         frames.iter().map(|f| judge(f.frame, f.dark, th).states).collect();
+    let nonlinear = check_linearity(frames, &mut states, th.noise_bin_px);
     let mut out = HdrMerge {
         signal_rate: [0.0; 3],
         std: [0.0; 3],
@@ -164,6 +189,12 @@ pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, Mea
         out.valid_frames[c] = ch.valid;
         out.patch_spread[c] = ch.spread;
         out.flags |= ch.flags;
+        if states.iter().any(|s| s[c] == FrameState::Clipped) {
+            out.flags |= flags::CLIPPED;
+        }
+        if nonlinear[c] {
+            out.flags |= flags::NONLINEAR;
+        }
     }
     out.states = states;
     Ok(out)
@@ -204,7 +235,7 @@ fn merge_channel(
         valid
     } else {
         let unsaturated: Vec<usize> =
-            (0..frames.len()).filter(|&k| state(k) != FrameState::Saturated).collect();
+            (0..frames.len()).filter(|&k| !state(k).too_bright()).collect();
         if unsaturated.is_empty() {
             flags |= flags::SATURATED;
             let shortest = (0..frames.len()).min_by_key(|&k| frames[k].exposure_us);

@@ -6,6 +6,7 @@
 pub mod bracket;
 pub mod calibration;
 pub mod dark;
+pub mod datacheck;
 mod driver;
 pub mod hdr;
 pub mod noise;
@@ -45,7 +46,7 @@ pub struct PoseMeasurement {
     pub signal_rate: [f64; 3],
     /// Standard error of `signal_rate` from sensor noise (see `hdr::merge`), DN/s.
     pub std: [f64; 3],
-    /// Bits of `crate::sample::flags` (FEW_FRAMES, SATURATED, UNDER_NOISE).
+    /// Bits of `crate::sample::flags` (FEW_FRAMES, SATURATED, UNDER_NOISE, CLIPPED, NONLINEAR).
     pub flags: u32,
     /// Exposures of the lit frames, ascending, µs.
     pub exposures_us: Vec<u32>,

@@ -106,12 +106,12 @@ impl Welford {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
     /// Standard normal deviate by Box–Muller.
-    fn gauss(rng: &mut impl Rng) -> f64 {
+    pub(crate) fn gauss(rng: &mut impl Rng) -> f64 {
         let u: f64 = 1.0 - rng.random::<f64>();
         let v: f64 = rng.random();
         (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()

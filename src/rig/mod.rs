@@ -376,9 +376,11 @@ fn bus_timing(config: &RigConfig) -> BusTiming {
     }
 }
 
+/// The rig's command camera: `[camera] command` with every setting of `[camera]` (`device`).
 fn command_camera(config: &RigConfig) -> Result<Camera, RigError> {
     let line = config.camera.command.clone().ok_or_else(|| {
         RigError::Config("camera.backend = \"command\" needs camera.command".into())
     })?;
-    Ok(Camera::command(CommandCameraConfig::new(line))?)
+    let settings = config.camera.device.clone();
+    Ok(Camera::command(CommandCameraConfig { command: line, settings })?)
 }

@@ -164,7 +164,7 @@ async fn roi_crops_and_is_checked() {
     let f = Fixture::new();
     pattern(100, 8, 6).save(f.path("frame-100.png")).unwrap();
     let mut cfg = CommandCameraConfig::new(copy_script(&f, "png"));
-    cfg.roi = Some(Roi { x: 2, y: 1, w: 3, h: 4 });
+    cfg.settings.roi = Some(Roi { x: 2, y: 1, w: 3, h: 4 });
     let mut cam = Camera::command(cfg.clone()).unwrap();
     let got = cam.capture(100).await.unwrap();
     let full = pattern(100, 8, 6);
@@ -172,7 +172,7 @@ async fn roi_crops_and_is_checked() {
     for (x, y, p) in got.enumerate_pixels() {
         assert_eq!(p, full.get_pixel(x + 2, y + 1));
     }
-    cfg.roi = Some(Roi { x: 6, y: 0, w: 3, h: 1 });
+    cfg.settings.roi = Some(Roi { x: 6, y: 0, w: 3, h: 1 });
     let mut cam = Camera::command(cfg).unwrap();
     let e = cam.capture(100).await.unwrap_err();
     assert!(matches!(e, CameraError::RoiOutOfBounds { width: 8, height: 6, .. }), "{e}");
@@ -183,7 +183,7 @@ async fn values_above_full_scale_name_max_dn() {
     let f = Fixture::new();
     pattern(100, 4, 4).save(f.path("frame-100.png")).unwrap(); // blue is 40,000+
     let mut cfg = CommandCameraConfig::new(copy_script(&f, "png"));
-    cfg.max_dn = 4095;
+    cfg.settings.max_dn = 4095;
     let mut cam = Camera::command(cfg).unwrap();
     let e = cam.capture(100).await.unwrap_err();
     assert!(matches!(&e, CameraError::BadConfig { field: "max_dn", .. }), "{e}");
@@ -198,7 +198,7 @@ async fn a_hung_program_is_killed_at_the_timeout() {
     // would let it run on.
     let body = format!("(sleep 0.6; touch \"{}\") &\nsleep 30", marker.display());
     let mut cfg = CommandCameraConfig::new(f.script(&body));
-    cfg.timeout_s = 0.3;
+    cfg.settings.timeout_s = 0.3;
     let mut cam = Camera::command(cfg).unwrap();
     let e = cam.capture(1000).await.unwrap_err();
     assert!(matches!(e, CameraError::Timeout { .. }), "{e}");

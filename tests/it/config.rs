@@ -248,3 +248,119 @@ fn a_relative_sim_material_path_is_the_file_beside_the_config() {
     std::fs::write(&config_path, edit("material =", "material = \"glossy-black\"")).unwrap();
     assert_eq!(RigConfig::load(&config_path).unwrap().sim.material, "glossy-black");
 }
+
+// ---------------------------------------------------------------------------------------------
+// [camera]: every setting of the command backend, checked by name
+
+/// The default config with a command camera whose `[camera]` also holds `extra` lines.
+fn command_camera(extra: &str) -> String {
+    edit(
+        "backend = \"sim\"",
+        &format!("backend = \"command\"\ncommand = \"cam --shutter {{exposure_us}} -o {{out}}\"\n{extra}"),
+    )
+}
+
+#[test]
+fn camera_takes_every_command_setting_into_the_one_type() {
+    let text = command_camera(
+        "max_dn = 4095\nroi = { x = 10, y = 20, w = 64, h = 48 }\ntimeout_s = 5.5\n\
+         extension = \"tif\"\ndark_hint_dn = 64.0\nread_noise_dn = 0.6",
+    );
+    let c = RigConfig::from_toml_str(&text, ORIGIN).unwrap();
+    let want = gonio::camera::CommandSettings {
+        timeout_s: 5.5,
+        roi: Some(gonio::camera::Roi { x: 10, y: 20, w: 64, h: 48 }),
+        max_dn: 4095,
+        extension: "tif".into(),
+        dark_hint_dn: Some(64.0),
+        read_noise_dn: Some(0.6),
+    };
+    assert_eq!(c.camera.device, want);
+    // Unset settings keep the command backend's defaults (full 16-bit scale, 30 s, png).
+    let c = RigConfig::from_toml_str(&command_camera(""), ORIGIN).unwrap();
+    assert_eq!(c.camera.device, gonio::camera::CommandSettings::default());
+    assert_eq!(c.camera.device.max_dn, 65535);
+    // A config written back and read again is the same config (the flattened settings too).
+    let c = RigConfig::from_toml_str(&text, ORIGIN).unwrap();
+    let back = toml::to_string(&c).unwrap();
+    assert_eq!(RigConfig::from_toml_str(&back, "<written>").unwrap(), c, "{back}");
+}
+
+#[test]
+fn init_text_spells_out_the_twelve_bit_case() {
+    let text = gonio::config::default_config_toml();
+    for needle in [
+        "max_dn = 4095",
+        "12-bit data stored right-aligned",
+        "roi =",
+        "timeout_s =",
+        "extension =",
+        "dark_hint_dn =",
+        "read_noise_dn =",
+    ] {
+        assert!(text.contains(needle), "gonio init's config lacks `{needle}`");
+    }
+    // The commented settings are valid when uncommented.
+    let uncommented: String = text
+        .lines()
+        .map(|l| match l.strip_prefix("# ") {
+            Some(rest)
+                if ["max_dn", "roi", "timeout_s", "extension", "dark_hint_dn", "read_noise_dn"]
+                    .iter()
+                    .any(|k| rest.starts_with(&format!("{k} ="))) =>
+            {
+                rest.to_string()
+            }
+            _ => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let c = RigConfig::from_toml_str(&uncommented, ORIGIN).unwrap();
+    assert_eq!(c.camera.device.max_dn, 4095);
+    assert_eq!(c.camera.device.roi.map(|r| (r.w, r.h)), Some((64, 64)));
+}
+
+#[test]
+fn bad_camera_settings_are_named_with_their_line() {
+    let cases = [
+        ("max_dn = 0", "camera.max_dn"),
+        ("timeout_s = -1.0", "camera.timeout_s"),
+        ("timeout_s = nan", "camera.timeout_s"),
+        ("extension = \"jpg\"", "camera.extension"),
+        ("roi = { x = 0, y = 0, w = 0, h = 8 }", "camera.roi"),
+        ("dark_hint_dn = -3.0", "camera.dark_hint_dn"),
+        ("dark_hint_dn = 70000.0", "camera.dark_hint_dn"),
+        ("read_noise_dn = inf", "camera.read_noise_dn"),
+    ];
+    for (line, field) in cases {
+        let text = command_camera(line);
+        let e = error_of(&text);
+        assert_eq!(e.field(), Some(field), "{line}: {e}");
+        assert_eq!(e.line(), Some(line_of(&text, line, 0)), "{line}: {e}");
+        assert!(e.to_string().starts_with(ORIGIN), "{e}");
+    }
+    // A command line the camera cannot run is refused at load, not at the first frame.
+    let e = error_of(&edit(
+        "backend = \"sim\"",
+        "backend = \"command\"\ncommand = \"cam -o {out} --shutter {exposure}\"",
+    ));
+    assert_eq!(e.field(), Some("camera.command"), "{e}");
+    assert!(e.to_string().contains("{exposure}"), "{e}");
+}
+
+#[test]
+fn camera_settings_of_the_wrong_shape_are_refused_by_name() {
+    // Values the type cannot hold, and names that are not settings.
+    for (line, needle) in [
+        ("max_dn = 70000", "max_dn: must be a whole number"),
+        ("timeout_s = \"long\"", "timeout_s"),
+        ("max_dn = -1", "max_dn"),
+        ("roi = { x = 0, y = 0, w = 8 }", "roi: missing field `h`"),
+        ("maxdn = 4095", "maxdn"),
+    ] {
+        let text = command_camera(line);
+        let e = error_of(&text);
+        let msg = e.to_string();
+        assert!(msg.starts_with(ORIGIN) && msg.contains(needle), "{line}: {msg}");
+    }
+}
