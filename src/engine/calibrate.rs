@@ -130,6 +130,7 @@ mod tests {
             valid_frames: [2; 3],
             patch_spread: [0.0; 3],
             frame_states: Vec::new(),
+            frame_overhead_s: 0.0,
             rig_time: Duration::from_millis(50),
         }
     }

@@ -36,6 +36,10 @@ pub struct Calibration {
     pub white_pose: Pose,
     /// Exposures of the white bracket, µs.
     pub exposures_us: Vec<u32>,
+    /// Rig time per frame beyond its exposure measured with the white reference, seconds
+    /// (readout, transfer, a command camera's program); 0 in files written before it was kept.
+    #[serde(default)]
+    pub frame_overhead_s: f64,
     /// Wall-clock time of the calibration, seconds since the Unix epoch.
     pub when_unix_s: f64,
 }
@@ -114,6 +118,7 @@ impl Calibration {
             albedo_std,
             white_pose,
             exposures_us: white.exposures_us.clone(),
+            frame_overhead_s: white.frame_overhead_s,
             when_unix_s,
         })
     }
@@ -217,6 +222,7 @@ mod tests {
             valid_frames: [2; 3],
             patch_spread: [0.0; 3],
             frame_states: Vec::new(),
+            frame_overhead_s: 0.02,
             rig_time: Duration::ZERO,
         }
     }
@@ -296,6 +302,14 @@ mod tests {
             matches!(e, Err(CalibrationError::BadWhite(ref m)) if m.contains("saturated")),
             "{e:?}"
         );
+        for (flag, says) in [(flags::CLIPPED, "max_dn"), (flags::NONLINEAR, "nonlinear")] {
+            let e =
+                Calibration::from_white(&white([1.0; 3], [0.1; 3], flag), p, [0.99; 3], [0.0; 3]);
+            assert!(
+                matches!(e, Err(CalibrationError::BadWhite(ref m)) if m.contains(says)),
+                "{e:?}"
+            );
+        }
         let e =
             Calibration::from_white(&white([1.0, 0.0, 1.0], [0.1; 3], 0), p, [0.99; 3], [0.0; 3]);
         assert!(

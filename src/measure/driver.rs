@@ -9,10 +9,11 @@ use tokio::time::{Duration, Instant};
 use super::bracket::BracketSearch;
 use super::calibration::Calibration;
 use super::dark::DarkCache;
-use super::hdr::{judge, merge, Exposed};
+use super::datacheck::check_linearity;
+use super::hdr::{judge, merge, Exposed, FrameState, Judgement, MergeSettings};
 use super::policy::BracketPolicy;
 use super::{Light, MeasureError, PoseMeasurement};
-use crate::camera::{Camera, Frame};
+use crate::camera::{Camera, CameraInfo, Frame};
 use crate::pose::Pose;
 
 async fn set_light<L: Light>(light: &mut L, on: bool) -> Result<(), MeasureError> {
@@ -34,9 +35,10 @@ pub async fn measure_pose<L: Light>(
 ///
 /// Steps: light on; capture rung by rung as `BracketSearch` asks, judging each frame against the
 /// best dark known so far; light off and take `policy.dark_frames` dark frames for every rung used
-/// that has no fresh cached dark; light on; re-judge with the measured darks and capture more if
-/// the bracket now wants more; merge (`hdr::merge`). Leaves the light on. Terminates: at most
-/// `max_frames` lit frames and one dark measurement per rung used.
+/// that has no fresh cached dark; light on; re-judge with the measured darks and the bracket's
+/// linearity (`rejudge`) and capture more if the bracket now wants more; merge (`hdr::merge`).
+/// Leaves the light on. Terminates: every round but the last captures a frame, at most
+/// `max_frames` lit frames, and one dark measurement per rung used.
 pub async fn measure_pose_from<L: Light>(
     camera: &mut Camera,
     light: &mut L,
@@ -57,10 +59,13 @@ pub async fn measure_pose_from<L: Light>(
     let mut darks_measured: BTreeSet<usize> = BTreeSet::new();
     let mut dark_frames = 0;
 
+    let mut overhead = Overhead::default();
     set_light(light, true).await?;
     loop {
         while let Some(rung) = search.next_rung() {
+            let shot = Instant::now();
             let frame = camera.capture(ladder[rung]).await?;
+            overhead.add(shot.elapsed(), ladder[rung], 1);
             if let Some(first) = frames.values().next() {
                 if first.dimensions() != frame.dimensions() {
                     return Err(MeasureError::FrameSize {
@@ -78,19 +83,20 @@ pub async fn measure_pose_from<L: Light>(
             .copied()
             .filter(|&r| !darks_measured.contains(&r) && !darks.is_fresh(ladder[r], max_age))
             .collect();
-        if missing.is_empty() {
+        if !missing.is_empty() {
+            set_light(light, false).await?;
+            for &r in &missing {
+                let shots = Instant::now();
+                darks.measure(camera, ladder[r], policy.dark_frames).await?;
+                overhead.add(shots.elapsed(), ladder[r], policy.dark_frames.max(1));
+                dark_frames += policy.dark_frames;
+                darks_measured.insert(r);
+            }
+            set_light(light, true).await?;
+        }
+        rejudge(&mut search, &frames, darks, &ladder, &th, &info);
+        if search.next_rung().is_none() {
             break;
-        }
-        set_light(light, false).await?;
-        for &r in &missing {
-            darks.measure(camera, ladder[r], policy.dark_frames).await?;
-            dark_frames += policy.dark_frames;
-            darks_measured.insert(r);
-        }
-        set_light(light, true).await?;
-        for (&r, f) in &frames {
-            let dark = darks.estimate(ladder[r], info.dark_hint_dn, info.read_noise_dn);
-            search.record(r, judge(f, &dark, &th));
         }
     }
 
@@ -112,8 +118,67 @@ pub async fn measure_pose_from<L: Light>(
         dark_frames,
         valid_frames: merged.valid_frames,
         patch_spread: merged.patch_spread,
+        frame_overhead_s: overhead.per_frame_s(),
         rig_time: began.elapsed(),
     })
+}
+
+/// Judges every frame again with the best darks known (measured ones by now), then the
+/// bracket's linearity (`datacheck::check_linearity`): a frame it demotes is recorded as
+/// nonlinear with no headroom in that channel, so the search looks below it instead.
+fn rejudge(
+    search: &mut BracketSearch,
+    frames: &BTreeMap<usize, Frame>,
+    darks: &DarkCache,
+    ladder: &[u32],
+    th: &MergeSettings,
+    info: &CameraInfo,
+) {
+    let known: Vec<_> = frames
+        .keys()
+        .map(|&r| darks.estimate(ladder[r], info.dark_hint_dn, info.read_noise_dn))
+        .collect();
+    let exposed: Vec<Exposed<'_>> = frames
+        .iter()
+        .zip(&known)
+        .map(|((&r, frame), dark)| Exposed { exposure_us: ladder[r], frame, dark })
+        .collect();
+    let mut judged: Vec<Judgement> = exposed.iter().map(|e| judge(e.frame, e.dark, th)).collect();
+    let mut states: Vec<[FrameState; 3]> = judged.iter().map(|j| j.states).collect();
+    check_linearity(&exposed, &mut states, th.noise_bin_px);
+    for ((&r, j), s) in frames.keys().zip(&mut judged).zip(&states) {
+        for (c, state) in s.iter().enumerate() {
+            if *state == FrameState::Nonlinear {
+                j.states[c] = FrameState::Nonlinear;
+                j.headroom[c] = j.headroom[c].min(1.0);
+            }
+        }
+        search.record(r, *j);
+    }
+}
+
+/// Rig time the camera took beyond the exposures, over every frame of a measurement.
+#[derive(Default)]
+struct Overhead {
+    beyond_s: f64,
+    frames: usize,
+}
+
+impl Overhead {
+    /// `n` frames of `exposure_us` that took `took` in all.
+    fn add(&mut self, took: Duration, exposure_us: u32, n: usize) {
+        self.beyond_s += took.as_secs_f64() - n as f64 * f64::from(exposure_us) * 1e-6;
+        self.frames += n;
+    }
+
+    /// Mean seconds per frame beyond its exposure (0 without frames; never negative).
+    fn per_frame_s(&self) -> f64 {
+        if self.frames == 0 {
+            0.0
+        } else {
+            (self.beyond_s / self.frames as f64).max(0.0)
+        }
+    }
 }
 
 /// Calibrates against the white reference the rig has mounted and placed at `white_pose`

@@ -60,6 +60,9 @@ pub struct PoseMeasurement {
     pub patch_spread: [f64; 3],
     /// Per lit frame: exposure (µs) and per-channel state, ascending by exposure.
     pub frame_states: Vec<(u32, [FrameState; 3])>,
+    /// Rig time per frame (lit or dark) beyond its exposure, measured: readout, transfer, a
+    /// command camera's program start-up. Seconds, mean over this measurement's frames.
+    pub frame_overhead_s: f64,
     /// Rig time the measurement took (exposures, dark frames, light switching).
     pub rig_time: Duration,
 }

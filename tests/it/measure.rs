@@ -262,6 +262,7 @@ fn correlated_pixel_noise_needs_binning() {
 // ---------------------------------------------------------------------------------------------
 // The simulated rig
 
+mod datacheck;
 mod rig;
 
 use gonio_sim::{Mounted, SimRig};
