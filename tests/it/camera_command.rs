@@ -248,3 +248,84 @@ async fn a_missing_program_is_a_spawn_error() {
         "{e}"
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// The hardware path's camera program: tests/camera/sim_camera.py against `gonio sim`'s socket
+
+/// The simulated rig `gonio sim` runs, its camera socket served as `gonio sim` serves it
+/// (`gonio_sim::serve::serve_camera`), the light switched on over its bus, and a command
+/// camera running `tests/camera/sim_camera.py` against the socket, which also leaves the raw
+/// socket bytes of each frame at `raw`. The program needs python3: without it the test fails
+/// with the hint.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sim_camera_program_delivers_the_sockets_pixels_exactly() {
+    let python = std::process::Command::new("python3").arg("--version").output();
+    assert!(
+        python.is_ok_and(|o| o.status.success()),
+        "python3 is needed to run tests/camera/sim_camera.py: install it (apt-get install python3)"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let sock = tmp.path().join("camera.sock");
+    let raw = tmp.path().join("frame.raw");
+    let sim = gonio_sim::SimRig::start(gonio_sim::RigSpec::default()).unwrap();
+    let _server = gonio_sim::serve::serve_camera(&sim, &sock).unwrap();
+    sim.mount(gonio_sim::Mounted::Material(
+        gonio_brdf::Material::preset("white-reference").unwrap(),
+    ));
+    let mut bus = gonio::bus::BusClient::new(sim.connect(), gonio::bus::BusTiming::default());
+    bus.write(10, gonio_protocol::table::light::LED_ON.addr, &[1]).await.unwrap();
+    // The camera arm (ID 2) off the light's direction: torque on, Goal Position 45° up.
+    use gonio_protocol::table::x_series::{GOAL_POSITION, TORQUE_ENABLE};
+    let cam_arm = sim.spec().axes.iter().find(|a| a.id == 2).unwrap().clone();
+    let ticks_per_deg = 4096.0 / 360.0 * cam_arm.gear_ratio * cam_arm.sign;
+    let goal = (f64::from(cam_arm.zero_ticks) + 45.0 * ticks_per_deg).round() as i32;
+    bus.write(2, TORQUE_ENABLE.addr, &[1]).await.unwrap();
+    bus.write(2, GOAL_POSITION.addr, &goal.to_le_bytes()).await.unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while sim.truth().blocked || sim.servo(2).is_some_and(|s| s.moving) {
+        assert!(std::time::Instant::now() < deadline, "the camera arm did not get clear");
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/camera/sim_camera.py");
+    let command = format!(
+        "python3 '{}' --socket '{}' --exposure-us {{exposure_us}} --out {{out}} --raw '{}'",
+        script.display(),
+        sock.display(),
+        raw.display()
+    );
+    let mut cfg = CommandCameraConfig::new(command);
+    cfg.settings.max_dn = 4095;
+    let mut cam = Camera::command(cfg).unwrap();
+    for exposure_us in [2000u32, 8000] {
+        let frame = cam.capture(exposure_us).await.unwrap();
+        // The independent reader of what the socket sent: its bytes, u16 little-endian RGB.
+        let bytes = std::fs::read(&raw).unwrap();
+        let socket: Vec<u16> =
+            bytes.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+        let info = sim.camera().sensor();
+        assert_eq!(frame.dimensions(), (info.width, info.height));
+        assert_eq!(
+            frame.as_raw(),
+            &socket,
+            "PNG pixels differ from the socket's at {exposure_us} µs"
+        );
+        // Real 12-bit data, lit: well above the 64 DN offset, below 4096, and noisy.
+        let max = *socket.iter().max().unwrap();
+        let min = *socket.iter().min().unwrap();
+        assert!(max <= 4095 && min > 64 + 100 && max > min, "{min}…{max} at {exposure_us} µs");
+    }
+    // A socket that is not there is the program's clear failure, not an empty frame.
+    let mut cfg = CommandCameraConfig::new(format!(
+        "python3 '{}' --socket '{}' --exposure-us {{exposure_us}} --out {{out}}",
+        script.display(),
+        tmp.path().join("absent.sock").display()
+    ));
+    cfg.settings.max_dn = 4095;
+    let e = Camera::command(cfg).unwrap().capture(1000).await.unwrap_err();
+    assert!(
+        matches!(e, CameraError::Failed { .. }) && e.to_string().contains("absent.sock"),
+        "{e}"
+    );
+    sim.shutdown();
+}
