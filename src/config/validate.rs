@@ -5,6 +5,7 @@
 use gonio_protocol::table::x_series;
 
 use super::types::{AxisConfig, AxisMode, CameraBackend, Coordinate, RigConfig, SimNoise};
+use crate::camera::{CameraError, CommandCameraConfig};
 
 /// The servo's Profile Velocity ceiling (Velocity Limit, control table 44) and the Profile
 /// Acceleration register's range (control table 108).
@@ -121,15 +122,7 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
             ),
         ));
     }
-    match (&c.camera.backend, &c.camera.command) {
-        (CameraBackend::Command, None) => {
-            return Err(bad("camera.command", "backend \"command\" needs a command line"));
-        }
-        (CameraBackend::Command, Some(cmd)) if !cmd.contains("{out}") => {
-            return Err(bad("camera.command", "must contain the {out} placeholder"));
-        }
-        _ => {}
-    }
+    validate_camera_device(c)?;
 
     positive("sample.size_mm", c.sample.size_mm)?;
     in_range("sample.white_reference_albedo", c.sample.white_reference_albedo, 1e-3, 1.0)?;
@@ -141,6 +134,30 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
         in_range("sim.noise", l, 0.0, 1e3)?;
     }
     Ok(())
+}
+
+/// The command backend's part of `[camera]`: the command line (for `backend = "command"`) and
+/// every setting, checked by the camera's own rules (`CommandCameraConfig::check`).
+fn validate_camera_device(c: &RigConfig) -> Result<(), Invalid> {
+    let named = |e: CameraError| match e {
+        CameraError::BadConfig { field, reason } => bad(format!("camera.{field}"), reason),
+        CameraError::BadCommand(reason) => bad("camera.command", reason),
+        other => bad("camera", other.to_string()),
+    };
+    match (&c.camera.backend, &c.camera.command) {
+        (CameraBackend::Command, None) => {
+            Err(bad("camera.command", "backend \"command\" needs a command line"))
+        }
+        (CameraBackend::Command, Some(cmd)) if !cmd.contains("{out}") => {
+            Err(bad("camera.command", "must contain the {out} placeholder"))
+        }
+        (CameraBackend::Command, Some(cmd)) => {
+            let device =
+                CommandCameraConfig { command: cmd.clone(), settings: c.camera.device.clone() };
+            device.check().map_err(named)
+        }
+        (CameraBackend::Sim, _) => c.camera.device.check().map_err(named),
+    }
 }
 
 fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {

@@ -36,6 +36,10 @@ pub struct Calibration {
     pub white_pose: Pose,
     /// Exposures of the white bracket, µs.
     pub exposures_us: Vec<u32>,
+    /// Rig time per frame beyond its exposure measured with the white reference, seconds
+    /// (readout, transfer, a command camera's program); 0 in files written before it was kept.
+    #[serde(default)]
+    pub frame_overhead_s: f64,
     /// Wall-clock time of the calibration, seconds since the Unix epoch.
     pub when_unix_s: f64,
 }
@@ -59,15 +63,21 @@ pub enum CalibrationError {
 
 impl Calibration {
     /// Builds the calibration from a white-reference measurement taken at `white_pose` (actual
-    /// angles). Refuses measurements flagged saturated, under the noise floor or with too few
-    /// frames, non-positive rates, grazing θw and albedos outside (0, 1].
+    /// angles). Refuses measurements flagged saturated, under the noise floor, with too few
+    /// frames, clipped or nonlinear (a white reference the data do not trust would scale the
+    /// whole run), non-positive rates, grazing θw and albedos outside (0, 1].
     pub fn from_white(
         white: &PoseMeasurement,
         white_pose: Pose,
         albedo: [f64; 3],
         albedo_std: [f64; 3],
     ) -> Result<Self, CalibrationError> {
-        let bad_flags = white.flags & (flags::SATURATED | flags::UNDER_NOISE | flags::FEW_FRAMES);
+        let refused = flags::SATURATED
+            | flags::UNDER_NOISE
+            | flags::FEW_FRAMES
+            | flags::CLIPPED
+            | flags::NONLINEAR;
+        let bad_flags = white.flags & refused;
         if bad_flags != 0 {
             return Err(CalibrationError::BadWhite(describe_flags(bad_flags)));
         }
@@ -108,6 +118,7 @@ impl Calibration {
             albedo_std,
             white_pose,
             exposures_us: white.exposures_us.clone(),
+            frame_overhead_s: white.frame_overhead_s,
             when_unix_s,
         })
     }
@@ -177,6 +188,15 @@ pub fn describe_flags(bits: u32) -> String {
         (flags::UNDER_NOISE, "under the noise floor even at the longest exposure"),
         (flags::OCCLUDED, "light occluded"),
         (flags::POSITION_WARNING, "position warning"),
+        (
+            flags::CLIPPED,
+            "pixels piled up at one value below the configured full scale (clipped: is [camera] \
+             max_dn too high, e.g. 65535 for 12-bit data?)",
+        ),
+        (
+            flags::NONLINEAR,
+            "the bracket's frames disagree beyond their noise (nonlinear or clipped response)",
+        ),
     ];
     let parts: Vec<&str> = names.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
     if parts.is_empty() {
@@ -202,6 +222,7 @@ mod tests {
             valid_frames: [2; 3],
             patch_spread: [0.0; 3],
             frame_states: Vec::new(),
+            frame_overhead_s: 0.02,
             rig_time: Duration::ZERO,
         }
     }
@@ -281,6 +302,14 @@ mod tests {
             matches!(e, Err(CalibrationError::BadWhite(ref m)) if m.contains("saturated")),
             "{e:?}"
         );
+        for (flag, says) in [(flags::CLIPPED, "max_dn"), (flags::NONLINEAR, "nonlinear")] {
+            let e =
+                Calibration::from_white(&white([1.0; 3], [0.1; 3], flag), p, [0.99; 3], [0.0; 3]);
+            assert!(
+                matches!(e, Err(CalibrationError::BadWhite(ref m)) if m.contains(says)),
+                "{e:?}"
+            );
+        }
         let e =
             Calibration::from_white(&white([1.0, 0.0, 1.0], [0.1; 3], 0), p, [0.99; 3], [0.0; 3]);
         assert!(

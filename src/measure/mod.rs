@@ -6,6 +6,7 @@
 pub mod bracket;
 pub mod calibration;
 pub mod dark;
+pub mod datacheck;
 mod driver;
 pub mod hdr;
 pub mod noise;
@@ -45,7 +46,7 @@ pub struct PoseMeasurement {
     pub signal_rate: [f64; 3],
     /// Standard error of `signal_rate` from sensor noise (see `hdr::merge`), DN/s.
     pub std: [f64; 3],
-    /// Bits of `crate::sample::flags` (FEW_FRAMES, SATURATED, UNDER_NOISE).
+    /// Bits of `crate::sample::flags` (FEW_FRAMES, SATURATED, UNDER_NOISE, CLIPPED, NONLINEAR).
     pub flags: u32,
     /// Exposures of the lit frames, ascending, µs.
     pub exposures_us: Vec<u32>,
@@ -59,6 +60,9 @@ pub struct PoseMeasurement {
     pub patch_spread: [f64; 3],
     /// Per lit frame: exposure (µs) and per-channel state, ascending by exposure.
     pub frame_states: Vec<(u32, [FrameState; 3])>,
+    /// Rig time per frame (lit or dark) beyond its exposure, measured: readout, transfer, a
+    /// command camera's program start-up. Seconds, mean over this measurement's frames.
+    pub frame_overhead_s: f64,
     /// Rig time the measurement took (exposures, dark frames, light switching).
     pub rig_time: Duration,
 }

@@ -11,12 +11,12 @@ use std::path::{Path, PathBuf};
 const LAYERS: &[&str] = &[
     "pose",
     "sample",
+    "camera",
     "config",
     "motion",
     "kinematics",
     "sim_spec",
     "bus",
-    "camera",
     "control",
     "measure",
     "rig",
