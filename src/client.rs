@@ -177,7 +177,7 @@ impl Client {
         self.get_json(&format!("/v1/jobs/{}", path_segment(id)))
     }
 
-    /// `POST /v1/jobs/{id}/pause|resume|abort`.
+    /// `POST /v1/jobs/{id}/pause|resume|abort|continue`.
     pub fn control(&self, id: &str, verb: ControlVerb) -> Result<JobView, ClientError> {
         self.post_json(&format!("/v1/jobs/{}/{}", path_segment(id), verb.as_str()), None)
     }
@@ -224,6 +224,8 @@ pub enum ControlVerb {
     Pause,
     Resume,
     Abort,
+    /// The operator did the step the job waits for (`waiting_for_operator`).
+    Continue,
 }
 
 impl ControlVerb {
@@ -232,6 +234,7 @@ impl ControlVerb {
             ControlVerb::Pause => "pause",
             ControlVerb::Resume => "resume",
             ControlVerb::Abort => "abort",
+            ControlVerb::Continue => "continue",
         }
     }
 }

@@ -15,6 +15,7 @@ pub mod fit;
 pub mod kinematics;
 pub mod measure;
 pub mod motion;
+pub mod operator;
 pub mod plan;
 pub mod pose;
 pub mod rig;

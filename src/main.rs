@@ -27,6 +27,8 @@ enum Command {
     Plan(cli::plan::Args),
     /// Capture a plan into a run file, in the foreground.
     Capture(cli::capture::Args),
+    /// Measure the white reference into a calibration file (for capture --calibration).
+    Calibrate(cli::calibrate::Args),
     /// Run the daemon that owns the rig and serves the HTTP API.
     Daemon(cli::daemon::Args),
     /// Queue a capture job on the daemon (a plan file or a strategy).
@@ -41,6 +43,8 @@ enum Command {
     Resume(cli::remote::JobArgs),
     /// Abort a daemon job (motion stopped; the run stays resumable).
     Abort(cli::remote::JobArgs),
+    /// Tell a daemon job waiting for the operator that the step is done.
+    Continue(cli::remote::JobArgs),
     /// Stop all motion on the daemon's rig now.
     Estop(cli::remote::EstopArgs),
     /// Run the whole pipeline on the built-in simulated rig.
@@ -104,6 +108,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(a) => cli::sim::run(a),
         Command::Plan(a) => cli::plan::run(a),
         Command::Capture(a) => cli::capture::run(a),
+        Command::Calibrate(a) => cli::calibrate::run(a),
         Command::Daemon(a) => cli::daemon::run(a),
         Command::Submit(a) => cli::remote::submit(a),
         Command::Jobs(a) => cli::remote::jobs(a),
@@ -111,6 +116,7 @@ fn main() -> std::process::ExitCode {
         Command::Pause(a) => cli::remote::pause(a),
         Command::Resume(a) => cli::remote::resume(a),
         Command::Abort(a) => cli::remote::abort(a),
+        Command::Continue(a) => cli::remote::continue_job(a),
         Command::Estop(a) => cli::remote::estop(a),
         Command::Demo(a) => cli::demo::run(a),
         Command::Export(a) => cli::export::run(a),

@@ -1,13 +1,17 @@
 //! `gonio capture`: capture a plan into a run file in the foreground, with a progress bar.
-//! Ctrl-C (or SIGTERM) stops motion and leaves the run resumable (`--resume`). Thin: the work is
-//! `gonio::engine::capture`; this file parses arguments, shows progress and reports.
+//! Ctrl-C (or SIGTERM) stops motion and leaves the run resumable (`--resume`); operator steps
+//! are asked on the terminal (the simulated rig mounts through its API). Thin: the work is
+//! `gonio::engine::capture_with`; this file parses arguments, shows progress and reports.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 
 use gonio::config::RigConfig;
-use gonio::engine::{self, CaptureJob, Event, JobControl, Summary};
+use gonio::engine::{
+    self, CaptureJob, Event, JobControl, Outcome, Setup, StoredCalibration, Summary,
+};
+use gonio::operator::{Operator, Terminal};
 use gonio::plan::{Plan, Planner};
 use gonio::rig::Rig;
 
@@ -31,6 +35,14 @@ pub struct Args {
     /// No progress bar (for logs and scripts); a line per 10 % instead.
     #[arg(long)]
     pub quiet: bool,
+    /// A stored calibration (`gonio calibrate --out FILE`) to use instead of measuring the
+    /// white reference; refused when the config's fingerprint differs or it is too old.
+    #[arg(long, value_name = "FILE")]
+    pub calibration: Option<PathBuf>,
+    /// Ask for the operator steps on the terminal even on the simulated rig (a rehearsal of
+    /// the hardware procedure); the simulator then mounts nothing itself.
+    #[arg(long)]
+    pub ask_operator: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -57,11 +69,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     });
     let estimate = plan.estimate.clone();
     let adaptive = matches!(plan.strategy, gonio::plan::StrategySpec::Adaptive(_));
+    let calibration = match &args.calibration {
+        Some(p) => Some(StoredCalibration::load(p)?),
+        None => None,
+    };
     let job = CaptureJob { plan, out: args.out.clone(), label, resume: args.resume };
-    let summary = run_job(&config, &job, args.quiet)?;
+    let how = How { calibration: calibration.as_ref(), ask_operator: args.ask_operator };
+    let summary = run_job(&config, &job, &how, args.quiet)?;
     print_summary(&summary, &args.out);
     // The plan's estimate is of a fresh, whole run of its poses: compare only that.
-    let whole = !args.resume && !adaptive && summary.outcome == "completed";
+    let whole = !args.resume && !adaptive && summary.outcome == Outcome::Completed;
     if let (Some(e), true) = (estimate, whole && summary.measured_now == summary.total) {
         println!(
             "estimate:   {} in the plan ({:+.2} % against the rig time)",
@@ -69,8 +86,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             100.0 * (e.total_s - summary.rig_time_s) / summary.rig_time_s.max(1e-9)
         );
     }
-    match summary.outcome.as_str() {
-        "completed" => Ok(()),
+    match summary.outcome {
+        Outcome::Completed => Ok(()),
         other => anyhow::bail!(
             "capture {other}: {}/{} poses measured; continue with `gonio capture --resume --out {}`",
             summary.done,
@@ -80,17 +97,46 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
 }
 
-/// Runs one capture job with a progress display and Ctrl-C handling. On the simulated rig the
-/// runtime's clock is paused, so rig time runs as fast as the machine allows (deterministic).
-pub fn run_job(config: &RigConfig, job: &CaptureJob, quiet: bool) -> anyhow::Result<Summary> {
-    let simulated = config.bus.port == "sim";
-    let rt = if simulated {
+/// Where a capture's calibration comes from and who does its operator steps.
+#[derive(Default)]
+pub struct How<'a> {
+    pub calibration: Option<&'a StoredCalibration>,
+    /// Ask at the terminal even on the simulated rig.
+    pub ask_operator: bool,
+}
+
+/// The runtime a capture on `config` runs on: on the simulated rig a paused clock, so rig time
+/// runs as fast as the machine allows (deterministic) — unless a person is asked, whose Enter
+/// comes in real time.
+pub fn runtime(config: &RigConfig, ask_operator: bool) -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(if config.bus.port == "sim" && !ask_operator {
         tokio::runtime::Builder::new_current_thread().enable_all().start_paused(true).build()?
     } else {
         tokio::runtime::Builder::new_multi_thread().enable_all().build()?
-    };
-    rt.block_on(async {
+    })
+}
+
+/// The operator of a capture or calibration: the terminal, or the simulator's API.
+pub fn operator(rig: &Rig, ask_operator: bool) -> Box<dyn Operator> {
+    if rig.sim().is_some() && !ask_operator {
+        engine::default_operator(rig)
+    } else {
+        Box::new(Terminal)
+    }
+}
+
+/// Runs one capture job with a progress display and Ctrl-C handling (which aborts, also while
+/// the operator is asked).
+pub fn run_job(
+    config: &RigConfig,
+    job: &CaptureJob,
+    how: &How<'_>,
+    quiet: bool,
+) -> anyhow::Result<Summary> {
+    let rt = runtime(config, how.ask_operator)?;
+    let result = rt.block_on(async {
         let mut rig = Rig::open(config).await?;
+        let mut op = operator(&rig, how.ask_operator);
         let control = JobControl::new();
         let (tx, rx) = tokio::sync::broadcast::channel(1024);
         let progress = tokio::spawn(show_progress(rx, quiet));
@@ -100,12 +146,16 @@ pub fn run_job(config: &RigConfig, job: &CaptureJob, quiet: bool) -> anyhow::Res
             eprintln!("\ngonio: stopping (motion stopped, the run stays resumable)…");
             stopper.abort();
         });
-        let result = engine::capture(&mut rig, job, &control, &tx).await;
+        let setup = Setup { operator: op.as_mut(), calibration: how.calibration };
+        let result = engine::capture_with(&mut rig, job, setup, &control, &tx).await;
         signals.abort();
         drop(tx);
         let _ = progress.await;
         Ok(result?)
-    })
+    });
+    // A terminal read still waiting for Enter (after Ctrl-C) must not hold the exit.
+    rt.shutdown_background();
+    result
 }
 
 /// Draws the progress bar from the engine's events until the job finishes.
@@ -134,6 +184,11 @@ async fn show_progress(mut rx: tokio::sync::broadcast::Receiver<Event>, quiet: b
                 }
             }
             Ok(Event::Warning { message }) => bar.println(format!("warning: {message}")),
+            Ok(Event::Calibrated { source, .. }) => {
+                if let Some(name) = source.get("name").and_then(serde_json::Value::as_str) {
+                    bar.println(format!("calibration: stored, from {name}"));
+                }
+            }
             Ok(Event::Finished { .. }) => break,
             Ok(_) => {}
             Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}

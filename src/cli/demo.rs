@@ -8,7 +8,7 @@ use anyhow::Context;
 
 use gonio::accuracy;
 use gonio::config::RigConfig;
-use gonio::engine::CaptureJob;
+use gonio::engine::{CaptureJob, Outcome};
 use gonio::fit::{self, ModelChoice};
 use gonio::plan::{GridSpec, Planner, StrategySpec};
 use gonio::store::RunStore;
@@ -69,8 +69,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let job =
         CaptureJob { plan, out: run_path.clone(), label: args.material.clone(), resume: false };
-    let summary = super::capture::run_job(&config, &job, false)?;
-    if summary.outcome != "completed" {
+    let summary = super::capture::run_job(&config, &job, &Default::default(), false)?;
+    if summary.outcome != Outcome::Completed {
         anyhow::bail!(
             "capture {}: {}/{} poses; resume with `gonio capture --resume --plan {} --out {}`",
             summary.outcome,

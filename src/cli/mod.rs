@@ -1,6 +1,7 @@
 //! The command line: one file per verb, each a clap `Args` and a `run`. Thin by design —
 //! every verb calls into the library modules; no logic lives here.
 
+pub mod calibrate;
 pub mod capture;
 pub mod chart;
 pub mod daemon;

@@ -1,5 +1,5 @@
 //! The daemon client verbs — `gonio submit`, `jobs`, `watch`, `pause`, `resume`, `abort`,
-//! `estop` — over `gonio::client`. Thin: parses arguments, calls the API, prints; `watch` draws
+//! `continue`, `estop` — over `gonio::client`. Thin: parses arguments, calls the API, prints; `watch` draws
 //! an indicatif progress bar from the job's server-sent events.
 
 use std::path::PathBuf;
@@ -55,6 +55,10 @@ pub struct SubmitArgs {
     /// Material label stored in the run [default: the name].
     #[arg(long)]
     pub label: Option<String>,
+    /// A stored calibration (`gonio calibrate --out FILE`) for the job instead of measuring:
+    /// the file is read here and sent (the daemon checks it against its rig).
+    #[arg(long, value_name = "FILE")]
+    pub calibration: Option<PathBuf>,
     /// Follow the job with a progress bar after submitting it (as `gonio watch`).
     #[arg(long)]
     pub watch: bool,
@@ -128,7 +132,18 @@ pub fn submit(args: SubmitArgs) -> anyhow::Result<()> {
         (None, Some(kind)) => (None, Some(strategy_spec(kind, &args.params)?)),
         (None, None) => bail!("give --plan FILE or --strategy S"),
     };
-    let req = JobRequest { name: args.name, label: args.label, plan, strategy };
+    let calibration = match &args.calibration {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            Some(
+                serde_json::from_str(&text)
+                    .with_context(|| format!("{} is not JSON", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let req = JobRequest { name: args.name, label: args.label, plan, strategy, calibration };
     let job = client.submit(&req)?;
     println!(
         "job {} queued: {} ({} poses{})",
@@ -210,6 +225,13 @@ fn watch_job(client: &Client, id: &str) -> anyhow::Result<()> {
                 bar.println(format!("warning: {}", d["message"].as_str().unwrap_or_default()))
             }
             "paused" => bar.set_message("paused"),
+            "waiting_for_operator" => {
+                bar.println(format!(
+                    "operator: {} — then `gonio continue {id}`",
+                    d["instruction"].as_str().unwrap_or_default()
+                ));
+                bar.set_message("waiting for the operator");
+            }
             "finished" => bar.set_message(d["outcome"].as_str().unwrap_or_default().to_owned()),
             "lagged" => bar.println(format!("({} events skipped)", num("skipped"))),
             _ => {}
@@ -257,6 +279,10 @@ pub fn resume(args: JobArgs) -> anyhow::Result<()> {
 
 pub fn abort(args: JobArgs) -> anyhow::Result<()> {
     control(args, ControlVerb::Abort)
+}
+
+pub fn continue_job(args: JobArgs) -> anyhow::Result<()> {
+    control(args, ControlVerb::Continue)
 }
 
 pub fn estop(args: EstopArgs) -> anyhow::Result<()> {

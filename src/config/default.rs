@@ -3,7 +3,7 @@
 
 use super::types::{
     AxisConfig, AxisMode, BusConfig, CameraBackend, CameraConfig, Coordinate, LightConfig,
-    RigConfig, SampleConfig, SimConfig, SimNoise,
+    RigConfig, SampleConfig, SimConfig, SimNoise, DEFAULT_CALIBRATION_MAX_AGE_H,
 };
 
 const DEFAULT_CONFIG_TOML: &str = r#"# gonio rig config — the default rig (light arm, camera arm, camera turntable, light).
@@ -91,6 +91,7 @@ exposure_max_us = 2000000.0
 [sample]
 size_mm = 20.0               # edge of the measured square patch
 white_reference_albedo = 0.99
+calibration_max_age_h = 24.0 # oldest stored calibration (`gonio calibrate --out`) a capture uses
 
 [sim]
 material = "red-plastic"     # a preset name or a material file
@@ -155,7 +156,11 @@ pub(super) fn default_rig() -> RigConfig {
             exposure_min_us: 100.0,
             exposure_max_us: 2_000_000.0,
         },
-        sample: SampleConfig { size_mm: 20.0, white_reference_albedo: 0.99 },
+        sample: SampleConfig {
+            size_mm: 20.0,
+            white_reference_albedo: 0.99,
+            calibration_max_age_h: DEFAULT_CALIBRATION_MAX_AGE_H,
+        },
         sim: SimConfig {
             material: "red-plastic".to_string(),
             noise: SimNoise::On,

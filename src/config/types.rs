@@ -215,6 +215,16 @@ pub struct SampleConfig {
     pub size_mm: f64,
     /// Albedo of the white reference (Spectralon-like ≈ 0.99).
     pub white_reference_albedo: f64,
+    /// Oldest stored calibration (`gonio calibrate`) a capture accepts, hours.
+    #[serde(default = "default_calibration_max_age_h")]
+    pub calibration_max_age_h: f64,
+}
+
+/// Default of `[sample] calibration_max_age_h`: a day.
+pub const DEFAULT_CALIBRATION_MAX_AGE_H: f64 = 24.0;
+
+fn default_calibration_max_age_h() -> f64 {
+    DEFAULT_CALIBRATION_MAX_AGE_H
 }
 
 /// Sensor noise of the simulated camera: off, on (default level), or a level (1.0 = default).

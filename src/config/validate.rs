@@ -127,6 +127,7 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
 
     positive("sample.size_mm", c.sample.size_mm)?;
     in_range("sample.white_reference_albedo", c.sample.white_reference_albedo, 1e-3, 1.0)?;
+    positive("sample.calibration_max_age_h", c.sample.calibration_max_age_h)?;
 
     if c.sim.material.trim().is_empty() {
         return Err(bad("sim.material", "must name a preset or a material file"));

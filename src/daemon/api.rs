@@ -101,6 +101,7 @@ pub fn router(app: Arc<App>, token: Token, body_limit: usize) -> Router {
         .route("/v1/jobs/{id}/pause", post(pause))
         .route("/v1/jobs/{id}/resume", post(resume))
         .route("/v1/jobs/{id}/abort", post(abort))
+        .route("/v1/jobs/{id}/continue", post(continue_job))
         .route("/v1/jobs/{id}/events", get(events))
         .route("/v1/estop", post(estop))
         .route("/v1/runs/{id}/export", get(export))
@@ -205,6 +206,14 @@ async fn abort(
     _body: Drained,
 ) -> Result<Response, ApiError> {
     Ok((StatusCode::ACCEPTED, Json(c.app.abort(&id)?)).into_response())
+}
+
+async fn continue_job(
+    State(c): State<Ctx>,
+    Path(id): Path<String>,
+    _body: Drained,
+) -> Result<Response, ApiError> {
+    Ok((StatusCode::ACCEPTED, Json(c.app.continue_job(&id)?)).into_response())
 }
 
 async fn estop(State(c): State<Ctx>, _body: Drained) -> Json<Value> {

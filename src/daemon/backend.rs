@@ -9,7 +9,8 @@ use futures::future::BoxFuture;
 use serde_json::Value;
 use tokio::sync::broadcast;
 
-use crate::engine::{Event, JobControl};
+use crate::engine::{Event, JobControl, StoredCalibration};
+use crate::operator::Remote;
 
 /// Where a job's poses come from, as the request gave it (still unparsed JSON).
 #[derive(Clone, Debug)]
@@ -51,30 +52,15 @@ pub struct RunRequest {
     pub label: String,
     /// Continue at the first unmeasured plan index of an existing run.
     pub resume: bool,
+    /// A stored calibration to use instead of measuring the white reference.
+    pub calibration: Option<StoredCalibration>,
+    /// The job's operator: its steps wait for `POST /v1/jobs/{id}/continue` (when the backend
+    /// asks a person rather than the simulator).
+    pub operator: Remote,
 }
 
-/// How a capture attempt ended (the engine's `Finished` outcome).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Outcome {
-    Completed,
-    Aborted,
-    /// Signal or e-stop: motion stopped, run resumable.
-    Stopped,
-    Failed,
-}
-
-impl Outcome {
-    /// The engine's word for it.
-    pub fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "completed" => Outcome::Completed,
-            "aborted" => Outcome::Aborted,
-            "stopped" => Outcome::Stopped,
-            "failed" => Outcome::Failed,
-            _ => return None,
-        })
-    }
-}
+/// How a capture attempt ended: the engine's outcome.
+pub use crate::engine::Outcome;
 
 /// What a capture attempt reports when it returns.
 #[derive(Clone, Debug)]
@@ -108,6 +94,12 @@ impl ExportFormat {
 pub trait Backend: Send + Sync + 'static {
     /// Parses and checks a job's plan (reachability included) without moving anything.
     fn prepare(&self, source: &PlanSource) -> Result<Prepared, PrepareError>;
+
+    /// Checks a job's stored calibration against the rig (fingerprint, age); the error says
+    /// why it is refused. The engine checks it again when the job starts.
+    fn check_calibration(&self, _calibration: &StoredCalibration) -> Result<(), String> {
+        Ok(())
+    }
 
     /// Runs one capture attempt to its end, sending engine events to `events`. `Err` is a
     /// failure before or outside the engine's own `Finished` report (e.g. the rig would not

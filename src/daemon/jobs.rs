@@ -8,6 +8,8 @@ use std::sync::Mutex;
 use rusqlite::{params, Connection, OptionalExtension};
 use serde::{Deserialize, Serialize};
 
+use crate::engine::StoredCalibration;
+
 /// Where a job is in its life.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -18,6 +20,9 @@ pub enum JobState {
     Running,
     /// Paused by request; the rig is held by the job.
     Paused,
+    /// Waits for the operator's step (`operator` in the view says which): the light is off,
+    /// nothing moves; `continue` goes on, `abort` stops.
+    WaitingForOperator,
     /// Every plan index is measured.
     Completed,
     /// Stopped by request (`abort`); the run stays resumable.
@@ -31,7 +36,10 @@ pub enum JobState {
 impl JobState {
     /// True for states after which nothing happens until someone asks.
     pub fn is_final(self) -> bool {
-        !matches!(self, JobState::Queued | JobState::Running | JobState::Paused)
+        !matches!(
+            self,
+            JobState::Queued | JobState::Running | JobState::Paused | JobState::WaitingForOperator
+        )
     }
 
     /// True when `resume` continues the job from its run store.
@@ -45,6 +53,7 @@ impl JobState {
             JobState::Queued => "queued",
             JobState::Running => "running",
             JobState::Paused => "paused",
+            JobState::WaitingForOperator => "waiting_for_operator",
             JobState::Completed => "completed",
             JobState::Aborted => "aborted",
             JobState::Failed => "failed",
@@ -57,6 +66,7 @@ impl JobState {
             "queued" => JobState::Queued,
             "running" => JobState::Running,
             "paused" => JobState::Paused,
+            "waiting_for_operator" => JobState::WaitingForOperator,
             "completed" => JobState::Completed,
             "aborted" => JobState::Aborted,
             "failed" => JobState::Failed,
@@ -100,6 +110,9 @@ pub struct JobView {
     /// Position in the queue (0 = next), when queued.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub queue_position: Option<usize>,
+    /// The step and instruction the job waits for, when `waiting_for_operator`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub operator: Option<crate::operator::Waiting>,
 }
 
 /// The body of `POST /v1/jobs`: exactly one of `plan` (a plan document) or `strategy` (a
@@ -116,6 +129,10 @@ pub struct JobRequest {
     pub plan: Option<serde_json::Value>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub strategy: Option<serde_json::Value>,
+    /// A stored calibration (`gonio calibrate --out`) to use instead of measuring: a path on the
+    /// daemon's machine, or the calibration file's JSON itself.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<serde_json::Value>,
 }
 
 /// Checks an output name; the error says what is wrong with it.
@@ -139,6 +156,8 @@ pub struct JobRecord {
     pub view: JobView,
     /// The resolved plan document (JSON), so a resume measures the same poses.
     pub plan: serde_json::Value,
+    /// The stored calibration the job uses (checked at submit), kept for its resumes.
+    pub calibration: Option<StoredCalibration>,
 }
 
 /// Errors of the job store (I/O or SQLite), with the file named.
@@ -171,8 +190,12 @@ CREATE TABLE IF NOT EXISTS jobs (
     attempts INTEGER NOT NULL,
     created_unix_s INTEGER NOT NULL,
     updated_unix_s INTEGER NOT NULL,
-    plan TEXT NOT NULL
+    plan TEXT NOT NULL,
+    calibration TEXT
 );";
+
+/// Job stores made before jobs could carry a stored calibration lack its column.
+const ADD_CALIBRATION: &str = "ALTER TABLE jobs ADD COLUMN calibration TEXT";
 
 /// Seconds since the Unix epoch (0 if the clock is before it).
 pub fn unix_now() -> u64 {
@@ -191,6 +214,9 @@ impl JobDb {
         conn.pragma_update(None, "synchronous", "FULL").map_err(sql)?;
         conn.busy_timeout(std::time::Duration::from_secs(2)).map_err(sql)?;
         conn.execute_batch(SCHEMA).map_err(sql)?;
+        if conn.prepare("SELECT calibration FROM jobs LIMIT 0").is_err() {
+            conn.execute_batch(ADD_CALIBRATION).map_err(sql)?;
+        }
         Ok(Self { path: path.to_owned(), conn: Mutex::new(conn) })
     }
 
@@ -220,8 +246,8 @@ impl JobDb {
         let conn = self.lock();
         conn.execute(
             "INSERT INTO jobs (seq, name, label, state, done, total, estimate_rig_s, rig_time_s,
-                wall_time_s, message, attempts, created_unix_s, updated_unix_s, plan)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
+                wall_time_s, message, attempts, created_unix_s, updated_unix_s, plan, calibration)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
             params![
                 rec.seq as i64,
                 v.name,
@@ -237,6 +263,7 @@ impl JobDb {
                 v.created_unix_s as i64,
                 v.updated_unix_s as i64,
                 rec.plan.to_string(),
+                rec.calibration.as_ref().map(stored_json),
             ],
         )
         .map_err(|e| self.err(e))?;
@@ -271,7 +298,8 @@ impl JobDb {
         let mut stmt = conn
             .prepare(
                 "SELECT seq, name, label, state, done, total, estimate_rig_s, rig_time_s,
-                    wall_time_s, message, attempts, created_unix_s, updated_unix_s, plan
+                    wall_time_s, message, attempts, created_unix_s, updated_unix_s, plan,
+                    calibration
                  FROM jobs ORDER BY seq",
             )
             .map_err(|e| self.err(e))?;
@@ -292,6 +320,7 @@ impl JobDb {
                     r.get::<_, i64>(11)?,
                     r.get::<_, i64>(12)?,
                     r.get::<_, String>(13)?,
+                    r.get::<_, Option<String>>(14)?,
                 ))
             })
             .map_err(|e| self.err(e))?;
@@ -312,6 +341,7 @@ impl JobDb {
                 c,
                 u,
                 plan,
+                calibration,
             ) = row.map_err(|e| self.err(e))?;
             let id = seq.to_string();
             let corrupt = |what: String| JobDbError::Corrupt {
@@ -322,9 +352,13 @@ impl JobDb {
             let state = JobState::parse(&state)
                 .ok_or_else(|| corrupt(format!("unknown state {state:?}")))?;
             let plan = serde_json::from_str(&plan).map_err(|e| corrupt(format!("plan: {e}")))?;
+            let calibration = calibration
+                .map(|t| stored_from_json(&t).map_err(|e| corrupt(format!("calibration: {e}"))))
+                .transpose()?;
             out.push(JobRecord {
                 seq: seq as u64,
                 plan,
+                calibration,
                 view: JobView {
                     id,
                     name,
@@ -340,11 +374,23 @@ impl JobDb {
                     created_unix_s: c.max(0) as u64,
                     updated_unix_s: u.max(0) as u64,
                     queue_position: None,
+                    operator: None,
                 },
             });
         }
         Ok(out)
     }
+}
+
+/// A job's stored calibration as `jobs.db` keeps it: its name and the whole file.
+fn stored_json(c: &StoredCalibration) -> String {
+    serde_json::json!({"name": c.name, "file": c.file}).to_string()
+}
+
+fn stored_from_json(text: &str) -> Result<StoredCalibration, String> {
+    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let name = v["name"].as_str().ok_or("no `name`")?.to_string();
+    StoredCalibration::from_value(name, v["file"].clone()).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
@@ -367,6 +413,7 @@ mod tests {
             created_unix_s: 10,
             updated_unix_s: 10,
             queue_position: None,
+            operator: None,
         }
     }
 
@@ -379,7 +426,7 @@ mod tests {
             assert_eq!(db.next_seq().unwrap(), 1);
             let plan = serde_json::json!({"poses": [1, 2, 3]});
             let mut v = view("a", JobState::Queued);
-            db.insert(&JobRecord { seq: 1, view: v.clone(), plan }).unwrap();
+            db.insert(&JobRecord { seq: 1, view: v.clone(), plan, calibration: None }).unwrap();
             v.state = JobState::Running;
             v.done = 3;
             v.message = Some("x".into());
@@ -409,8 +456,20 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let db = JobDb::open(&dir.path().join("jobs.db")).unwrap();
         let plan = serde_json::json!({});
-        db.insert(&JobRecord { seq: 1, view: view("a", JobState::Queued), plan: plan.clone() })
-            .unwrap();
-        assert!(db.insert(&JobRecord { seq: 2, view: view("a", JobState::Queued), plan }).is_err());
+        db.insert(&JobRecord {
+            seq: 1,
+            view: view("a", JobState::Queued),
+            plan: plan.clone(),
+            calibration: None,
+        })
+        .unwrap();
+        assert!(db
+            .insert(&JobRecord {
+                seq: 2,
+                view: view("a", JobState::Queued),
+                plan,
+                calibration: None,
+            })
+            .is_err());
     }
 }

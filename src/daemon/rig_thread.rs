@@ -13,7 +13,8 @@ use serde_json::{json, Value};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
 use crate::config::RigConfig;
-use crate::engine::{self, CaptureJob, Event, JobControl, Summary};
+use crate::engine::{self, CaptureJob, Event, JobControl, Setup, StoredCalibration, Summary};
+use crate::operator::Operator;
 use crate::rig::{Rig, RigStatus};
 
 /// How the simulated rig's clock runs (ignored for hardware).
@@ -30,6 +31,9 @@ pub enum SimClock {
 pub enum RigCmd {
     Capture {
         job: Box<CaptureJob>,
+        /// Who does the operator steps; `None`: the engine's default (the simulator's API).
+        operator: Option<Box<dyn Operator>>,
+        calibration: Option<StoredCalibration>,
         control: JobControl,
         events: broadcast::Sender<Event>,
         reply: oneshot::Sender<Result<Summary, String>>,
@@ -115,9 +119,12 @@ async fn run(
     }
     while let Some(cmd) = rx.recv().await {
         match cmd {
-            RigCmd::Capture { job, control, events, reply } => {
+            RigCmd::Capture { job, operator, calibration, control, events, reply } => {
                 busy.store(true, Ordering::SeqCst);
-                let r = engine::capture(&mut rig, &job, &control, &events).await;
+                let mut operator = operator.unwrap_or_else(|| engine::default_operator(&rig));
+                let setup =
+                    Setup { operator: operator.as_mut(), calibration: calibration.as_ref() };
+                let r = engine::capture_with(&mut rig, &job, setup, &control, &events).await;
                 busy.store(false, Ordering::SeqCst);
                 drop(events); // the daemon's forwarder ends when every sender is gone
                 let _ = reply.send(r.map_err(|e| e.to_string()));

@@ -18,7 +18,8 @@ use super::backend::{
 pub use super::rig_thread::SimClock;
 use super::rig_thread::{self, RigCmd, RigThread};
 use crate::config::RigConfig;
-use crate::engine::{CaptureJob, Event, JobControl};
+use crate::engine::{CaptureJob, Event, JobControl, StoredCalibration};
+use crate::operator::Operator;
 use crate::plan::{Plan, Planner, StrategySpec};
 use crate::store::RunStore;
 
@@ -34,9 +35,13 @@ const REFRESH_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// The real instrument: the rig on its own thread and a planner for its config.
 pub struct EngineBackend {
+    config: RigConfig,
     planner: Planner,
     rig: RigThread,
     last_refresh: Mutex<Option<Instant>>,
+    /// Operator steps wait for `continue` (hardware; a simulated rig when asked), rather than
+    /// the simulator mounting through its API.
+    ask_operator: bool,
 }
 
 impl EngineBackend {
@@ -44,8 +49,17 @@ impl EngineBackend {
     /// with `clock`). Nothing moves.
     pub async fn open(config: RigConfig, clock: SimClock) -> Result<Self, OpenError> {
         let planner = Planner::new(&config);
-        let rig = rig_thread::start(config, clock).await.map_err(OpenError)?;
-        Ok(Self { planner, rig, last_refresh: Mutex::new(None) })
+        let ask_operator = config.bus.port != "sim";
+        let rig = rig_thread::start(config.clone(), clock).await.map_err(OpenError)?;
+        Ok(Self { config, planner, rig, last_refresh: Mutex::new(None), ask_operator })
+    }
+
+    /// On a simulated rig: the jobs' operator steps wait for `continue` as on hardware (the
+    /// simulator does not mount the white reference itself), so a test or a rehearsal plays
+    /// the operator. Hardware always asks.
+    pub fn asking_the_operator(mut self) -> Self {
+        self.ask_operator = true;
+        self
     }
 
     /// The in-process simulator behind a simulated rig (its ground truth), if any.
@@ -138,9 +152,13 @@ impl Backend for EngineBackend {
                 label: req.label.clone(),
                 resume: req.resume && req.out.exists(),
             };
+            let operator =
+                self.ask_operator.then(|| Box::new(req.operator.clone()) as Box<dyn Operator>);
             let (reply, rx) = oneshot::channel();
             let cmd = RigCmd::Capture {
                 job: Box::new(job),
+                operator,
+                calibration: req.calibration.clone(),
                 control: control.clone(),
                 events: events.clone(),
                 reply,
@@ -148,17 +166,19 @@ impl Backend for EngineBackend {
             self.rig.tx.send(cmd).map_err(|_| "the rig thread has stopped".to_owned())?;
             let s =
                 rx.await.map_err(|_| "the rig thread stopped during the capture".to_owned())??;
-            let outcome = Outcome::parse(&s.outcome).unwrap_or(Outcome::Failed);
             Ok(RunSummary {
-                outcome,
+                outcome: s.outcome,
                 done: s.done,
                 total: s.total,
                 rig_time_s: s.rig_time_s,
                 wall_time_s: s.wall_time_s,
-                message: (outcome == Outcome::Failed)
-                    .then(|| format!("engine outcome {:?}", s.outcome)),
+                message: (s.outcome == Outcome::Failed).then(|| "the engine failed".to_owned()),
             })
         })
+    }
+
+    fn check_calibration(&self, calibration: &StoredCalibration) -> Result<(), String> {
+        calibration.check(&self.config, crate::engine::unix_now_s()).map_err(|e| e.to_string())
     }
 
     fn status(&self) -> BoxFuture<'_, Result<Option<Value>, String>> {

@@ -16,7 +16,8 @@ use super::hub::Hub;
 use super::jobs::{
     check_name, unix_now, JobDb, JobDbError, JobRecord, JobRequest, JobState, JobView,
 };
-use crate::engine::JobControl;
+use crate::engine::{JobControl, StoredCalibration};
+use crate::operator::Remote;
 
 /// How long an idle e-stop waits for the axes to come to rest before it answers.
 const ESTOP_SETTLE: std::time::Duration = std::time::Duration::from_secs(1);
@@ -50,6 +51,8 @@ pub(super) struct Running {
     pub(super) control: JobControl,
     /// Set by e-stop or a signal: the reason the job is interrupted rather than aborted.
     pub(super) stop_reason: Option<String>,
+    /// The job's operator, which `continue` tells that the step is done.
+    pub(super) operator: Remote,
 }
 
 #[derive(Default)]
@@ -186,6 +189,10 @@ impl App {
                 ))
             }
         };
+        let calibration = match req.calibration {
+            Some(c) => Some(self.stored_calibration(c).await?),
+            None => None,
+        };
         self.check_name_free(&req.name)?;
         let app = self.clone();
         let prepared = tokio::task::spawn_blocking(move || app.backend.prepare(&source))
@@ -210,8 +217,9 @@ impl App {
             created_unix_s: now,
             updated_unix_s: now,
             queue_position: None,
+            operator: None,
         };
-        let rec = JobRecord { seq, view, plan: prepared.plan };
+        let rec = JobRecord { seq, view, plan: prepared.plan, calibration };
         self.db.insert(&rec)?;
         jobs.map.insert(seq, Entry { rec, hub: Arc::new(Hub::new()), resume: false });
         jobs.queue.push_back(seq);
@@ -219,6 +227,32 @@ impl App {
         drop(jobs);
         self.wake.notify_one();
         Ok(v)
+    }
+
+    /// A job's `calibration` field (a path on this machine, or the file's JSON), read and
+    /// checked against the rig; refused with the reason (422).
+    async fn stored_calibration(
+        self: &Arc<Self>,
+        given: Value,
+    ) -> Result<StoredCalibration, JobError> {
+        let bad = |e: String| JobError::BadRequest(format!("`calibration`: {e}"));
+        let app = self.clone();
+        tokio::task::spawn_blocking(move || {
+            let stored = match given {
+                Value::String(path) => StoredCalibration::load(Path::new(&path)),
+                v @ Value::Object(_) => StoredCalibration::from_value("inline".into(), v),
+                other => {
+                    return Err(bad(format!(
+                        "expected a path on the daemon's machine or the calibration file's JSON, got {other}"
+                    )))
+                }
+            }
+            .map_err(|e| bad(e.to_string()))?;
+            app.backend.check_calibration(&stored).map_err(bad)?;
+            Ok(stored)
+        })
+        .await
+        .map_err(|e| bad(e.to_string()))?
     }
 
     fn check_name_free(&self, name: &str) -> Result<(), JobError> {
@@ -317,7 +351,7 @@ impl App {
         let state =
             jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?.rec.view.state;
         match state {
-            JobState::Running | JobState::Paused => {
+            JobState::Running | JobState::Paused | JobState::WaitingForOperator => {
                 if let Some(c) = self.running_control(&jobs, seq) {
                     c.abort();
                 }
@@ -333,6 +367,24 @@ impl App {
             }
             s => Err(JobError::Conflict(format!("job {id} is {s}; nothing to abort"))),
         }
+    }
+
+    /// Tells the job's operator that the step it waits for is done; refused (409) unless the
+    /// job is `waiting_for_operator`.
+    pub fn continue_job(&self, id: &str) -> Result<JobView, JobError> {
+        let seq = parse_id(id)?;
+        let jobs = self.lock();
+        let e = jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?;
+        let state = e.rec.view.state;
+        let running = jobs.running.as_ref().filter(|r| r.seq == seq);
+        let proceeded = state == JobState::WaitingForOperator
+            && running.is_some_and(|r| r.operator.proceed().is_ok());
+        if !proceeded {
+            return Err(JobError::Conflict(format!(
+                "job {id} is {state}, not waiting_for_operator: there is no operator step to continue"
+            )));
+        }
+        Ok(Self::view_of(&jobs, e))
     }
 
     /// Stops all motion now: e-stops the running job and holds the queue (queued jobs become

@@ -185,8 +185,14 @@ fn plan(n: usize) -> Value {
 }
 
 fn submit(c: &Client, name: &str, n: usize) -> super::JobView {
-    c.submit(&JobRequest { name: name.into(), label: None, plan: Some(plan(n)), strategy: None })
-        .unwrap()
+    c.submit(&JobRequest {
+        name: name.into(),
+        label: None,
+        plan: Some(plan(n)),
+        strategy: None,
+        calibration: None,
+    })
+    .unwrap()
 }
 
 /// Follows the events to the end; returns (event types, final job state).

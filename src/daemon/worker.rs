@@ -12,6 +12,7 @@ use super::backend::{Outcome, RunRequest, RunSummary};
 use super::jobs::JobState;
 use super::state::{App, Running, Ticket};
 use crate::engine::{Event, JobControl};
+use crate::operator::{Remote, Waiting};
 
 /// Engine → forwarder channel depth. The forwarder only copies into memory, so it keeps up;
 /// if it ever lags, a warning event says how many events were skipped.
@@ -58,19 +59,33 @@ impl App {
                 let mut jobs = self.lock();
                 if let Some(seq) = jobs.queue.pop_front() {
                     let control = JobControl::new();
-                    let (name, label, plan, resume) = {
+                    let operator = Remote::new();
+                    let (name, label, plan, calibration, resume) = {
                         let e = jobs.map.get_mut(&seq)?;
                         e.rec.view.state = JobState::Running;
                         e.rec.view.attempts += 1;
                         e.rec.view.message = None;
+                        e.rec.view.operator = None;
                         let r = e.resume;
                         e.resume = true;
-                        (e.rec.view.name.clone(), e.rec.view.label.clone(), e.rec.plan.clone(), r)
+                        let rec = &e.rec;
+                        (
+                            rec.view.name.clone(),
+                            rec.view.label.clone(),
+                            rec.plan.clone(),
+                            rec.calibration.clone(),
+                            r,
+                        )
                     };
-                    jobs.running =
-                        Some(Running { seq, control: control.clone(), stop_reason: None });
+                    jobs.running = Some(Running {
+                        seq,
+                        control: control.clone(),
+                        stop_reason: None,
+                        operator: operator.clone(),
+                    });
                     let _ = self.commit(&mut jobs, seq);
-                    let req = RunRequest { plan, out: self.run_path(&name), label, resume };
+                    let out = self.run_path(&name);
+                    let req = RunRequest { plan, out, label, resume, calibration, operator };
                     return Some(Ticket { seq, req, control });
                 }
             }
@@ -104,7 +119,16 @@ impl App {
             E::Finished { done, total, rig_time_s, wall_time_s, .. } => {
                 (v.done, v.total) = (*done, *total);
                 (v.rig_time_s, v.wall_time_s) = (Some(*rig_time_s), Some(*wall_time_s));
+                v.operator = None;
                 None
+            }
+            E::WaitingForOperator { step, instruction } => {
+                v.operator = Some(Waiting { step: *step, instruction: instruction.clone() });
+                Some(JobState::WaitingForOperator)
+            }
+            E::OperatorDone { .. } => {
+                v.operator = None;
+                Some(JobState::Running)
             }
             E::Paused => Some(JobState::Paused),
             E::Resumed => Some(JobState::Running),
@@ -125,6 +149,7 @@ impl App {
         let stop_reason = jobs.running.take().filter(|r| r.seq == seq).and_then(|r| r.stop_reason);
         let Some(e) = jobs.map.get_mut(&seq) else { return };
         let v = &mut e.rec.view;
+        v.operator = None;
         let (state, message) = match result {
             Ok(s) => {
                 (v.done, v.total) = (s.done, s.total);

@@ -1,34 +1,99 @@
-//! The white-reference step of a run: mount (simulator) or ask for (hardware) the white
-//! reference, move to the calibration pose, measure it `WHITE_REPEATS` times and combine the
-//! measurements, restore the sample. Owns the step's sequence; the pose and repeats are
-//! `measure::white`'s, the radiometry `measure`'s (`measure_pose`, `Calibration::from_white`).
+//! The white-reference step of a run: ask the operator for the white reference (the
+//! simulator mounts it through its API), move to the calibration pose, measure it
+//! `WHITE_REPEATS` times and combine the measurements, ask for the sample back; and the same
+//! step on its own (`gonio calibrate`). Owns the step's sequence and the waits for the operator
+//! (light off, nothing moving, abort honoured); the pose and repeats are `measure::white`'s, the
+//! radiometry `measure`'s (`measure_pose`, `Calibration::from_white`).
 
-use tokio::sync::watch;
+use tokio::sync::broadcast;
 
-use super::Command;
+use super::{Command, Event, JobControl};
 use crate::measure::{self, BracketPolicy, Calibration, DarkCache, PoseMeasurement};
+use crate::operator::{Operator, Step};
 use crate::rig::{Rig, RigError};
 
 use super::EngineError;
 
-pub use crate::measure::white::{WHITE_POSE, WHITE_PRESET, WHITE_REPEATS};
+pub use crate::measure::white::{WHITE_POSE, WHITE_REPEATS};
 
-/// Measures the white reference and returns the calibration. On the simulator the white
-/// reference is mounted through its API and the sample put back afterwards; on hardware the
-/// user is asked (on stderr/stdin) to place it, and to put the sample back — refused with a
-/// clear error, before anything moves, when stdin is not a terminal. Abort or e-stop
-/// during the move to the white pose stops motion and returns `RigError::Stopped`.
+/// Measures the white reference and returns the calibration: the operator mounts it (asked
+/// with the light off and nothing moving), the rig measures it at `WHITE_POSE`, the operator
+/// puts the sample back. An operator that acts at once (the simulator) also puts the sample
+/// back after a failed measurement; a person is not kept waiting for a failed job. Abort or
+/// e-stop during a wait or the move stops motion and returns `RigError::Stopped`.
 pub async fn white_reference(
     rig: &mut Rig,
     policy: &BracketPolicy,
     darks: &mut DarkCache,
-    control: &watch::Receiver<Command>,
+    control: &JobControl,
+    events: &broadcast::Sender<Event>,
+    operator: &mut dyn Operator,
 ) -> Result<Calibration, EngineError> {
     let albedo = rig.config().sample.white_reference_albedo;
-    swap_white(rig, true)?;
+    ask(rig, operator, Step::MountWhiteReference, control, events).await?;
     let result = measure_white(rig, policy, darks, albedo, control).await;
-    swap_white(rig, false)?;
+    if result.is_ok() || operator.immediate() {
+        ask(rig, operator, Step::MountSample, control, events).await?;
+    }
     result
+}
+
+/// `gonio calibrate`: the white-reference step on its own, on a rig opened for it. Refused
+/// before anything moves when `operator` cannot perform the steps; the light is off after.
+pub async fn calibrate(
+    rig: &mut Rig,
+    operator: &mut dyn Operator,
+    control: &JobControl,
+    events: &broadcast::Sender<Event>,
+) -> Result<Calibration, EngineError> {
+    operator.ready(Step::MountWhiteReference)?;
+    rig.prepare(true).await?;
+    let policy = BracketPolicy::default();
+    let mut darks = DarkCache::default();
+    let result = white_reference(rig, &policy, &mut darks, control, events, operator).await;
+    if result.is_err() {
+        if let Err(e) = rig.stop_motion().await {
+            tracing::warn!("could not stop motion after an error: {e}");
+        }
+    }
+    let off = light_off(rig).await;
+    let cal = result?;
+    off?;
+    Ok(cal)
+}
+
+/// Asks `operator` to do `step` and waits — light off, no motion command sent — until it is
+/// done, or the job is aborted or e-stopped (`RigError::Stopped`).
+async fn ask(
+    rig: &mut Rig,
+    operator: &mut dyn Operator,
+    step: Step,
+    control: &JobControl,
+    events: &broadcast::Sender<Event>,
+) -> Result<(), EngineError> {
+    let mut rx = control.subscribe();
+    if matches!(*rx.borrow(), Command::Abort | Command::EStop) {
+        return Err(RigError::Stopped.into());
+    }
+    light_off(rig).await?;
+    let _ = events
+        .send(Event::WaitingForOperator { step, instruction: step.instruction().to_string() });
+    tokio::select! {
+        r = operator.perform(step) => r?,
+        _ = rx.wait_for(|c| matches!(c, Command::Abort | Command::EStop)) => {
+            return Err(RigError::Stopped.into());
+        }
+    }
+    let _ = events.send(Event::OperatorDone { step });
+    Ok(())
+}
+
+/// Switches the light off (and says so when it cannot).
+pub(super) async fn light_off(rig: &mut Rig) -> Result<(), EngineError> {
+    let (_, mut light) = rig.optics();
+    measure::Light::set_on(&mut light, false)
+        .await
+        .map_err(|e| EngineError::Io(format!("switching the light off: {e}")))
 }
 
 async fn measure_white(
@@ -36,9 +101,10 @@ async fn measure_white(
     policy: &BracketPolicy,
     darks: &mut DarkCache,
     albedo: f64,
-    control: &watch::Receiver<Command>,
+    control: &JobControl,
 ) -> Result<Calibration, EngineError> {
-    let settled = rig.move_to(&WHITE_POSE, Some(control)).await?;
+    let rx = control.subscribe();
+    let settled = rig.move_to(&WHITE_POSE, Some(&rx)).await?;
     let (camera, mut light) = rig.optics();
     let mut ms = Vec::with_capacity(WHITE_REPEATS);
     let mut start = policy.initial_exposure_us;
@@ -79,39 +145,6 @@ pub fn combine(ms: &[PoseMeasurement]) -> Option<PoseMeasurement> {
     out.dark_frames = ms.iter().map(|m| m.dark_frames).sum();
     out.rig_time = ms.iter().map(|m| m.rig_time).sum();
     Some(out)
-}
-
-fn swap_white(rig: &mut Rig, white: bool) -> Result<(), EngineError> {
-    match rig.sim() {
-        Some(sim) => {
-            let what =
-                if white { WHITE_PRESET.to_string() } else { rig.config().sim.material.clone() };
-            sim.mount_resolved(&what).map_err(|e| EngineError::Rig(RigError::Sim(e.to_string())))
-        }
-        None => {
-            use std::io::IsTerminal;
-            let what = if white { "the white reference" } else { "the sample" };
-            // Without an operator at a terminal (the daemon, a pipe) nobody can swap the
-            // reference: calibrating whatever is on the stage would scale the run wrongly.
-            let no_operator = || {
-                EngineError::Io(format!(
-                    "calibration needs an operator to place {what}, and stdin is not a terminal; \
-                     run `gonio capture` in a terminal for a rig without a simulator"
-                ))
-            };
-            if !std::io::stdin().is_terminal() {
-                return Err(no_operator());
-            }
-            eprintln!("gonio: place {what} on the stage and press Enter");
-            let mut line = String::new();
-            let read = std::io::stdin().read_line(&mut line);
-            match read {
-                Ok(0) => Err(no_operator()),
-                Ok(_) => Ok(()),
-                Err(e) => Err(EngineError::Io(format!("reading the operator's Enter: {e}"))),
-            }
-        }
-    }
 }
 
 #[cfg(test)]

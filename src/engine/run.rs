@@ -1,5 +1,6 @@
-//! The capture loop of one run: open or resume the run store, check the whole plan before any
-//! motion, calibrate (once per run), then per pose move → settle → expose → value → commit,
+//! The capture loop of one run: open or resume the run store, check the whole plan (and a
+//! stored calibration, or that the operator can act) before any motion, calibrate once per run
+//! (or take the stored calibration), then per pose move → settle → expose → value → commit,
 //! honouring pause/abort/e-stop between and during steps; adaptive plans get their later
 //! passes here. Owns the order of steps, not the steps themselves (rig, measure, store).
 
@@ -9,13 +10,16 @@ use std::time::Instant;
 use tokio::sync::broadcast;
 
 use super::open::open_store;
-use super::{calibrate, Command, Event, JobControl};
+use super::report::{default_operator, EngineError, Setup, Summary};
+use super::stored::{unix_now_s, StoredCalibration};
+use super::{calibrate, Command, Event, JobControl, Outcome};
 use crate::bus::BusCounters;
-use crate::measure::{BracketPolicy, Calibration, DarkCache, MeasureError};
+use crate::measure::{BracketPolicy, Calibration, DarkCache};
+use crate::operator::{Operator, Step};
 use crate::plan::{Plan, Planner, StrategySpec};
 use crate::rig::{Rig, RigError};
 use crate::sample::{flags, Sample};
-use crate::store::{RunStatus, RunStore, StoreError};
+use crate::store::{RunStatus, RunStore};
 
 /// One capture job: a plan into a run file.
 #[derive(Clone, Debug)]
@@ -28,58 +32,10 @@ pub struct CaptureJob {
     pub resume: bool,
 }
 
-/// How a capture ended.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct Summary {
-    /// "completed", "aborted" or "stopped" (e-stop).
-    pub outcome: String,
-    pub done: usize,
-    pub total: usize,
-    /// Poses measured in this session (not counting those resumed over).
-    pub measured_now: usize,
-    /// Rig time of this session, seconds.
-    pub rig_time_s: f64,
-    pub wall_time_s: f64,
-    /// Bus retries and timeouts in this session.
-    pub retries: u64,
-    pub timeouts: u64,
-    /// Everything the bus client counted in this session.
-    pub bus: BusCounters,
-    /// Rig time of this session spent moving and settling (poses and calibration), seconds.
-    pub motion_s: f64,
-    /// Rig time of this session spent measuring poses (light, lit and dark frames), seconds.
-    pub measure_s: f64,
-    /// Σ of the lit poses' exposure times of this session, seconds (the shutter open).
-    pub exposure_s: f64,
-    /// Lit and dark frames taken for poses in this session.
-    pub frames: usize,
-    pub dark_frames: usize,
-    /// Sync Reads the pose moves of this session needed to see the axes still.
-    pub polls: u64,
-    pub calibration: Calibration,
-}
-
-/// Why a capture failed. The run file stays consistent and resumable in every case.
-#[derive(Debug, thiserror::Error)]
-pub enum EngineError {
-    #[error("run store: {0}")]
-    Store(#[from] StoreError),
-    #[error("{0}")]
-    Rig(#[from] RigError),
-    #[error("measurement: {0}")]
-    Measure(#[from] MeasureError),
-    #[error("plan pose {index} is unreachable: {reason} (nothing moved)")]
-    Unreachable { index: usize, reason: String },
-    #[error("plan: {0}")]
-    Plan(String),
-    #[error("the run file {path} holds a different plan ({stored} poses, the job has {given}); resume it with its own plan")]
-    PlanMismatch { path: String, stored: usize, given: usize },
-    #[error("{0}")]
-    Io(String),
-}
-
 struct Session<'a> {
     rig: &'a mut Rig,
+    operator: &'a mut dyn Operator,
+    stored: Option<&'a StoredCalibration>,
     store: RunStore,
     control: &'a JobControl,
     events: &'a broadcast::Sender<Event>,
@@ -115,15 +71,29 @@ impl Session<'_> {
     }
 }
 
-/// Runs `job` on `rig`: every pose of the plan measured and committed, or a clean stop.
-///
-/// Before anything moves every plan pose is checked for reachability. Each sample is committed
-/// to the run file before the next move starts. Abort and e-stop stop motion and leave the run
-/// resumable (`Summary.outcome` says which); errors stop motion, log the event and set the run
-/// `failed` (or `interrupted` for bus errors), also resumable.
+/// Runs `job` on `rig` with `default_operator` and no stored calibration (`capture_with`).
 pub async fn capture(
     rig: &mut Rig,
     job: &CaptureJob,
+    control: &JobControl,
+    events: &broadcast::Sender<Event>,
+) -> Result<Summary, EngineError> {
+    let mut op = default_operator(rig);
+    let setup = Setup { operator: op.as_mut(), calibration: None };
+    capture_with(rig, job, setup, control, events).await
+}
+
+/// Runs `job` on `rig`: every pose of the plan measured and committed, or a clean stop.
+///
+/// Before anything moves every plan pose is checked for reachability, and the calibration: a
+/// stored one against the rig's config and age limit, else whether the operator can mount the
+/// white reference. Each sample is committed to the run file before the next move starts.
+/// Abort and e-stop stop motion and leave the run resumable (`Summary.outcome` says which);
+/// errors stop motion, log the event and set the run `failed`, also resumable.
+pub async fn capture_with(
+    rig: &mut Rig,
+    job: &CaptureJob,
+    setup: Setup<'_>,
     control: &JobControl,
     events: &broadcast::Sender<Event>,
 ) -> Result<Summary, EngineError> {
@@ -133,12 +103,18 @@ pub async fn capture(
             return Err(EngineError::Plan("the plan has no poses (nothing to measure)".into()));
         }
         check_plan(rig, &job.plan)?;
+        check_calibration(rig, &setup)?;
     }
     let (store, plan) = open_store(rig, job)?;
     if job.resume {
         check_plan(rig, &plan)?;
+        if store.calibration()?.is_none() {
+            check_calibration(rig, &setup)?;
+        }
     }
     let mut s = Session {
+        operator: setup.operator,
+        stored: setup.calibration,
         rig_start: rig.now_s(),
         rig_offset: store.samples()?.iter().map(|x| x.rig_time_s).fold(0.0, f64::max),
         bus_start: rig.bus().counters(),
@@ -161,15 +137,8 @@ pub async fn capture(
     s.done_before = s.store.measured_count()? as usize;
     s.store.set_status(RunStatus::Running)?;
     let result = run_session(&mut s, plan).await;
-    let (status, outcome) = match &result {
-        Ok(o) => (
-            match o.as_str() {
-                "completed" => RunStatus::Completed,
-                "aborted" => RunStatus::Aborted,
-                _ => RunStatus::Interrupted,
-            },
-            o.clone(),
-        ),
+    let outcome = match &result {
+        Ok(o) => *o,
         Err(e) => {
             // Stop moving first, then record.
             if let Err(stop) = s.rig.stop_motion().await {
@@ -184,9 +153,10 @@ pub async fn capture(
                 let _ = s.rig.torque_off().await;
             }
             s.log("error", &e.to_string(), serde_json::Value::Null);
-            (RunStatus::Failed, "failed".to_string())
+            Outcome::Failed
         }
     };
+    let status = RunStatus::from(outcome);
     // Whatever the outcome (motion is stopped by now), the light goes off.
     let (_, mut light) = s.rig.optics();
     if let Err(e) = crate::measure::Light::set_on(&mut light, false).await {
@@ -200,7 +170,7 @@ pub async fn capture(
     let wall_time_s = s.wall_start.elapsed().as_secs_f64();
     s.log(
         "finished",
-        &outcome,
+        outcome.as_str(),
         serde_json::json!({
             "done": done,
             "total": total,
@@ -211,7 +181,7 @@ pub async fn capture(
         }),
     );
     s.emit(Event::Finished {
-        outcome: outcome.clone(),
+        outcome,
         done,
         total,
         rig_time_s,
@@ -240,7 +210,17 @@ pub async fn capture(
         dark_frames: s.dark_frames,
         polls: s.polls,
         calibration,
+        calibration_source: s.store.calibration_source()?.unwrap_or_default(),
     })
+}
+
+/// A stored calibration fits this rig and is fresh enough; or, without one, the operator can
+/// mount the white reference. Checked before anything moves.
+fn check_calibration(rig: &Rig, setup: &Setup<'_>) -> Result<(), EngineError> {
+    match setup.calibration {
+        Some(stored) => Ok(stored.check(rig.config(), unix_now_s())?),
+        None => Ok(setup.operator.ready(Step::MountWhiteReference)?),
+    }
 }
 
 /// Every pose of the plan reachable on this rig, with motor targets inside every axis's range,
@@ -273,8 +253,8 @@ pub(super) fn delta(now: BusCounters, then: BusCounters) -> BusCounters {
 }
 
 /// Calibrates (unless the run already has one), then measures every unmeasured plan index in
-/// order, then any adaptive passes. Returns the outcome word.
-async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineError> {
+/// order, then any adaptive passes.
+async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineError> {
     s.rig.prepare(true).await?;
     let done = s.store.measured_count()? as usize;
     let run = s.store.path().display().to_string();
@@ -283,21 +263,10 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
         Some(v) => {
             serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?
         }
-        None => {
-            let rx = s.control.subscribe();
-            let cal = match calibrate::white_reference(s.rig, &s.policy, &mut s.darks, &rx).await {
-                Err(EngineError::Rig(RigError::Stopped)) => {
-                    return Ok(stopped_word(s.control.current()))
-                }
-                r => r?,
-            };
-
-            let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
-            s.store.set_calibration(&v)?;
-            s.log("calibrated", "white reference measured", v);
-            s.emit(Event::Calibrated { rig_constant: cal.rig_constant });
-            cal
-        }
+        None => match calibrate_run(s).await {
+            Err(EngineError::Rig(RigError::Stopped)) => return Ok(stopped(s.control.current())),
+            r => r?,
+        },
     };
     let mut next_exposure = s.policy.initial_exposure_us;
     let mut pass_budget_left = match &plan.strategy {
@@ -325,7 +294,7 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
             let t_move = s.rig.now_s();
             let settled = match s.rig.move_to(pose, Some(&rx)).await {
                 Ok(x) => x,
-                Err(RigError::Stopped) => return Ok(stopped_word(s.control.current())),
+                Err(RigError::Stopped) => return Ok(stopped(s.control.current())),
                 Err(e) => return Err(e.into()),
             };
             let t_measure = s.rig.now_s();
@@ -406,7 +375,36 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
         pass_budget_left = pass_budget_left.saturating_sub(fresh.len());
         passes_left -= 1;
     }
-    Ok("completed".into())
+    Ok(Outcome::Completed)
+}
+
+/// The run's calibration, new: the stored one given, else the white reference measured now
+/// through the operator. Stored in the run with its source (event log, `Calibrated` event).
+async fn calibrate_run(s: &mut Session<'_>) -> Result<Calibration, EngineError> {
+    let (cal, source, message) = match s.stored {
+        Some(stored) => (
+            stored.file.calibration.clone(),
+            stored.reference(),
+            format!("stored calibration {} used", stored.name),
+        ),
+        None => {
+            let cal = calibrate::white_reference(
+                s.rig,
+                &s.policy,
+                &mut s.darks,
+                s.control,
+                s.events,
+                s.operator,
+            )
+            .await?;
+            (cal, serde_json::json!({"kind": "measured"}), "white reference measured".into())
+        }
+    };
+    let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
+    s.store.set_calibration(&v)?;
+    s.log("calibrated", &message, serde_json::json!({"source": source, "calibration": v}));
+    s.emit(Event::Calibrated { rig_constant: cal.rig_constant, source });
+    Ok(cal)
 }
 
 /// Logs (and reports) the retries and timeouts one pose needed, when it needed any.
@@ -422,22 +420,22 @@ fn note_bus_trouble(s: &mut Session<'_>, index: usize, d: BusCounters) {
     s.emit(Event::Warning { message });
 }
 
-fn stopped_word(c: Command) -> String {
+fn stopped(c: Command) -> Outcome {
     match c {
-        Command::EStop => "stopped".into(),
-        _ => "aborted".into(),
+        Command::EStop => Outcome::Stopped,
+        _ => Outcome::Aborted,
     }
 }
 
-/// Waits while paused. Returns the outcome word when aborted or e-stopped meanwhile.
-async fn wait_if_paused(s: &mut Session<'_>) -> Result<Option<String>, EngineError> {
+/// Waits while paused. Returns the outcome when aborted or e-stopped meanwhile.
+async fn wait_if_paused(s: &mut Session<'_>) -> Result<Option<Outcome>, EngineError> {
     let mut rx = s.control.subscribe();
     let c = *rx.borrow();
     match c {
         Command::Run => Ok(None),
         Command::Abort | Command::EStop => {
             s.rig.stop_motion().await?;
-            Ok(Some(stopped_word(c)))
+            Ok(Some(stopped(c)))
         }
         Command::Pause => {
             s.store.set_status(RunStatus::Paused)?;
@@ -451,9 +449,9 @@ async fn wait_if_paused(s: &mut Session<'_>) -> Result<Option<String>, EngineErr
                 }
                 Ok(c) => {
                     s.rig.stop_motion().await?;
-                    Ok(Some(stopped_word(c)))
+                    Ok(Some(stopped(c)))
                 }
-                Err(_) => Ok(Some("aborted".into())),
+                Err(_) => Ok(Some(Outcome::Aborted)),
             }
         }
     }

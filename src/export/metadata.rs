@@ -1,5 +1,5 @@
 //! The JSON documents out of a run: the CSV's sidecar metadata (rig config, material label,
-//! calibration, plan summary, units, gonio version) and the everything-export (`--format json`).
+//! calibration and which one it was, plan summary, units, gonio version) and the everything-export (`--format json`).
 //! Owns their layout; the values come from `store`.
 
 use serde_json::{json, Map, Value};
@@ -83,6 +83,8 @@ fn header_fields(store: &RunStore) -> Result<Map<String, Value>, ExportError> {
     let calibration = store.calibration()?;
     m.insert("calibration_scale_std_rel".into(), scale_std_rel(calibration.as_ref()));
     m.insert("calibration".into(), calibration.unwrap_or(Value::Null));
+    // Which calibration: measured in this run, or a stored file (name, fingerprint, time).
+    m.insert("calibration_source".into(), store.calibration_source()?.unwrap_or(Value::Null));
     Ok(m)
 }
 

@@ -3,6 +3,7 @@
 //! a committed sample survives the process being killed. Owns the file and its schema; formats
 //! out of a run are `export`, the capture loop that feeds it is `engine`.
 
+mod calibration_ref;
 mod error;
 mod events;
 mod plan;

@@ -12,7 +12,7 @@ use super::truth::{param_errors, ParamErrors};
 use super::{CellStatus, StudyRow};
 use crate::accuracy::{rms_relative_error, sample_error};
 use crate::config::RigConfig;
-use crate::engine::{capture, CaptureJob, JobControl};
+use crate::engine::{capture, CaptureJob, JobControl, Outcome};
 use crate::fit::{fit, ModelChoice};
 use crate::plan::Plan;
 use crate::pose::Pose;
@@ -81,7 +81,7 @@ pub async fn measure(cell: Cell<'_>) -> StudyRow {
     row.rig_s = summary.rig_time_s;
     let se = sample_error(&samples, cell.truth).rms_relative;
     row.sample_rms_error = se.is_finite().then_some(se);
-    if summary.outcome != "completed" {
+    if summary.outcome != Outcome::Completed {
         row.status = CellStatus::CaptureIncomplete;
         row.fit_status =
             format!("capture {}: {}/{} poses", summary.outcome, summary.done, summary.total);

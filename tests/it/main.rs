@@ -4,6 +4,7 @@
 mod daemon_support;
 
 mod bus_client;
+mod calibration;
 mod camera_command;
 mod capture_bad_input;
 mod capture_crash;
@@ -19,6 +20,7 @@ mod fit;
 mod fit_roundtrip;
 mod kinematics;
 mod measure;
+mod operator;
 mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;

@@ -149,6 +149,7 @@ pub fn submit_strategy(c: &Client, name: &str, spec: Value) -> JobView {
         label: Some("red-plastic".into()),
         plan: None,
         strategy: Some(spec),
+        calibration: None,
     })
     .unwrap()
 }

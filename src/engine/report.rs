@@ -1,0 +1,87 @@
+//! What a capture is given and gives back: its `Setup` (operator, stored calibration), the
+//! `Summary` of how it ended and the `EngineError` of why it failed. Owns these types; the loop
+//! that fills them is `run`.
+
+use crate::bus::BusCounters;
+use crate::measure::{Calibration, MeasureError};
+use crate::operator::{self, Operator, OperatorError};
+use crate::rig::{Rig, RigError};
+use crate::store::StoreError;
+
+use super::stored::{StoredCalibration, StoredError};
+use super::Outcome;
+
+/// How a capture ended.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Summary {
+    pub outcome: Outcome,
+    pub done: usize,
+    pub total: usize,
+    /// Poses measured in this session (not counting those resumed over).
+    pub measured_now: usize,
+    /// Rig time of this session, seconds.
+    pub rig_time_s: f64,
+    pub wall_time_s: f64,
+    /// Bus retries and timeouts in this session.
+    pub retries: u64,
+    pub timeouts: u64,
+    /// Everything the bus client counted in this session.
+    pub bus: BusCounters,
+    /// Rig time of this session spent moving and settling (poses and calibration), seconds.
+    pub motion_s: f64,
+    /// Rig time of this session spent measuring poses (light, lit and dark frames), seconds.
+    pub measure_s: f64,
+    /// Σ of the lit poses' exposure times of this session, seconds (the shutter open).
+    pub exposure_s: f64,
+    /// Lit and dark frames taken for poses in this session.
+    pub frames: usize,
+    pub dark_frames: usize,
+    /// Sync Reads the pose moves of this session needed to see the axes still.
+    pub polls: u64,
+    pub calibration: Calibration,
+    /// Where the calibration came from: `{"kind": "measured"}` or a stored file's reference.
+    pub calibration_source: serde_json::Value,
+}
+
+/// Why a capture failed. The run file stays consistent and resumable in every case.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("run store: {0}")]
+    Store(#[from] StoreError),
+    #[error("{0}")]
+    Rig(#[from] RigError),
+    #[error("measurement: {0}")]
+    Measure(#[from] MeasureError),
+    #[error("plan pose {index} is unreachable: {reason} (nothing moved)")]
+    Unreachable { index: usize, reason: String },
+    #[error("plan: {0}")]
+    Plan(String),
+    #[error("the run file {path} holds a different plan ({stored} poses, the job has {given}); resume it with its own plan")]
+    PlanMismatch { path: String, stored: usize, given: usize },
+    #[error("{0} (nothing moved)")]
+    Operator(#[from] OperatorError),
+    #[error("{0} (nothing moved)")]
+    Calibration(#[from] StoredError),
+    #[error("{0}")]
+    Io(String),
+}
+
+/// Who does the operator steps of a capture, and the stored calibration it uses instead of
+/// measuring one (a resumed run keeps the calibration it already has).
+pub struct Setup<'a> {
+    pub operator: &'a mut dyn Operator,
+    pub calibration: Option<&'a StoredCalibration>,
+}
+
+/// The operator `capture` uses: the simulator's API on a simulated rig; none on hardware (a
+/// capture that must measure the white reference is then refused before anything moves).
+pub fn default_operator(rig: &Rig) -> Box<dyn Operator> {
+    match rig.sim() {
+        Some(sim) => {
+            Box::new(operator::Simulator::new(sim.clone(), rig.config().sim.material.clone()))
+        }
+        None => Box::new(operator::Absent {
+            why: "this rig has no simulator and the caller gave no operator".into(),
+        }),
+    }
+}
