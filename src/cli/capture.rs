@@ -219,6 +219,10 @@ fn print_summary(s: &Summary, out: &std::path::Path) {
         s.motion_s, s.measure_s, s.exposure_s, s.frames
     );
     println!("bus:        {} retries, {} timeouts", s.retries, s.timeouts);
-    let k = s.calibration.rig_constant;
-    println!("rig const:  [{:.4e}, {:.4e}, {:.4e}] DN·sr/s", k[0], k[1], k[2]);
+    if let Some(c) = &s.calibration {
+        let k = c.rig_constant;
+        let from = s.calibration_source.get("name").and_then(serde_json::Value::as_str);
+        let from = from.map(|n| format!(" (stored: {n})")).unwrap_or_default();
+        println!("rig const:  [{:.4e}, {:.4e}, {:.4e}] DN·sr/s{from}", k[0], k[1], k[2]);
+    }
 }

@@ -33,7 +33,7 @@ pub enum RigCmd {
         job: Box<CaptureJob>,
         /// Who does the operator steps; `None`: the engine's default (the simulator's API).
         operator: Option<Box<dyn Operator>>,
-        calibration: Option<StoredCalibration>,
+        calibration: Option<Box<StoredCalibration>>,
         control: JobControl,
         events: broadcast::Sender<Event>,
         reply: oneshot::Sender<Result<Summary, String>>,
@@ -123,7 +123,7 @@ async fn run(
                 busy.store(true, Ordering::SeqCst);
                 let mut operator = operator.unwrap_or_else(|| engine::default_operator(&rig));
                 let setup =
-                    Setup { operator: operator.as_mut(), calibration: calibration.as_ref() };
+                    Setup { operator: operator.as_mut(), calibration: calibration.as_deref() };
                 let r = engine::capture_with(&mut rig, &job, setup, &control, &events).await;
                 busy.store(false, Ordering::SeqCst);
                 drop(events); // the daemon's forwarder ends when every sender is gone

@@ -158,7 +158,7 @@ impl Backend for EngineBackend {
             let cmd = RigCmd::Capture {
                 job: Box::new(job),
                 operator,
-                calibration: req.calibration.clone(),
+                calibration: req.calibration.clone().map(Box::new),
                 control: control.clone(),
                 events: events.clone(),
                 reply,

@@ -376,12 +376,15 @@ impl App {
         let jobs = self.lock();
         let e = jobs.map.get(&seq).ok_or_else(|| JobError::NotFound(id.to_owned()))?;
         let state = e.rec.view.state;
-        let running = jobs.running.as_ref().filter(|r| r.seq == seq);
-        let proceeded = state == JobState::WaitingForOperator
-            && running.is_some_and(|r| r.operator.proceed().is_ok());
-        if !proceeded {
+        if state != JobState::WaitingForOperator {
             return Err(JobError::Conflict(format!(
                 "job {id} is {state}, not waiting_for_operator: there is no operator step to continue"
+            )));
+        }
+        let running = jobs.running.as_ref().filter(|r| r.seq == seq);
+        if running.is_none_or(|r| r.operator.proceed().is_err()) {
+            return Err(JobError::Conflict(format!(
+                "job {id}'s operator step was already continued (it is going on)"
             )));
         }
         Ok(Self::view_of(&jobs, e))

@@ -38,7 +38,8 @@ pub struct Summary {
     pub dark_frames: usize,
     /// Sync Reads the pose moves of this session needed to see the axes still.
     pub polls: u64,
-    pub calibration: Calibration,
+    /// The run's calibration; `None` only when the job stopped before it had one.
+    pub calibration: Option<Calibration>,
     /// Where the calibration came from: `{"kind": "measured"}` or a stored file's reference.
     pub calibration_source: serde_json::Value,
 }

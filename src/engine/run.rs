@@ -189,9 +189,13 @@ pub async fn capture_with(
         message: result.as_ref().err().map(|e| e.to_string()),
     });
     result?;
+    // None only when stopped before the run had one (abort while the operator was asked).
     let calibration = match s.store.calibration()? {
-        Some(v) => serde_json::from_value(v).map_err(|e| EngineError::Io(e.to_string()))?,
-        None => return Err(EngineError::Io("run has no calibration".into())),
+        Some(v) => Some(serde_json::from_value(v).map_err(|e| EngineError::Io(e.to_string()))?),
+        None if outcome == Outcome::Completed => {
+            return Err(EngineError::Io("run has no calibration".into()))
+        }
+        None => None,
     };
     Ok(Summary {
         outcome,

@@ -236,7 +236,7 @@ impl StoredCalibration {
         if age_s < -FUTURE_SLACK_S {
             return Err(StoredError::Future { name: self.name.clone(), ahead_h: -age_s / 3600.0 });
         }
-        if !(age_s / 3600.0 <= max_h) {
+        if !age_s.is_finite() || age_s / 3600.0 > max_h {
             return Err(StoredError::Stale {
                 name: self.name.clone(),
                 age_h: age_s / 3600.0,

@@ -85,7 +85,7 @@ async fn one_calibration_serves_two_captures_with_the_same_rig_constant_and_is_r
         let (r, _) = capture_stored(&config, &stored, &out).await;
         let summary = r.unwrap();
         assert_eq!(summary.outcome, engine::Outcome::Completed);
-        assert_eq!(summary.calibration, file.calibration, "{name}");
+        assert_eq!(summary.calibration, Some(file.calibration.clone()), "{name}");
         assert_eq!(summary.calibration_source["name"], path.display().to_string());
         let store = RunStore::open(&out).unwrap();
         let in_run =
@@ -182,7 +182,7 @@ fn gonio(args: &[&str], dir: &Path) -> (bool, String, String) {
 fn the_cli_calibrates_once_captures_with_it_and_refuses_a_non_terminal_operator() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    small_plan(&RigConfig::default_rig()).save(&d.join("plan.json")).unwrap();
+    small_plan(&RigConfig::default_rig()).save(d.join("plan.json")).unwrap();
 
     // The operator asked on a terminal that is not one: refused, nothing written.
     let (ok, _, err) = gonio(&["calibrate", "--ask-operator", "--out", "w.json"], d);

@@ -101,7 +101,8 @@ pub fn submit(c: &Client, name: &str, step_deg: f64, calibration: Option<Value>)
 /// its instruction.
 fn wait_for_step(c: &Client, id: &str, step: Step) -> JobView {
     let j = wait_job(c, id, "waited for the operator", |j| {
-        j.state == JobState::WaitingForOperator || j.state.is_final()
+        let waits = j.operator.as_ref().map(|w| w.step);
+        (j.state == JobState::WaitingForOperator && waits == Some(step)) || j.state.is_final()
     });
     assert_eq!(j.state, JobState::WaitingForOperator, "{j:?}");
     let w = j.operator.clone().expect("the view names the step");
