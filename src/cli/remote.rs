@@ -166,9 +166,12 @@ pub fn jobs(args: JobsArgs) -> anyhow::Result<()> {
     }
     println!("{:>5}  {:<11}  {:>11}  {:<24}  note", "id", "state", "done", "name");
     for j in &jobs {
-        let note = match (&j.message, j.queue_position) {
-            (Some(m), _) => m.clone(),
-            (None, Some(p)) => format!("queue position {}", p + 1),
+        let note = match (&j.operator, &j.message, j.queue_position) {
+            (Some(w), _, _) => {
+                format!("operator: {}, then `gonio continue {}`", w.instruction, j.id)
+            }
+            (None, Some(m), _) => m.clone(),
+            (None, None, Some(p)) => format!("queue position {}", p + 1),
             _ => String::new(),
         };
         println!(

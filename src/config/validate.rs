@@ -211,3 +211,26 @@ fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {
     in_range(&format!("{p}.settle_ms"), a.settle_ms, 0.0, 60_000.0)?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{default_config_toml, RigConfig};
+
+    #[test]
+    fn calibration_max_age_defaults_to_a_day_and_must_be_positive() {
+        let without: String = default_config_toml()
+            .lines()
+            .filter(|l| !l.starts_with("calibration_max_age_h"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let c = RigConfig::from_toml_str(&without, "rig.toml").unwrap();
+        assert_eq!(c.sample.calibration_max_age_h, 24.0);
+        for bad in ["0.0", "-1.0", "nan"] {
+            let text = default_config_toml()
+                .replace("calibration_max_age_h = 24.0", &format!("calibration_max_age_h = {bad}"));
+            assert_ne!(text, default_config_toml());
+            let e = RigConfig::from_toml_str(&text, "rig.toml").unwrap_err().to_string();
+            assert!(e.contains("sample.calibration_max_age_h") && e.contains("rig.toml"), "{e}");
+        }
+    }
+}

@@ -23,6 +23,7 @@ use crate::daemon_support::{follow, in_plane_grid, wait_job};
 /// A daemon serving on a thread of its own, with the simulator behind it.
 pub struct InProcess {
     pub client: Client,
+    pub url: String,
     pub sim: gonio_sim::SimRig,
     pub state: std::path::PathBuf,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
@@ -62,8 +63,9 @@ impl InProcess {
         });
         let (addr, sim) = ready_rx.recv_timeout(Duration::from_secs(60)).expect("daemon up");
         let token = std::fs::read_to_string(state.join("token")).unwrap();
-        let client = Client::new(&format!("http://{addr}"), token.trim());
-        InProcess { client, sim, state, stop: Some(stop), thread: Some(thread), _dir: dir }
+        let url = format!("http://{addr}");
+        let client = Client::new(&url, token.trim());
+        InProcess { client, url, sim, state, stop: Some(stop), thread: Some(thread), _dir: dir }
     }
 }
 
@@ -152,7 +154,15 @@ fn a_daemon_job_waits_for_the_operator_and_measures_the_truth_after_continue() {
     wait_for_step(c, &job.id, Step::MountSample);
     assert_still_and_dark(&d.sim, "waiting for the sample");
     d.sim.mount_resolved("red-plastic").unwrap();
-    c.control(&job.id, ControlVerb::Continue).unwrap();
+    // This time as a user would: `gonio continue JOB`.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["continue", &job.id, "--daemon", &d.url, "--token-file"])
+        .arg(d.state.join("token"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("continue requested"), "{text}");
 
     let end = wait_job(c, &job.id, "ended", |j| j.state.is_final());
     assert_eq!(end.state, JobState::Completed, "{end:?}");
