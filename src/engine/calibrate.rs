@@ -76,15 +76,21 @@ async fn ask(
         return Err(RigError::Stopped.into());
     }
     light_off(rig).await?;
-    let _ = events
-        .send(Event::WaitingForOperator { step, instruction: step.instruction().to_string() });
+    // Nobody is waited for when the operator acts at once (the simulator): no wait to report.
+    let reported = !operator.immediate();
+    if reported {
+        let instruction = step.instruction().to_string();
+        let _ = events.send(Event::WaitingForOperator { step, instruction });
+    }
     tokio::select! {
         r = operator.perform(step) => r?,
         _ = rx.wait_for(|c| matches!(c, Command::Abort | Command::EStop)) => {
             return Err(RigError::Stopped.into());
         }
     }
-    let _ = events.send(Event::OperatorDone { step });
+    if reported {
+        let _ = events.send(Event::OperatorDone { step });
+    }
     Ok(())
 }
 

@@ -52,6 +52,8 @@ fn submit_follow_events_to_completion_export_csv_and_a_second_job_queues() {
         &f.kinds[..8]
     );
     assert!(f.ids.windows(2).all(|w| w[0] < w[1]), "event ids strictly increase");
+    // The simulator mounts the white reference itself: nobody is waited for.
+    assert!(!f.kinds.contains(&"waiting_for_operator".into()), "{:?}", f.kinds);
     let fin = &f.finished[0];
     assert_eq!(fin["outcome"], "completed");
     assert_eq!(fin["done"], first.total);

@@ -9,7 +9,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use gonio::client::Client;
-use gonio::daemon::{JobRequest, JobState, JobView};
+use gonio::daemon::{JobRequest, JobView};
 use serde_json::{json, Value};
 
 /// A running daemon process.
@@ -213,5 +213,5 @@ pub fn wait_job(c: &Client, id: &str, what: &str, pred: impl Fn(&JobView) -> boo
 }
 
 pub fn is_final(j: &JobView) -> bool {
-    j.state != JobState::Queued && j.state != JobState::Running && j.state != JobState::Paused
+    j.state.is_final()
 }
