@@ -265,6 +265,14 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
     s.emit(Event::Started { run, done, total: plan.poses.len() });
     let calibration = match s.store.calibration()? {
         Some(v) => {
+            if let Some(stored) = s.stored {
+                let message = format!(
+                    "the run keeps the calibration it already has; {} is not used",
+                    stored.name
+                );
+                s.log("warning", &message, serde_json::Value::Null);
+                s.emit(Event::Warning { message });
+            }
             serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?
         }
         None => match calibrate_run(s).await {

@@ -97,6 +97,18 @@ async fn one_calibration_serves_two_captures_with_the_same_rig_constant_and_is_r
         let sidecar = gonio::export::run_metadata(&store).unwrap();
         assert_eq!(sidecar["calibration_source"]["name"], path.display().to_string());
     }
+    // A resumed run keeps its own calibration and says the given one is not used.
+    let mut rig = Rig::open(&config).await.unwrap();
+    let mut op = engine::default_operator(&rig);
+    let out = dir.path().join("a.gonio");
+    let job =
+        CaptureJob { plan: small_plan(&config), out: out.clone(), label: "x".into(), resume: true };
+    let (tx, _rx) = tokio::sync::broadcast::channel(4096);
+    let setup = Setup { operator: op.as_mut(), calibration: Some(&stored) };
+    let summary = capture_with(&mut rig, &job, setup, &JobControl::new(), &tx).await.unwrap();
+    assert_eq!(summary.calibration, Some(file.calibration.clone()));
+    let events = RunStore::open(&out).unwrap().events().unwrap();
+    assert!(events.iter().any(|e| e.kind == "warning" && e.message.contains("is not used")));
 }
 
 #[tokio::test(start_paused = true)]
