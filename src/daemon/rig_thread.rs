@@ -14,7 +14,10 @@ use serde_json::{json, Value};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
 use crate::config::RigConfig;
-use crate::engine::{self, CaptureJob, Command, Event, JobControl};
+use crate::engine::{
+    self, CaptureJob, Command, Event, JobControl, Outcome, Setup, StoredCalibration,
+};
+use crate::operator::Operator;
 use crate::rig::{Rig, RigStatus};
 use crate::store::{RunStatus, RunStore};
 
@@ -37,6 +40,9 @@ pub enum SimClock {
 pub enum RigCmd {
     Capture {
         job: Box<CaptureJob>,
+        /// Who does the operator steps; `None`: the engine's default (the simulator's API).
+        operator: Option<Box<dyn Operator>>,
+        calibration: Option<Box<StoredCalibration>>,
         control: JobControl,
         events: broadcast::Sender<Event>,
         reply: oneshot::Sender<Result<CaptureEnd, String>>,
@@ -55,8 +61,8 @@ pub enum RigCmd {
 /// How a capture attempt ended.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CaptureEnd {
-    /// The engine's word: "completed", "aborted", "stopped" (e-stop or signal), "failed".
-    pub outcome: String,
+    /// How the engine (or the e-stop's cut) ended it.
+    pub outcome: Outcome,
     pub done: usize,
     pub total: usize,
     pub rig_time_s: f64,
@@ -137,9 +143,12 @@ async fn run(
     let mut estop_seen: Option<f64> = None;
     while let Some(cmd) = rx.recv().await {
         match cmd {
-            RigCmd::Capture { job, control, events, reply } => {
+            RigCmd::Capture { job, operator, calibration, control, events, reply } => {
                 busy.store(true, Ordering::SeqCst);
-                let (r, seen) = capture(&mut rig, &job, &control, &events, scale).await;
+                let mut operator = operator.unwrap_or_else(|| engine::default_operator(&rig));
+                let setup =
+                    Setup { operator: operator.as_mut(), calibration: calibration.as_deref() };
+                let (r, seen) = capture(&mut rig, &job, setup, &control, &events, scale).await;
                 estop_seen = seen;
                 busy.store(false, Ordering::SeqCst);
                 drop(events); // the daemon's forwarder ends when every sender is gone
@@ -162,6 +171,7 @@ async fn run(
 async fn capture(
     rig: &mut Rig,
     job: &CaptureJob,
+    setup: Setup<'_>,
     control: &JobControl,
     events: &broadcast::Sender<Event>,
     scale: f64,
@@ -171,7 +181,7 @@ async fn capture(
     let mut rx = control.subscribe();
     let mut seen = None;
     let ended = {
-        let cap = engine::capture(rig, job, control, events);
+        let cap = engine::capture_with(rig, job, setup, control, events);
         tokio::pin!(cap);
         tokio::select! {
             r = &mut cap => Some(r),
@@ -185,7 +195,7 @@ async fn capture(
     let wall_time_s = wall_start.elapsed().as_secs_f64();
     let stopped = |message: Option<String>| {
         let (done, total) = run_counts(job);
-        CaptureEnd { outcome: "stopped".into(), done, total, rig_time_s, wall_time_s, message }
+        CaptureEnd { outcome: Outcome::Stopped, done, total, rig_time_s, wall_time_s, message }
     };
     let end = match ended {
         Some(Ok(s)) => Ok(CaptureEnd {
@@ -206,7 +216,7 @@ async fn capture(
             cut_capture(rig, job).await;
             let end = stopped(Some(message.to_owned()));
             let _ = events.send(Event::Finished {
-                outcome: end.outcome.clone(),
+                outcome: end.outcome,
                 done: end.done,
                 total: end.total,
                 rig_time_s,

@@ -5,6 +5,7 @@ mod daemon_support;
 mod sim_process;
 
 mod bus_client;
+mod calibration;
 mod camera_command;
 mod capture_bad_input;
 mod capture_crash;
@@ -23,6 +24,7 @@ mod fit_roundtrip;
 mod kinematics;
 mod layers;
 mod measure;
+mod operator;
 mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;
