@@ -35,6 +35,10 @@ pub enum Unreachable {
     /// An angle of the pose is NaN or infinite.
     #[error("the pose has an angle that is not a finite number")]
     NotFinite,
+    /// An angle of the pose is beyond ±720° (`pose::MAX_ABS_ANGLE_DEG`): refused
+    /// rather than normalized, since such a number is a mistake, not a direction.
+    #[error("{field} = {value_deg}° is outside ±{max_deg}°")]
+    OutOfRange { field: String, value_deg: f64, max_deg: f64 },
     /// θ of the light or the camera is beyond `max_theta_deg` (or below the horizon).
     #[error(
         "{direction} at θ = {theta_deg:.3}° is beyond the grazing limit max_theta_deg = {max_deg}°"
@@ -61,6 +65,7 @@ impl Unreachable {
     pub fn rule(&self) -> &'static str {
         match self {
             Unreachable::NotFinite => "not_finite",
+            Unreachable::OutOfRange { .. } => "out_of_range",
             Unreachable::Grazing { .. } => "grazing",
             Unreachable::Separation { .. } => "separation",
             Unreachable::AxisLimit { .. } => "axis_limit",
@@ -127,6 +132,12 @@ pub fn canonical(pose: &Pose) -> Pose {
     let (ti, pi) = fold(pose.theta_i_deg, pose.phi_i_deg);
     let (to, po) = fold(pose.theta_o_deg, pose.phi_o_deg);
     Pose::new(ti, pi, to, po)
+}
+
+/// The angle between ωi and ωo of `pose`, degrees (the pose should be normalized first, see
+/// [`canonical`]: the trigonometry of huge angles is inexact).
+pub fn separation_deg(pose: &Pose) -> f64 {
+    pose.wi().dot(pose.wo()).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
 /// A direction's arm angle and the azimuth its turntable must show (None = any).
@@ -242,6 +253,15 @@ impl Kinematics {
         if !pose.is_finite() {
             return Err(Unreachable::NotFinite);
         }
+        if let Some((field, value_deg, _)) = crate::pose::pose_problem(pose) {
+            return Err(Unreachable::OutOfRange {
+                field: field.to_string(),
+                value_deg,
+                max_deg: crate::pose::MAX_ABS_ANGLE_DEG,
+            });
+        }
+        // Every rule is judged on the normalized pose (θ ≥ 0, φ mod 360°), the one the axes
+        // will show, never on the raw numbers.
         let c = canonical(pose);
         for (direction, theta) in
             [(Direction::Light, c.theta_i_deg), (Direction::Camera, c.theta_o_deg)]
@@ -254,13 +274,7 @@ impl Kinematics {
                 });
             }
         }
-        let separation = pose.wi().dot(pose.wo()).clamp(-1.0, 1.0).acos().to_degrees();
-        if separation < self.min_separation_deg - ANGLE_EPS_DEG {
-            return Err(Unreachable::Separation {
-                angle_deg: separation,
-                min_deg: self.min_separation_deg,
-            });
-        }
+        self.check_separation(&c)?;
         let current: Vec<f64> = {
             let home = self.home_ticks();
             (0..self.axes.len())
@@ -284,11 +298,28 @@ impl Kinematics {
             }
         }
         match (best, first_err) {
-            (Some((_, angles)), _) => Ok(angles),
+            (Some((_, angles)), _) => {
+                // The directions the axes will really show at these angles obey the rules too.
+                let reached = self.pose_of_angles(&angles);
+                self.check_separation(&reached)?;
+                Ok(angles)
+            }
             (None, Some(e)) => Err(e),
             // ok: sample_rotations always yields at least one candidate.
             (None, None) => Err(Unreachable::NotFinite),
         }
+    }
+
+    /// ωi and ωo of `pose` at least `min_separation_deg` apart.
+    fn check_separation(&self, pose: &Pose) -> Result<(), Unreachable> {
+        let separation = separation_deg(pose);
+        if separation < self.min_separation_deg - ANGLE_EPS_DEG {
+            return Err(Unreachable::Separation {
+                angle_deg: separation,
+                min_deg: self.min_separation_deg,
+            });
+        }
+        Ok(())
     }
 
     /// Candidate sample-turntable angles s (rig azimuth = sample azimuth + s).
@@ -397,7 +428,11 @@ impl Kinematics {
     /// The pose the axes show at `ticks` (config order): what the engine stores as the measured
     /// angles. θ in [0°, 180°], φ in [0°, 360°).
     pub fn to_pose(&self, ticks: &[i32]) -> Pose {
-        let angles = self.ticks_to_angles(ticks);
+        self.pose_of_angles(&self.ticks_to_angles(ticks))
+    }
+
+    /// The pose the axes show at `angles` (degrees, config order).
+    pub fn pose_of_angles(&self, angles: &[f64]) -> Pose {
         let get = |coord| self.axis_index(coord).map_or(0.0, |i| angles[i]);
         let s = get(Coordinate::SamplePhi);
         let direction = |arm: f64, az: f64| {

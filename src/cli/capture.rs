@@ -164,6 +164,8 @@ fn print_summary(s: &Summary, out: &std::path::Path) {
         s.motion_s, s.measure_s, s.exposure_s, s.frames
     );
     println!("bus:        {} retries, {} timeouts", s.retries, s.timeouts);
-    let k = s.calibration.rig_constant;
-    println!("rig const:  [{:.4e}, {:.4e}, {:.4e}] DN·sr/s", k[0], k[1], k[2]);
+    if let Some(c) = &s.calibration {
+        let k = c.rig_constant;
+        println!("rig const:  [{:.4e}, {:.4e}, {:.4e}] DN·sr/s", k[0], k[1], k[2]);
+    }
 }

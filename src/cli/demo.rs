@@ -37,12 +37,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 run_path.display()
             );
         }
-        for ext in ["", "-wal", "-shm"] {
-            let p = PathBuf::from(format!("{}{ext}", run_path.display()));
-            if p.exists() {
-                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-            }
-        }
+        gonio::store::remove_run_files(&run_path)?;
     }
     let mut config = RigConfig::default_rig();
     config.sim.material = args.material.clone();

@@ -48,6 +48,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--merl-radius applies to --format merl from samples only");
     }
     let store = RunStore::open(&args.run)?;
+    if let Some(why) = export::incomplete(&store)? {
+        eprintln!(
+            "warning: {}: {why}; the export holds only what was measured",
+            args.run.display()
+        );
+    }
     let out = &args.out;
     match args.format {
         FormatArg::Csv => {

@@ -2,8 +2,8 @@
 //! model, firmware) — the first thing to do with a new rig. Thin: the bus client does the work.
 //! `--port sim` scans the built-in simulated rig.
 
-use gonio::bus::{BusClient, BusTiming, PingInfo, SerialTransport};
 use anyhow::Context;
+use gonio::bus::{BusClient, BusTiming, PingInfo, SerialTransport};
 use std::time::Duration;
 
 /// Baud rates tried when none are given: the servos' factory default and gonio's usual rate.

@@ -1,22 +1,27 @@
-//! Opening a job's run file: a new run is created under a temporary name and linked into place
-//! only once its creation is durable, so a process killed while creating it never leaves a
-//! half-made file at `--out` (resume then finds either no run or a complete one); a resumed run
-//! is opened with its own plan. Owns no schema (store) and no loop (run).
-
-use std::path::{Path, PathBuf};
+//! Opening a job's run file, consistent by construction: a new run is created atomically
+//! (`RunStore::create_atomically`); a resumed one is opened with its own plan, refused when
+//! the job's config differs in what the measurement depends on (light, camera, geometry,
+//! sample) or the job brings another plan; either way the writer's lock is taken at once.
+//! Owns no schema (store) and no loop (run).
 
 use super::{CaptureJob, EngineError};
+use crate::config::RigConfig;
 use crate::plan::Plan;
 use crate::rig::Rig;
 use crate::store::{RunInfo, RunStore, StoreError};
 
 /// Creates the run file, or opens it to resume (its own plan then wins, with the poses
-/// adaptive passes appended).
+/// adaptive passes appended), holding the run's writer lock.
 pub(super) fn open_store(rig: &Rig, job: &CaptureJob) -> Result<(RunStore, Plan), EngineError> {
     if job.resume {
-        let store = RunStore::open(&job.out)?;
-        let mut plan = Plan::from_json_str(&store.plan_json()?, &job.out.display().to_string())
+        let mut store = RunStore::open(&job.out)?;
+        store.lock_for_writing()?;
+        let origin = job.out.display().to_string();
+        let stored = Plan::from_json_str(&store.plan_json()?, &origin)
             .map_err(|e| EngineError::Plan(e.to_string()))?;
+        check_same_setup(&store, rig.config())?;
+        check_same_plan(&store, &stored, &job.plan)?;
+        let mut plan = stored;
         plan.poses = store.plan_poses()?;
         return Ok((store, plan));
     }
@@ -27,47 +32,111 @@ pub(super) fn open_store(rig: &Rig, job: &CaptureJob) -> Result<(RunStore, Plan)
         plan_json: job.plan.to_json(),
         plan_poses: job.plan.poses.clone(),
     };
-    Ok((create_atomically(&job.out, &info)?, job.plan.clone()))
+    let mut store = RunStore::create_atomically(&job.out, &info)?;
+    store.lock_for_writing()?;
+    Ok((store, job.plan.clone()))
 }
 
-/// `RunStore::create` at a temporary name beside `out`, closed (SQLite folds its WAL into the
-/// file), hard-linked to `out` (fails if anything is there) and reopened. A kill at any
-/// instant leaves at most a stray `.NAME.creating.PID` file, never a partial run at `out`.
-fn create_atomically(out: &Path, info: &RunInfo) -> Result<RunStore, EngineError> {
-    if out.exists() {
-        return Err(StoreError::AlreadyExists { path: out.to_path_buf() }.into());
-    }
-    let tmp = temp_name(out);
-    for p in sqlite_files(&tmp) {
-        let _ = std::fs::remove_file(p); // a stale one of a reused PID
-    }
-    drop(RunStore::create(&tmp, info)?);
-    let linked = std::fs::hard_link(&tmp, out);
-    for p in sqlite_files(&tmp) {
-        let _ = std::fs::remove_file(p);
-    }
-    match linked {
-        Ok(()) => Ok(RunStore::open(out)?),
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-            Err(StoreError::AlreadyExists { path: out.to_path_buf() }.into())
-        }
-        Err(source) => {
-            Err(StoreError::Io { path: out.to_path_buf(), doing: "creating the run file", source }
-                .into())
-        }
-    }
+fn mismatch(store: &RunStore, what: String, hint: &str) -> EngineError {
+    StoreError::ResumeMismatch { path: store.path().to_path_buf(), what, hint: hint.into() }.into()
 }
 
-fn temp_name(out: &Path) -> PathBuf {
-    let name = out.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
-    out.with_file_name(format!(".{name}.creating.{}", std::process::id()))
+const NEW_RUN: &str = "capture into a new run file (another --out) instead of resuming";
+
+/// The config of a resumed run must measure as the stored one did.
+fn check_same_setup(store: &RunStore, now: &RigConfig) -> Result<(), EngineError> {
+    let text = store.info()?.config_toml;
+    let stored: RigConfig = toml::from_str(&text).map_err(|e| {
+        EngineError::Store(StoreError::Corrupt {
+            path: store.path().to_path_buf(),
+            reason: format!("stored config: {e}"),
+        })
+    })?;
+    let differs = measurement_differences(&stored, now);
+    if differs.is_empty() {
+        return Ok(());
+    }
+    let what = format!(
+        "the config differs from the one this run was captured with in {}",
+        differs.join(", ")
+    );
+    Err(mismatch(store, what, &format!("restore the run's config or {NEW_RUN}")))
 }
 
-fn sqlite_files(p: &Path) -> [PathBuf; 3] {
-    let side = |s: &str| {
-        let mut o = p.as_os_str().to_owned();
-        o.push(s);
-        PathBuf::from(o)
+/// The parts of the config that the measured values depend on and that differ between
+/// `stored` and `now`: `[light]`, `[camera]`, the geometry (per axis: coordinate, ticks per
+/// degree, zero, sign, mode), `[sample]` (size, white albedo) and, on the simulated rig, the
+/// mounted `[sim]` material and noise. Motion profiles, soft limits, retries, the bus and the
+/// reachability rules may change (they decide how, not what, is measured).
+fn measurement_differences(stored: &RigConfig, now: &RigConfig) -> Vec<String> {
+    let mut out = Vec::new();
+    if stored.light != now.light {
+        out.push("[light]".to_string());
+    }
+    if stored.camera != now.camera {
+        out.push("[camera]".to_string());
+    }
+    let geometry = |c: &RigConfig| {
+        c.axes
+            .iter()
+            .map(|a| (a.coordinate, a.ticks_per_deg, a.zero_ticks, a.sign, a.mode))
+            .collect::<Vec<_>>()
     };
-    [p.to_path_buf(), side("-wal"), side("-shm")]
+    if geometry(stored) != geometry(now) {
+        out.push(
+            "the geometry ([[axis]] coordinate, ticks_per_deg, zero_ticks, sign, mode)".into(),
+        );
+    }
+    if (stored.sample.size_mm, stored.sample.white_reference_albedo)
+        != (now.sample.size_mm, now.sample.white_reference_albedo)
+    {
+        out.push("[sample] (size_mm, white_reference_albedo)".to_string());
+    }
+    let simulated = |c: &RigConfig| c.bus.port == "sim";
+    if simulated(stored) && simulated(now) && stored.sim != now.sim {
+        out.push("[sim] (the simulated sample and its noise)".to_string());
+    }
+    out
+}
+
+/// A resume that names a plan must name the run's own: its strategy and initial poses.
+/// An empty job plan means "the run's own plan".
+fn check_same_plan(store: &RunStore, stored: &Plan, given: &Plan) -> Result<(), EngineError> {
+    if given.poses.is_empty() {
+        return Ok(());
+    }
+    let initial: Vec<_> = store
+        .plan_poses()?
+        .into_iter()
+        .zip(store.plan_passes()?)
+        .filter(|(_, pass)| *pass == 0)
+        .map(|(p, _)| p)
+        .collect();
+    let hint = format!("resume with the run's own plan (or no --plan), or {NEW_RUN}");
+    if stored.strategy != given.strategy {
+        let what = format!(
+            "the run was planned with strategy {:?} and parameters {}, the given plan with {:?} and {}",
+            stored.strategy.name(),
+            serde_json::to_string(&stored.strategy).unwrap_or_default(),
+            given.strategy.name(),
+            serde_json::to_string(&given.strategy).unwrap_or_default()
+        );
+        return Err(mismatch(store, what, &hint));
+    }
+    if initial.len() != given.poses.len() {
+        let what = format!(
+            "the run's plan has {} poses, the given plan {}",
+            initial.len(),
+            given.poses.len()
+        );
+        return Err(mismatch(store, what, &hint));
+    }
+    if let Some(k) = initial.iter().zip(&given.poses).position(|(a, b)| a != b) {
+        let what = format!(
+            "plan pose {k} differs: the run measures {:?}, the given plan {:?}",
+            initial[k], given.poses[k]
+        );
+        return Err(mismatch(store, what, &hint));
+    }
+    Ok(())
 }

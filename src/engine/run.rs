@@ -56,7 +56,8 @@ pub struct Summary {
     pub dark_frames: usize,
     /// Sync Reads the pose moves of this session needed to see the axes still.
     pub polls: u64,
-    pub calibration: Calibration,
+    /// The run's calibration; `None` only when the run was stopped before it had one.
+    pub calibration: Option<Calibration>,
 }
 
 /// Why a capture failed. The run file stays consistent and resumable in every case.
@@ -218,11 +219,13 @@ pub async fn capture(
         wall_time_s,
         message: result.as_ref().err().map(|e| e.to_string()),
     });
-    result?;
-    let calibration = match s.store.calibration()? {
-        Some(v) => serde_json::from_value(v).map_err(|e| EngineError::Io(e.to_string()))?,
-        None => return Err(EngineError::Io("run has no calibration".into())),
-    };
+    let outcome_word = result?;
+    // A stop (signal, abort, e-stop) during the calibration leaves the run without one: that
+    // is an interrupted run, not a failure.
+    let calibration = s.store.calibration::<Calibration>()?;
+    if calibration.is_none() && outcome_word == "completed" {
+        return Err(EngineError::Io("run has no calibration".into()));
+    }
     Ok(Summary {
         outcome,
         done,
@@ -279,10 +282,8 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
     let done = s.store.measured_count()? as usize;
     let run = s.store.path().display().to_string();
     s.emit(Event::Started { run, done, total: plan.poses.len() });
-    let calibration = match s.store.calibration()? {
-        Some(v) => {
-            serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?
-        }
+    let calibration = match s.store.calibration::<Calibration>()? {
+        Some(c) => c,
         None => {
             let rx = s.control.subscribe();
             let cal = match calibrate::white_reference(s.rig, &s.policy, &mut s.darks, &rx).await {
@@ -292,8 +293,8 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<String, EngineEr
                 r => r?,
             };
 
-            let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
-            s.store.set_calibration(&v)?;
+            s.store.set_calibration(&cal)?;
+            let v = serde_json::to_value(&cal).unwrap_or_default(); // ok: the event's data only
             s.log("calibrated", "white reference measured", v);
             s.emit(Event::Calibrated { rig_constant: cal.rig_constant });
             cal

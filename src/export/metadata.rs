@@ -77,22 +77,19 @@ fn header_fields(store: &RunStore) -> Result<Map<String, Value>, ExportError> {
     m.insert("run_gonio_version".into(), h.gonio_version.into());
     m.insert("created_utc".into(), h.created_utc.into());
     m.insert("status".into(), h.status.as_str().into());
+    let incomplete = super::incomplete(store)?;
+    m.insert("complete".into(), incomplete.is_none().into());
+    m.insert("incomplete".into(), incomplete.map_or(Value::Null, Value::from));
     m.insert("material_label".into(), h.material_label.into());
     m.insert("config".into(), config_value(&h.config_toml));
     m.insert("config_toml".into(), h.config_toml.into());
-    let calibration = store.calibration()?;
-    m.insert("calibration_scale_std_rel".into(), scale_std_rel(calibration.as_ref()));
-    m.insert("calibration".into(), calibration.unwrap_or(Value::Null));
+    // The calibration's relative scale error per channel (`Calibration::scale_std_rel`), the
+    // error common to every sample that the samples' `std` leaves out; `null` when the run has
+    // no calibration or a stored one of another shape.
+    let scale = store.calibration::<Calibration>().ok().flatten().map(|c| c.scale_std_rel());
+    m.insert("calibration_scale_std_rel".into(), scale.map_or(Value::Null, |s| json!(s)));
+    m.insert("calibration".into(), store.calibration::<Value>()?.unwrap_or(Value::Null));
     Ok(m)
-}
-
-/// The calibration's relative scale error per channel (`Calibration::scale_std_rel`), the
-/// error common to every sample of the run that the samples' `std` leaves out; `null` when the
-/// run has no calibration or a stored one of another shape.
-fn scale_std_rel(calibration: Option<&Value>) -> Value {
-    calibration
-        .and_then(|v| Calibration::from_stored(v).ok())
-        .map_or(Value::Null, |c| json!(c.scale_std_rel()))
 }
 
 /// Sidecar metadata of a CSV export: everything but the samples and events.

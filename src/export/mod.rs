@@ -28,6 +28,21 @@ pub enum Format {
     Json,
 }
 
+/// Why the run is incomplete — fewer poses measured than planned, or a status other than
+/// `completed` — or `None` for a complete run. Every export's metadata carries it
+/// (`complete`, `incomplete`); `gonio export` also says it on stderr.
+pub fn incomplete(store: &RunStore) -> Result<Option<String>, ExportError> {
+    let (measured, planned) = (store.measured_count()?, store.plan_len()?);
+    let status = store.status()?;
+    if measured >= planned && status == crate::store::RunStatus::Completed {
+        return Ok(None);
+    }
+    Ok(Some(format!(
+        "the run is incomplete: {measured} of {planned} plan poses measured, status {}",
+        status.as_str()
+    )))
+}
+
 /// `<file>.json` beside an output file: `run.csv` → `run.csv.json`.
 pub fn sidecar_path(out: &Path) -> PathBuf {
     let mut s = out.as_os_str().to_os_string();

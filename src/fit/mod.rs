@@ -114,12 +114,8 @@ pub fn fit(samples: &[Sample], choice: ModelChoice) -> Result<FitOutcome, FitErr
 /// [`fit_calibrated`]; `None` when the run has no calibration yet. The error names the run.
 pub fn run_scale_std_rel(store: &crate::store::RunStore) -> Result<Option<[f64; 3]>, String> {
     let at = |e: &dyn std::fmt::Display| format!("{}: calibration: {e}", store.path().display());
-    match store.calibration().map_err(|e| at(&e))? {
-        None => Ok(None),
-        Some(v) => crate::measure::Calibration::from_stored(&v)
-            .map(|c| Some(c.scale_std_rel()))
-            .map_err(|e| at(&e)),
-    }
+    let calibration = store.calibration::<crate::measure::Calibration>().map_err(|e| at(&e))?;
+    Ok(calibration.map(|c| c.scale_std_rel()))
 }
 
 /// [`fit`], and with `scale_std_rel` = Some(ε) (the calibration's relative scale error per

@@ -5,7 +5,9 @@
 
 use gonio_brdf::coords::to_isotropic;
 
+use super::bounds::{check_u32, MAX_ADAPTIVE_BUDGET, MAX_ADAPTIVE_PASSES};
 use super::spec::AdaptiveSpec;
+use super::PlanError;
 use crate::kinematics::Kinematics;
 use crate::pose::Pose;
 use crate::sample::Sample;
@@ -16,6 +18,13 @@ const NEIGHBOURS: usize = 6;
 pub const MIN_SPACING_DEG: f64 = 1.0;
 /// Values below this (1/sr) count as this in the log.
 const FLOOR: f64 = 1e-6;
+
+/// The spec's budget (1…`MAX_ADAPTIVE_BUDGET` poses) and passes (1…`MAX_ADAPTIVE_PASSES`)
+/// in range; the coarse grid is checked by `grid`.
+pub fn check(spec: &AdaptiveSpec) -> Result<(), PlanError> {
+    check_u32("budget", spec.budget, 1, MAX_ADAPTIVE_BUDGET)?;
+    check_u32("passes", spec.passes, 1, MAX_ADAPTIVE_PASSES)
+}
 
 /// Poses per refinement pass: the budget left after the coarse pass, spread evenly over the
 /// remaining `passes − 1` passes (rounded up).

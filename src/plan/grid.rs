@@ -1,17 +1,34 @@
 //! The grid strategy: poses on regular steps of θi, θo and φd (or in the plane of incidence),
 //! in loop order. Reachability filtering and ordering are the planner's (`plan`).
 
+use super::bounds::check_pose_count;
 use super::spec::GridSpec;
 use super::PlanError;
 use crate::pose::Pose;
 
-/// Most poses a single strategy may generate (memory guard against typos such as a 0.001° step).
-pub const MAX_CANDIDATES: usize = 2_000_000;
+/// How many values 0, step, 2·step, … up to `max` (inclusive, within 1e-9°) there are, in
+/// floating point (possibly huge: it is checked before anything is allocated).
+fn step_count(max: f64, step: f64) -> f64 {
+    ((max / step) + 1e-9).floor() + 1.0
+}
 
-/// 0, step, 2·step, … up to `max` (inclusive, within 1e-9°).
+/// 0, step, 2·step, … up to `max`; `step_count(max, step)` values (checked to be small).
 fn steps(max: f64, step: f64) -> Vec<f64> {
-    let n = ((max / step) + 1e-9).floor() as usize;
-    (0..=n).map(|k| k as f64 * step).collect()
+    let n = step_count(max, step) as usize;
+    (0..n).map(|k| k as f64 * step).collect()
+}
+
+/// The number of poses `poses` makes, in closed form (θi = 0 or θo = 0 taken once; in-plane:
+/// both sides of the normal for θi > 0), computed before anything is allocated.
+pub fn pose_count(spec: &GridSpec, theta_max: f64) -> f64 {
+    let ni = step_count(theta_max, spec.theta_i_step_deg);
+    let no = step_count(theta_max, spec.theta_o_step_deg);
+    if spec.in_plane {
+        no + (ni - 1.0) * (2.0 * no - 1.0)
+    } else {
+        let nd = step_count(180.0, spec.phi_d_step_deg);
+        (ni - 1.0) * (no - 1.0) * nd + ni + no - 1.0
+    }
 }
 
 fn check_step(field: &str, step: f64, max: f64) -> Result<(), PlanError> {
@@ -39,17 +56,12 @@ pub fn poses(spec: &GridSpec, default_theta_max_deg: f64) -> Result<Vec<Pose>, P
     if !spec.in_plane {
         check_step("phi_d_step_deg", spec.phi_d_step_deg, 180.0)?;
     }
+    let count = pose_count(spec, theta_max);
+    check_pose_count("grid", "the grid", count)?;
     let ti = steps(theta_max, spec.theta_i_step_deg);
     let to = steps(theta_max, spec.theta_o_step_deg);
     let pd = if spec.in_plane { vec![0.0, 180.0] } else { steps(180.0, spec.phi_d_step_deg) };
-    let count = ti.len().saturating_mul(to.len()).saturating_mul(pd.len());
-    if count > MAX_CANDIDATES {
-        return Err(PlanError::BadSpec {
-            field: "grid".into(),
-            message: format!("{count} poses is more than the {MAX_CANDIDATES} a plan may hold"),
-        });
-    }
-    let mut out = Vec::with_capacity(count);
+    let mut out = Vec::with_capacity(count as usize);
     for &a in &ti {
         if spec.in_plane {
             // The camera sweeps through the plane: far side (φd = 180°) from grazing to the

@@ -4,6 +4,7 @@
 //! `motion`'s.
 
 pub mod adaptive;
+pub mod bounds;
 pub mod cost;
 pub mod estimate;
 pub mod forecast;
@@ -22,6 +23,7 @@ use serde::{Deserialize, Serialize};
 
 pub use estimate::{BusModel, BusTransaction, Estimate, ExposureModel, Measuring, Moves};
 pub use forecast::ExposureForecast;
+pub use list::isotropic_rotation;
 pub use spec::{AdaptiveSpec, GridSpec, ListSpec, RusinkiewiczSpec, StrategySpec};
 pub use summary::PlanSummary;
 
@@ -54,6 +56,12 @@ pub enum PlanError {
     /// A bad row of a pose list.
     #[error("{origin}:{line}: {message}")]
     List { origin: String, line: u64, message: String },
+    /// A bad pose of a plan document (out-of-range angle, a duplicate, too many poses).
+    #[error("{origin}: pose {index}: {message}")]
+    Pose { origin: String, index: usize, message: String },
+    /// A plan or pose-list file larger than `bounds::MAX_FILE_BYTES`.
+    #[error("{}: {bytes} bytes is more than the {} a plan file may have", path.display(), bounds::MAX_FILE_BYTES)]
+    TooLarge { path: PathBuf, bytes: u64 },
     /// A strategy parameter out of range.
     #[error("strategy parameter {field}: {message}")]
     BadSpec { field: String, message: String },
@@ -82,8 +90,10 @@ pub struct OrderReport {
 
 /// A sampling plan: poses in the order to measure them, what was rejected and why, and the
 /// estimate. JSON on disk; `Plan::load` also takes a bare JSON list of `Pose` objects
-/// (`[{"theta_i_deg": 30, "theta_o_deg": 30, "phi_o_deg": 180}, …]`, φ fields default to 0)
-/// for hand-written plans — those are neither filtered nor ordered, so `Planner::check` them.
+/// (`[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 30, "phi_o_deg": 180}, …]`, every
+/// field required) for hand-written plans — those are neither filtered nor ordered, so
+/// `Planner::check` them. Loading refuses angles beyond ±720°, more than `bounds::MAX_POSES`
+/// poses and duplicate poses (the same directions twice).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Plan {
@@ -122,6 +132,7 @@ impl Plan {
     /// Read a plan file: a plan document, or a bare JSON list of poses.
     pub fn load(path: impl AsRef<Path>) -> Result<Plan, PlanError> {
         let path = path.as_ref();
+        bounds::check_file_size(path)?;
         let text = std::fs::read_to_string(path)
             .map_err(|source| PlanError::Io { path: path.to_path_buf(), source })?;
         Self::from_json_str(&text, &path.display().to_string())
@@ -150,13 +161,28 @@ impl Plan {
             }
             serde_json::from_str::<Plan>(text).map_err(json_err)?
         };
-        if let Some(i) = plan.poses.iter().position(|p| !p.is_finite()) {
-            return Err(PlanError::Json {
-                origin: origin.to_string(),
-                line: 0,
-                column: 0,
-                message: format!("pose {i} has an angle that is not a finite number"),
-            });
+        let bad = |index: usize, message: String| PlanError::Pose {
+            origin: origin.to_string(),
+            index,
+            message,
+        };
+        if plan.poses.len() > bounds::MAX_POSES {
+            return Err(bad(
+                bounds::MAX_POSES,
+                format!(
+                    "the plan has {} poses, more than the {} a plan may hold",
+                    plan.poses.len(),
+                    bounds::MAX_POSES
+                ),
+            ));
+        }
+        for (i, p) in plan.poses.iter().enumerate() {
+            if let Some((field, _, why)) = bounds::pose_problem(p) {
+                return Err(bad(i, format!("{field}: {why}")));
+            }
+        }
+        if let Some((first, again)) = bounds::first_duplicate(&plan.poses) {
+            return Err(bad(again, format!("measures the same directions as pose {first}")));
         }
         Ok(plan)
     }
@@ -177,7 +203,8 @@ impl Plan {
 
     /// Rejected poses counted per rule (`grazing`, `separation`, …), in a fixed order.
     pub fn rejected_by_rule(&self) -> Vec<(&'static str, usize)> {
-        let rules = ["grazing", "separation", "axis_limit", "no_axis", "not_finite"];
+        let rules =
+            ["grazing", "separation", "axis_limit", "no_axis", "not_finite", "out_of_range"];
         rules
             .iter()
             .map(|r| (*r, self.rejected.iter().filter(|x| x.reason.rule() == *r).count()))
@@ -280,27 +307,14 @@ impl Planner {
         let max_theta = self.config.max_theta_deg;
         Ok(match spec {
             StrategySpec::Grid(g) => (grid::poses(g, max_theta)?, 0),
-            StrategySpec::Adaptive(a) => (grid::poses(&a.coarse, max_theta)?, 0),
+            StrategySpec::Adaptive(a) => {
+                adaptive::check(a)?;
+                (grid::poses(&a.coarse, max_theta)?, 0)
+            }
             StrategySpec::Rusinkiewicz(r) => {
                 (rusinkiewicz::poses(r)?.into_iter().map(|(_, p)| p).collect(), 0)
             }
-            StrategySpec::List(l) => {
-                let poses = list::read(Path::new(&l.path))?;
-                if l.isotropic {
-                    let mut rotated = 0;
-                    let poses = poses
-                        .into_iter()
-                        .map(|p| {
-                            let r = isotropic_rotation(&p);
-                            rotated += usize::from(r != p);
-                            r
-                        })
-                        .collect();
-                    (poses, rotated)
-                } else {
-                    (poses, 0)
-                }
-            }
+            StrategySpec::List(l) => list::candidates(l)?,
             StrategySpec::Poses => (Vec::new(), 0),
         })
     }
@@ -465,19 +479,4 @@ impl Planner {
             Err(_) => fresh,
         }
     }
-}
-
-/// The pose rotated about the sample normal so that φi = 0 (φo' = φo − φi): the same
-/// measurement for an isotropic material. Unchanged when θi = 0 or φi is already 0.
-pub fn isotropic_rotation(p: &Pose) -> Pose {
-    let c = crate::kinematics::canonical(p);
-    if c.theta_i_deg == 0.0 || c.phi_i_deg == 0.0 {
-        return *p;
-    }
-    Pose::new(
-        c.theta_i_deg,
-        0.0,
-        c.theta_o_deg,
-        crate::kinematics::wrap360(c.phi_o_deg - c.phi_i_deg),
-    )
 }

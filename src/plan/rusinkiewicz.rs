@@ -4,7 +4,7 @@
 
 use gonio_brdf::coords::{from_half_diff, to_half_diff, HalfDiff};
 
-use super::grid::MAX_CANDIDATES;
+use super::bounds::{check_pose_count, check_u32};
 use super::spec::RusinkiewiczSpec;
 use super::PlanError;
 use crate::kinematics::wrap360;
@@ -19,21 +19,11 @@ fn check(spec: &RusinkiewiczSpec) -> Result<(), PlanError> {
         ("theta_d_bins", spec.theta_d_bins),
         ("phi_d_bins", spec.phi_d_bins),
     ] {
-        if n == 0 || n > 360 {
-            return Err(PlanError::BadSpec {
-                field: field.into(),
-                message: format!("must be 1…360, got {n}"),
-            });
-        }
+        check_u32(field, n, 1, 360)?;
     }
-    let count = spec.theta_h_bins as usize * spec.theta_d_bins as usize * spec.phi_d_bins as usize;
-    if count > MAX_CANDIDATES {
-        return Err(PlanError::BadSpec {
-            field: "rusinkiewicz".into(),
-            message: format!("{count} bins is more than the {MAX_CANDIDATES} a plan may hold"),
-        });
-    }
-    Ok(())
+    let count =
+        f64::from(spec.theta_h_bins) * f64::from(spec.theta_d_bins) * f64::from(spec.phi_d_bins);
+    check_pose_count("rusinkiewicz", "one pose per bin", count)
 }
 
 /// Centre of a bin, (θh, θd, φd) in degrees: θh = 90°·((k + ½)/n)² (the middle of the bin in
@@ -80,7 +70,8 @@ pub fn bin_pose(spec: &RusinkiewiczSpec, bin: Bin) -> Pose {
 /// Every bin's pose in strategy order (θh outer, θd, φd inner), with its bin.
 pub fn poses(spec: &RusinkiewiczSpec) -> Result<Vec<(Bin, Pose)>, PlanError> {
     check(spec)?;
-    let mut out = Vec::new();
+    let count = spec.theta_h_bins as usize * spec.theta_d_bins as usize * spec.phi_d_bins as usize;
+    let mut out = Vec::with_capacity(count);
     for h in 0..spec.theta_h_bins {
         for d in 0..spec.theta_d_bins {
             for p in 0..spec.phi_d_bins {

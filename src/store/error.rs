@@ -34,6 +34,15 @@ pub enum StoreError {
     /// `PRAGMA integrity_check` reported problems.
     #[error("{path}: SQLite integrity check failed: {report}")]
     IntegrityCheck { path: PathBuf, report: String },
+    /// Another writer holds the run file's lock (`RunStore::lock_for_writing`).
+    #[error(
+        "{path}: another process is writing this run (the run file is locked); wait for it \
+         to finish or stop it, then resume"
+    )]
+    Locked { path: PathBuf },
+    /// A resume with a config or plan that differs from the one the run was captured with.
+    #[error("{path}: {what}; resuming would mix data of two setups in one run — {hint}")]
+    ResumeMismatch { path: PathBuf, what: String, hint: String },
     /// Any other SQLite error, with what the store was doing.
     #[error("{path}: {doing}: {source}")]
     Sqlite {

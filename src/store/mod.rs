@@ -5,6 +5,7 @@
 
 mod error;
 mod events;
+mod file;
 mod plan;
 mod rows;
 mod schema;
@@ -16,6 +17,7 @@ use std::time::Duration;
 use rusqlite::{params, Connection, ErrorCode, OpenFlags, OptionalExtension};
 
 pub use error::StoreError;
+pub use file::{remove_run_files, sqlite_files, SIDE_FILE_SUFFIXES};
 pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
 pub use types::{Durability, RunHeader, RunInfo, RunStatus, StoredEvent};
 
@@ -32,6 +34,8 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 pub struct RunStore {
     conn: Connection,
     path: PathBuf,
+    /// The exclusive writer lock, once taken (`lock_for_writing`).
+    writer_lock: Option<std::fs::File>,
 }
 
 impl RunStore {
@@ -41,12 +45,8 @@ impl RunStore {
     pub fn create(path: impl AsRef<Path>, info: &RunInfo) -> Result<RunStore, StoreError> {
         let path = path.as_ref().to_path_buf();
         let exists = StoreError::AlreadyExists { path: path.clone() };
-        for suffix in ["-wal", "-shm"] {
-            let mut side = path.clone().into_os_string();
-            side.push(suffix);
-            if Path::new(&side).exists() {
-                return Err(exists);
-            }
+        if sqlite_files(&path)[1..].iter().any(|side| side.exists()) {
+            return Err(exists);
         }
         validate_json(&path, "plan JSON", &info.plan_json)?;
         for (k, p) in info.plan_poses.iter().enumerate() {
@@ -61,14 +61,10 @@ impl RunStore {
             }
         }
         match initialize(&path, info) {
-            Ok(conn) => Ok(RunStore { conn, path }),
+            Ok(conn) => Ok(RunStore { conn, path, writer_lock: None }),
             Err(e) => {
                 // Leave nothing behind, so a retry is not refused as "already exists".
-                for suffix in ["", "-wal", "-shm"] {
-                    let mut p = path.clone().into_os_string();
-                    p.push(suffix);
-                    let _ = std::fs::remove_file(p); // best effort: the error above is what counts
-                }
+                let _ = remove_run_files(&path); // best effort: the error above is what counts
                 Err(e)
             }
         }
@@ -87,7 +83,7 @@ impl RunStore {
         // mode, so that a foreign file is left exactly as it was.
         schema::check_and_migrate(&mut conn, &path)?;
         configure(&conn, &path)?;
-        Ok(RunStore { conn, path })
+        Ok(RunStore { conn, path, writer_lock: None })
     }
 
     /// The run file's path.
@@ -124,17 +120,24 @@ impl RunStore {
         })
     }
 
-    /// Stores the calibration (the measurement module's struct as JSON), replacing any earlier.
-    pub fn set_calibration(&self, calibration: &serde_json::Value) -> Result<(), StoreError> {
-        let text = calibration.to_string();
+    /// Stores the calibration (any serde type — the measurement module's `Calibration` — as
+    /// JSON), replacing any earlier.
+    pub fn set_calibration<T: serde::Serialize>(&self, calibration: &T) -> Result<(), StoreError> {
+        let text = serde_json::to_string(calibration).map_err(|e| StoreError::InvalidValue {
+            path: self.path.clone(),
+            what: "calibration".into(),
+            reason: e.to_string(),
+        })?;
         self.conn
             .execute("UPDATE run SET calibration_json = ?1 WHERE id = 1", [text])
             .map_err(|e| self.err("storing the calibration", e))?;
         Ok(())
     }
 
-    /// The stored calibration, `None` before `set_calibration`.
-    pub fn calibration(&self) -> Result<Option<serde_json::Value>, StoreError> {
+    /// The stored calibration decoded as `T` (e.g. `measure::Calibration`, or
+    /// `serde_json::Value` for the raw document), `None` before `set_calibration`. A stored
+    /// document that is not a `T` is `Corrupt`, naming what did not decode.
+    pub fn calibration<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, StoreError> {
         let text: Option<String> = self
             .conn
             .query_row("SELECT calibration_json FROM run WHERE id = 1", [], |r| r.get(0))

@@ -35,13 +35,7 @@ pub struct Cell<'a> {
 
 /// Removes a run file and its SQLite companions left by an earlier study in the same place.
 fn remove_run(path: &Path) -> Result<(), String> {
-    for ext in ["", "-wal", "-shm"] {
-        let p = PathBuf::from(format!("{}{ext}", path.display()));
-        if p.exists() {
-            std::fs::remove_file(&p).map_err(|e| format!("removing {}: {e}", p.display()))?;
-        }
-    }
-    Ok(())
+    crate::store::remove_run_files(path).map_err(|e| e.to_string())
 }
 
 /// Captures, fits and measures one cell; the row comes back whatever happens.

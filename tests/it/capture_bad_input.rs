@@ -13,8 +13,8 @@ use gonio::plan::Plan;
 use gonio::pose::Pose;
 use gonio::rig::Rig;
 
-const GOOD_PLAN: &str = r#"[{"theta_i_deg": 30, "theta_o_deg": 30, "phi_o_deg": 180},
- {"theta_i_deg": 45, "theta_o_deg": 20}]"#;
+const GOOD_PLAN: &str = r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 30, "phi_o_deg": 180},
+ {"theta_i_deg": 45, "phi_i_deg": 0, "theta_o_deg": 20, "phi_o_deg": 0}]"#;
 
 /// The default config with `from` replaced by `to` (which must occur).
 fn config_with(from: &str, to: &str) -> String {
@@ -116,23 +116,54 @@ fn the_binary_refuses_bad_configs_and_plans_naming_the_problem_and_creates_no_ru
         Case {
             name: "unreachable-grazing",
             config: None,
-            plan: r#"[{"theta_i_deg": 30, "theta_o_deg": 20, "phi_o_deg": 180},
-                      {"theta_i_deg": 30, "theta_o_deg": 85}]"#,
+            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 20, "phi_o_deg": 180},
+                      {"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 85, "phi_o_deg": 0}]"#,
             expect: &["pose 1", "grazing limit", "nothing moved"],
         },
         Case {
             name: "unreachable-separation",
             config: None,
-            plan: r#"[{"theta_i_deg": 30, "theta_o_deg": 35}]"#,
+            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 35, "phi_o_deg": 0}]"#,
             expect: &["pose 0", "closer than min_separation_deg", "nothing moved"],
         },
         Case {
             name: "unreachable-no-axis",
             config: None,
-            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 40, "theta_o_deg": 35}]"#,
+            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 40, "theta_o_deg": 35, "phi_o_deg": 0}]"#,
             expect: &["pose 0", "needs an axis the rig does not have"],
         },
         Case { name: "empty-plan", config: None, plan: "[]", expect: &["no poses"] },
+        // Issue 14: a pose without an azimuth was measured at 0°; it is an error now.
+        Case {
+            name: "plan-missing-azimuth",
+            config: None,
+            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 30}]"#,
+            expect: &["missing field `phi_o_deg`"],
+        },
+        // Issue 14: φo = 3.6e17 is φo = 0° after normalization, the camera on the light; it
+        // passed the separation check. Angles beyond ±720° are refused by name.
+        Case {
+            name: "plan-huge-azimuth",
+            config: None,
+            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 30, "phi_o_deg": 3.6e17}]"#,
+            expect: &["pose 0", "phi_o_deg", "outside ±720°"],
+        },
+        // Within ±720° the pose is judged normalized: φo = 720° is φo = 0°, on the light.
+        Case {
+            name: "plan-two-turns-azimuth",
+            config: None,
+            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 30, "phi_o_deg": 720}]"#,
+            expect: &["pose 0", "closer than min_separation_deg", "nothing moved"],
+        },
+        // Issue 14: duplicate poses were measured twice without a word.
+        Case {
+            name: "plan-duplicate",
+            config: None,
+            plan: r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 30, "phi_o_deg": 180},
+                      {"theta_i_deg": 45, "phi_i_deg": 0, "theta_o_deg": 20, "phi_o_deg": 0},
+                      {"theta_i_deg": -30, "phi_i_deg": 180, "theta_o_deg": 30, "phi_o_deg": -180}]"#,
+            expect: &["pose 2", "same directions as pose 0"],
+        },
     ];
     for case in &cases {
         let (ok, stderr, out) = run_cli(dir.path(), case);
@@ -240,4 +271,9 @@ async fn the_engine_checks_the_whole_plan_before_anything_moves() {
     assert!(e.contains("pose 1") && e.contains("min_separation_deg"), "{e}");
     let e = refused(Plan::from_poses(Vec::new())).await;
     assert!(e.contains("no poses"), "{e}");
+    // A plan built in code skips the file checks; the engine's own check normalizes first.
+    let e = refused(Plan::from_poses(vec![ok(20.0), Pose::new(30.0, 0.0, 30.0, 3.6e17)])).await;
+    assert!(e.contains("pose 1") && e.contains("outside ±720°"), "{e}");
+    let e = refused(Plan::from_poses(vec![ok(20.0), Pose::new(-30.0, 0.0, 30.0, 540.0)])).await;
+    assert!(e.contains("pose 1") && e.contains("min_separation_deg"), "{e}");
 }

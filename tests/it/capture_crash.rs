@@ -116,6 +116,6 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
     }
     assert_eq!(store.status().unwrap(), RunStatus::Completed);
     store.integrity_check().unwrap();
-    assert!(store.calibration().unwrap().is_some());
+    assert!(store.calibration::<gonio::measure::Calibration>().unwrap().is_some());
     eprintln!("{kills} kills ({kills_mid_loop} mid-capture) over {spawns} spawns; {n} poses");
 }

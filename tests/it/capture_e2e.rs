@@ -63,7 +63,7 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
     let k_true =
         spec.sensor.gain * spec.light.intensity_w_sr * config.light.intensity / (d_m * d_m);
     for c in 0..3 {
-        let k = summary.calibration.rig_constant[c];
+        let k = summary.calibration.as_ref().unwrap().rig_constant[c];
         assert!(
             ((k - k_true) / k_true).abs() < 0.005,
             "channel {c}: K = {k}, closed form {k_true}"
@@ -76,9 +76,8 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
     let samples = store.samples().unwrap();
     assert_eq!(samples.len(), plan.poses.len());
     let (mut within, mut n) = (0, 0);
-    let calibration =
-        gonio::measure::Calibration::from_stored(&store.calibration().unwrap().unwrap()).unwrap();
-    assert_eq!(calibration, summary.calibration);
+    let calibration: gonio::measure::Calibration = store.calibration().unwrap().unwrap();
+    assert_eq!(Some(&calibration), summary.calibration.as_ref());
     for s in &samples {
         let truth_f = truth.eval(s.measured.wi(), s.measured.wo());
         let sigma = calibration.total_std(s.brdf, s.std);

@@ -136,7 +136,7 @@ fn json_export_holds_everything() {
     assert_eq!(v["plan_poses"].as_array().unwrap().len(), 6);
     let p5: Pose = serde_json::from_value(v["plan_poses"][5]["pose"].clone()).unwrap();
     assert_eq!(p5, Pose::new(50.0, 0.0, 20.0, 180.0));
-    assert_eq!(v["calibration"], store.calibration().unwrap().unwrap());
+    assert_eq!(v["calibration"], store.calibration::<serde_json::Value>().unwrap().unwrap());
     assert_eq!(v["config_toml"], store.info().unwrap().config_toml);
     assert_eq!(v["status"], "created");
 }

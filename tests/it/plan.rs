@@ -279,7 +279,7 @@ fn plan_files_round_trip_and_bare_lists_load() {
     );
 
     let bare = dir.path().join("bare.json");
-    std::fs::write(&bare, r#"[{"theta_i_deg": 30, "theta_o_deg": 40, "phi_o_deg": 180}, {"theta_i_deg": 10, "phi_i_deg": 0, "theta_o_deg": 60, "phi_o_deg": 90}]"#).unwrap();
+    std::fs::write(&bare, r#"[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 40, "phi_o_deg": 180}, {"theta_i_deg": 10, "phi_i_deg": 0, "theta_o_deg": 60, "phi_o_deg": 90}]"#).unwrap();
     let p = Plan::load(&bare).unwrap();
     assert_eq!(p.strategy, StrategySpec::Poses);
     assert_eq!(p.poses, vec![Pose::new(30.0, 0.0, 40.0, 180.0), Pose::new(10.0, 0.0, 60.0, 90.0)]);

@@ -279,7 +279,7 @@ fn crash_child() {
 
 fn spawn_child(path: &Path, durability: Durability) -> std::process::Child {
     let mut cmd = Command::new(std::env::current_exe().unwrap());
-    cmd.args(["--exact", "crash_child", "--ignored", "--nocapture", "--test-threads", "1"])
+    cmd.args(["--exact", "store::crash_child", "--ignored", "--nocapture", "--test-threads", "1"])
         .env(CHILD_ENV, path);
     if durability == Durability::ProcessCrash {
         cmd.env(CHILD_RELAXED_ENV, "1");
