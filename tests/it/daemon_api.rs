@@ -178,8 +178,7 @@ fn bad_requests_get_a_4xx_json_error_naming_the_problem() {
     let d = Daemon::start(&dir.path().join("state"), &["--virtual-clock"]);
     let t = d.token();
     let tok = Some(t.as_str());
-    let pose =
-        |ti: f64, to: f64, po: f64| json!({"theta_i_deg": ti, "theta_o_deg": to, "phi_o_deg": po});
+    let pose = |ti: f64, to: f64, po: f64| json!({"theta_i_deg": ti, "phi_i_deg": 0, "theta_o_deg": to, "phi_o_deg": po});
     let ok_plan = json!([pose(30.0, 30.0, 180.0)]);
     submit_strategy(&d.client(), "taken", in_plane_grid(40.0, 60.0));
     let body = |v: serde_json::Value| v.to_string().into_bytes();
@@ -332,8 +331,8 @@ fn cli_verbs_submit_jobs_watch_pause_resume_abort_estop() {
     let plan_path = dir.path().join("plan.json");
     std::fs::write(
         &plan_path,
-        r#"[{"theta_i_deg": 20, "theta_o_deg": 40, "phi_o_deg": 180},
-        {"theta_i_deg": 40, "theta_o_deg": 20, "phi_o_deg": 180}]"#,
+        r#"[{"theta_i_deg": 20, "phi_i_deg": 0, "theta_o_deg": 40, "phi_o_deg": 180},
+        {"theta_i_deg": 40, "phi_i_deg": 0, "theta_o_deg": 20, "phi_o_deg": 180}]"#,
     )
     .unwrap();
     // submit --plan … --watch: the bar runs to the end and the verb succeeds.

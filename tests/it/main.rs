@@ -22,6 +22,7 @@ mod measure;
 mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;
+mod safety_bounds;
 mod sdk_conformance;
 mod store;
 mod tradeoff;
