@@ -63,7 +63,7 @@ async fn resume_refuses_another_setup_or_plan_and_takes_the_same_one() {
     let (r, _) = run(&config, plan(), &out, false, |e| matches!(e, Event::Sample(_))).await;
     assert_eq!(r.unwrap().outcome, "stopped");
     let measured = RunStore::open(&out).unwrap().measured_count().unwrap();
-    assert!(measured >= 1 && measured < 3, "{measured}");
+    assert!((1..3).contains(&measured), "{measured}");
 
     // The case: the light at half intensity.
     let mut dim = config.clone();
