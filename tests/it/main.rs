@@ -23,6 +23,7 @@ mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;
 mod safety_bounds;
+mod safety_errors;
 mod safety_resume;
 mod safety_separation;
 mod sdk_conformance;

@@ -241,9 +241,8 @@ fn any_plan_text() -> impl Strategy<Value = String> {
     )
 }
 
+// Cases: proptest's default (256), or PROPTEST_CASES (the measurement used 10,000).
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
-
     /// Any strategy: an error naming a parameter, or candidates no more than the limit whose
     /// number (grids) is the closed form.
     #[test]
