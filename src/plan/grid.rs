@@ -56,6 +56,21 @@ pub fn poses(spec: &GridSpec, default_theta_max_deg: f64) -> Result<Vec<Pose>, P
     if !spec.in_plane {
         check_step("phi_d_step_deg", spec.phi_d_step_deg, 180.0)?;
     }
+    // Each axis of the grid on its own (a φd axis is allocated even where θi has one value),
+    // then the whole grid.
+    check_pose_count(
+        "theta_i_step_deg",
+        "this step",
+        step_count(theta_max, spec.theta_i_step_deg),
+    )?;
+    check_pose_count(
+        "theta_o_step_deg",
+        "this step",
+        step_count(theta_max, spec.theta_o_step_deg),
+    )?;
+    if !spec.in_plane {
+        check_pose_count("phi_d_step_deg", "this step", step_count(180.0, spec.phi_d_step_deg))?;
+    }
     let count = pose_count(spec, theta_max);
     check_pose_count("grid", "the grid", count)?;
     let ti = steps(theta_max, spec.theta_i_step_deg);

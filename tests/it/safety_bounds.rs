@@ -64,20 +64,23 @@ fn the_issue_steps_are_refused_with_the_number_they_would_have_made() {
         assert!(matches!(e, PlanError::BadSpec { .. }), "{step}: {msg}");
         assert!(msg.contains("would make") && msg.contains("1000000"), "{step}: {msg}");
     }
-    // The number is the closed form: 1e-7° over 0…80° with 10° θo and 30° φd.
-    let e = refusal(p.plan(&grid_spec(1e-7, 10.0, 30.0, false))).to_string();
-    let n = grid::pose_count(
-        &GridSpec {
-            theta_i_step_deg: 1e-7,
-            theta_o_step_deg: 10.0,
-            phi_d_step_deg: 30.0,
-            in_plane: false,
-            theta_max_deg: None,
-        },
-        80.0,
-    );
+    // Each axis small enough, the product not: the number is the closed form, 8001 θi values
+    // (0.01° over 0…80°), 801 θo (0.1°), 7 φd (30°), θi = 0 or θo = 0 taken once.
+    let g = GridSpec {
+        theta_i_step_deg: 0.01,
+        theta_o_step_deg: 0.1,
+        phi_d_step_deg: 30.0,
+        in_plane: false,
+        theta_max_deg: None,
+    };
+    let e = refusal(p.plan(&StrategySpec::Grid(g.clone()))).to_string();
+    let n = 8000.0 * 800.0 * 7.0 + 8001.0 + 801.0 - 1.0;
+    assert_eq!(grid::pose_count(&g, 80.0), n);
     assert!(e.contains(&format!("{n:.0} poses")), "{e}");
-    assert!((n - ((8e8) * 8.0 * 7.0 + 8e8 + 1.0 + 9.0 - 1.0)).abs() < 1e3, "{n}");
+    // Found by the property run: one θi value (a step past θmax) and a φd step of 7e-56°:
+    // the φd axis alone is refused before it is allocated.
+    let e = refusal(p.plan(&grid_spec(81.7, 0.5, 7.18e-56, false))).to_string();
+    assert!(e.contains("phi_d_step_deg") && e.contains("would make"), "{e}");
     // Rusinkiewicz: bins past 360, and a product past the limit.
     let r = |h, d, f| {
         StrategySpec::Rusinkiewicz(RusinkiewiczSpec {
