@@ -32,6 +32,21 @@ fn in_range(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
     Ok(())
 }
 
+/// Largest distance (mm) a light, camera or sample may have: 100 m, far past any rig, well
+/// short of where squares overflow.
+const MAX_DISTANCE_MM: f64 = 1e5;
+/// Longest exposure a camera may be given: one hour, in µs.
+const MAX_EXPOSURE_US: f64 = 3.6e9;
+
+/// `value` must be finite, > 0 and at most `hi`.
+fn positive_up_to(field: &str, value: f64, hi: f64) -> Result<(), Invalid> {
+    positive(field, value)?;
+    if value > hi {
+        return Err(bad(field, format!("must be at most {hi}, got {value}")));
+    }
+    Ok(())
+}
+
 /// `value` must be finite and > 0.
 fn positive(field: &str, value: f64) -> Result<(), Invalid> {
     if !value.is_finite() || value <= 0.0 {
@@ -101,11 +116,11 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
         return Err(bad("light.id", format!("must be 0…252, got {}", c.light.id)));
     }
     in_range("light.intensity", c.light.intensity, 0.0, 1.0)?;
-    positive("light.distance_mm", c.light.distance_mm)?;
+    positive_up_to("light.distance_mm", c.light.distance_mm, MAX_DISTANCE_MM)?;
 
-    positive("camera.distance_mm", c.camera.distance_mm)?;
-    positive("camera.exposure_min_us", c.camera.exposure_min_us)?;
-    positive("camera.exposure_max_us", c.camera.exposure_max_us)?;
+    positive_up_to("camera.distance_mm", c.camera.distance_mm, MAX_DISTANCE_MM)?;
+    positive_up_to("camera.exposure_min_us", c.camera.exposure_min_us, MAX_EXPOSURE_US)?;
+    positive_up_to("camera.exposure_max_us", c.camera.exposure_max_us, MAX_EXPOSURE_US)?;
     if c.camera.exposure_max_us < c.camera.exposure_min_us {
         return Err(bad(
             "camera.exposure_max_us",
@@ -125,7 +140,7 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
         _ => {}
     }
 
-    positive("sample.size_mm", c.sample.size_mm)?;
+    positive_up_to("sample.size_mm", c.sample.size_mm, MAX_DISTANCE_MM)?;
     in_range("sample.white_reference_albedo", c.sample.white_reference_albedo, 1e-3, 1.0)?;
 
     if c.sim.material.trim().is_empty() {
@@ -209,4 +224,21 @@ fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {
     }
     in_range(&format!("{p}.settle_ms"), a.settle_ms, 0.0, 60_000.0)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod bounds_tests {
+    use super::*;
+
+    #[test]
+    fn distances_and_exposures_have_an_upper_bound() {
+        let mut c = RigConfig::default_rig();
+        c.light.distance_mm = 1e300;
+        assert_eq!(validate(&c).unwrap_err().field, "light.distance_mm");
+        let mut c = RigConfig::default_rig();
+        c.camera.exposure_max_us = 1e12;
+        let e = validate(&c).unwrap_err();
+        assert!(e.field == "camera.exposure_max_us" && e.message.contains("at most"), "{e}");
+        assert!(validate(&RigConfig::default_rig()).is_ok());
+    }
 }
