@@ -39,6 +39,21 @@ fn in_range(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
     Ok(())
 }
 
+/// Largest distance (mm) a light, camera or sample may have: 100 m, far past any rig, well
+/// short of where squares overflow.
+const MAX_DISTANCE_MM: f64 = 1e5;
+/// Longest exposure a camera may be given: one hour, in µs.
+const MAX_EXPOSURE_US: f64 = 3.6e9;
+
+/// `value` must be finite, > 0 and at most `hi`.
+fn positive_up_to(field: &str, value: f64, hi: f64) -> Result<(), Invalid> {
+    positive(field, value)?;
+    if value > hi {
+        return Err(bad(field, format!("must be at most {hi}, got {value}")));
+    }
+    Ok(())
+}
+
 /// `value` must be finite and > 0.
 fn positive(field: &str, value: f64) -> Result<(), Invalid> {
     if !value.is_finite() || value <= 0.0 {
@@ -108,11 +123,11 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
         return Err(bad("light.id", format!("must be 0…252, got {}", c.light.id)));
     }
     in_range("light.intensity", c.light.intensity, 0.0, 1.0)?;
-    positive("light.distance_mm", c.light.distance_mm)?;
+    positive_up_to("light.distance_mm", c.light.distance_mm, MAX_DISTANCE_MM)?;
 
-    positive("camera.distance_mm", c.camera.distance_mm)?;
-    positive("camera.exposure_min_us", c.camera.exposure_min_us)?;
-    positive("camera.exposure_max_us", c.camera.exposure_max_us)?;
+    positive_up_to("camera.distance_mm", c.camera.distance_mm, MAX_DISTANCE_MM)?;
+    positive_up_to("camera.exposure_min_us", c.camera.exposure_min_us, MAX_EXPOSURE_US)?;
+    positive_up_to("camera.exposure_max_us", c.camera.exposure_max_us, MAX_EXPOSURE_US)?;
     if c.camera.exposure_max_us < c.camera.exposure_min_us {
         return Err(bad(
             "camera.exposure_max_us",
@@ -124,7 +139,7 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
     }
     validate_camera_device(c)?;
 
-    positive("sample.size_mm", c.sample.size_mm)?;
+    positive_up_to("sample.size_mm", c.sample.size_mm, MAX_DISTANCE_MM)?;
     in_range("sample.white_reference_albedo", c.sample.white_reference_albedo, 1e-3, 1.0)?;
     positive("sample.calibration_max_age_h", c.sample.calibration_max_age_h)?;
 
@@ -253,5 +268,22 @@ mod tests {
             let e = RigConfig::from_toml_str(&text, "rig.toml").unwrap_err().to_string();
             assert!(e.contains("sample.calibration_max_age_h") && e.contains("rig.toml"), "{e}");
         }
+    }
+}
+
+#[cfg(test)]
+mod bounds_tests {
+    use super::*;
+
+    #[test]
+    fn distances_and_exposures_have_an_upper_bound() {
+        let mut c = RigConfig::default_rig();
+        c.light.distance_mm = 1e300;
+        assert_eq!(validate(&c).unwrap_err().field, "light.distance_mm");
+        let mut c = RigConfig::default_rig();
+        c.camera.exposure_max_us = 1e12;
+        let e = validate(&c).unwrap_err();
+        assert!(e.field == "camera.exposure_max_us" && e.message.contains("at most"), "{e}");
+        assert!(validate(&RigConfig::default_rig()).is_ok());
     }
 }

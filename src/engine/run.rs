@@ -108,7 +108,7 @@ pub async fn capture_with(
     let (store, plan) = open_store(rig, job)?;
     if job.resume {
         check_plan(rig, &plan)?;
-        if store.calibration()?.is_none() {
+        if store.calibration::<Calibration>()?.is_none() {
             check_calibration(rig, &setup)?;
         }
     }
@@ -189,14 +189,12 @@ pub async fn capture_with(
         message: result.as_ref().err().map(|e| e.to_string()),
     });
     result?;
-    // None only when stopped before the run had one (abort while the operator was asked).
-    let calibration = match s.store.calibration()? {
-        Some(v) => Some(serde_json::from_value(v).map_err(|e| EngineError::Io(e.to_string()))?),
-        None if outcome == Outcome::Completed => {
-            return Err(EngineError::Io("run has no calibration".into()))
-        }
-        None => None,
-    };
+    // None only when stopped before the run had one (a stop during the calibration or while
+    // the operator was asked): an interrupted run, not a failure.
+    let calibration = s.store.calibration::<Calibration>()?;
+    if calibration.is_none() && outcome == Outcome::Completed {
+        return Err(EngineError::Io("run has no calibration".into()));
+    }
     Ok(Summary {
         outcome,
         done,
@@ -263,8 +261,8 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
     let done = s.store.measured_count()? as usize;
     let run = s.store.path().display().to_string();
     s.emit(Event::Started { run, done, total: plan.poses.len() });
-    let calibration = match s.store.calibration()? {
-        Some(v) => {
+    let calibration = match s.store.calibration::<Calibration>()? {
+        Some(c) => {
             if let Some(stored) = s.stored {
                 let message = format!(
                     "the run keeps the calibration it already has; {} is not used",
@@ -273,7 +271,7 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
                 s.log("warning", &message, serde_json::Value::Null);
                 s.emit(Event::Warning { message });
             }
-            serde_json::from_value::<Calibration>(v).map_err(|e| EngineError::Io(e.to_string()))?
+            c
         }
         None => match calibrate_run(s).await {
             Err(EngineError::Rig(RigError::Stopped)) => return Ok(stopped(s.control.current())),
@@ -412,8 +410,8 @@ async fn calibrate_run(s: &mut Session<'_>) -> Result<Calibration, EngineError> 
             (cal, serde_json::json!({"kind": "measured"}), "white reference measured".into())
         }
     };
+    s.store.set_calibration(&cal)?;
     let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
-    s.store.set_calibration(&v)?;
     s.log("calibrated", &message, serde_json::json!({"source": source, "calibration": v}));
     s.emit(Event::Calibrated { rig_constant: cal.rig_constant, source });
     Ok(cal)

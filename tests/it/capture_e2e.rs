@@ -76,9 +76,8 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
     let samples = store.samples().unwrap();
     assert_eq!(samples.len(), plan.poses.len());
     let (mut within, mut n) = (0, 0);
-    let calibration =
-        gonio::measure::Calibration::from_stored(&store.calibration().unwrap().unwrap()).unwrap();
-    assert_eq!(summary.calibration.as_ref(), Some(&calibration));
+    let calibration: gonio::measure::Calibration = store.calibration().unwrap().unwrap();
+    assert_eq!(Some(&calibration), summary.calibration.as_ref());
     for s in &samples {
         let truth_f = truth.eval(s.measured.wi(), s.measured.wo());
         let sigma = calibration.total_std(s.brdf, s.std);
