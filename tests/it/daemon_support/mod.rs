@@ -208,13 +208,24 @@ pub fn follow(c: &Client, id: &str) -> Followed {
 
 /// Polls the job until `pred` holds (≤ 60 s).
 pub fn wait_job(c: &Client, id: &str, what: &str, pred: impl Fn(&JobView) -> bool) -> JobView {
+    wait_job_within(c, id, what, Duration::from_secs(60), pred)
+}
+
+/// [`wait_job`] with a longer patience (real-time rigs: the hardware path).
+pub fn wait_job_within(
+    c: &Client,
+    id: &str,
+    what: &str,
+    limit: Duration,
+    pred: impl Fn(&JobView) -> bool,
+) -> JobView {
     let t0 = Instant::now();
     loop {
         let j = c.job(id).unwrap();
         if pred(&j) {
             return j;
         }
-        assert!(t0.elapsed() < Duration::from_secs(60), "job {id} never {what}: {j:?}");
+        assert!(t0.elapsed() < limit, "job {id} never {what}: {j:?}");
         std::thread::sleep(Duration::from_millis(10));
     }
 }
