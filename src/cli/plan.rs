@@ -82,6 +82,11 @@ pub struct Args {
     /// estimate: camera overhead per frame (readout, transfer), milliseconds [0].
     #[arg(long)]
     pub frame_overhead_ms: Option<f64>,
+    /// estimate: the stored calibration the capture will use (`gonio calibrate --out`): its
+    /// rig constant and measured frame overhead forecast the brackets on any camera, and the
+    /// run takes no white-reference step.
+    #[arg(long, value_name = "FILE")]
+    pub calibration: Option<PathBuf>,
 }
 
 fn grid_spec(a: &Args, base: GridSpec) -> GridSpec {
@@ -123,6 +128,18 @@ fn spec(a: &Args, strategy: Strategy) -> anyhow::Result<StrategySpec> {
     })
 }
 
+/// A stored calibration file: the `measure::Calibration` as JSON, either bare or as the
+/// `calibration` member of a wrapper object (a versioned file).
+fn read_calibration(path: &std::path::Path) -> anyhow::Result<gonio::measure::Calibration> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the calibration {}", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let inner = value.get("calibration").cloned().unwrap_or(value);
+    gonio::measure::Calibration::from_stored(&inner)
+        .with_context(|| format!("{} is not a gonio calibration", path.display()))
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(path) = &args.show {
         let plan = Plan::load(path)?;
@@ -156,7 +173,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let strategy = args.strategy.context("--strategy is required")?;
     let out = args.out.as_ref().context("--out is required")?;
-    let plan = planner.plan(&spec(&args, strategy)?)?;
+    let mut plan = planner.plan(&spec(&args, strategy)?)?;
+    if let Some(path) = &args.calibration {
+        let cal = read_calibration(path)?;
+        let home = planner.kinematics.home_ticks();
+        plan.estimate = Some(planner.estimate_with(&plan.poses, &home, Some(&cal))?);
+    }
     plan.save(out)?;
     println!("{}", plan.summary());
     println!("wrote {}", out.display());

@@ -10,9 +10,13 @@ use std::collections::BTreeSet;
 
 use serde::{Deserialize, Serialize};
 
+mod bus;
+pub use bus::{BusModel, BusTransaction};
+
+use super::forecast::ExposureForecast;
 use super::{PlanError, Planner, Travel};
-use crate::config::RigConfig;
 use crate::measure::white::{WHITE_POSE, WHITE_PRESET, WHITE_REPEATS};
+use crate::measure::{BracketPolicy, Calibration};
 use crate::pose::Pose;
 
 /// How exposures were estimated, and what a frame and the light cost (DESIGN.md §5).
@@ -62,124 +66,6 @@ impl Default for ExposureModel {
 /// The light controller's Warm-up Time at its factory default (the rig does not change it), s.
 fn warm_up_default_s() -> f64 {
     gonio_protocol::table::light::WARM_UP_TIME.default as f64 * 1e-3
-}
-
-/// One kind of bus transaction.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BusTransaction {
-    pub name: String,
-    /// How many: per move in `BusModel::per_move`, per run in `BusModel::bring_up`.
-    #[serde(alias = "per_pose")]
-    pub count: f64,
-    /// Bytes of the instruction packet on the wire.
-    pub tx_bytes: u32,
-    /// Status packets that answer it (0: only its arrival at the servos is waited for).
-    pub replies: u32,
-    /// Bytes of each status packet.
-    pub reply_bytes: u32,
-}
-
-/// Bus timing: a transaction takes (bytes × 10 / baud) + adapter latency + one return delay per
-/// reply (DESIGN.md §6). Packet sizes per Protocol 2.0: Sync Write = 14 + 5n bytes, Sync Read =
-/// 14 + n, Read = 14, Write of k bytes = 12 + k, Ping = 10; a status with k data bytes = 11 + k.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BusModel {
-    pub baud: u32,
-    pub adapter_latency_s: f64,
-    pub return_delay_s: f64,
-    /// What a move costs beside the motion: the Sync Write of the goals, then the engine waits
-    /// for it to reach the servos before sleeping through the travel; the one poll that finds
-    /// them still counts until the servos have it (settling runs from then, over its replies).
-    #[serde(alias = "transactions")]
-    pub per_move: Vec<BusTransaction>,
-    /// Bringing the rig up: per axis ping, hardware error, mode, profile; the light; positions,
-    /// goals := present, torque on.
-    #[serde(default)]
-    pub bring_up: Vec<BusTransaction>,
-}
-
-fn transaction(
-    name: &str,
-    count: f64,
-    tx_bytes: u32,
-    replies: u32,
-    reply_bytes: u32,
-) -> BusTransaction {
-    BusTransaction { name: name.to_string(), count, tx_bytes, replies, reply_bytes }
-}
-
-impl BusModel {
-    /// The engine's transactions on `config`'s bus.
-    pub fn for_rig(config: &RigConfig) -> Self {
-        let n = config.axes.len() as u32;
-        let axes = f64::from(n);
-        let t = transaction;
-        BusModel {
-            baud: config.bus.baud,
-            adapter_latency_s: config.bus.adapter_latency_ms / 1000.0,
-            return_delay_s: config.bus.return_delay_us / 1e6,
-            per_move: vec![
-                t("sync write goal position", 1.0, 14 + 5 * n, 0, 0),
-                t("goal position reaching the servos", 1.0, 14 + 5 * n, 0, 0),
-                t("poll (sync read moving..present) reaching the servos", 1.0, 14 + n, 0, 0),
-            ],
-            bring_up: vec![
-                t("ping servo", axes, 10, 1, 14),
-                t("read hardware error status", axes, 14, 1, 12),
-                t("read operating mode", axes, 14, 1, 12),
-                t("write profile acceleration and velocity", 2.0 * axes, 16, 1, 11),
-                t("ping light", 1.0, 10, 1, 14),
-                t("write light intensity", 1.0, 14, 1, 11),
-                t("sync read present position", 1.0, 14 + n, n, 15),
-                t("sync write goal := present", 1.0, 14 + 5 * n, 0, 0),
-                t("write torque enable", axes, 13, 1, 11),
-            ],
-        }
-    }
-
-    /// Seconds of one transaction of kind `t`.
-    pub fn transaction_s(&self, t: &BusTransaction) -> f64 {
-        let bytes = t.tx_bytes as f64 + t.replies as f64 * t.reply_bytes as f64;
-        bytes * 10.0 / self.baud.max(1) as f64
-            + self.adapter_latency_s
-            + t.replies as f64 * self.return_delay_s
-    }
-
-    fn total_s(&self, list: &[BusTransaction]) -> f64 {
-        list.iter().map(|t| t.count * self.transaction_s(t)).sum()
-    }
-
-    /// Bus seconds per move.
-    pub fn per_move_s(&self) -> f64 {
-        self.total_s(&self.per_move)
-    }
-
-    /// Bus seconds of bringing the rig up.
-    pub fn bring_up_s(&self) -> f64 {
-        self.total_s(&self.bring_up)
-    }
-
-    /// Switching the light off: one Write of LED On.
-    pub fn light_off_s(&self) -> f64 {
-        self.transaction_s(&transaction("write light off", 1.0, 13, 1, 11))
-    }
-
-    /// Switching the light on: the Write, then Ready read every `poll_s` until `warm_up_s` has
-    /// passed since the light got the Write (as `rig::light` does).
-    pub fn light_on_s(&self, warm_up_s: f64, poll_s: f64) -> f64 {
-        let write = transaction("write light on", 1.0, 13, 1, 11);
-        let read = transaction("read ready", 1.0, 14, 1, 12);
-        let arrive = |t: &BusTransaction| t.tx_bytes as f64 * 10.0 / self.baud.max(1) as f64;
-        let on_since = arrive(&write) + self.adapter_latency_s;
-        let (first, period) = (self.transaction_s(&write), self.transaction_s(&read) + poll_s);
-        // Read k starts at first + k·period and samples Ready arrive(read) + latency later;
-        // the first k whose sample is warm-up after `on_since` ends the wait.
-        let sampled_0 = first + arrive(&read) + self.adapter_latency_s;
-        let k = ((on_since + warm_up_s - sampled_0) / period.max(1e-9)).ceil().max(0.0);
-        first + k * period + self.transaction_s(&read)
-    }
 }
 
 /// The estimate stored in a plan; all times in seconds of rig time.
@@ -352,21 +238,47 @@ impl Planner {
     /// `start_ticks`: bring-up, the white-reference step (its move from the start, its
     /// `WHITE_REPEATS` brackets), then the poses from the white reference's pose.
     pub fn estimate(&self, poses: &[Pose], start_ticks: &[i32]) -> Result<Estimate, PlanError> {
-        let white = [WHITE_POSE];
-        let cal = self.travel(&white, start_ticks)?;
-        let t = self.travel(poses, &cal.end_ticks)?;
+        self.estimate_with(poses, start_ticks, None)
+    }
+
+    /// As [`estimate`](Self::estimate); with a stored calibration (`gonio capture
+    /// --calibration`) the run takes no white-reference step, and the brackets are forecast
+    /// with the calibration's measured rig constant and frame overhead on any camera
+    /// (`ExposureForecast::from_calibration`) — or, when no forecast can be made, every pose is
+    /// assumed to take the calibration's white bracket. The basis says which, and what is
+    /// assumed.
+    pub fn estimate_with(
+        &self,
+        poses: &[Pose],
+        start_ticks: &[i32],
+        calibration: Option<&Calibration>,
+    ) -> Result<Estimate, PlanError> {
         let moves =
             |t: &Travel| Moves { moves: t.moves, travel_s: t.travel_s, settle_s: t.settle_s };
+        let (cal_moves, t) = match calibration {
+            Some(_) => (Moves::default(), self.travel(poses, start_ticks)?),
+            None => {
+                let cal = self.travel(&[WHITE_POSE], start_ticks)?;
+                (moves(&cal), self.travel(poses, &cal.end_ticks)?)
+            }
+        };
         let mut model = self.exposure.clone();
         let mut m = Measuring::default();
-        let (calibration, basis) = match &self.forecast {
+        let stored = calibration.map(|cal| {
+            let policy =
+                self.forecast.as_ref().map_or_else(BracketPolicy::default, |f| f.policy.clone());
+            (cal, ExposureForecast::from_calibration(&self.config, &policy, cal))
+        });
+        let forecast = match &stored {
+            Some((_, Ok(f))) => Some(f),
+            Some((_, Err(_))) => None,
+            None => self.forecast.as_ref(),
+        };
+        let (calibration_m, basis) = match forecast {
             Some(f) => {
-                model.source = "forecast".into();
+                model.source = if stored.is_some() { "calibration" } else { "forecast" }.into();
                 model.frame_overhead_s = f.camera.frame_overhead_s;
                 model.dark_frames_per_exposure = f.policy.dark_frames;
-                let white_material = gonio_brdf::Material::preset(WHITE_PRESET).map_err(|e| {
-                    PlanError::BadSpec { field: "white reference".into(), message: e.to_string() }
-                })?;
                 // A stretch of brackets as the engine takes them: each starts where the one
                 // before suggests, the stretch itself afresh (engine::calibrate, engine::run).
                 let walk = |m: &mut Measuring, brdf: &dyn gonio_brdf::Brdf, stretch: &[Pose]| {
@@ -378,39 +290,75 @@ impl Planner {
                         start = crate::measure::next_start_us(&b).unwrap_or(start);
                     }
                 };
-                walk(&mut m, &white_material, &[WHITE_POSE; WHITE_REPEATS]);
-                let calibration = m.clone();
+                if stored.is_none() {
+                    let white = gonio_brdf::Material::preset(WHITE_PRESET).map_err(|e| {
+                        PlanError::BadSpec {
+                            field: "white reference".into(),
+                            message: e.to_string(),
+                        }
+                    })?;
+                    walk(&mut m, &white, &[WHITE_POSE; WHITE_REPEATS]);
+                }
+                let calibration_m = m.clone();
                 walk(&mut m, &f.material, poses);
-                let frames = m.frames - calibration.frames;
-                if poses.is_empty() {
-                    model.frames_per_pose = 0.0;
-                    model.mean_exposure_s = 0.0;
-                } else {
-                    model.frames_per_pose = frames / poses.len() as f64;
+                let frames = m.frames - calibration_m.frames;
+                model.frames_per_pose =
+                    if poses.is_empty() { 0.0 } else { frames / poses.len() as f64 };
+                model.mean_exposure_s = (m.exposure_s - calibration_m.exposure_s) / frames.max(1.0);
+                let basis = match &stored {
+                    None => format!(
+                        "brackets forecast for {} on the simulated camera",
+                        f.material_label
+                    ),
+                    Some((cal, _)) => format!(
+                        "brackets forecast for {} with the stored calibration's rig constant \
+                         ({:.3e} DN·sr/s); {}; no white-reference step (the capture reuses the \
+                         calibration)",
+                        f.material_label,
+                        cal.rig_constant[1],
+                        overhead_basis(cal, model.frame_overhead_s)
+                    ),
+                };
+                (calibration_m, basis)
+            }
+            None => match &stored {
+                Some((cal, Err(why))) => {
+                    if cal.frame_overhead_s > 0.0 {
+                        model.frame_overhead_s = cal.frame_overhead_s;
+                    }
+                    model.source = "calibration".into();
+                    model.frames_per_pose = cal.exposures_us.len() as f64;
                     model.mean_exposure_s =
-                        (m.exposure_s - calibration.exposure_s) / frames.max(1.0);
+                        cal.exposures_us.iter().map(|&t| f64::from(t) * 1e-6).sum::<f64>()
+                            / cal.exposures_us.len().max(1) as f64;
+                    for _ in poses {
+                        m.bracket(&cal.exposures_us, 1.0, &model, &self.bus);
+                    }
+                    let basis = format!(
+                        "exposures assumed: every pose takes the stored calibration's white \
+                         bracket ({:?} µs) — no forecast: {why}; {}; no white-reference step",
+                        cal.exposures_us,
+                        overhead_basis(cal, model.frame_overhead_s)
+                    );
+                    (Measuring::default(), basis)
                 }
-                (
-                    calibration,
-                    format!("brackets forecast for {} on the simulated camera", f.material_label),
-                )
-            }
-            None => {
-                let mean_us = (model.mean_exposure_s * 1e6).round() as u32;
-                for _ in 0..WHITE_REPEATS {
-                    m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
+                _ => {
+                    let mean_us = (model.mean_exposure_s * 1e6).round() as u32;
+                    for _ in 0..WHITE_REPEATS {
+                        m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
+                    }
+                    let calibration_m = m.clone();
+                    for _ in poses {
+                        m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
+                    }
+                    (calibration_m, format!("exposures assumed ({})", self.assumed_because))
                 }
-                let calibration = m.clone();
-                for _ in poses {
-                    m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
-                }
-                (calibration, format!("exposures assumed ({})", self.assumed_because))
-            }
+            },
         };
         Ok(Estimate::new(
             poses.len(),
-            moves(&cal),
-            &calibration,
+            cal_moves,
+            &calibration_m,
             moves(&t),
             &m,
             model,
@@ -420,22 +368,71 @@ impl Planner {
     }
 }
 
+/// How the frame overhead of an estimate with a stored calibration was found.
+fn overhead_basis(cal: &Calibration, used_s: f64) -> String {
+    if cal.frame_overhead_s > 0.0 {
+        format!("frame overhead {:.1} ms measured at calibration", used_s * 1e3)
+    } else {
+        format!(
+            "frame overhead assumed {:.1} ms (the calibration file predates measuring it)",
+            used_s * 1e3
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::{CameraBackend, RigConfig};
+    use crate::plan::{GridSpec, StrategySpec};
 
     #[test]
-    fn light_on_waits_for_the_warm_up_on_the_poll_grid() {
-        // Default bus: 1 Mbit/s, 1 ms latency, 0.5 ms return delay. Write 13 + 11 B → 1.74 ms,
-        // the light has it at 0.13 + 1 = 1.13 ms; a Ready read 14 + 12 B → 1.76 ms, sampled
-        // 1.14 ms after it starts. Read k starts at 1.74 + 6.76 k ms (read + 5 ms poll) and
-        // samples at 2.88 + 6.76 k; Ready needs ≥ 51.13 ms: k = 8, done at 1.74 + 8 · 6.76
-        // + 1.76 = 57.58 ms.
-        let bus = BusModel::for_rig(&RigConfig::default_rig());
-        let t = bus.light_on_s(0.05, 0.005);
-        assert!((t - 0.05758).abs() < 1e-9, "{t}");
-        // No warm-up: the first read finds it ready.
-        assert!((bus.light_on_s(0.0, 0.005) - 0.0035).abs() < 1e-9);
+    fn a_stored_calibration_drives_the_estimate_on_a_command_camera() {
+        let mut c = RigConfig::default_rig();
+        c.camera.backend = CameraBackend::Command;
+        c.camera.command = Some("cam {exposure_us} {out}".into());
+        c.camera.device.max_dn = 4095;
+        let planner = crate::plan::Planner::new(&c);
+        let spec = StrategySpec::Grid(GridSpec { in_plane: true, ..GridSpec::default() });
+        let plan = planner.plan(&spec).unwrap();
+        let home = planner.kinematics.home_ticks();
+        let assumed = planner.estimate(&plan.poses, &home).unwrap();
+        assert!(assumed.basis.contains("assumed"), "{}", assumed.basis);
+        // The sim's K (1.5e5 · 1 W/sr / 0.25 m²) and a 31 ms overhead measured per frame.
+        let mut cal = crate::measure::Calibration {
+            rig_constant: [6e5; 3],
+            rig_constant_std: [0.0; 3],
+            white_signal_rate: [1.0; 3],
+            white_signal_std: [0.0; 3],
+            albedo: [0.99; 3],
+            albedo_std: [0.0; 3],
+            white_pose: WHITE_POSE,
+            exposures_us: vec![625, 2500],
+            frame_overhead_s: 0.031,
+            when_unix_s: 0.0,
+        };
+        let e = planner.estimate_with(&plan.poses, &home, Some(&cal)).unwrap();
+        assert_eq!(e.exposure_model.source, "calibration");
+        assert!(e.basis.contains("stored calibration") && e.basis.contains("31.0 ms measured"));
+        // No white step; every lit and dark frame pays the measured overhead.
+        assert_eq!(e.calibration_s, 0.0);
+        assert!((e.camera_overhead_s - e.frames as f64 * 0.031).abs() < 1e-9);
+        // A calibration file from before the overhead was kept: it says the overhead is assumed.
+        cal.frame_overhead_s = 0.0;
+        let e = planner.estimate_with(&plan.poses, &home, Some(&cal)).unwrap();
+        assert!(e.basis.contains("overhead assumed"), "{}", e.basis);
+        // No expected material to forecast: every pose takes the white's bracket.
+        let mut c2 = c.clone();
+        c2.sim.material = "/nonexistent/material.toml".into();
+        let p2 = crate::plan::Planner::new(&c2);
+        let e = p2.estimate_with(&plan.poses, &home, Some(&cal)).unwrap();
+        assert_eq!(e.frames, 2 * plan.poses.len());
+        assert!((e.exposure_s - plan.poses.len() as f64 * 3125e-6).abs() < 1e-9);
+        assert!(
+            e.basis.contains("white bracket") && e.basis.contains("sim.material"),
+            "{}",
+            e.basis
+        );
     }
 
     #[test]

@@ -11,7 +11,9 @@ use gonio_brdf::{Brdf, Material};
 use crate::camera::{CameraInfo, Frame};
 use crate::config::{CameraBackend, RigConfig};
 use crate::measure::hdr::judge;
-use crate::measure::{BracketPolicy, BracketSearch, DarkFrame, FrameState, MergeSettings};
+use crate::measure::{
+    BracketPolicy, BracketSearch, Calibration, DarkFrame, FrameState, MergeSettings,
+};
 use crate::pose::Pose;
 
 /// One forecast bracket: each lit frame's exposure (µs) and per-channel state, ascending.
@@ -56,16 +58,46 @@ impl ExposureForecast {
         let setting = (config.light.intensity.clamp(0.0, 1.0) * 1000.0).round() / 1000.0;
         let d_m = config.light.distance_mm * 1e-3;
         let k = sensor.gain * spec.light.intensity_w_sr * setting / (d_m * d_m);
-        let patch = PatchGeometry {
-            light_distance_m: d_m,
-            camera_distance_m: config.camera.distance_mm * 1e-3,
-            size_m: config.sample.size_mm * 1e-3,
-        };
+        let patch = PatchGeometry::of(config);
         let mut f = Self::new(camera, [k; 3], spec.material, &config.sim.material, policy, patch);
         if sensor.noise {
             f.noise = Some((sensor.electrons_per_dn, sensor.width * sensor.height));
         }
         Ok(Some(f))
+    }
+
+    /// The forecast with a stored calibration (`gonio calibrate --out`): its measured rig
+    /// constant K and, when it has one, its measured frame overhead replace the data sheet's;
+    /// the camera is the config's (the simulated sensor, or a command camera's `[camera]`
+    /// settings: full scale, dark and read-noise hints), the expected sample `[sim] material`.
+    /// `Err` names what stops it (an expected material that does not resolve).
+    pub fn from_calibration(
+        config: &RigConfig,
+        policy: &BracketPolicy,
+        cal: &Calibration,
+    ) -> Result<Self, String> {
+        let mut f = match Self::for_rig(config, policy)? {
+            Some(f) => f,
+            None => {
+                let material = Material::resolve(&config.sim.material)
+                    .map_err(|e| format!("the expected sample (sim.material): {e}"))?;
+                let camera = config.camera.device.info("command".into());
+                let label = &config.sim.material;
+                Self::new(
+                    camera,
+                    cal.rig_constant,
+                    material,
+                    label,
+                    policy,
+                    PatchGeometry::of(config),
+                )
+            }
+        };
+        f.rig_constant = cal.rig_constant;
+        if cal.frame_overhead_s > 0.0 {
+            f.camera.frame_overhead_s = cal.frame_overhead_s;
+        }
+        Ok(f)
     }
 
     /// A forecast from a camera description, K and an expected material.
@@ -181,6 +213,17 @@ pub struct PatchGeometry {
     pub size_m: f64,
 }
 
+impl PatchGeometry {
+    /// The config's light and camera distances and sample size.
+    pub fn of(config: &RigConfig) -> Self {
+        PatchGeometry {
+            light_distance_m: config.light.distance_mm * 1e-3,
+            camera_distance_m: config.camera.distance_mm * 1e-3,
+            size_m: config.sample.size_mm * 1e-3,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -239,6 +282,61 @@ mod tests {
         assert_eq!(exposures(1e7, &normal), [39, 156, 625, 2500, 10_000]);
         // Black: the bracket climbs to the longest exposure.
         assert_eq!(exposures(0.0, &normal), [10_000, 40_000, 160_000, 640_000, 2_000_000]);
+    }
+
+    #[test]
+    fn a_calibration_forecasts_a_command_camera_as_the_data_sheet_does_the_sim() {
+        // The calibration's K equal to the simulated sensor's data-sheet K, and a command
+        // camera described as the sim's sensor: the same brackets (the validated forecast).
+        let mut config = RigConfig::default_rig();
+        let policy = BracketPolicy::default();
+        let sim = ExposureForecast::for_rig(&config, &policy).unwrap().unwrap();
+        config.camera.backend = CameraBackend::Command;
+        config.camera.command = Some("cam {exposure_us} {out}".into());
+        config.camera.device.max_dn = sim.camera.max_dn;
+        config.camera.device.dark_hint_dn = sim.camera.dark_hint_dn;
+        config.camera.device.read_noise_dn = sim.camera.read_noise_dn;
+        assert!(ExposureForecast::for_rig(&config, &policy).unwrap().is_none());
+        let white = |k, overhead| Calibration {
+            rig_constant: k,
+            rig_constant_std: [0.0; 3],
+            white_signal_rate: [1.0; 3],
+            white_signal_std: [0.0; 3],
+            albedo: [0.99; 3],
+            albedo_std: [0.0; 3],
+            white_pose: Pose::new(30.0, 0.0, 0.0, 0.0),
+            exposures_us: vec![2500, 10_000],
+            frame_overhead_s: overhead,
+            when_unix_s: 0.0,
+        };
+        let cmd =
+            ExposureForecast::from_calibration(&config, &policy, &white(sim.rig_constant, 0.031))
+                .unwrap();
+        assert_eq!(cmd.camera.frame_overhead_s, 0.031);
+        let m = &sim.material;
+        for pose in [Pose::new(20.0, 0.0, 20.0, 180.0), Pose::new(-50.0, 0.0, 70.0, 0.0)] {
+            let states = |f: &ExposureForecast| {
+                f.bracket(m, &pose, 10_000).iter().map(|x| x.0).collect::<Vec<_>>()
+            };
+            // Without the noise peak (a command camera's shot noise is not known) a frame the
+            // peak would saturate may be judged valid; brackets differ by at most that rung.
+            let (a, b) = (states(&sim), states(&cmd));
+            assert!(a.iter().filter(|t| !b.contains(t)).count() <= 1, "{a:?} vs {b:?}");
+        }
+        // A 4× brighter rig (K × 4): every exposure a rung (×4) shorter, for a valid bracket.
+        let bright = ExposureForecast::from_calibration(
+            &config,
+            &policy,
+            &white(sim.rig_constant.map(|k| 4.0 * k), 0.0),
+        )
+        .unwrap();
+        let pose = Pose::new(-50.0, 0.0, 70.0, 0.0);
+        let a: Vec<u32> = cmd.bracket(m, &pose, 10_000).iter().map(|x| x.0).collect();
+        let b: Vec<u32> = bright.bracket(m, &pose, 2500).iter().map(|x| x.0).collect();
+        let rung = |t: &u32| cmd.ladder().iter().position(|r| r == t).unwrap();
+        let down: Vec<u32> = a.iter().map(|t| cmd.ladder()[rung(t) - 1]).collect();
+        assert!(a.len() >= 2 && rung(&a[0]) > 3, "{a:?}");
+        assert_eq!(b, down, "{a:?} vs {b:?}");
     }
 
     #[test]
