@@ -2,7 +2,8 @@
 //! engine's own bracket search (`measure::BracketSearch`, judged by `measure::hdr::judge`) on the
 //! frame the camera is expected to give — the expected material over the patch (centre, edges,
 //! corners, as the config's geometry places them) times the rig's radiometric constant K, its
-//! brightest pixel raised by the noise peak of a region of interest. Owns only that prediction;
+//! brightest pixel raised by the noise peak of a region of interest; K and the frame overhead
+//! from a stored calibration when one is given. Owns only that prediction;
 //! its cost in rig time is `estimate`'s, and the frames themselves the camera's.
 
 use glam::DVec3;
