@@ -12,10 +12,12 @@ use std::time::Duration;
 pub const TIMEOUT_SLACK: Duration = Duration::from_millis(2);
 
 /// Scheduling slack of a real serial port: the reply crosses the kernel's tty layer, a reader
-/// thread and the async runtime, each of which a loaded machine may delay by milliseconds
-/// (the delays measured on a loaded 2-core machine reach ~10 ms; an order of magnitude above
-/// an idle machine's). Only a lost reply waits this long.
-pub const SERIAL_SLACK: Duration = Duration::from_millis(20);
+/// thread and the async runtime, each of which a loaded machine may delay. Measured on a
+/// 2-core machine over `gonio sim`'s pty: p99 4 ms and max 12 ms at load 8; with three more
+/// CPU hogs about 1 % of transactions took over 23 ms and 1 in 2,000 over 53 ms. 100 ms is an
+/// order of magnitude above a loaded machine's usual delays, so a clean link makes no retries.
+/// Only a lost reply waits this long (the ROBOTIS SDK waits 34 ms by default).
+pub const SERIAL_SLACK: Duration = Duration::from_millis(100);
 
 /// The first retry's back-off; it doubles per attempt up to [`MAX_BACKOFF`].
 pub const BASE_BACKOFF: Duration = Duration::from_millis(2);
@@ -104,13 +106,13 @@ mod tests {
     /// A worked example on a real port: a Sync Read of Present Position (4 bytes) from three
     /// servos at 1 Mbaud through an FTDI adapter tuned to 1 ms, Return Delay Time 500 µs.
     /// Instruction 10 + 4 + 3 = 17 bytes, replies 3 × 15 = 45 bytes: 62 bytes × 10 µs = 620 µs,
-    /// + 1 ms latency + 3 × 500 µs + 20 ms serial slack = 23.12 ms.
+    /// + 1 ms latency + 3 × 500 µs + 100 ms serial slack = 103.12 ms.
     #[test]
     fn sync_read_timeout_worked_example() {
         let t = BusTiming::default();
         let (tx, rx) = (gonio_protocol::length::sync_read_len(3), 3 * status_len(4));
         assert_eq!((tx, rx), (17, 45));
-        assert_eq!(t.timeout_with(tx, rx, 3, SERIAL_SLACK), Duration::from_micros(23_120));
+        assert_eq!(t.timeout_with(tx, rx, 3, SERIAL_SLACK), Duration::from_micros(103_120));
         // Broadcast Ping at 57 600 baud, RDT 500 µs: 10 bytes, then 253 × (14 bytes + 500 µs).
         let slow = BusTiming { baud: 57_600, ..t };
         let per = Duration::from_nanos(2_430_556) + Duration::from_micros(500);
