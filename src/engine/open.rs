@@ -7,6 +7,7 @@
 use super::{CaptureJob, EngineError};
 use crate::config::RigConfig;
 use crate::plan::Plan;
+use crate::pose::Pose;
 use crate::rig::Rig;
 use crate::store::{RunInfo, RunStore, StoreError};
 
@@ -131,7 +132,13 @@ fn check_same_plan(store: &RunStore, stored: &Plan, given: &Plan) -> Result<(), 
         );
         return Err(mismatch(store, what, &hint));
     }
-    if let Some(k) = initial.iter().zip(&given.poses).position(|(a, b)| a != b) {
+    // Equal to a billionth of a degree: a plan that went through JSON text may come back a
+    // float ULP off (serde_json without `float_roundtrip`).
+    let same = |a: &Pose, b: &Pose| {
+        let (a, b) = (angles(a), angles(b));
+        a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-9)
+    };
+    if let Some(k) = initial.iter().zip(&given.poses).position(|(a, b)| !same(a, b)) {
         let what = format!(
             "plan pose {k} differs: the run measures {:?}, the given plan {:?}",
             initial[k], given.poses[k]
@@ -139,4 +146,8 @@ fn check_same_plan(store: &RunStore, stored: &Plan, given: &Plan) -> Result<(), 
         return Err(mismatch(store, what, &hint));
     }
     Ok(())
+}
+
+fn angles(p: &Pose) -> [f64; 4] {
+    [p.theta_i_deg, p.phi_i_deg, p.theta_o_deg, p.phi_o_deg]
 }
