@@ -327,3 +327,60 @@ fn a_plan_document_names_a_pose_written_twice() {
     let ok = Plan::from_json_str(&json!([p(0.0, 0.0, 40.0, 10.0)]).to_string(), "d.json").unwrap();
     assert_eq!(ok.poses, vec![Pose::new(0.0, 0.0, 40.0, 10.0)]);
 }
+
+/// The HTTP job body, fuzzed against one real daemon: strategies and plan documents from the
+/// generators above, as the body of `POST /v1/jobs`. Every answer is a 2xx/4xx with a JSON
+/// body (never a 5xx, never a dropped connection); accepted jobs are aborted at once; the
+/// daemon answers `/v1/status` at the end and exits cleanly. Cases: proptest's default or
+/// PROPTEST_CASES.
+#[test]
+fn the_http_job_body_fuzzed_never_brings_the_daemon_down() {
+    use proptest::test_runner::{TestCaseError, TestRunner};
+    let dir = tempfile::tempdir().unwrap();
+    let d = Daemon::start(&dir.path().join("state"), &["--virtual-clock"]);
+    let t = d.token();
+    let bodies = prop_oneof![
+        any_strategy().prop_map(|s| format!(
+            r#"{{"name": "NAME", "strategy": {}}}"#,
+            serde_json::to_string(&s).unwrap()
+        )),
+        any_plan_text().prop_map(|p| format!(r#"{{"name": "NAME", "plan": {p}}}"#)),
+    ];
+    let n = std::sync::atomic::AtomicUsize::new(0);
+    let (accepted, refused) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
+    let mut runner = TestRunner::new(ProptestConfig::default());
+    runner
+        .run(&bodies, |body| {
+            let k = n.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            let body = body.replacen("NAME", &format!("fuzz-{k}"), 1);
+            let (status, v) = raw(
+                &d.url,
+                "POST",
+                "/v1/jobs",
+                Some(&t),
+                Some(("application/json", body.as_bytes())),
+            );
+            if status == 202 || status == 201 {
+                accepted.set(accepted.get() + 1);
+                let id = v["id"].as_str().unwrap_or_default().to_string();
+                let (s, _) = raw(&d.url, "POST", &format!("/v1/jobs/{id}/abort"), Some(&t), None);
+                if !(200..500).contains(&s) {
+                    return Err(TestCaseError::fail(format!("abort {id}: {s}")));
+                }
+            } else if [400, 409, 413, 422].contains(&status) {
+                refused.set(refused.get() + 1);
+                if v["error"].as_str().is_none_or(str::is_empty) {
+                    return Err(TestCaseError::fail(format!("{status} without a reason: {v}")));
+                }
+            } else {
+                return Err(TestCaseError::fail(format!("{status} for {body}: {v}")));
+            }
+            Ok(())
+        })
+        .unwrap();
+    eprintln!("{} bodies: {} accepted, {} refused", n.into_inner(), accepted.get(), refused.get());
+    let (status, _) = raw(&d.url, "GET", "/v1/status", Some(&t), None);
+    assert_eq!(status, 200);
+    let (status, _) = d.terminate();
+    assert!(status.success(), "{status}");
+}
