@@ -340,10 +340,16 @@ fn the_http_job_body_fuzzed_never_brings_the_daemon_down() {
     let d = Daemon::start(&dir.path().join("state"), &["--virtual-clock"]);
     let t = d.token();
     let bodies = prop_oneof![
-        any_strategy().prop_map(|s| format!(
-            r#"{{"name": "NAME", "strategy": {}}}"#,
-            serde_json::to_string(&s).unwrap()
-        )),
+        // Refused ones and small ones: a strategy near the 10⁶-pose limit is legal and takes
+        // minutes to order in a debug build (the in-process property run covers those).
+        any_strategy()
+            .prop_filter("small enough to plan at once", |s| {
+                planner().candidates(s).map_or(true, |(p, _)| p.len() <= 5_000)
+            })
+            .prop_map(|s| format!(
+                r#"{{"name": "NAME", "strategy": {}}}"#,
+                serde_json::to_string(&s).unwrap()
+            )),
         any_plan_text().prop_map(|p| format!(r#"{{"name": "NAME", "plan": {p}}}"#)),
     ];
     let n = std::sync::atomic::AtomicUsize::new(0);
