@@ -44,6 +44,9 @@ impl Rig {
             self.set_mode_and_profile(axis).await?;
         }
         self.bring_up_light().await?;
+        // A device slower to answer than the config says would time out every reply.
+        let devices: Vec<u8> = axes.iter().map(|a| a.id).chain([self.config.light.id]).collect();
+        self.wire(async |b| b.check_return_delay(&devices).await).await?;
         // Where the axes are, in the servos' own frame; then back on their turns.
         let ids = self.ids.clone();
         let raw: Vec<i32> = self

@@ -275,10 +275,9 @@ fn a_daemon_job_on_the_serial_port_waits_for_the_operator_and_completes_after_co
         "hardware",
         crate::daemon_support::in_plane_grid(30.0, 75.0),
     );
-    for (step, what) in [
-        ("mount_white_reference", gonio::measure::white::WHITE_PRESET),
-        ("mount_sample", MATERIAL),
-    ] {
+    for (step, what) in
+        [("mount_white_reference", gonio::measure::white::WHITE_PRESET), ("mount_sample", MATERIAL)]
+    {
         let j = wait_job_within(&c, &job.id, step, PATIENCE, |j| {
             j.state.is_final()
                 || (j.state == JobState::WaitingForOperator
