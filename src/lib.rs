@@ -23,4 +23,5 @@ pub mod rig;
 pub mod sample;
 pub mod sim_spec;
 pub mod store;
+pub mod timefmt;
 pub mod tradeoff;

@@ -29,10 +29,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = match &args.config {
-        Some(p) => RigConfig::load(p)?,
-        None => RigConfig::default_rig(),
-    };
+    let config = RigConfig::load_or_default(args.config.as_deref())?;
     if args.out.exists() && !args.force {
         anyhow::bail!("{} already exists; pass --force to replace it", args.out.display());
     }

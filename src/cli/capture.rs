@@ -3,6 +3,7 @@
 //! are asked on the terminal (the simulated rig mounts through its API). Thin: the work is
 //! `gonio::engine::capture_with`; this file parses arguments, shows progress and reports.
 
+pub use gonio::timefmt::hms;
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -46,10 +47,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = match &args.config {
-        Some(p) => RigConfig::load(p)?,
-        None => RigConfig::default_rig(),
-    };
+    let config = RigConfig::load_or_default(args.config.as_deref())?;
     let plan = if args.resume && !args.plan.exists() {
         Plan::from_poses(Vec::new()) // the run file's own plan is used on resume
     } else {
@@ -196,12 +194,6 @@ async fn show_progress(mut rx: tokio::sync::broadcast::Receiver<Event>, quiet: b
         }
     }
     bar.finish_and_clear();
-}
-
-/// `h:mm:ss` of seconds.
-pub fn hms(s: f64) -> String {
-    let s = s.max(0.0).round() as u64;
-    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 fn print_summary(s: &Summary, out: &std::path::Path) {

@@ -90,10 +90,7 @@ fn limits(args: &Args) -> anyhow::Result<daemon::Limits> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = match &args.config {
-        Some(path) => RigConfig::load(path)?,
-        None => RigConfig::default_rig(),
-    };
+    let config = RigConfig::load_or_default(args.config.as_deref())?;
     let lim = limits(&args)?;
     let state_dir = match args.state {
         Some(s) => s,

@@ -146,10 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("{}", plan.summary());
         return Ok(());
     }
-    let config = match &args.config {
-        Some(path) => RigConfig::load(path)?,
-        None => RigConfig::default_rig(),
-    };
+    let config = RigConfig::load_or_default(args.config.as_deref())?;
     let mut planner = Planner::new(&config);
     if let Some(f) = args.frames_per_pose {
         planner.exposure.frames_per_pose = f;

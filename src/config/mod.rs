@@ -85,6 +85,12 @@ impl fmt::Display for Located<'_> {
 }
 
 impl RigConfig {
+    /// The config at `path`, or the default (simulated) rig when no path is given — what every
+    /// verb with an optional `--config` does.
+    pub fn load_or_default(path: Option<&Path>) -> Result<RigConfig, ConfigError> {
+        path.map_or_else(|| Ok(Self::default_rig()), Self::load)
+    }
+
     /// Read, parse and validate the config file at `path`.
     pub fn load(path: impl AsRef<Path>) -> Result<RigConfig, ConfigError> {
         let path = path.as_ref();

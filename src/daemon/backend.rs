@@ -62,14 +62,16 @@ pub struct RunRequest {
 /// How a capture attempt ended: the engine's outcome.
 pub use crate::engine::Outcome;
 
-/// What a capture attempt reports when it returns.
-#[derive(Clone, Debug)]
+/// What a capture attempt reports when it returns (the rig thread's answer too).
+#[derive(Clone, Debug, PartialEq)]
 pub struct RunSummary {
+    /// How the engine (or the e-stop's cut) ended it.
     pub outcome: Outcome,
     pub done: usize,
     pub total: usize,
     pub rig_time_s: f64,
     pub wall_time_s: f64,
+    /// Why it stopped, when the engine did not say it itself.
     pub message: Option<String>,
 }
 

@@ -13,6 +13,7 @@ use std::time::Duration;
 use serde_json::{json, Value};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
+use super::backend::RunSummary;
 use crate::config::RigConfig;
 use crate::engine::{
     self, CaptureJob, Command, Event, JobControl, Outcome, Setup, StoredCalibration,
@@ -45,7 +46,7 @@ pub enum RigCmd {
         calibration: Option<Box<StoredCalibration>>,
         control: JobControl,
         events: broadcast::Sender<Event>,
-        reply: oneshot::Sender<Result<CaptureEnd, String>>,
+        reply: oneshot::Sender<Result<RunSummary, String>>,
     },
     Refresh {
         reply: oneshot::Sender<Result<RigStatus, String>>,
@@ -56,19 +57,6 @@ pub enum RigCmd {
         settle_within: Duration,
         reply: oneshot::Sender<Result<Value, String>>,
     },
-}
-
-/// How a capture attempt ended.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CaptureEnd {
-    /// How the engine (or the e-stop's cut) ended it.
-    pub outcome: Outcome,
-    pub done: usize,
-    pub total: usize,
-    pub rig_time_s: f64,
-    pub wall_time_s: f64,
-    /// Why it stopped, when the engine did not say it itself.
-    pub message: Option<String>,
 }
 
 /// The handle the daemon keeps: the command channel, the rig's status watch, whether a capture
@@ -175,7 +163,7 @@ async fn capture(
     control: &JobControl,
     events: &broadcast::Sender<Event>,
     scale: f64,
-) -> (Result<CaptureEnd, String>, Option<f64>) {
+) -> (Result<RunSummary, String>, Option<f64>) {
     let clock = rig.clock();
     let (rig_start, wall_start) = (clock.now_s(), std::time::Instant::now());
     let mut rx = control.subscribe();
@@ -195,10 +183,10 @@ async fn capture(
     let wall_time_s = wall_start.elapsed().as_secs_f64();
     let stopped = |message: Option<String>| {
         let (done, total) = run_counts(job);
-        CaptureEnd { outcome: Outcome::Stopped, done, total, rig_time_s, wall_time_s, message }
+        RunSummary { outcome: Outcome::Stopped, done, total, rig_time_s, wall_time_s, message }
     };
     let end = match ended {
-        Some(Ok(s)) => Ok(CaptureEnd {
+        Some(Ok(s)) => Ok(RunSummary {
             outcome: s.outcome,
             done: s.done,
             total: s.total,

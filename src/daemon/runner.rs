@@ -164,18 +164,12 @@ impl Backend for EngineBackend {
                 reply,
             };
             self.rig.tx.send(cmd).map_err(|_| "the rig thread has stopped".to_owned())?;
-            let s =
+            let mut s =
                 rx.await.map_err(|_| "the rig thread stopped during the capture".to_owned())??;
-            Ok(RunSummary {
-                outcome: s.outcome,
-                done: s.done,
-                total: s.total,
-                rig_time_s: s.rig_time_s,
-                wall_time_s: s.wall_time_s,
-                message: s.message.or_else(|| {
-                    (s.outcome == Outcome::Failed).then(|| "the engine failed".to_owned())
-                }),
-            })
+            if s.message.is_none() && s.outcome == Outcome::Failed {
+                s.message = Some("the engine failed".to_owned());
+            }
+            Ok(s)
         })
     }
 

@@ -88,6 +88,23 @@ pub struct OrderReport {
     pub optimized_s: f64,
 }
 
+impl OrderReport {
+    /// How much shorter the optimized order's moves are than the strategy order's, %.
+    pub fn shorter_pct(&self) -> f64 {
+        shorter_pct(self.strategy_order_s, self.optimized_s)
+    }
+}
+
+/// How much shorter `optimized_s` is than `strategy_order_s`, % (0 when the strategy order
+/// costs nothing).
+pub fn shorter_pct(strategy_order_s: f64, optimized_s: f64) -> f64 {
+    if strategy_order_s > 0.0 {
+        100.0 * (1.0 - optimized_s / strategy_order_s)
+    } else {
+        0.0
+    }
+}
+
 /// A sampling plan: poses in the order to measure them, what was rejected and why, and the
 /// estimate. JSON on disk; `Plan::load` also takes a bare JSON list of `Pose` objects
 /// (`[{"theta_i_deg": 30, "phi_i_deg": 0, "theta_o_deg": 30, "phi_o_deg": 180}, …]`, every

@@ -99,11 +99,7 @@ impl fmt::Display for StudyTable<'_> {
                 }
                 _ => String::new(),
             };
-            let shorter = if r.strategy_order_s > 0.0 {
-                100.0 * (1.0 - r.optimized_s / r.strategy_order_s)
-            } else {
-                0.0
-            };
+            let shorter = super::shorter_pct(r.strategy_order_s, r.optimized_s);
             writeln!(
                 f,
                 "| {} | {params} | {} | {} | {:.0} s | {:.0} s | {shorter:.1} % | {:.0} s | {:.0} s | {:.3} s |",

@@ -4,26 +4,10 @@
 use std::fmt;
 
 use super::{Plan, StrategySpec};
+pub use crate::timefmt::duration;
 
 /// `Display` of a plan's summary; see [`Plan::summary`].
 pub struct PlanSummary<'a>(pub &'a Plan);
-
-/// Seconds as `1h 02m 03s` (or `12.3 s` under a minute).
-pub fn duration(s: f64) -> String {
-    if !s.is_finite() {
-        return format!("{s} s");
-    }
-    if s < 60.0 {
-        return format!("{s:.1} s");
-    }
-    let t = s.round() as u64;
-    let (h, m, sec) = (t / 3600, (t / 60) % 60, t % 60);
-    if h > 0 {
-        format!("{h}h {m:02}m {sec:02}s")
-    } else {
-        format!("{m}m {sec:02}s")
-    }
-}
 
 impl fmt::Display for PlanSummary<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -73,11 +57,7 @@ impl fmt::Display for PlanSummary<'_> {
             writeln!(f, "rejected:   {} ({})", p.rejected.len(), parts.join(", "))?;
         }
         if let Some(o) = &p.order {
-            let gain = if o.strategy_order_s > 0.0 {
-                100.0 * (1.0 - o.optimized_s / o.strategy_order_s)
-            } else {
-                0.0
-            };
+            let gain = o.shorter_pct();
             writeln!(
                 f,
                 "moves:      {} in strategy order → {} optimized ({gain:.1} % shorter; {})",

@@ -2,6 +2,7 @@
 //! charts (drawn by `chart`), the rows summarized over repeats, summary.txt and the tables the
 //! CLI prints. Running the study is `mod`'s; the target-error crossings are `reach`'s.
 
+pub(crate) use crate::timefmt::hms;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -161,12 +162,6 @@ pub fn aggregate(rows: &[StudyRow]) -> Vec<Aggregate> {
             }
         })
         .collect()
-}
-
-/// `h:mm:ss` of seconds.
-pub(crate) fn hms(s: f64) -> String {
-    let s = s.max(0.0).round() as u64;
-    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 fn pct(v: Option<f64>) -> String {

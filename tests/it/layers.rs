@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 /// The layer order, lowest first: a module may use any module listed before it. Keep it equal
 /// to the table in docs/architecture.md.
 const LAYERS: &[&str] = &[
+    "timefmt",
     "pose",
     "sample",
     "camera",
