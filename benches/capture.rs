@@ -4,7 +4,7 @@
 //! time goes, and wall time against rig time. Printed once as a table; then criterion times the
 //! wall clock of a 100-pose capture.
 //!
-//! `cargo bench --bench capture` (add `-- --quick` for a shorter criterion run).
+//! `cargo bench --features bench --bench capture` (add `-- --quick` for a shorter criterion run).
 
 use std::hint::black_box;
 use std::time::Instant;

@@ -2,7 +2,7 @@
 scipy.optimize.least_squares — what a user would otherwise reach for.
 
     python3 -m pip install numpy scipy
-    cargo bench --bench fit                    # writes fit_samples.csv and fit_rust.json
+    cargo bench --features bench --bench fit                 # writes fit_samples.csv and fit_rust.json
     OMP_NUM_THREADS=1 python3 benches/fit_scipy.py [DIR]
 
 Same model (lecture Cook–Torrance, classic normalization, exact Fresnel, Lambert diffuse,

@@ -3,7 +3,7 @@ normalization, exact dielectric Fresnel, Lambert diffuse) vectorized in numpy ov
 direction pairs, which the Rust bench writes to $GONIO_BENCH_DIR (default: the temp dir).
 
     python3 -m pip install numpy
-    cargo bench -p gonio-brdf --bench eval          # writes wi.f64, wo.f64, f.f64
+    cargo bench -p gonio-brdf --features bench --bench eval        # writes wi.f64, wo.f64, f.f64
     OMP_NUM_THREADS=1 python3 brdf/benches/numpy_ct.py [DIR]
 
 Prints numpy's evaluations per second (best of several runs, one core: elementwise numpy
