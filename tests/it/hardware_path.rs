@@ -26,7 +26,7 @@ use crate::sim_process::SimProcess;
 
 /// Rig seconds per real second in `gonio sim` (motion and exposures), so a run of a few dozen
 /// poses takes tens of seconds of wall time.
-const TIME_SCALE: &str = "20";
+const TIME_SCALE: &str = "5";
 /// How long one CLI step (calibrate, capture) may take: well above the ~1 min it needs loaded.
 const PATIENCE: Duration = Duration::from_secs(600);
 const MATERIAL: &str = "red-plastic";
