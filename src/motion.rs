@@ -72,6 +72,38 @@ impl AxisMotion {
         }
     }
 
+    /// Distance travelled, motor ticks, `t` seconds after the start of a move of `distance`
+    /// ticks (its sign ignored): the position along the same profile as
+    /// [`profile_seconds`](Self::profile_seconds), clamped to [0, |distance|].
+    ///
+    /// Trapezoid (T = d/v + v/a, t_a = v/a): ½at² for t < t_a, ½at_a² + v(t − t_a) while
+    /// cruising, d − ½a(T − t)² when braking; triangle (T = 2√(d/a)): ½at² to T/2, then
+    /// d − ½a(T − t)²; rectangular: v·t.
+    pub fn travelled(&self, distance: f64, t: f64) -> f64 {
+        let d = distance.abs();
+        let total = self.profile_seconds(d);
+        if d == 0.0 || t >= total {
+            return d;
+        }
+        if t <= 0.0 {
+            return 0.0;
+        }
+        let v = self.velocity_ticks_per_s().max(VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0);
+        if self.profile_acceleration == 0 {
+            return (v * t).min(d);
+        }
+        let a = self.accel_ticks_per_s2();
+        let t_a = if d >= v * v / a { v / a } else { total / 2.0 };
+        let s = if t < t_a {
+            0.5 * a * t * t
+        } else if t <= total - t_a {
+            0.5 * a * t_a * t_a + v * (t - t_a)
+        } else {
+            d - 0.5 * a * (total - t) * (total - t)
+        };
+        s.clamp(0.0, d)
+    }
+
     /// Profile time of a move between two motor positions (settling excluded).
     pub fn move_time(&self, from_ticks: i32, to_ticks: i32) -> Duration {
         Duration::from_secs_f64(self.profile_seconds(to_ticks as f64 - from_ticks as f64))
@@ -168,6 +200,31 @@ mod tests {
         // Direction does not matter; no distance, no time.
         assert_eq!(m.move_time(0, 4096), m.move_time(4096, 0));
         assert_eq!(m.profile_seconds(0.0), 0.0);
+    }
+
+    #[test]
+    fn the_position_along_a_move_follows_the_profile() {
+        let m = axis(66, 8);
+        let a = m.accel_ticks_per_s2();
+        for d in [100.0, 4096.0] {
+            let total = m.profile_seconds(d);
+            assert_eq!((m.travelled(d, 0.0), m.travelled(-d, total)), (0.0, d));
+            // Symmetric profile: half way in time is half way in distance.
+            assert!(close(m.travelled(d, total / 2.0), d / 2.0, 1e-9), "{d}");
+            // Accelerating from rest: ½at².
+            let t = 0.01;
+            assert!(close(m.travelled(d, t), 0.5 * a * t * t, 1e-9));
+            // Monotone.
+            let mut last = 0.0;
+            for k in 0..=200 {
+                let s = m.travelled(d, total * k as f64 / 200.0);
+                assert!(s >= last - 1e-9, "{d} {k}");
+                last = s;
+            }
+        }
+        let r = axis(50, 0);
+        let v = r.velocity_ticks_per_s();
+        assert!(close(r.travelled(2048.0, 0.1), v * 0.1, 1e-12));
     }
 
     #[test]

@@ -30,7 +30,7 @@ pub struct Overload {
     /// The axis name (`AxisSpec::name`).
     pub axis: String,
     /// The overload latches when this axis starts its N-th move (counted from start or from the
-    /// last `set_faults`).
+    /// last `set_faults`): a Goal Position that sends it somewhere it is not.
     pub after_moves: u32,
 }
 

@@ -178,6 +178,14 @@ impl Servo {
     }
 
     fn start_move(&mut self) {
+        // A move is a goal that sends the axis somewhere it is not (or turns an unfinished
+        // move): a Sync Write that repeats an axis's goal moves nothing and counts for nothing.
+        let goal = self.mem.get(&x::GOAL_POSITION);
+        let wanted = (goal - self.mem.get(&x::HOMING_OFFSET)) as f64 + self.enc_offset;
+        let (here, _) = self.phys(self.now);
+        if (wanted - here).abs() < 0.5 && !self.traj.in_progress(self.now) {
+            return;
+        }
         self.moves += 1;
         self.moves_since_faults += 1;
         if self.overload_after == Some(self.moves_since_faults) {

@@ -366,7 +366,9 @@ impl Planner {
     }
 
     /// The moves of visiting `poses` in order from `start_ticks`, exactly as `to_ticks` will
-    /// command them (short way round, azimuths that do not matter left alone).
+    /// command them (short way round, azimuths that do not matter left alone) and the mover
+    /// will split them (`kinematics::path::route`: a move that would pass too close to the
+    /// light goes in legs, each counted as a move).
     pub fn travel(&self, poses: &[Pose], start_ticks: &[i32]) -> Result<Travel, PlanError> {
         let mut cur = start_ticks.to_vec();
         let (mut moves, mut travel_s, mut settle_s) = (0, 0.0, 0.0);
@@ -375,9 +377,13 @@ impl Planner {
                 .kinematics
                 .to_ticks(pose, &cur)
                 .map_err(|reason| PlanError::Unreachable { index, pose: *pose, reason })?;
-            let m = self.motion.move_time(&cur, &next);
+            let route = self
+                .kinematics
+                .route(&self.motion, &cur, &next)
+                .map_err(|reason| PlanError::Unreachable { index, pose: *pose, reason })?;
+            let m = route.move_time(&self.motion, &cur);
             if next != cur {
-                moves += 1;
+                moves += route.legs.len();
             }
             travel_s += m.travel.as_secs_f64();
             settle_s += m.settle.as_secs_f64();

@@ -43,12 +43,49 @@ impl Rig {
     /// Moves to `pose` and waits until every axis is still at its goal; returns the actual
     /// pose. Unreachable poses are refused before anything is sent. While waiting, `control`
     /// is watched: Abort or EStop stops all motion at once and returns [`RigError::Stopped`].
+    ///
+    /// A move whose direct path would pass the light and camera closer than
+    /// `min_separation_deg` goes in legs (`kinematics::path::route`), each a move of its own.
     pub async fn move_to(
         &mut self,
         pose: &Pose,
         control: Option<&watch::Receiver<Command>>,
     ) -> Result<Settled, RigError> {
         let targets = self.kin.to_ticks(pose, &self.ticks)?;
+        let route = self.kin.route(&self.motion, &self.ticks, &targets)?;
+        if route.legs.len() > 1 {
+            tracing::info!(
+                legs = route.legs.len(),
+                closest_deg = route.closest_deg,
+                "the direct move passes too close to the light: moving in legs"
+            );
+        }
+        let (mut polls, mut estimate_s) = (0, 0.0);
+        let mut settled = None;
+        for leg in &route.legs {
+            let s = self.move_leg(leg.clone(), control).await?;
+            polls += s.polls;
+            estimate_s += s.estimate_s;
+            settled = Some(s);
+        }
+        Ok(match settled {
+            Some(s) => Settled { polls, estimate_s, ..s },
+            None => Settled {
+                actual: self.kin.to_pose(&self.ticks),
+                ticks: self.ticks.clone(),
+                estimate_s: 0.0,
+                polls: 0,
+            },
+        })
+    }
+
+    /// One simultaneous move of every axis to `targets` (already checked): one Sync Write,
+    /// sleep through the predicted travel, poll until still, settle.
+    async fn move_leg(
+        &mut self,
+        targets: Vec<i32>,
+        control: Option<&watch::Receiver<Command>>,
+    ) -> Result<Settled, RigError> {
         let mv = self.motion.move_time(&self.ticks, &targets);
         let entries: Vec<(u8, i32)> = (0..self.ids.len())
             .map(|i| (self.ids[i], self.rig_to_servo_ticks(i, targets[i])))

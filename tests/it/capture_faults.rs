@@ -147,6 +147,10 @@ async fn every_reply_fault_kind_leaves_the_values_unchanged_and_is_counted() {
 
 /// A plan with the light arm on the far side (θi < 0 at the arm) where an ambiguous motor turn
 /// matters: at −60° the servo reads +60° after a REBOOT (one motor turn = 120° of arm).
+/// An overload of the light arm on its move to pose 3 of [`far_side_plan`] (see
+/// `an_overload_stops_the_job_and_the_run_resumes_after_reboot_on_the_right_turn`).
+const LIGHT_ARM_AT_POSE_3: &str = "overload=light-arm@3";
+
 fn far_side_plan() -> Plan {
     Plan::from_poses(vec![
         Pose::new(60.0, 180.0, 30.0, 0.0),
@@ -188,9 +192,10 @@ async fn an_overload_stops_the_job_and_the_run_resumes_after_reboot_on_the_right
     clean.summary.unwrap();
     assert_matches_truth(&clean.samples, "clean");
 
-    // The light arm's goal writes: 1 = calibration pose, 2 = pose 0 (θi −60° at the arm),
-    // 3 = pose 1 → the overload latches there, the arm stays at −60°.
-    let config = config_with("overload=light-arm@3");
+    // The light arm's moves: 1 = to the calibration pose, 2 = to pose 0 (θi −60° at the arm;
+    // poses 1 and 2 keep it there), 3 = to pose 3 → the overload latches there, the arm stays
+    // at −60°.
+    let config = config_with(LIGHT_ARM_AT_POSE_3);
     let mut rig = Rig::open(&config).await.unwrap();
     let out = dir.path().join("overload.gonio");
     let job = CaptureJob {
@@ -214,7 +219,7 @@ async fn an_overload_stops_the_job_and_the_run_resumes_after_reboot_on_the_right
     }
     let store = RunStore::open(&out).unwrap();
     assert_eq!(store.status().unwrap(), RunStatus::Failed);
-    assert_eq!(store.measured_indices().unwrap(), vec![0]);
+    assert_eq!(store.measured_indices().unwrap(), vec![0, 1, 2]);
     let logged = store.events().unwrap();
     assert!(logged.iter().any(|e| e.kind == "error" && e.message.contains("overload")));
     drop(store);
@@ -226,7 +231,7 @@ async fn an_overload_stops_the_job_and_the_run_resumes_after_reboot_on_the_right
     assert_eq!((summary.outcome.as_str(), summary.done), ("completed", plan.poses.len()));
     let samples = RunStore::open(&out).unwrap().samples().unwrap();
     assert_matches_truth(&samples, "resumed");
-    assert_same_values(&samples[1..], &clean.samples[1..], "resumed vs clean");
+    assert_same_values(&samples[3..], &clean.samples[3..], "resumed vs clean");
     let arm = sim.servo(1).unwrap();
     assert_eq!(arm.hardware_error, 0);
     // The arm physically where the rig believes it is.
@@ -238,7 +243,9 @@ async fn an_overload_stops_the_job_and_the_run_resumes_after_reboot_on_the_right
 async fn a_turntable_overload_names_it_and_the_resumed_run_keeps_the_cable_within_limits() {
     let dir = tempfile::tempdir().unwrap();
     // φo 0 → 180 goes the short way to −180° (one turn below the servo's single-turn range);
-    // the overload hits on the move to pose 2.
+    // the overload hits on the move to pose 2: the turntable's moves are 1 and 2 = a quarter
+    // turn aside and back on the way to pose 0 (straight, the camera arm would sweep through the
+    // light parked at 30°: `kinematics::path`), 3 = to pose 1, 4 = to pose 2.
     let plan = Plan::from_poses(vec![
         Pose::new(30.0, 0.0, 40.0, 0.0),
         Pose::new(30.0, 0.0, 40.0, 180.0),
@@ -339,7 +346,7 @@ async fn estop_and_abort_mid_move_stop_the_arms_and_leave_the_run_resumable() {
 async fn a_restarted_controller_resumes_after_an_overload_on_the_right_turn() {
     let dir = tempfile::tempdir().unwrap();
     let plan = far_side_plan();
-    let config = config_with("overload=light-arm@3");
+    let config = config_with(LIGHT_ARM_AT_POSE_3);
     let mut first = Rig::open(&config).await.unwrap();
     let sim = first.sim().unwrap().clone();
     let out = dir.path().join("run.gonio");

@@ -110,6 +110,7 @@ fn assert_violates(c: &RigConfig, pose: &Pose, why: &Unreachable) {
             assert!(theta_i > 1e-6 && !in_plane, "{pose:?}: the light is in the arm's plane");
         }
         Unreachable::NotFinite => assert!(!pose.is_finite()),
+        Unreachable::Path { .. } => panic!("{pose:?}: a pose alone is never refused for a path"),
         Unreachable::OutOfRange { field, value_deg, max_deg } => {
             assert_eq!(*max_deg, 720.0);
             assert!(value_deg.abs() > 720.0, "{pose:?}: {field} = {value_deg}");

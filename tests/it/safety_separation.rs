@@ -3,8 +3,8 @@
 //! in-process simulator, and a monitor reads the simulator's ground truth (its actual arm
 //! angles, not the controller's) at every pose reached: none may have the light and camera
 //! closer than `min_separation_deg` (less the quantization of the commanded ticks: each axis
-//! rounds to its nearest tick, at most half a tick). The closest approach while moving between
-//! poses is reported: paths are not checked (all axes move at once).
+//! rounds to its nearest tick, at most half a tick) — at a pose, or anywhere on the way between
+//! two (moves that would sweep one arm through the other go in legs: `kinematics::path`).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -147,10 +147,16 @@ async fn no_pose_closer_than_the_separation_is_ever_reached() {
             plan.poses[k]
         );
     }
-    // Reported, not asserted: moves run every axis at once, and the path between two safe
-    // poses is not checked (yet) — see the report of issue 14.
+    // On the way too: a move that would sweep one arm through the other goes in legs
+    // (`kinematics::path`), which may come `PATH_TOLERANCE_DEG` closer than the minimum; the
+    // simulator's servos follow their own profiles, sampled here every 2 ms of rig time.
     let (closest, at_s) = *in_motion.lock().unwrap();
     eprintln!("closest approach while moving between poses: {closest:.3}° at rig time {at_s:.3} s");
+    let allowed = min_sep - gonio::kinematics::path::PATH_TOLERANCE_DEG - half_ticks;
+    assert!(
+        closest >= allowed,
+        "light and camera came {closest:.3}° apart at rig time {at_s:.3} s (allowed {allowed:.3}°)"
+    );
     // And every stored sample's actual (encoder) pose obeys it too.
     let store = gonio::store::RunStore::open(&job.out).unwrap();
     for s in store.samples().unwrap() {

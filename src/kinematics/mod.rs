@@ -1,7 +1,10 @@
 //! Rig kinematics: `Pose` ↔ axis angles (per configured coordinate) ↔ motor ticks, with the
 //! reachability rules (grazing, light/camera separation, soft limits, missing axes) checked
-//! before any Goal Position exists, and the inverse (ticks → the actual `Pose`).
+//! before any Goal Position exists, and the inverse (ticks → the actual `Pose`); the way
+//! between two poses, split where the direct move would pass too close (`path`).
 //! Does not own move timing (`motion`) or talk to the bus.
+
+pub mod path;
 
 use serde::{Deserialize, Serialize};
 
@@ -49,6 +52,13 @@ pub enum Unreachable {
         "light and camera are {angle_deg:.3}° apart, closer than min_separation_deg = {min_deg}°"
     )]
     Separation { angle_deg: f64, min_deg: f64 },
+    /// Every way there (the direct move, and every split into legs) passes the light and camera
+    /// closer than `min_separation_deg` on the way (`path::route`).
+    #[error(
+        "every way there passes light and camera {closest_deg:.3}° apart on the way, closer than \
+         min_separation_deg = {min_deg}°"
+    )]
+    Path { closest_deg: f64, min_deg: f64 },
     /// An axis would have to go outside its soft limits.
     #[error(
         "axis `{axis}` would need {value_deg:.3}°, outside its soft limits {min_deg}°…{max_deg}°"
@@ -68,6 +78,7 @@ impl Unreachable {
             Unreachable::OutOfRange { .. } => "out_of_range",
             Unreachable::Grazing { .. } => "grazing",
             Unreachable::Separation { .. } => "separation",
+            Unreachable::Path { .. } => "path",
             Unreachable::AxisLimit { .. } => "axis_limit",
             Unreachable::NoAxisFor { .. } => "no_axis",
         }
