@@ -1,6 +1,6 @@
 //! The rig config → the simulator's `RigSpec`: axes (ID, coordinate, gear, zero, sign, mode),
 //! light, geometry, baud, return delay and the `[sim]` table (material, noise level, faults,
-//! seed). Owns only the mapping; the config's shape is `config`'s, the simulator gonio-sim's.
+//! seed, lamp drift). Owns only the mapping; the config's shape is `config`'s, the simulator gonio-sim's.
 
 use gonio_brdf::{Material, MaterialError};
 use gonio_sim::{AxisSpec, FaultParseError, FaultSpec, RigSpec, SimError};
@@ -77,6 +77,7 @@ pub fn sim_spec(config: &RigConfig) -> Result<RigSpec, SimSpecError> {
         })
         .collect();
     spec.light.id = config.light.id;
+    spec.light.drift = config.sim.light_drift.clone();
     spec.geometry.light_distance_mm = config.light.distance_mm;
     spec.geometry.camera_distance_mm = config.camera.distance_mm;
     spec.geometry.sample_size_mm = config.sample.size_mm;
@@ -144,5 +145,23 @@ mod tests {
                 .abs()
                 < 1e-9
         );
+    }
+
+    #[test]
+    fn light_drift_is_passed_to_the_simulated_light_and_off_by_default() {
+        assert!(sim_spec(&RigConfig::default_rig()).unwrap().light.drift.is_off());
+        let text = crate::config::default_config_toml().replace(
+            "seed = 1\n",
+            "seed = 1\nlight_drift = { rate_pct_per_h = 2.0, walk_pct_per_sqrt_h = 0.3, seed = 7 }\n",
+        );
+        let c = RigConfig::from_toml_str(&text, "rig.toml").unwrap();
+        let d = sim_spec(&c).unwrap().light.drift;
+        assert_eq!((d.rate_pct_per_h, d.walk_pct_per_sqrt_h, d.seed), (2.0, 0.3, 7));
+        let bad = text.replace("rate_pct_per_h = 2.0", "exp_pct = 1.0");
+        let e = RigConfig::from_toml_str(&bad, "rig.toml").unwrap_err().to_string();
+        assert!(e.contains("sim.light_drift.exp_h") && e.contains("rig.toml"), "{e}");
+        let typo = text.replace("rate_pct_per_h", "rate_pct");
+        let e = RigConfig::from_toml_str(&typo, "rig.toml").unwrap_err().to_string();
+        assert!(e.contains("rate_pct"), "{e}");
     }
 }

@@ -208,11 +208,10 @@ impl SimRig {
             .iter()
             .map(|a| SimDevice::Servo(Box::new(Servo::new(a, baud_code, spec.seed))))
             .collect();
-        devices.push(SimDevice::Light(Box::new(Light::new(
-            spec.light.id,
-            baud_code,
-            spec.light.intensity_w_sr,
-        ))));
+        devices.push(SimDevice::Light(Box::new(
+            Light::new(spec.light.id, baud_code, spec.light.intensity_w_sr)
+                .with_drift(spec.light.drift.clone()),
+        )));
         devices.sort_by_key(|d| d.id());
         let rdt = (spec.return_delay_us / 2.0).round() as u8; // 2 µs units; validated ≤ 508 µs
         for d in &mut devices {

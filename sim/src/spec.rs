@@ -76,11 +76,88 @@ pub struct LightSpec {
     pub id: u8,
     /// Radiant intensity of the point source at full intensity, W/sr.
     pub intensity_w_sr: f64,
+    /// How the lamp's output drifts over rig time (off by default; `light::drift_factor`).
+    #[serde(skip_serializing_if = "LightDrift::is_off")]
+    pub drift: LightDrift,
 }
 
 impl Default for LightSpec {
     fn default() -> Self {
-        LightSpec { id: 10, intensity_w_sr: 1.0 }
+        LightSpec { id: 10, intensity_w_sr: 1.0, drift: LightDrift::default() }
+    }
+}
+
+/// Lamp drift: the emitted intensity is the set one times `1 + Δ(t)/100`, Δ in % the sum of a
+/// warm-up transient (`warmup_pct` at t = 0, decaying with time constant `warmup_h`), a slow
+/// exponential (→ `exp_pct` with time constant `exp_h`), a linear rate (`rate_pct_per_h`, the
+/// "2 %/h" shorthand) and a seeded random walk (`walk_pct_per_sqrt_h`: the walk's standard
+/// deviation after one hour). t is rig hours since the rig started. All zero (the default) is
+/// off: exactly the undrifted intensity. The model is `light`'s.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LightDrift {
+    /// Warm-up transient amplitude at t = 0, % (negative: the lamp starts dim).
+    pub warmup_pct: f64,
+    /// Warm-up time constant, hours (> 0 when `warmup_pct` ≠ 0).
+    pub warmup_h: f64,
+    /// Slow exponential: the change it reaches after many `exp_h`, %.
+    pub exp_pct: f64,
+    /// Its time constant, hours (> 0 when `exp_pct` ≠ 0).
+    pub exp_h: f64,
+    /// Linear drift, % per hour.
+    pub rate_pct_per_h: f64,
+    /// Random walk: standard deviation after one hour, % (grows as √t).
+    pub walk_pct_per_sqrt_h: f64,
+    /// Seed of the walk.
+    pub seed: u64,
+}
+
+/// Largest |amplitude| of a drift term, % (beyond it the lamp is broken, not drifting).
+pub const MAX_DRIFT_PCT: f64 = 50.0;
+/// Longest drift time constant, hours (about a year).
+pub const MAX_DRIFT_TIME_H: f64 = 1e4;
+
+impl LightDrift {
+    /// No drift at all.
+    pub fn is_off(&self) -> bool {
+        self.warmup_pct == 0.0
+            && self.exp_pct == 0.0
+            && self.rate_pct_per_h == 0.0
+            && self.walk_pct_per_sqrt_h == 0.0
+    }
+
+    /// The first field out of range: (field name, why). Amplitudes finite and within ±50 %,
+    /// the walk ≥ 0, a time constant finite, > 0 (when its amplitude is not 0) and ≤ 10⁴ h.
+    pub fn problem(&self) -> Option<(&'static str, String)> {
+        let amplitudes = [
+            ("warmup_pct", self.warmup_pct),
+            ("exp_pct", self.exp_pct),
+            ("rate_pct_per_h", self.rate_pct_per_h),
+            ("walk_pct_per_sqrt_h", self.walk_pct_per_sqrt_h),
+        ];
+        for (field, v) in amplitudes {
+            if !v.is_finite() || v.abs() > MAX_DRIFT_PCT {
+                return Some((
+                    field,
+                    format!("must be finite and within ±{MAX_DRIFT_PCT}, got {v}"),
+                ));
+            }
+        }
+        if self.walk_pct_per_sqrt_h < 0.0 {
+            return Some(("walk_pct_per_sqrt_h", "must be ≥ 0".into()));
+        }
+        for (field, tau, amplitude) in
+            [("warmup_h", self.warmup_h, self.warmup_pct), ("exp_h", self.exp_h, self.exp_pct)]
+        {
+            let ok = tau.is_finite() && tau <= MAX_DRIFT_TIME_H && (tau > 0.0 || amplitude == 0.0);
+            if !ok || tau < 0.0 {
+                return Some((
+                    field,
+                    format!("must be finite, > 0 and ≤ {MAX_DRIFT_TIME_H} h (got {tau})"),
+                ));
+            }
+        }
+        None
     }
 }
 
@@ -291,6 +368,9 @@ impl RigSpec {
         if !(self.light.intensity_w_sr.is_finite() && self.light.intensity_w_sr >= 0.0) {
             return bad("light.intensity_w_sr".into(), "must be finite and ≥ 0");
         }
+        if let Some((field, why)) = self.light.drift.problem() {
+            return bad(format!("light.drift.{field}"), &why);
+        }
         self.material.validate("rig spec").map_err(|e| SimError::Spec(e.to_string()))?;
         self.faults.validate_axes(self.axes.iter().map(|a| a.name.as_str()))?;
         Ok(())
@@ -330,5 +410,13 @@ mod tests {
         let mut s = RigSpec::default_rig();
         s.faults = "overload=wrist@1".parse().unwrap();
         assert!(s.validate().unwrap_err().to_string().contains("wrist"));
+        let mut s = RigSpec::default_rig();
+        s.light.drift.exp_pct = -2.0;
+        assert!(s.validate().unwrap_err().to_string().contains("light.drift.exp_h"));
+        s.light.drift.exp_h = 3.0;
+        s.light.drift.walk_pct_per_sqrt_h = -0.1;
+        assert!(s.validate().unwrap_err().to_string().contains("light.drift.walk_pct_per_sqrt_h"));
+        s.light.drift.walk_pct_per_sqrt_h = f64::NAN;
+        assert!(s.validate().unwrap_err().to_string().contains("light.drift.walk_pct_per_sqrt_h"));
     }
 }

@@ -4,6 +4,7 @@
 //! Owns drawing only: data come from `store`/`fit`, the study itself is the lead's.
 
 mod axes;
+mod drift;
 mod polar;
 mod residuals;
 mod run_charts;
@@ -17,6 +18,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 pub use axes::AxesMap;
+pub use drift::drift_chart;
 pub use polar::polar_chart;
 pub use residuals::{residuals, residuals_chart};
 pub use run_charts::{run_charts, RunCharts, RUN_CHART_SIZE};

@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 
 use gonio_brdf::Brdf;
 
-use super::{polar_chart, residuals_chart, slices_chart, ChartError};
+use super::{drift_chart, polar_chart, residuals_chart, slices_chart, ChartError};
 use crate::sample::Sample;
+use crate::store::Sentinel;
 
 /// Size of the run charts, pixels.
 pub const RUN_CHART_SIZE: (u32, u32) = (1000, 700);
@@ -18,10 +19,12 @@ pub struct RunCharts {
     pub skipped: Vec<(String, String)>,
 }
 
-/// Writes `slices.png`, `polar.png` and, given a fit, `residuals.png` into `dir` (created if
-/// missing). A chart without data is skipped with its reason; other errors stop.
+/// Writes `slices.png`, `polar.png`, given a fit `residuals.png`, and given sentinels
+/// (`RunStore::sentinels`) `drift.png` into `dir` (created if missing). A chart without data is
+/// skipped with its reason; other errors stop.
 pub fn run_charts(
     samples: &[Sample],
+    sentinels: &[Sentinel],
     fit: Option<&dyn Brdf>,
     dir: &Path,
 ) -> Result<RunCharts, ChartError> {
@@ -43,12 +46,16 @@ pub fn run_charts(
     note("slices", p.clone(), slices_chart(samples, fit, &p, RUN_CHART_SIZE))?;
     let p = dir.join("polar.png");
     note("polar", p.clone(), polar_chart(samples, fit, &p, RUN_CHART_SIZE))?;
-    match fit {
-        Some(m) => {
-            let p = dir.join("residuals.png");
-            note("residuals", p.clone(), residuals_chart(samples, m, &p, RUN_CHART_SIZE))?;
-        }
-        None => out.skipped.push(("residuals".into(), "no fit given (--fit fit.json)".into())),
-    }
+    let p = dir.join("residuals.png");
+    let residuals = match fit {
+        Some(m) => residuals_chart(samples, m, &p, RUN_CHART_SIZE),
+        None => Err(ChartError::NoData {
+            path: p.clone(),
+            reason: "no fit given (--fit fit.json)".into(),
+        }),
+    };
+    note("residuals", p, residuals)?;
+    let p = dir.join("drift.png");
+    note("drift", p.clone(), drift_chart(sentinels, &p, RUN_CHART_SIZE))?;
     Ok(out)
 }

@@ -211,6 +211,7 @@ fn print_summary(s: &Summary, out: &std::path::Path) {
         s.motion_s, s.measure_s, s.exposure_s, s.frames
     );
     println!("bus:        {} retries, {} timeouts", s.retries, s.timeouts);
+    println!("{}", s.drift_line());
     if let Some(c) = &s.calibration {
         let k = c.rig_constant;
         let from = s.calibration_source.get("name").and_then(serde_json::Value::as_str);

@@ -31,8 +31,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    let made =
-        chart::run_charts(&samples, fit.as_ref().map(|m| m as &dyn gonio_brdf::Brdf), &args.out)?;
+    let sentinels = store.sentinels()?;
+    let fit = fit.as_ref().map(|m| m as &dyn gonio_brdf::Brdf);
+    let made = chart::run_charts(&samples, &sentinels, fit, &args.out)?;
     for p in &made.written {
         println!("wrote {}", p.display());
     }

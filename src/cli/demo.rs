@@ -111,7 +111,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let fit_brdf = fitted.as_ref().ok().map(|o| &o.material as &dyn gonio_brdf::Brdf);
-    let charts = gonio::chart::run_charts(&samples, fit_brdf, dir)?;
+    let charts = gonio::chart::run_charts(&samples, &store.sentinels()?, fit_brdf, dir)?;
     wrote.extend(charts.written.iter().cloned());
 
     let err = accuracy::sample_error_calibrated(&samples, &truth, scale.unwrap_or([0.0; 3]));

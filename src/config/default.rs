@@ -114,6 +114,17 @@ material = "red-plastic"     # a preset name or a material file
 noise = true                 # true, false, or a level (1.0 = the default sensor)
 faults = ""                  # fault-injection spec of the simulated bus; "" = none
 seed = 1
+# Lamp drift of the simulated light (off unless given), in % and hours: a warm-up transient,
+# a slow exponential, a linear rate and a seeded random walk, e.g.
+# light_drift = { warmup_pct = 1.5, warmup_h = 0.1, exp_pct = -2.0, exp_h = 3.0, walk_pct_per_sqrt_h = 0.3, seed = 7 }
+# light_drift = { rate_pct_per_h = 2.0 }
+
+# [capture]
+# A lamp drifts over a run. With sentinel_every the rig re-measures one fixed sentinel pose
+# right after calibration, every N poses (or "15 min" of rig time) and at the end, and corrects
+# the samples between two sentinels by their interpolated ratio (off unless given).
+# sentinel_every = 20
+# sentinel_pose = { theta_i_deg = 40.0, phi_i_deg = 0.0, theta_o_deg = 20.0, phi_o_deg = 0.0 }
 "#;
 
 /// The commented default config that `gonio init` writes.
@@ -183,6 +194,8 @@ pub(super) fn default_rig() -> RigConfig {
             noise: SimNoise::On,
             faults: String::new(),
             seed: 1,
+            light_drift: Default::default(),
         },
+        capture: Default::default(),
     }
 }

@@ -6,6 +6,7 @@ use gonio_protocol::units;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::CommandSettings;
+use crate::pose::Pose;
 
 /// A whole rig: one bus, its axes, the light, the camera, the sample and the reachability rules.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -26,6 +27,9 @@ pub struct RigConfig {
     /// What the built-in simulator mounts (used only when `bus.port = "sim"`).
     #[serde(default)]
     pub sim: SimConfig,
+    /// How a capture runs beyond the plan: sentinel poses (`[capture]`, optional).
+    #[serde(default, skip_serializing_if = "CaptureConfig::is_default")]
+    pub capture: CaptureConfig,
 }
 
 /// The serial bus the servos share.
@@ -280,6 +284,11 @@ pub struct SimConfig {
     /// Seed of every random draw in the simulator.
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// Lamp drift of the simulated light, e.g. `{ warmup_pct = 1.5, warmup_h = 0.1, exp_pct =
+    /// -2.0, exp_h = 3.0, rate_pct_per_h = 0.0, walk_pct_per_sqrt_h = 0.3, seed = 7 }` (every
+    /// field optional, 0 by default; gonio-sim's `LightDrift`); off when absent.
+    #[serde(default, skip_serializing_if = "gonio_sim::spec::LightDrift::is_off")]
+    pub light_drift: gonio_sim::spec::LightDrift,
 }
 
 fn default_material() -> String {
@@ -299,7 +308,133 @@ impl Default for SimConfig {
             noise: default_noise(),
             faults: String::new(),
             seed: default_seed(),
+            light_drift: Default::default(),
         }
+    }
+}
+
+/// Where the sentinel pose is unless `[capture] sentinel_pose` says otherwise: light 40° and
+/// camera 20° off the normal on the same side (φ 0°). The half vector is 30° off the normal,
+/// far from the specular peak of all but the roughest materials (where the BRDF is flat
+/// anyway), so a repeatability error barely changes the value; light and camera are 20° apart
+/// (beyond the default rig's 10° separation, the camera clear of the light's beam), and the
+/// patch is brightly lit (cos θi = 0.77). Every rig with θi and θo arms reaches it.
+pub const DEFAULT_SENTINEL_POSE: Pose =
+    Pose { theta_i_deg: 40.0, phi_i_deg: 0.0, theta_o_deg: 20.0, phi_o_deg: 0.0 };
+
+/// Brackets of the sentinel pose combined into one sentinel measurement (as the white
+/// reference's). Every sample between two sentinels is divided by their interpolated value,
+/// so a sentinel's noise adds to theirs about 1.7 σ_s² on average (both neighbours and the
+/// first sentinel): with one bracket (σ_s ≈ a sample's σ) the error would grow ~1.6×, with
+/// eight ~1.1×. They cost a few seconds of rig time per sentinel, on the spot (no move).
+pub const SENTINEL_REPEATS: usize = 8;
+
+/// Brackets of the run's first sentinel, the reference every ratio is taken to: its noise is
+/// common to all samples (a scale error, like the calibration's), so it gets four times the
+/// brackets (half the noise) — a few seconds once per run.
+pub const SENTINEL_FIRST_REPEATS: usize = 4 * SENTINEL_REPEATS;
+
+/// The `[capture]` table: what a capture measures beside the plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaptureConfig {
+    /// Re-measure the sentinel pose every N poses (`sentinel_every = 20`) or every so many
+    /// minutes of rig time (`sentinel_every = "15 min"`); absent = no sentinels (the lamp's
+    /// drift is then uncorrected). See `engine::sentinel`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sentinel_every: Option<SentinelEvery>,
+    /// The sentinel pose (default `DEFAULT_SENTINEL_POSE`).
+    #[serde(default = "default_sentinel_pose")]
+    pub sentinel_pose: Pose,
+}
+
+fn default_sentinel_pose() -> Pose {
+    DEFAULT_SENTINEL_POSE
+}
+
+impl Default for CaptureConfig {
+    fn default() -> Self {
+        CaptureConfig { sentinel_every: None, sentinel_pose: DEFAULT_SENTINEL_POSE }
+    }
+}
+
+impl CaptureConfig {
+    /// True for the default (no sentinels, the default pose): not written out.
+    pub fn is_default(&self) -> bool {
+        *self == CaptureConfig::default()
+    }
+}
+
+/// How often the sentinel pose is re-measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SentinelEvery {
+    /// After every N measured poses (TOML: an integer, or `"N poses"`).
+    Poses(u32),
+    /// Before the first pose once this many minutes of rig time have passed since the last
+    /// sentinel (TOML: `"M min"`).
+    Minutes(f64),
+}
+
+impl std::fmt::Display for SentinelEvery {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SentinelEvery::Poses(n) => write!(f, "{n} poses"),
+            SentinelEvery::Minutes(m) => write!(f, "{m} min"),
+        }
+    }
+}
+
+impl std::str::FromStr for SentinelEvery {
+    type Err = String;
+    /// `"20"`, `"20 poses"`, `"15 min"` (also `minutes`; spaces optional).
+    fn from_str(s: &str) -> Result<Self, String> {
+        let t = s.trim();
+        let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+        let (num, unit) = (t[..split].trim(), t[split..].trim());
+        let bad =
+            || format!("{s:?} is not a number of poses (20, \"20 poses\") or minutes (\"15 min\")");
+        match unit {
+            "" | "poses" | "pose" => {
+                num.parse::<u32>().map(SentinelEvery::Poses).map_err(|_| bad())
+            }
+            "min" | "minutes" | "minute" => {
+                num.parse::<f64>().map(SentinelEvery::Minutes).map_err(|_| bad())
+            }
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl Serialize for SentinelEvery {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            SentinelEvery::Poses(n) => s.serialize_u32(*n),
+            SentinelEvery::Minutes(_) => s.serialize_str(&self.to_string()),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for SentinelEvery {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = SentinelEvery;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a number of poses (20) or a string such as \"20 poses\" or \"15 min\"")
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<SentinelEvery, E> {
+                u32::try_from(v)
+                    .map(SentinelEvery::Poses)
+                    .map_err(|_| E::custom(format!("{v} is not a number of poses (0 … 2³²−1)")))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<SentinelEvery, E> {
+                self.visit_i64(i64::try_from(v).unwrap_or(-1))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<SentinelEvery, E> {
+                v.parse().map_err(E::custom)
+            }
+        }
+        d.deserialize_any(V)
     }
 }
 

@@ -4,7 +4,9 @@
 
 use gonio_protocol::table::x_series;
 
-use super::types::{AxisConfig, AxisMode, CameraBackend, Coordinate, RigConfig, SimNoise};
+use super::types::{
+    AxisConfig, AxisMode, CameraBackend, Coordinate, RigConfig, SentinelEvery, SimNoise,
+};
 use crate::camera::{CameraError, CommandCameraConfig};
 
 /// The servo's Profile Velocity ceiling (Velocity Limit, control table 44) and the Profile
@@ -149,6 +151,28 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
     if let SimNoise::Level(l) = c.sim.noise {
         in_range("sim.noise", l, 0.0, 1e3)?;
     }
+    if let Some((field, why)) = c.sim.light_drift.problem() {
+        return Err(bad(format!("sim.light_drift.{field}"), why));
+    }
+    validate_capture(c)
+}
+
+/// `[capture]`: a sentinel period of ≥ 1 pose or a positive number of minutes (at most a
+/// week), and a sentinel pose with angles in range (reachability is checked against the rig
+/// before a capture moves, like the plan's poses).
+fn validate_capture(c: &RigConfig) -> Result<(), Invalid> {
+    match c.capture.sentinel_every {
+        Some(SentinelEvery::Poses(0)) => {
+            return Err(bad("capture.sentinel_every", "must be at least 1 pose"));
+        }
+        Some(SentinelEvery::Minutes(m)) => {
+            positive_up_to("capture.sentinel_every", m, 7.0 * 24.0 * 60.0)?;
+        }
+        _ => {}
+    }
+    if let Some((field, v, why)) = crate::pose::pose_problem(&c.capture.sentinel_pose) {
+        return Err(bad(format!("capture.sentinel_pose.{field}"), format!("{v}: {why}")));
+    }
     Ok(())
 }
 
@@ -285,5 +309,54 @@ mod bounds_tests {
         let e = validate(&c).unwrap_err();
         assert!(e.field == "camera.exposure_max_us" && e.message.contains("at most"), "{e}");
         assert!(validate(&RigConfig::default_rig()).is_ok());
+    }
+}
+
+#[cfg(test)]
+mod capture_tests {
+    use crate::config::{default_config_toml, RigConfig, SentinelEvery, DEFAULT_SENTINEL_POSE};
+
+    fn with(table: &str) -> Result<RigConfig, String> {
+        let text = format!("{}\n[capture]\n{table}\n", default_config_toml());
+        RigConfig::from_toml_str(&text, "rig.toml").map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn sentinel_every_takes_poses_or_minutes_and_names_the_field() {
+        let c = RigConfig::default_rig();
+        assert_eq!(
+            (c.capture.sentinel_every, c.capture.sentinel_pose),
+            (None, DEFAULT_SENTINEL_POSE)
+        );
+        assert_eq!(
+            with("sentinel_every = 20").unwrap().capture.sentinel_every,
+            Some(SentinelEvery::Poses(20))
+        );
+        assert_eq!(
+            with("sentinel_every = \"20 poses\"").unwrap().capture.sentinel_every,
+            Some(SentinelEvery::Poses(20))
+        );
+        assert_eq!(
+            with("sentinel_every = \"15 min\"").unwrap().capture.sentinel_every,
+            Some(SentinelEvery::Minutes(15.0))
+        );
+        for (bad, needle) in [
+            ("sentinel_every = 0", "capture.sentinel_every"),
+            ("sentinel_every = -3", "not a number of poses"),
+            ("sentinel_every = \"0 min\"", "capture.sentinel_every"),
+            ("sentinel_every = \"soon\"", "\"soon\""),
+            (
+                "sentinel_pose = { theta_i_deg = 40.0, phi_i_deg = 0.0, theta_o_deg = nan, phi_o_deg = 0.0 }",
+                "capture.sentinel_pose.theta_o_deg",
+            ),
+        ] {
+            let e = with(bad).unwrap_err();
+            assert!(e.contains(needle) && e.contains("rig.toml"), "{bad}: {e}");
+        }
+        // The default serializes without a [capture] table; a set one round-trips.
+        let c = with("sentinel_every = \"15 min\"").unwrap();
+        let text = toml::to_string(&c).unwrap();
+        assert!(!toml::to_string(&RigConfig::default_rig()).unwrap().contains("[capture]"));
+        assert_eq!(RigConfig::from_toml_str(&text, "again").unwrap(), c);
     }
 }

@@ -96,6 +96,14 @@ pub enum Event {
     },
     /// The sample just committed.
     Sample(Sample),
+    /// A sentinel pose measured (`[capture] sentinel_every`): its ratio to the run's first
+    /// sentinel per channel; `flags` ≠ 0 when it is not used for the drift correction.
+    Sentinel {
+        seq: u32,
+        rig_time_s: f64,
+        ratio: [f64; 3],
+        flags: u32,
+    },
     /// A recoverable problem (a retry, a flagged sample).
     Warning {
         message: String,
@@ -118,6 +126,7 @@ mod calibrate;
 mod open;
 mod report;
 mod run;
+mod sentinel;
 mod stored;
 
 pub use crate::control::{Command, JobControl};

@@ -1,11 +1,12 @@
 //! What a capture is given and gives back: its `Setup` (operator, stored calibration), the
-//! `Summary` of how it ended and the `EngineError` of why it failed. Owns these types; the loop
-//! that fills them is `run`.
+//! `Summary` of how it ended (whether the lamp's drift is corrected included) and the
+//! `EngineError` of why it failed. Owns these types; the loop that fills them is `run`.
 
 use crate::bus::BusCounters;
 use crate::measure::{Calibration, MeasureError};
 use crate::operator::{self, Operator, OperatorError};
 use crate::rig::{Rig, RigError};
+use crate::store::drift::DriftStatus;
 use crate::store::StoreError;
 
 use super::stored::{StoredCalibration, StoredError};
@@ -42,6 +43,17 @@ pub struct Summary {
     pub calibration: Option<Calibration>,
     /// Where the calibration came from: `{"kind": "measured"}` or a stored file's reference.
     pub calibration_source: serde_json::Value,
+    /// Whether the lamp's drift is corrected (the run's sentinels, the largest ratio change);
+    /// its `Display` is the report line.
+    pub drift: DriftStatus,
+}
+
+impl Summary {
+    /// The report's drift line: `drift: corrected by 6 sentinels (…)` or `drift: uncorrected:
+    /// the run has no sentinel poses (…)`.
+    pub fn drift_line(&self) -> String {
+        format!("drift:      {}", self.drift)
+    }
 }
 
 /// Why a capture failed. The run file stays consistent and resumable in every case.

@@ -11,6 +11,7 @@ use tokio::sync::broadcast;
 
 use super::open::open_store;
 use super::report::{default_operator, EngineError, Setup, Summary};
+use super::sentinel::{self, Sentinels};
 use super::stored::{unix_now_s, StoredCalibration};
 use super::{calibrate, Command, Event, JobControl, Outcome};
 use crate::bus::BusCounters;
@@ -41,6 +42,7 @@ struct Session<'a> {
     events: &'a broadcast::Sender<Event>,
     policy: BracketPolicy,
     darks: DarkCache,
+    sentinels: Sentinels,
     rig_start: f64,
     /// Rig time the run had already used before this session (resumed runs).
     rig_offset: f64,
@@ -103,11 +105,13 @@ pub async fn capture_with(
             return Err(EngineError::Plan("the plan has no poses (nothing to measure)".into()));
         }
         check_plan(rig, &job.plan)?;
+        Sentinels::check(rig)?;
         check_calibration(rig, &setup)?;
     }
     let (store, plan) = open_store(rig, job)?;
     if job.resume {
         check_plan(rig, &plan)?;
+        Sentinels::check(rig)?;
         if store.calibration::<Calibration>()?.is_none() {
             check_calibration(rig, &setup)?;
         }
@@ -116,7 +120,8 @@ pub async fn capture_with(
         operator: setup.operator,
         stored: setup.calibration,
         rig_start: rig.now_s(),
-        rig_offset: store.samples()?.iter().map(|x| x.rig_time_s).fold(0.0, f64::max),
+        rig_offset: Sentinels::run_clock_s(&store)?,
+        sentinels: Sentinels::new(rig.config(), &store)?,
         bus_start: rig.bus().counters(),
         rig,
         store,
@@ -213,6 +218,7 @@ pub async fn capture_with(
         polls: s.polls,
         calibration,
         calibration_source: s.store.calibration_source()?.unwrap_or_default(),
+        drift: crate::store::drift::DriftStatus::of(&s.store.sentinels()?),
     })
 }
 
@@ -299,6 +305,11 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
             if let Some(outcome) = wait_if_paused(s).await? {
                 return Ok(outcome);
             }
+            if s.sentinels.due(s.rig_offset + s.rig_time()) {
+                if let Some(outcome) = take_sentinel(s, &calibration, &mut next_exposure).await? {
+                    return Ok(outcome);
+                }
+            }
             let rx = s.control.subscribe();
             let bus_before = s.rig.bus().counters();
             let t_move = s.rig.now_s();
@@ -347,6 +358,7 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
                 rig_time_s: s.rig_offset + s.rig_time(),
             };
             s.store.commit_sample(&sample)?;
+            s.sentinels.note_pose();
             let pose_bus = delta(s.rig.bus().counters(), bus_before);
             note_bus_trouble(s, index, pose_bus);
             if sample_flags != 0 {
@@ -385,7 +397,36 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
         pass_budget_left = pass_budget_left.saturating_sub(fresh.len());
         passes_left -= 1;
     }
+    if s.sentinels.closing_due() {
+        if let Some(outcome) = take_sentinel(s, &calibration, &mut next_exposure).await? {
+            return Ok(outcome);
+        }
+    }
     Ok(Outcome::Completed)
+}
+
+/// Takes a sentinel (`engine::sentinel`); `Some(outcome)` when stopped meanwhile.
+async fn take_sentinel(
+    s: &mut Session<'_>,
+    calibration: &Calibration,
+    next_exposure: &mut u32,
+) -> Result<Option<Outcome>, EngineError> {
+    let step = sentinel::Step {
+        rig: &mut *s.rig,
+        policy: &s.policy,
+        darks: &mut s.darks,
+        calibration,
+        control: s.control,
+        store: &s.store,
+        events: s.events,
+        next_exposure,
+        start_s: s.rig_start,
+        offset_s: s.rig_offset,
+    };
+    match s.sentinels.take(step).await {
+        Err(EngineError::Rig(RigError::Stopped)) => Ok(Some(stopped(s.control.current()))),
+        r => r.map(|()| None),
+    }
 }
 
 /// The run's calibration, new: the stored one given, else the white reference measured now

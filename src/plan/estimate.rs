@@ -1,8 +1,9 @@
 //! The rig-time estimate of a plan, counted the way the engine spends it: bring-up, the
 //! white-reference step, then per pose the move (slowest axis's trapezoid, settle, the bus
 //! time around it) and the measurement (lit frames with readout, dark frames for exposures
-//! not yet darked, the light switched off and warmed up again for them). Every component and
-//! model parameter is kept, so the estimate can be inspected and tuned against the engine.
+//! not yet darked, the light switched off and warmed up again for them), sentinel poses among
+//! them (`sentinel`). Every component and model parameter is kept, so the estimate can be
+//! inspected and tuned against the engine.
 //! Which exposures a bracket takes is `forecast`'s; the motion-limited lower bound of
 //! DESIGN.md §8 is travel + settle + exposure.
 
@@ -11,6 +12,7 @@ use std::collections::BTreeSet;
 use serde::{Deserialize, Serialize};
 
 mod bus;
+mod sentinel;
 pub use bus::{BusModel, BusTransaction};
 
 use super::forecast::ExposureForecast;
@@ -113,6 +115,10 @@ pub struct Estimate {
     /// What the estimate rests on (the expected material, or why exposures are assumed).
     #[serde(default)]
     pub basis: String,
+    /// Sentinel measurements counted in (`[capture] sentinel_every`): their moves there and
+    /// back are in `moves`/`travel_s`/`settle_s`, their brackets in the frames and exposures.
+    #[serde(default)]
+    pub sentinels: usize,
 }
 
 /// Rig time of measuring, accumulated bracket by bracket as the engine spends it (the light
@@ -229,6 +235,7 @@ impl Estimate {
             exposure_model,
             bus_model: bus_model.clone(),
             basis,
+            sentinels: 0,
         }
     }
 }
@@ -253,13 +260,43 @@ impl Planner {
         start_ticks: &[i32],
         calibration: Option<&Calibration>,
     ) -> Result<Estimate, PlanError> {
+        let Some(every) = self.config.capture.sentinel_every else {
+            return self.estimate_visits(poses, poses, start_ticks, calibration);
+        };
+        let per_pose_s = match every {
+            crate::config::SentinelEvery::Poses(_) => 0.0,
+            crate::config::SentinelEvery::Minutes(_) => {
+                let plain = self.estimate_visits(poses, poses, start_ticks, calibration)?;
+                plain.total_s / poses.len().max(1) as f64
+            }
+        };
+        use crate::config::{SENTINEL_FIRST_REPEATS as FIRST, SENTINEL_REPEATS as EACH};
+        let pose = self.config.capture.sentinel_pose;
+        let visits = sentinel::visits(poses, every, pose, (FIRST, EACH), per_pose_s);
+        let mut e = self.estimate_visits(poses, &visits, start_ticks, calibration)?;
+        e.sentinels = match visits.len() - poses.len() {
+            0 => 0,
+            extra => (extra - FIRST) / EACH + 1,
+        };
+        Ok(e)
+    }
+
+    /// The estimate of measuring `poses` by visiting `visits` in order (the poses with the
+    /// sentinel poses among them).
+    fn estimate_visits(
+        &self,
+        poses: &[Pose],
+        visits: &[Pose],
+        start_ticks: &[i32],
+        calibration: Option<&Calibration>,
+    ) -> Result<Estimate, PlanError> {
         let moves =
             |t: &Travel| Moves { moves: t.moves, travel_s: t.travel_s, settle_s: t.settle_s };
         let (cal_moves, t) = match calibration {
-            Some(_) => (Moves::default(), self.travel(poses, start_ticks)?),
+            Some(_) => (Moves::default(), self.travel(visits, start_ticks)?),
             None => {
                 let cal = self.travel(&[WHITE_POSE], start_ticks)?;
-                (moves(&cal), self.travel(poses, &cal.end_ticks)?)
+                (moves(&cal), self.travel(visits, &cal.end_ticks)?)
             }
         };
         let mut model = self.exposure.clone();
@@ -300,10 +337,10 @@ impl Planner {
                     walk(&mut m, &white, &[WHITE_POSE; WHITE_REPEATS]);
                 }
                 let calibration_m = m.clone();
-                walk(&mut m, &f.material, poses);
+                walk(&mut m, &f.material, visits);
                 let frames = m.frames - calibration_m.frames;
                 model.frames_per_pose =
-                    if poses.is_empty() { 0.0 } else { frames / poses.len() as f64 };
+                    if visits.is_empty() { 0.0 } else { frames / visits.len() as f64 };
                 model.mean_exposure_s = (m.exposure_s - calibration_m.exposure_s) / frames.max(1.0);
                 let basis = match &stored {
                     None => format!(
@@ -331,7 +368,7 @@ impl Planner {
                     model.mean_exposure_s =
                         cal.exposures_us.iter().map(|&t| f64::from(t) * 1e-6).sum::<f64>()
                             / cal.exposures_us.len().max(1) as f64;
-                    for _ in poses {
+                    for _ in visits {
                         m.bracket(&cal.exposures_us, 1.0, &model, &self.bus);
                     }
                     let basis = format!(
@@ -348,7 +385,7 @@ impl Planner {
                         m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
                     }
                     let calibration_m = m.clone();
-                    for _ in poses {
+                    for _ in visits {
                         m.bracket(&[mean_us], model.frames_per_pose, &model, &self.bus);
                     }
                     (calibration_m, format!("exposures assumed ({})", self.assumed_because))

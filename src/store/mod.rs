@@ -1,15 +1,17 @@
-//! The run store (DESIGN §6): one SQLite file per run — config, plan, calibration, material
-//! label, status, one row per measured pose and an event log — with WAL and synchronous=FULL so
-//! a committed sample survives the process being killed. Owns the file and its schema; formats
-//! out of a run are `export`, the capture loop that feeds it is `engine`.
+//! The run store (DESIGN §6): one SQLite file per run — config, plan, calibration, label,
+//! status, one row per measured pose, events, the sentinel series (readers get samples
+//! drift-corrected: `drift`) — WAL and synchronous=FULL, so a committed sample survives a kill.
+//! Owns the file and its schema; formats out are `export`, the loop that feeds it `engine`.
 
 mod calibration_ref;
+pub mod drift;
 mod error;
 mod events;
 mod file;
 mod plan;
 mod rows;
 mod schema;
+mod sentinels;
 mod types;
 
 use std::path::{Path, PathBuf};
@@ -20,6 +22,7 @@ use rusqlite::{params, Connection, ErrorCode, OpenFlags, OptionalExtension};
 pub use error::StoreError;
 pub use file::{remove_run_files, sqlite_files, SIDE_FILE_SUFFIXES};
 pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
+pub use sentinels::Sentinel;
 pub use types::{Durability, RunHeader, RunInfo, RunStatus, StoredEvent};
 
 use crate::sample::Sample;
@@ -175,8 +178,14 @@ impl RunStore {
         }
     }
 
-    /// Every measured sample, ordered by plan index.
+    /// Every measured sample, ordered by plan index, corrected for lamp drift by the run's
+    /// sentinel series (`drift::apply`; unchanged when the run has none).
     pub fn samples(&self) -> Result<Vec<Sample>, StoreError> {
+        Ok(drift::apply(self.samples_raw()?, &self.sentinels()?))
+    }
+
+    /// Every measured sample as measured (no drift correction), ordered by plan index.
+    pub fn samples_raw(&self) -> Result<Vec<Sample>, StoreError> {
         let sql = format!("SELECT {SAMPLE_COLUMNS} FROM samples ORDER BY plan_index");
         let mut stmt =
             self.conn.prepare_cached(&sql).map_err(|e| self.err("reading samples", e))?;
@@ -185,13 +194,16 @@ impl RunStore {
         rows.collect::<Result<_, _>>().map_err(|e| self.err("reading samples", e))
     }
 
-    /// The sample of one plan index, if measured.
+    /// The sample of one plan index, if measured (drift-corrected as `samples`).
     pub fn sample(&self, plan_index: u32) -> Result<Option<Sample>, StoreError> {
         let sql = format!("SELECT {SAMPLE_COLUMNS} FROM samples WHERE plan_index = ?1");
-        self.conn
+        let raw = self
+            .conn
             .query_row(&sql, [plan_index], sample_from_row)
             .optional()
-            .map_err(|e| self.err("reading a sample", e))
+            .map_err(|e| self.err("reading a sample", e))?;
+        let series = self.sentinels()?;
+        Ok(raw.and_then(|s| drift::apply(vec![s], &series).pop()))
     }
 
     /// The measured plan indices, ascending.

@@ -362,7 +362,7 @@ fn run_charts_write_all_three_with_a_fit_and_skip_residuals_without() {
     let dir = tempfile::tempdir().unwrap();
     let samples = in_plane_run();
     let fit = Material::from_toml_str("model = \"lambert\"\nkd = [0.5, 0.5, 0.5]\n").unwrap();
-    let made = chart::run_charts(&samples, Some(&fit), dir.path()).unwrap();
+    let made = chart::run_charts(&samples, &[], Some(&fit), dir.path()).unwrap();
     let names: Vec<String> = made
         .written
         .iter()
@@ -375,7 +375,7 @@ fn run_charts_write_all_three_with_a_fit_and_skip_residuals_without() {
         assert!(non_white(&img) > 2_000, "{} is blank", p.display());
     }
     let d2 = dir.path().join("nofit");
-    let made = chart::run_charts(&samples, None, &d2).unwrap();
+    let made = chart::run_charts(&samples, &[], None, &d2).unwrap();
     assert_eq!(made.written.len(), 2);
     assert_eq!(made.skipped[0].0, "residuals");
 }
