@@ -96,6 +96,13 @@ impl fmt::Display for PlanSummary<'_> {
                     e.dark_frames,
                     if e.basis.is_empty() { m.source.as_str() } else { e.basis.as_str() }
                 )?;
+                if e.sentinels > 0 {
+                    writeln!(
+                        f,
+                        "sentinels:  {} measurements of the sentinel pose counted in",
+                        e.sentinels
+                    )?;
+                }
                 if let StrategySpec::Adaptive(a) = &p.strategy {
                     let more = (a.budget as usize).saturating_sub(p.poses.len());
                     if more > 0 && e.poses > 0 {
