@@ -313,3 +313,51 @@ fn the_sentinel_table_keeps_what_it_is_given_and_refuses_repeats() {
     drop(store);
     assert_eq!(RunStore::open(dir.path().join("r.gonio")).unwrap().sentinels().unwrap(), vec![s]);
 }
+
+#[tokio::test(start_paused = true)]
+async fn sentinels_every_so_many_minutes_follow_rig_time_and_an_unreachable_one_moves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = RigConfig::default_rig();
+    config.capture.sentinel_every = Some(SentinelEvery::Minutes(0.2));
+    let plan = small_plan(&config);
+    let estimate = plan.estimate.clone().unwrap();
+    let out = dir.path().join("run.gonio");
+    let job = CaptureJob { plan: plan.clone(), out: out.clone(), label: "x".into(), resume: false };
+    let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
+    let (tx, _rx) = tokio::sync::broadcast::channel(4096);
+    let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
+    assert_eq!(s.outcome, "completed");
+    let store = RunStore::open(&out).unwrap();
+    let (series, samples) = (store.sentinels().unwrap(), store.samples_raw().unwrap());
+    // Each sentinel but the closing one follows the first sample committed ≥ 12 s after the
+    // sentinel before (the schedule is checked before every pose, at the last commit's time).
+    for w in series.windows(2).take(series.len().saturating_sub(2)) {
+        let between: Vec<f64> = samples
+            .iter()
+            .map(|x| x.rig_time_s)
+            .filter(|&t| t > w[0].rig_time_s && t < w[1].rig_time_s)
+            .collect();
+        let (last, rest) = between.split_last().unwrap();
+        assert!(*last - w[0].rig_time_s >= 12.0, "{w:?} {between:?}");
+        assert!(rest.iter().all(|t| t - w[0].rig_time_s < 12.0), "{w:?} {between:?}");
+    }
+    assert!(series.len() >= 3, "{} sentinels in {:.0} s", series.len(), s.rig_time_s);
+    eprintln!(
+        "every 0.2 min: {} sentinels in {:.1} s of rig time; the estimate counted {} ({:.1} s)",
+        series.len(),
+        s.rig_time_s,
+        estimate.sentinels,
+        estimate.total_s
+    );
+    assert!(estimate.sentinels.abs_diff(series.len()) <= 1, "{}", estimate.sentinels);
+
+    // A sentinel pose the rig cannot reach: refused before anything moves, no run file.
+    let mut bad = config.clone();
+    bad.capture.sentinel_pose = Pose::new(40.0, 0.0, 88.0, 0.0);
+    let mut rig = gonio::rig::Rig::open(&bad).await.unwrap();
+    let job = CaptureJob { out: dir.path().join("bad.gonio"), ..job };
+    let e = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap_err().to_string();
+    assert!(e.contains("sentinel_pose") && e.contains("nothing moved"), "{e}");
+    assert!(!job.out.exists());
+    assert_eq!(rig.sim().unwrap().servos().iter().map(|s| s.moves).sum::<u32>(), 0);
+}
