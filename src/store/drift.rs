@@ -1,10 +1,7 @@
-//! Lamp-drift correction from the sentinel series (`store::sentinels`), as one pure function
-//! (`correct`): each sample is divided by the sentinel ratio r(t) = S(t)/S₀ — S(t) the sentinel
-//! value interpolated linearly in rig time between the two sentinels around the sample, S₀ the
-//! run's first sentinel (taken right after calibration, the white's lamp state) — with the
-//! residual of that correction per channel in 1/sr. `RunStore::samples()` returns the corrected
-//! samples (value and `std` divided by r) so that every reader gets them; the stored rows stay
-//! as measured (`RunStore::samples_raw()`). Owns the arithmetic, not when sentinels are taken.
+//! Lamp-drift correction from the sentinel series (`store::sentinels`): one pure function,
+//! `correct` (per sample the ratio r(t) it is divided by and the residual, 1/sr). Readers get
+//! corrected samples (`RunStore::samples()`: value and `std` divided by r); the rows stay as
+//! measured (`samples_raw()`). Owns the arithmetic, not when sentinels are taken (`engine`).
 
 use serde::Serialize;
 
@@ -128,7 +125,10 @@ fn ratio_at(p: &[&Sentinel], t: f64, c: usize) -> (f64, f64) {
 }
 
 /// The drift correction of every sample (same order) from the run's sentinel series: the
-/// ratio r(t) per channel at the sample's rig time and the residual |f/r| · σ_r/r, σ_r² the
+/// ratio r(t) = S(t)/S₀ per channel at the sample's rig time — S(t) the sentinel value
+/// interpolated linearly in rig time between the two sentinels around the sample (of one
+/// session), S₀ the run's first sentinel, taken right after calibration (the white's lamp
+/// state) — and the residual |f/r| · σ_r/r, σ_r² the
 /// variance of `ratio_at` (sentinel noise and interpolation). Flagged sentinels are left out;
 /// with no usable sentinel every correction is `Correction::NONE`. A known drift that is
 /// linear in time between sentinels is removed exactly. Part of the residual — the first
@@ -166,6 +166,14 @@ pub fn apply(mut samples: Vec<Sample>, series: &[Sentinel]) -> Vec<Sample> {
         }
     }
     samples
+}
+
+impl super::RunStore {
+    /// The drift correction of every sample, in `samples()` order (by plan index): what the
+    /// samples were divided by and the residual it leaves (the budget's `drift` component).
+    pub fn drift_corrections(&self) -> Result<Vec<Correction>, super::StoreError> {
+        Ok(correct(&self.samples_raw()?, &self.sentinels()?))
+    }
 }
 
 /// One sentinel as a ratio to the first usable one (what `drift.png` and the report show).

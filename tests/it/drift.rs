@@ -53,6 +53,7 @@ struct Run {
     samples: Vec<Sample>,
     raw: Vec<Sample>,
     series: Vec<Sentinel>,
+    corrections: Vec<drift::Correction>,
     calibration: Calibration,
     estimate_s: f64,
     sentinel_events: usize,
@@ -79,6 +80,7 @@ async fn run(config: &RigConfig, plan: &Plan, dir: &std::path::Path, name: &str)
         samples: store.samples().unwrap(),
         raw: store.samples_raw().unwrap(),
         series: store.sentinels().unwrap(),
+        corrections: store.drift_corrections().unwrap(),
         calibration: store.calibration().unwrap().unwrap(),
         summary,
         estimate_s,
@@ -95,6 +97,7 @@ fn error(r: &Run, samples: &[Sample]) -> SampleError {
 /// budget's `drift` component will carry).
 fn with_residual(r: &Run) -> Vec<Sample> {
     let k = drift::correct(&r.raw, &r.series);
+    assert_eq!(k, r.corrections, "RunStore::drift_corrections is drift::correct of the run");
     r.samples
         .iter()
         .zip(k)
