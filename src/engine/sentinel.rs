@@ -1,8 +1,7 @@
-//! Sentinel poses (`[capture] sentinel_every`): when the capture loop returns to the one fixed
-//! sentinel pose and measures it like a sample — first right after calibration (or, resumed,
-//! before the session's first pose), then every N poses or M minutes of rig time, and once at
-//! the end — committing the series to the run (`store::sentinels`; the correction is
-//! `store::drift`). Owns the schedule and the step; the loop's order is `run`'s.
+//! Sentinel poses (`[capture] sentinel_every`): the schedule — right after calibration (resumed:
+//! before the session's first pose), every N poses or M minutes of rig time, at the end — and
+//! the step: back to the fixed sentinel pose, measured like a sample, committed to the run's
+//! series (`store::sentinels`). The correction is `store::drift`'s, the loop's order `run`'s.
 
 use tokio::sync::broadcast;
 
