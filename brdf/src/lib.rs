@@ -1,6 +1,6 @@
 //! gonio-brdf: the lecture's BRDF terms and models (Cook–Torrance exact, classic and Walter
 //! normalizations, conductors), the `Material` type and its presets, sample-frame coordinates
-//! and MERL-format measured tables. Knows nothing of tokio, the rig or the protocol.
+//! and MERL-format measured tables, and the RGL parameterization (`rgl`). Knows nothing of tokio, the rig or the protocol.
 //!
 //! Every function takes radians and unit `glam::DVec3` vectors in the sample frame (z = normal,
 //! DESIGN.md §2) and returns f in 1/sr.
@@ -13,6 +13,7 @@ pub mod merl;
 pub mod microfacet;
 pub mod models;
 pub mod presets;
+pub mod rgl;
 pub mod table;
 
 pub use fresnel::{f0_conductor, f0_dielectric, fresnel, fresnel_conductor, schlick};

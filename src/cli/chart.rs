@@ -1,17 +1,19 @@
-//! `gonio chart RUN [--fit fit.json] --out DIR`: the run's PNG charts (in-plane slices, polar
-//! plot, and residuals against θh when a fit is given) into DIR. Thin: arguments in, `chart`
-//! does the drawing.
+//! `gonio chart RUN|TABLE [--fit fit.json] --out DIR`: the PNG charts (in-plane slices, polar
+//! plot, and residuals against θh when a fit is given) of a run or of a table (MERL, ASTM,
+//! gonio CSV, RGL `.bsdf`) into DIR. Thin: arguments in, `chart` does the drawing.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 
 use gonio::chart;
-use gonio::store::RunStore;
+use gonio::export::Data;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The run file.
+    /// The run file, or a table: a MERL .binary, an ASTM E1392 file, a gonio CSV or an RGL
+    /// .bsdf (detected from the content).
+    #[arg(value_name = "RUN|TABLE")]
     pub run: PathBuf,
     /// A fitted material (`gonio fit`'s fit.json, or any material file) to draw beside the data.
     #[arg(long)]
@@ -22,8 +24,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let store = RunStore::open(&args.run)?;
-    let samples = store.samples()?;
+    // A table is thinned to at most 20,000 entries (a MERL table has ~1.4 million).
+    let samples = Data::open(&args.run, Some(20_000))?.samples()?;
     let fit = match &args.fit {
         Some(p) => Some(
             gonio_brdf::Material::from_path(p)
@@ -40,7 +42,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("skipped {name}: {why}");
     }
     if made.written.is_empty() {
-        anyhow::bail!("{}: no chart could be drawn from this run", args.run.display());
+        anyhow::bail!("{}: no chart could be drawn from these data", args.run.display());
     }
     Ok(())
 }

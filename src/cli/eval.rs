@@ -37,10 +37,18 @@ pub struct Args {
     /// Write one lecture term instead of f: F (Fresnel), D (raw Beckmann) or G (geometry).
     #[arg(long, value_name = "F|D|G")]
     pub term: Option<Term>,
+    /// Compare the material with a table or run instead (MERL .binary, ASTM E1392, gonio CSV,
+    /// RGL .bsdf, run file): one row per entry with the table's and the material's f, and the
+    /// relative RMS error per channel on stderr.
+    #[arg(long, value_name = "TABLE", conflicts_with_all = ["input", "term"])]
+    pub compare: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let material = Material::resolve(&args.material)?;
+    if let Some(table) = &args.compare {
+        return compare(&material, table, args.out.as_ref());
+    }
     let value_columns: Vec<&str> = match args.term {
         Some(t) => material.term_columns(t)?.to_vec(),
         None => vec!["brdf_r", "brdf_g", "brdf_b"],
@@ -66,6 +74,44 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         w.write_record(fields.into_iter().chain(values))?;
     }
     w.flush().context("cannot write the values")?;
+    Ok(())
+}
+
+/// `--compare`: the table's entries (at most 200,000) beside the material's values.
+fn compare(material: &Material, table: &PathBuf, out: Option<&PathBuf>) -> anyhow::Result<()> {
+    let data = gonio::export::Data::open(table, Some(200_000))?;
+    let samples = data.samples()?;
+    let sink: Box<dyn Write> = match out {
+        Some(p) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        )),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
+    let mut w = csv::Writer::from_writer(sink);
+    let cols = ["table_r", "table_g", "table_b", "brdf_r", "brdf_g", "brdf_b"];
+    w.write_record(DIRECTION_COLUMNS.iter().chain(&cols))?;
+    let (mut num, mut den) = ([0.0f64; 3], [0.0f64; 3]);
+    for s in &samples {
+        let p = &s.measured;
+        let f = material.eval(p.wi(), p.wo());
+        for c in 0..3 {
+            num[c] += (f[c] - s.brdf[c]).powi(2);
+            den[c] += s.brdf[c].powi(2);
+        }
+        let angles = [p.theta_i_deg, p.phi_i_deg, p.theta_o_deg, p.phi_o_deg];
+        w.write_record(angles.iter().chain(&s.brdf).chain(&f).map(|v| format!("{v:?}")))?;
+    }
+    w.flush().context("cannot write the comparison")?;
+    let rel = [0, 1, 2].map(|c| 100.0 * (num[c] / den[c]).sqrt());
+    eprintln!(
+        "{} ({}, {} entries): relative RMS difference R {:.3}% G {:.3}% B {:.3}%",
+        table.display(),
+        data.kind(),
+        samples.len(),
+        rel[0],
+        rel[1],
+        rel[2]
+    );
     Ok(())
 }
 
@@ -131,8 +177,13 @@ mod tests {
         let dir = tempfile::tempdir()?;
         let (inp, out) = (dir.path().join("dirs.csv"), dir.path().join("values.csv"));
         std::fs::write(&inp, input)?;
-        let args =
-            Args { material: "red-plastic".into(), input: Some(inp), out: Some(out.clone()), term };
+        let args = Args {
+            material: "red-plastic".into(),
+            input: Some(inp),
+            out: Some(out.clone()),
+            term,
+            compare: None,
+        };
         run(args)?;
         Ok(std::fs::read_to_string(out)?)
     }

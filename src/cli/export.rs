@@ -1,13 +1,18 @@
-//! `gonio export RUN --format csv|merl|json --out FILE [--from-fit fit.json]`: writes a run out
-//! as CSV (+ `<FILE>.json` metadata), a MERL binary table (from the samples, or from a fitted
-//! material) or one JSON document with everything. Thin: arguments in, `export` does the work.
+//! `gonio export [RUN] --format csv|merl|json|rgl|astm --out FILE [--from-fit fit.json]`:
+//! writes a run out as CSV (+ `<FILE>.json` metadata), a MERL binary table, one JSON document
+//! with everything, an RGL `.bsdf` (Mitsuba 3, pbrt-v4) or an ASTM E1392 table — from the
+//! samples, or (MERL, RGL, ASTM) from a fitted material, with or without the run. Thin:
+//! arguments in, `export` does the work.
 
 use std::path::PathBuf;
+use std::time::Instant;
 
 use anyhow::{bail, Context};
 
-use gonio::export::{self, MerlBinning};
+use gonio::export::{self, rgl::RglResolution, MerlBinning};
+use gonio::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
 use gonio::store::RunStore;
+use gonio_brdf::Material;
 
 /// Output format of `gonio export`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -18,82 +23,234 @@ pub enum FormatArg {
     Merl,
     /// Everything in the run: header, config, calibration, plan, samples, events.
     Json,
+    /// RGL-EPFL `.bsdf` tensor file (Mitsuba 3 `measured`), isotropic RGB, plus a sidecar.
+    Rgl,
+    /// ASTM E1392 table (radians, RGB), plus a sidecar.
+    Astm,
+    /// Mitsuba 3 XML (`roughplastic`/`roughconductor`, Beckmann) refitted to a fit (--from-fit).
+    MitsubaXml,
+    /// PAB-Opto text (Radiance pabopto2bsdf, Tekari): one file per incidence into --out DIR.
+    Pabopto,
+    /// Disney BRDF Explorer analytic `.brdf` (GLSL of the lecture's model) of a fit (--from-fit).
+    BrdfExplorer,
 }
 
 #[derive(Debug, clap::Args)]
+#[command(after_help = "\
+RGL from a run: the grid is the run's fit's (--fit, else an `auto` fit of the run made now); \
+each node takes the nearest sample within --rgl-radius degrees (in θi, θo and φd), carried to \
+the node by the fit, and the gaps take the fit; the sidecar counts both. RGL from a fit \
+(--from-fit) needs no run. Resolution: --rgl-theta-i slices × --rgl-warp² nodes.")]
 pub struct Args {
-    /// The run file (written by `gonio capture` or the daemon).
-    pub run: PathBuf,
+    /// The run file (written by `gonio capture` or the daemon); optional with --from-fit.
+    pub run: Option<PathBuf>,
     /// What to write.
     #[arg(long, value_enum)]
     pub format: FormatArg,
     /// The output file.
     #[arg(long)]
     pub out: PathBuf,
-    /// MERL only: fill the table from this fitted material (`gonio fit`'s fit.json, or any
-    /// material file) instead of the measured samples.
+    /// MERL, RGL, ASTM: fill the file from this fitted material (`gonio fit`'s fit.json, or
+    /// any material file) instead of the measured samples.
     #[arg(long, value_name = "FIT")]
     pub from_fit: Option<PathBuf>,
+    /// RGL from a run: the fit whose grid and gap values to use (default: fit the run now).
+    #[arg(long, value_name = "FIT")]
+    pub fit: Option<PathBuf>,
     /// MERL from samples only: an empty bin within this many bin steps (in each of θh, θd, φd)
     /// of a measured bin takes the nearest measured bins' mean; 0 = only measured bins.
     #[arg(long, default_value_t = 0, value_name = "BINS")]
     pub merl_radius: u32,
+    /// RGL: θi slices.
+    #[arg(long, default_value_t = RglResolution::default().theta_i, value_name = "N")]
+    pub rgl_theta_i: usize,
+    /// RGL: nodes per side of each slice's value grid.
+    #[arg(long, default_value_t = RglResolution::default().warp, value_name = "N")]
+    pub rgl_warp: usize,
+    /// RGL from a run: how near (degrees, in each of θi, θo, φd) a sample must be to a node.
+    #[arg(long, default_value_t = 2.0, value_name = "DEG")]
+    pub rgl_radius: f64,
+    /// PAB-Opto: three CIE X, Y, Z columns instead of CIE Y alone.
+    #[arg(long)]
+    pub pab_xyz: bool,
+}
+
+fn material(path: &PathBuf) -> anyhow::Result<Material> {
+    Material::from_path(path)
+        .with_context(|| format!("reading the fitted material {}", path.display()))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.from_fit.is_some() && args.format != FormatArg::Merl {
-        bail!("--from-fit applies to --format merl only");
+    let from_fit_ok = matches!(
+        args.format,
+        FormatArg::Merl
+            | FormatArg::Rgl
+            | FormatArg::Astm
+            | FormatArg::MitsubaXml
+            | FormatArg::Pabopto
+            | FormatArg::BrdfExplorer
+    );
+    if args.from_fit.is_some() && !from_fit_ok {
+        bail!("--from-fit applies to --format merl, rgl, astm, mitsuba-xml, pabopto and brdf-explorer only");
+    }
+    let fit_only = matches!(args.format, FormatArg::MitsubaXml | FormatArg::BrdfExplorer);
+    if fit_only && args.from_fit.is_none() {
+        bail!("--format mitsuba-xml and brdf-explorer need --from-fit FIT (they describe a fitted material)");
     }
     if args.merl_radius != 0 && (args.format != FormatArg::Merl || args.from_fit.is_some()) {
         bail!("--merl-radius applies to --format merl from samples only");
     }
-    let store = RunStore::open(&args.run)?;
-    if let Some(why) = export::incomplete(&store)? {
-        eprintln!(
-            "warning: {}: {why}; the export holds only what was measured",
-            args.run.display()
-        );
+    if args.fit.is_some() && (args.format != FormatArg::Rgl || args.from_fit.is_some()) {
+        bail!("--fit applies to --format rgl from a run (use --from-fit for a file from the fit alone)");
+    }
+    if !(args.rgl_radius.is_finite() && args.rgl_radius > 0.0 && args.rgl_radius <= 90.0) {
+        bail!("--rgl-radius {} must be in (0, 90] degrees", args.rgl_radius);
+    }
+    let res =
+        RglResolution { theta_i: args.rgl_theta_i, warp: args.rgl_warp, ..Default::default() };
+    export::rgl::check_resolution(res).map_err(anyhow::Error::msg)?;
+    let store = match &args.run {
+        Some(run) => Some(RunStore::open(run)?),
+        None if args.from_fit.is_some() => None,
+        None => bail!("a RUN file is needed (only --from-fit exports go without one)"),
+    };
+    if let (Some(store), Some(run)) = (&store, &args.run) {
+        if let Some(why) = export::incomplete(store)? {
+            eprintln!("warning: {}: {why}; the export holds only what was measured", run.display());
+        }
     }
     let out = &args.out;
-    match args.format {
-        FormatArg::Csv => {
-            let side = export::write_csv(&store, out)?;
+    let side = export::sidecar_path(out);
+    match (args.format, &store, &args.from_fit) {
+        (FormatArg::Csv, Some(store), _) => {
+            let side = export::write_csv(store, out)?;
             let n = store.measured_count()?;
             println!("wrote {} ({n} rows) and {}", out.display(), side.display());
         }
-        FormatArg::Json => {
-            export::write_json(&store, out)?;
+        (FormatArg::Json, Some(store), _) => {
+            export::write_json(store, out)?;
             println!("wrote {}", out.display());
         }
-        FormatArg::Merl => match &args.from_fit {
-            Some(fit) => {
-                let material = gonio_brdf::Material::from_path(fit)
-                    .with_context(|| format!("reading the fitted material {}", fit.display()))?;
-                export::write_merl_from_material(&material, Some(&store), Some(fit), out)?;
-                println!(
-                    "wrote {} (MERL, every bin from the fitted {} material) and {}",
-                    out.display(),
-                    material.model_name(),
-                    export::sidecar_path(out).display()
-                );
-            }
-            None => {
-                let fill = export::write_merl_from_samples(
-                    &store,
-                    out,
-                    MerlBinning { radius: args.merl_radius },
-                )?;
-                println!(
-                    "wrote {} (MERL from {} samples: {} bins measured, {} from neighbours, \
-                     the rest -1) and {}",
-                    out.display(),
-                    fill.samples_used,
-                    fill.bins_with_samples,
-                    fill.bins_from_neighbours,
-                    export::sidecar_path(out).display()
-                );
-            }
-        },
+        (FormatArg::Merl, store, Some(fit)) => {
+            let m = material(fit)?;
+            export::write_merl_from_material(&m, store.as_ref(), Some(fit), out)?;
+            println!(
+                "wrote {} (MERL, every bin from the fitted {} material) and {}",
+                out.display(),
+                m.model_name(),
+                side.display()
+            );
+        }
+        (FormatArg::Merl, Some(store), None) => {
+            let fill = export::write_merl_from_samples(
+                store,
+                out,
+                MerlBinning { radius: args.merl_radius },
+            )?;
+            println!(
+                "wrote {} (MERL from {} samples: {} bins measured, {} from neighbours, the rest \
+                 -1) and {}",
+                out.display(),
+                fill.samples_used,
+                fill.bins_with_samples,
+                fill.bins_from_neighbours,
+                side.display()
+            );
+        }
+        (FormatArg::Rgl, store, Some(fit)) => {
+            let m = material(fit)?;
+            let t0 = Instant::now();
+            let r = export::write_rgl_from_material(&m, store.as_ref(), Some(fit), res, out)?;
+            println!(
+                "wrote {} (RGL .bsdf, {} bytes, {} θi × {}² nodes from the fitted {} material, \
+                 {:.2} s) and {}",
+                out.display(),
+                r.bytes,
+                res.theta_i,
+                res.warp,
+                m.model_name(),
+                t0.elapsed().as_secs_f64(),
+                side.display()
+            );
+        }
+        (FormatArg::Rgl, Some(store), None) => {
+            let (m, fit_file) = match &args.fit {
+                Some(f) => (material(f)?, Some(f.as_path())),
+                None => {
+                    let samples = store.samples()?;
+                    let scale = run_scale_std_rel(store).map_err(anyhow::Error::msg)?;
+                    let o = fit_calibrated(&samples, ModelChoice::Auto, scale)
+                        .context("fitting the run for the RGL grid and its gaps (or give --fit)")?;
+                    eprintln!(
+                        "fitted {} to the run for the grid and the gaps",
+                        o.material.model_name()
+                    );
+                    (o.material, None)
+                }
+            };
+            let r = export::write_rgl_from_run(store, &m, fit_file, res, args.rgl_radius, out)?;
+            let f = r.fill.unwrap_or_default();
+            println!(
+                "wrote {} (RGL .bsdf, {} bytes: {} nodes from samples, {} from the fit, {} below \
+                 the horizon) and {}",
+                out.display(),
+                r.bytes,
+                f.nodes_from_samples,
+                f.nodes_from_fit,
+                f.nodes_below_horizon,
+                side.display()
+            );
+        }
+        (FormatArg::Astm, _, Some(fit)) => {
+            let m = material(fit)?;
+            let n = export::write_astm_from_material(&m, Some(fit), out)?;
+            println!(
+                "wrote {} (ASTM E1392, {n} rows from the fitted material) and {}",
+                out.display(),
+                side.display()
+            );
+        }
+        (FormatArg::Astm, Some(store), None) => {
+            let n = export::write_astm_from_run(store, out)?;
+            println!("wrote {} (ASTM E1392, {n} rows) and {}", out.display(), side.display());
+        }
+        (FormatArg::MitsubaXml, _, Some(fit)) => {
+            let m = material(fit)?;
+            let misfit = export::write_mitsuba_xml(&m, out)?;
+            println!(
+                "wrote {} (Mitsuba 3 XML refitted to the {} material, relative RMS misfit {:.2}%)",
+                out.display(),
+                m.model_name(),
+                100.0 * misfit
+            );
+        }
+        (FormatArg::Pabopto, store, fit) => {
+            let m = fit.as_ref().map(material).transpose()?;
+            let c = if args.pab_xyz {
+                export::pabopto::Colorimetry::Xyz
+            } else {
+                export::pabopto::Colorimetry::Y
+            };
+            let files = export::write_pabopto(store.as_ref(), m.as_ref(), c, out)?;
+            println!(
+                "wrote {} PAB-Opto files (one per incidence) into {}",
+                files.len(),
+                out.display()
+            );
+        }
+        (FormatArg::BrdfExplorer, _, Some(fit)) => {
+            let m = material(fit)?;
+            std::fs::write(out, export::brdf_explorer::brdf_text(&m))
+                .with_context(|| format!("cannot write {}", out.display()))?;
+            println!(
+                "wrote {} (BRDF Explorer analytic .brdf of the {} material)",
+                out.display(),
+                m.model_name()
+            );
+        }
+        (_, None, _) | (FormatArg::MitsubaXml | FormatArg::BrdfExplorer, _, None) => {
+            bail!("this export needs a RUN file")
+        }
     }
     Ok(())
 }

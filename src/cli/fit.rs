@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
+use gonio::export::Data;
 use gonio::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
-use gonio::store::RunStore;
 
 #[derive(Debug, clap::Args)]
 #[command(after_help = "\
@@ -17,8 +17,9 @@ kd is per channel. auto takes the simplest of lambert, cook-torrance, cook-torra
 BIC is within 2 of the lowest. Degenerate data (too few samples, all saturated, parameters the \
 samples do not determine) and fits that do not converge are errors, not reports.")]
 pub struct Args {
-    /// The run file (SQLite) to fit.
-    #[arg(value_name = "RUN")]
+    /// The run file (SQLite) to fit, or a table: a MERL .binary, an ASTM E1392 file, a gonio
+    /// CSV or an RGL .bsdf (detected from the content).
+    #[arg(value_name = "RUN|TABLE")]
     pub run: PathBuf,
     /// lambert, cook-torrance, cook-torrance-walter or auto.
     #[arg(long, default_value = "auto", value_name = "MODEL")]
@@ -26,12 +27,18 @@ pub struct Args {
     /// Where to write the fit document.
     #[arg(long, default_value = "fit.json", value_name = "FIT_JSON")]
     pub out: PathBuf,
+    /// Tables only: fit at most this many of the table's entries (every k-th is kept).
+    #[arg(long, default_value_t = 20_000, value_name = "N")]
+    pub max_samples: usize,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let store = RunStore::open(&args.run)?;
-    let samples = store.samples()?;
-    let scale = run_scale_std_rel(&store).map_err(anyhow::Error::msg)?;
+    let data = Data::open(&args.run, Some(args.max_samples))?;
+    let samples = data.samples()?;
+    let scale = match &data {
+        Data::Run(store) => run_scale_std_rel(store).map_err(anyhow::Error::msg)?,
+        Data::Table(_) => None,
+    };
     let out = fit_calibrated(&samples, args.model, scale)
         .with_context(|| format!("fitting {}", args.run.display()))?;
     std::fs::write(&args.out, out.to_json())
@@ -61,7 +68,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 mod tests {
     use super::*;
     use gonio::fit::synthetic::{noisy_samples, rig_poses};
-    use gonio::store::RunInfo;
+    use gonio::store::{RunInfo, RunStore};
     use gonio_brdf::Material;
 
     #[test]
@@ -80,11 +87,11 @@ mod tests {
             store.commit_sample(&s).unwrap();
         }
         drop(store);
-        run(Args { run: run_path.clone(), model: ModelChoice::Auto, out: out.clone() }).unwrap();
+        let args = |run, out| Args { run, model: ModelChoice::Auto, out, max_samples: 20_000 };
+        run(args(run_path.clone(), out.clone())).unwrap();
         let m = Material::from_path(&out).unwrap();
         assert_eq!(m.model_name(), "cook-torrance");
-        let e = run(Args { run: dir.path().join("missing.gonio"), model: ModelChoice::Auto, out })
-            .unwrap_err();
+        let e = run(args(dir.path().join("missing.gonio"), out)).unwrap_err();
         assert!(format!("{e:#}").contains("missing.gonio"), "{e:#}");
     }
 }

@@ -8,7 +8,7 @@ use anyhow::Context;
 
 use gonio::config::RigConfig;
 use gonio::plan::{
-    study, AdaptiveSpec, GridSpec, ListSpec, Plan, Planner, RusinkiewiczSpec, StrategySpec,
+    study, AdaptiveSpec, GridSpec, ListSpec, Plan, Planner, RglSpec, RusinkiewiczSpec, StrategySpec,
 };
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -17,6 +17,8 @@ pub enum Strategy {
     Rusinkiewicz,
     List,
     Adaptive,
+    /// The nodes of an RGL `.bsdf` grid of a fitted material (--fit).
+    Rgl,
 }
 
 #[derive(Debug, clap::Args)]
@@ -73,6 +75,15 @@ pub struct Args {
     /// adaptive: poses in all [500].
     #[arg(long)]
     pub budget: Option<u32>,
+    /// rgl: the fitted material whose NDF places the nodes (`gonio fit`'s fit.json).
+    #[arg(long, value_name = "FIT")]
+    pub fit: Option<PathBuf>,
+    /// rgl: θi slices [8] (export the run with the same --rgl-theta-i).
+    #[arg(long)]
+    pub rgl_theta_i: Option<u32>,
+    /// rgl: nodes per side of each slice [16] (export with the same --rgl-warp).
+    #[arg(long)]
+    pub rgl_warp: Option<u32>,
     /// estimate: mean frames per pose's exposure bracket [3].
     #[arg(long)]
     pub frames_per_pose: Option<f64>,
@@ -115,6 +126,17 @@ fn spec(a: &Args, strategy: Strategy) -> anyhow::Result<StrategySpec> {
             StrategySpec::List(ListSpec {
                 path: path.display().to_string(),
                 isotropic: a.isotropic,
+            })
+        }
+        Strategy::Rgl => {
+            let fit =
+                a.fit.as_ref().context("--strategy rgl needs --fit FIT (a fitted material)")?;
+            let material = gonio_brdf::Material::from_path(fit)
+                .with_context(|| format!("reading the fitted material {}", fit.display()))?;
+            StrategySpec::Rgl(RglSpec {
+                material,
+                theta_i: a.rgl_theta_i.unwrap_or(8),
+                warp: a.rgl_warp.unwrap_or(16),
             })
         }
         Strategy::Adaptive => {

@@ -28,6 +28,9 @@ pub enum ExportError {
     /// Writing the MERL table failed inside gonio-brdf.
     #[error("{path}: writing the MERL table: {reason}")]
     Merl { path: PathBuf, reason: String },
+    /// Building a renderer/exchange file failed.
+    #[error("{path}: writing the {format} file: {reason}")]
+    Format { path: PathBuf, format: &'static str, reason: String },
 }
 
 impl ExportError {

@@ -1,12 +1,20 @@
 //! Formats out of a run (DESIGN §7): CSV with a sidecar JSON of metadata, the everything-JSON,
-//! and MERL binary tables filled from the measured samples or from a fitted material. Owns the
-//! layouts and the binning rule for samples; the MERL table type and file format are
-//! `gonio_brdf`'s, the run itself is `store`'s, fitting is `fit`'s.
+//! MERL binary tables filled from the measured samples or from a fitted material, and the
+//! renderer and exchange formats (RGL `.bsdf`, ASTM E1392), each a submodule naming the source
+//! it follows; and tables in (`table_in`). Owns the layouts and the rules that put samples on a
+//! format's grid; the MERL table type and file format are `gonio_brdf`'s, the run itself is
+//! `store`'s, fitting is `fit`'s.
 
+pub mod astm;
+pub mod brdf_explorer;
 mod csv_out;
 mod error;
 mod merl_out;
 mod metadata;
+pub mod mitsuba_xml;
+pub mod pabopto;
+pub mod rgl;
+mod table_in;
 
 use std::path::{Path, PathBuf};
 
@@ -14,10 +22,12 @@ pub use csv_out::{samples_csv, CSV_COLUMNS};
 pub use error::ExportError;
 pub use merl_out::{merl_from_material, merl_from_samples, MerlBinning, MerlFill};
 pub use metadata::{run_json, run_metadata, RUN_JSON_FORMAT, SIDECAR_FORMAT};
+pub use table_in::{detect, read_table, Data, Table, TableFormat, TableInError, TABLE_REL_STD};
 
 use gonio_brdf::Material;
 use serde_json::json;
 
+use crate::sample;
 use crate::store::RunStore;
 
 /// The formats `gonio export` writes.
@@ -26,6 +36,16 @@ pub enum Format {
     Csv,
     Merl,
     Json,
+    /// RGL-EPFL `.bsdf` tensor file (Mitsuba 3 `measured`, RGL's `powitacq`).
+    Rgl,
+    /// ASTM E1392 text table.
+    Astm,
+    /// Mitsuba 3 XML of a fitted material (refitted to Mitsuba's model).
+    MitsubaXml,
+    /// PAB-Opto text, one file per incidence direction.
+    PabOpto,
+    /// Disney BRDF Explorer analytic `.brdf` of a fitted material.
+    BrdfExplorer,
 }
 
 /// Why the run is incomplete — fewer poses measured than planned, or a status other than
@@ -155,4 +175,238 @@ fn write_table(table: &gonio_brdf::MeasuredTable, out: &Path) -> Result<(), Expo
     table
         .write_merl_path(out)
         .map_err(|e| ExportError::Merl { path: out.to_path_buf(), reason: e.to_string() })
+}
+
+/// Sidecar of a renderer/exchange file: the run's metadata when there is a run, else just the
+/// version; `format` and `key`: `source` added, the CSV-only fields dropped.
+fn format_sidecar(
+    store: Option<&RunStore>,
+    format: &str,
+    key: &str,
+    source: serde_json::Value,
+) -> Result<serde_json::Value, ExportError> {
+    let mut meta = match store {
+        Some(s) => run_metadata(s)?,
+        None => json!({"gonio_version": env!("CARGO_PKG_VERSION")}),
+    };
+    meta["format"] = format.into();
+    meta[key] = source;
+    strip_csv_fields(&mut meta);
+    Ok(meta)
+}
+
+/// What an RGL export wrote.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RglReport {
+    pub bytes: usize,
+    pub resolution: rgl::RglResolution,
+    /// From a run: which nodes came from samples and which from the fit.
+    pub fill: Option<rgl::RglFill>,
+}
+
+fn rgl_error(out: &Path, reason: String) -> ExportError {
+    ExportError::Format { path: out.to_path_buf(), format: "RGL .bsdf", reason }
+}
+
+/// Writes the `.bsdf` of a fitted `material` (every node from the model) to `out`, and a
+/// sidecar `<out>.json` naming the material, the grid and, when given, the run.
+pub fn write_rgl_from_material(
+    material: &Material,
+    store: Option<&RunStore>,
+    fit_file: Option<&Path>,
+    res: rgl::RglResolution,
+    out: &Path,
+) -> Result<RglReport, ExportError> {
+    let description =
+        format!("gonio {}: fitted {} material", env!("CARGO_PKG_VERSION"), material.model_name());
+    let tensor =
+        rgl::tensor_from_brdf(material, res, &description).map_err(|r| rgl_error(out, r))?;
+    let bytes = tensor.to_bytes();
+    write_file(out, &bytes)?;
+    let meta = format_sidecar(
+        store,
+        "gonio-rgl-metadata/1",
+        "rgl_source",
+        json!({
+            "from": "fit",
+            "fit_file": fit_file.map(|p| p.display().to_string()),
+            "material": material,
+            "resolution": res,
+            "values": "f·cosθo·4σ(ωi)/D(m) at each node of the VNDF-warped grid (jacobian = 1); \
+                       D is the material's retro-reflection NDF (Dupuy & Jakob 2018, §4)",
+        }),
+    )?;
+    write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
+    Ok(RglReport { bytes: bytes.len(), resolution: res, fill: None })
+}
+
+/// Writes the `.bsdf` of a run: the grid of its `fit`, each node from the nearest measured
+/// sample within `radius_deg` (carried to the node by the fit), the gaps from the fit, all
+/// counted in the sidecar.
+pub fn write_rgl_from_run(
+    store: &RunStore,
+    fit: &Material,
+    fit_file: Option<&Path>,
+    res: rgl::RglResolution,
+    radius_deg: f64,
+    out: &Path,
+) -> Result<RglReport, ExportError> {
+    let samples = store.samples()?;
+    if samples.is_empty() {
+        return Err(ExportError::Empty {
+            path: store.path().to_path_buf(),
+            reason: "the run has no measured samples to put in an RGL file".into(),
+        });
+    }
+    let grid = rgl::grid_of(fit, res).map_err(|r| rgl_error(out, r))?;
+    let mut resampler = rgl::Resampler::new(&samples, fit, radius_deg);
+    let description = format!(
+        "gonio {}: measured run {}",
+        env!("CARGO_PKG_VERSION"),
+        store.info()?.material_label
+    );
+    let tensor = rgl::tensor_from_values(&grid, &description, |n| resampler.value(n));
+    let mut fill = resampler.fill;
+    fill.nodes = res.theta_i * res.warp * res.warp;
+    fill.nodes_below_horizon = fill.nodes - fill.nodes_from_samples - fill.nodes_from_fit;
+    let bytes = tensor.to_bytes();
+    write_file(out, &bytes)?;
+    let meta = format_sidecar(
+        Some(store),
+        "gonio-rgl-metadata/1",
+        "rgl_source",
+        json!({
+            "from": "samples",
+            "fit_file": fit_file.map(|p| p.display().to_string()),
+            "fit_material": fit,
+            "resolution": res,
+            "resampling": "each node takes the nearest sample (measured angles) within \
+                           radius_deg in each of theta_i, theta_o, phi_d, times \
+                           f_fit(node)/f_fit(sample); nodes with none take the fit",
+            "fill": fill,
+        }),
+    )?;
+    write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
+    Ok(RglReport { bytes: bytes.len(), resolution: res, fill: Some(fill) })
+}
+
+/// Writes an ASTM E1392 table of the run's usable samples (measured angles) to `out`.
+pub fn write_astm_from_run(store: &RunStore, out: &Path) -> Result<usize, ExportError> {
+    let bad = sample::flags::OCCLUDED | sample::flags::SATURATED | sample::flags::UNDER_NOISE;
+    let rows: Vec<astm::AstmRow> = store
+        .samples()?
+        .into_iter()
+        .filter(|s| s.flags & bad == 0)
+        .map(|s| astm::AstmRow { pose: s.measured, brdf: s.brdf })
+        .collect();
+    let label = store.info()?.material_label;
+    let text = astm::astm_text(&rows, &format!("gonio {} run", env!("CARGO_PKG_VERSION")), &label);
+    write_file(out, text.as_bytes())?;
+    let meta = format_sidecar(
+        Some(store),
+        "gonio-astm-metadata/1",
+        "astm_source",
+        json!({"from": "samples", "rows": rows.len(), "angles": "measured", "left_out": "flagged occluded, saturated or under the noise floor"}),
+    )?;
+    write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
+    Ok(rows.len())
+}
+
+/// Writes an ASTM E1392 table of a fitted `material` on [`astm::model_directions`].
+pub fn write_astm_from_material(
+    material: &Material,
+    fit_file: Option<&Path>,
+    out: &Path,
+) -> Result<usize, ExportError> {
+    use gonio_brdf::Brdf;
+    let rows: Vec<astm::AstmRow> = astm::model_directions()
+        .into_iter()
+        .map(|(wi, wo)| astm::AstmRow {
+            pose: crate::pose::Pose::from_dirs(wi, wo),
+            brdf: material.eval(wi, wo),
+        })
+        .collect();
+    let text = astm::astm_text(
+        &rows,
+        &format!("gonio {} fit", env!("CARGO_PKG_VERSION")),
+        material.model_name(),
+    );
+    write_file(out, text.as_bytes())?;
+    let meta = format_sidecar(
+        None,
+        "gonio-astm-metadata/1",
+        "astm_source",
+        json!({"from": "fit", "fit_file": fit_file.map(|p| p.display().to_string()), "material": material, "rows": rows.len()}),
+    )?;
+    write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
+    Ok(rows.len())
+}
+
+/// Writes the Mitsuba 3 XML of a fitted `material` (refitted to Mitsuba's `roughplastic` or
+/// `roughconductor`, see `mitsuba_xml`) to `out`; returns the refit's relative RMS misfit.
+pub fn write_mitsuba_xml(material: &Material, out: &Path) -> Result<f64, ExportError> {
+    let (model, misfit) = mitsuba_xml::refit(material).ok_or_else(|| ExportError::Format {
+        path: out.to_path_buf(),
+        format: "Mitsuba XML",
+        reason: "a lambert material is Mitsuba's `diffuse` with reflectance = kd; only microfacet \
+                 materials are refitted"
+            .into(),
+    })?;
+    write_file(out, mitsuba_xml::xml_text(material, &model, misfit).as_bytes())?;
+    Ok(misfit)
+}
+
+/// Writes PAB-Opto files (one per incidence direction, `pabopto::file_name`) into the directory
+/// `out` (created if missing): the run's usable samples (incidence: the nominal light
+/// direction; rows: the measured camera angles), or with `material` its values on
+/// `astm::model_directions`. Returns the files written.
+pub fn write_pabopto(
+    store: Option<&RunStore>,
+    material: Option<&Material>,
+    colorimetry: pabopto::Colorimetry,
+    out: &Path,
+) -> Result<Vec<PathBuf>, ExportError> {
+    use gonio_brdf::Brdf;
+    let (entries, name): (Vec<(crate::pose::Pose, [f64; 3])>, String) = match (material, store) {
+        (Some(m), _) => (
+            astm::model_directions()
+                .into_iter()
+                .map(|(wi, wo)| (crate::pose::Pose::from_dirs(wi, wo), m.eval(wi, wo)))
+                .collect(),
+            format!("gonio fit: {}", m.model_name()),
+        ),
+        (None, Some(store)) => {
+            let bad =
+                sample::flags::OCCLUDED | sample::flags::SATURATED | sample::flags::UNDER_NOISE;
+            let e = store
+                .samples()?
+                .into_iter()
+                .filter(|s| s.flags & bad == 0)
+                .map(|s| {
+                    let p = crate::pose::Pose::new(
+                        s.nominal.theta_i_deg,
+                        s.nominal.phi_i_deg,
+                        s.measured.theta_o_deg,
+                        s.measured.phi_o_deg,
+                    );
+                    (p, s.brdf)
+                })
+                .collect();
+            (e, store.info()?.material_label)
+        }
+        (None, None) => {
+            return Err(ExportError::Empty {
+                path: out.to_path_buf(),
+                reason: "PAB-Opto needs a run or a fitted material".into(),
+            })
+        }
+    };
+    std::fs::create_dir_all(out).map_err(|e| ExportError::io(out, "creating the directory", e))?;
+    let mut written = Vec::new();
+    for f in pabopto::files_of(entries, &name, colorimetry) {
+        let path = out.join(pabopto::file_name(&f));
+        write_file(&path, f.text().as_bytes())?;
+        written.push(path);
+    }
+    Ok(written)
 }

@@ -12,6 +12,7 @@ pub mod grid;
 pub mod list;
 mod neighbours;
 pub mod order;
+pub mod rgl;
 pub mod rusinkiewicz;
 pub mod spec;
 pub mod study;
@@ -24,7 +25,7 @@ use serde::{Deserialize, Serialize};
 pub use estimate::{BusModel, BusTransaction, Estimate, ExposureModel, Measuring, Moves};
 pub use forecast::ExposureForecast;
 pub use list::isotropic_rotation;
-pub use spec::{AdaptiveSpec, GridSpec, ListSpec, RusinkiewiczSpec, StrategySpec};
+pub use spec::{AdaptiveSpec, GridSpec, ListSpec, RglSpec, RusinkiewiczSpec, StrategySpec};
 pub use summary::PlanSummary;
 
 use crate::config::RigConfig;
@@ -332,6 +333,7 @@ impl Planner {
                 (rusinkiewicz::poses(r)?.into_iter().map(|(_, p)| p).collect(), 0)
             }
             StrategySpec::List(l) => list::candidates(l)?,
+            StrategySpec::Rgl(r) => (rgl::poses(r)?, 0),
             StrategySpec::Poses => (Vec::new(), 0),
         })
     }

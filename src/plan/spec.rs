@@ -16,6 +16,8 @@ pub enum StrategySpec {
     List(ListSpec),
     /// A coarse grid, then passes refining where the measured values change fastest.
     Adaptive(AdaptiveSpec),
+    /// The nodes of an RGL `.bsdf` grid of a fitted material (`plan::rgl`).
+    Rgl(RglSpec),
     /// A hand-written JSON list of poses (`Plan::load` of a bare array): not filtered, not
     /// ordered, no estimate.
     Poses,
@@ -29,6 +31,7 @@ impl StrategySpec {
             StrategySpec::Rusinkiewicz(_) => "rusinkiewicz",
             StrategySpec::List(_) => "list",
             StrategySpec::Adaptive(_) => "adaptive",
+            StrategySpec::Rgl(_) => "rgl",
             StrategySpec::Poses => "poses",
         }
     }
@@ -120,4 +123,16 @@ impl Default for AdaptiveSpec {
             budget: 500,
         }
     }
+}
+
+/// RGL strategy: one pose per node of the RGL grid (`theta_i` slices at φi = 0, `warp` ×
+/// `warp` nodes each) of `material`'s retro-reflection NDF — the fit of a coarse pass or of an
+/// earlier run — so that `gonio export RUN --format rgl` with the same resolution finds a
+/// sample at every reachable node.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RglSpec {
+    pub material: gonio_brdf::Material,
+    pub theta_i: u32,
+    pub warp: u32,
 }

@@ -37,6 +37,12 @@ impl fmt::Display for PlanSummary<'_> {
                 a.passes,
                 a.budget
             ),
+            StrategySpec::Rgl(r) => format!(
+                "rgl ({} θi slices × {}² nodes of the {} material's grid)",
+                r.theta_i,
+                r.warp,
+                r.material.model_name()
+            ),
             StrategySpec::Poses => "hand-written pose list (not filtered, not ordered)".to_string(),
         };
         writeln!(f, "strategy:   {strategy}")?;

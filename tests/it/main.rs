@@ -21,6 +21,7 @@ mod daemon_restart;
 mod export;
 mod fit;
 mod fit_roundtrip;
+mod formats;
 mod hardware_path;
 mod kinematics;
 mod layers;
