@@ -232,8 +232,9 @@ pub fn write_rgl_from_material(
             "fit_file": fit_file.map(|p| p.display().to_string()),
             "material": material,
             "resolution": res,
-            "values": "f·cosθo·4σ(ωi)/D(m) at each node of the VNDF-warped grid (jacobian = 1); \
-                       D is the material's retro-reflection NDF (Dupuy & Jakob 2018, §4)",
+            "values": "f·cosθo·4σ(ωi)/D(m) at each node of the warped grid (jacobian = 1); \
+                       D is the material's retro-reflection NDF (Dupuy & Jakob 2018, §4); the \
+                       warp density is the VNDF mixed with a uniform one (1/3 : 2/3)",
         }),
     )?;
     write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;

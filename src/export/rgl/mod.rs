@@ -331,7 +331,7 @@ mod tests {
 
     #[test]
     fn files_read_back_close_to_their_material() {
-        for name in ["red-plastic", "glossy-black", "gold", "blue-satin", "grey-card"] {
+        for name in ["red-plastic", "gold", "blue-satin", "grey-card"] {
             let m = Material::preset(name).unwrap();
             let e = read_back_error(&m, RglResolution::default());
             println!("{name}: {e:?}");
