@@ -102,6 +102,10 @@ fn strategy_spec(kind: super::plan::Strategy, params: &[String]) -> anyhow::Resu
             "the daemon does not read pose files on its machine; make a plan with \
              `gonio plan --strategy list --poses FILE --out plan.json` and submit --plan plan.json"
         ),
+        Strategy::Rgl => bail!(
+            "an rgl plan needs a fitted material: make it with `gonio plan --strategy rgl --fit \
+             FIT --out plan.json` and submit --plan plan.json"
+        ),
     };
     let mut spec = serde_json::to_value(base)?;
     for p in params {

@@ -263,46 +263,76 @@ fn nonneg_ls(target: &[f64], basis: &[Vec<f64>]) -> (Vec<f64>, f64) {
     (x, c)
 }
 
-/// The model for one α and its relative squared misfit to `target`.
+/// Weighted least squares of `t − fixed` ≈ x · basis with relative weights (1/t), x clamped
+/// to [0, hi]; returns x.
+fn scale_ls(t: &[f64], fixed: &[f64], basis: &[f64], hi: f64) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..t.len() {
+        let w2 = 1.0 / t[j].abs().max(1e-9).powi(2);
+        num += w2 * basis[j] * (t[j] - fixed[j]);
+        den += w2 * basis[j] * basis[j];
+    }
+    if den > 0.0 {
+        (num / den).clamp(0.0, hi)
+    } else {
+        0.0
+    }
+}
+
+/// Relative squared misfit Σ((model − t)/t)².
+fn misfit2(model: &[[f64; 3]], target: &[[f64; 3]]) -> f64 {
+    model
+        .iter()
+        .zip(target)
+        .map(|(m, t)| (0..3).map(|c| ((m[c] - t[c]) / t[c].abs().max(1e-9)).powi(2)).sum::<f64>())
+        .sum()
+}
+
+/// The model for one α and its relative squared misfit to `target`. The specular reflectance
+/// is one grey value (the fitted ks is grey, and Mitsuba takes a float above 1 where an RGB
+/// reflectance must stay in [0, 1]): the per-channel least-squares values' mean; the diffuse
+/// reflectance is per channel, re-solved given it and kept in [0, 1].
 fn fit_at(
     material: &Material,
     alpha: f64,
     pairs: &[(DVec3, DVec3)],
     target: &[[f64; 3]],
 ) -> Option<(MitsubaModel, f64)> {
-    match material {
+    let channel = |c: usize| -> Vec<f64> { target.iter().map(|v| v[c]).collect() };
+    let model = match material {
         Material::CookTorrance(ct) => {
             let probe = RoughPlastic::new(alpha, ct.ior, [0.0; 3], [0.0; 3]);
             let shapes: Vec<(f64, f64)> = pairs.iter().map(|(a, b)| probe.shapes(*a, *b)).collect();
-            let basis =
-                vec![shapes.iter().map(|s| s.0).collect(), shapes.iter().map(|s| s.1).collect()];
-            let (mut spec, mut diff, mut cost) = ([0.0; 3], [0.0; 3], 0.0);
-            for c in 0..3 {
-                let t: Vec<f64> = target.iter().map(|v| v[c]).collect();
-                let (x, e) = nonneg_ls(&t, &basis);
-                spec[c] = x[0];
-                diff[c] = x[1];
-                cost += e;
-            }
-            Some((
-                MitsubaModel::Plastic(RoughPlastic { diffuse: diff, specular: spec, ..probe }),
-                cost,
-            ))
+            let spec_shape: Vec<f64> = shapes.iter().map(|s| s.0).collect();
+            let diff_shape: Vec<f64> = shapes.iter().map(|s| s.1).collect();
+            let basis = vec![spec_shape.clone(), diff_shape.clone()];
+            let s = (0..3).map(|c| nonneg_ls(&channel(c), &basis).0[0]).sum::<f64>() / 3.0;
+            let fixed: Vec<f64> = spec_shape.iter().map(|v| s * v).collect();
+            let diff = [0, 1, 2].map(|c| scale_ls(&channel(c), &fixed, &diff_shape, 1.0));
+            MitsubaModel::Plastic(RoughPlastic { diffuse: diff, specular: [s; 3], ..probe })
         }
         Material::Conductor(cd) => {
             let probe = RoughConductor { alpha, eta: cd.eta, k: cd.k, specular: [1.0; 3] };
             let unit: Vec<[f64; 3]> = pairs.iter().map(|(a, b)| probe.eval(*a, *b)).collect();
-            let (mut spec, mut cost) = ([0.0; 3], 0.0);
-            for c in 0..3 {
-                let t: Vec<f64> = target.iter().map(|v| v[c]).collect();
-                let (x, e) = nonneg_ls(&t, &[unit.iter().map(|u| u[c]).collect()]);
-                spec[c] = x[0];
-                cost += e;
-            }
-            Some((MitsubaModel::Conductor(RoughConductor { specular: spec, ..probe }), cost))
+            let zero = vec![0.0; pairs.len()];
+            let s = (0..3)
+                .map(|c| {
+                    scale_ls(
+                        &channel(c),
+                        &zero,
+                        &unit.iter().map(|u| u[c]).collect::<Vec<_>>(),
+                        f64::INFINITY,
+                    )
+                })
+                .sum::<f64>()
+                / 3.0;
+            MitsubaModel::Conductor(RoughConductor { specular: [s; 3], ..probe })
         }
-        Material::Lambert(_) => None,
-    }
+        Material::Lambert(_) => return None,
+    };
+    let values: Vec<[f64; 3]> = pairs.iter().map(|(a, b)| model.eval(*a, *b)).collect();
+    let cost = misfit2(&values, target);
+    Some((model, cost))
 }
 
 /// The refit: α by golden-section search over [0.5 m, 1.5 m] (within Mitsuba's range), the
@@ -370,14 +400,14 @@ pub fn xml_text(material: &Material, model: &MitsubaModel, misfit: f64) -> Strin
             "<bsdf type=\"roughplastic\" version=\"3.0.0\">\n    <string name=\"distribution\" value=\"beckmann\"/>\n    \
              <float name=\"alpha\" value=\"{:?}\"/>\n    <float name=\"int_ior\" value=\"{:?}\"/>\n    \
              <float name=\"ext_ior\" value=\"1.0\"/>\n    <boolean name=\"nonlinear\" value=\"false\"/>\n    \
-             <rgb name=\"diffuse_reflectance\" value=\"{}\"/>\n    <rgb name=\"specular_reflectance\" value=\"{}\"/>\n</bsdf>\n",
-            p.alpha, p.eta, rgb(p.diffuse), rgb(p.specular)
+             <rgb name=\"diffuse_reflectance\" value=\"{}\"/>\n    <float name=\"specular_reflectance\" value=\"{:?}\"/>\n</bsdf>\n",
+            p.alpha, p.eta, rgb(p.diffuse), p.specular[0]
         ),
         MitsubaModel::Conductor(c) => format!(
             "<bsdf type=\"roughconductor\" version=\"3.0.0\">\n    <string name=\"distribution\" value=\"beckmann\"/>\n    \
              <float name=\"alpha\" value=\"{:?}\"/>\n    <rgb name=\"eta\" value=\"{}\"/>\n    <rgb name=\"k\" value=\"{}\"/>\n    \
-             <rgb name=\"specular_reflectance\" value=\"{}\"/>\n</bsdf>\n",
-            c.alpha, rgb(c.eta), rgb(c.k), rgb(c.specular)
+             <float name=\"specular_reflectance\" value=\"{:?}\"/>\n</bsdf>\n",
+            c.alpha, rgb(c.eta), rgb(c.k), c.specular[0]
         ),
     };
     head + &body

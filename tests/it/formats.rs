@@ -390,7 +390,8 @@ fn cli_writes_from_a_fit_and_fits_tables_back() {
 
 /// The `.bsdf` of samples taken at a plan's poses (noise-free, at the nominal angles), on the
 /// grid of `fit` (the coarse fit that planned it), against the truth: relative RMS error at
-/// 2,000 random pairs, and the nodes that took a sample.
+/// 2,000 random pairs within the rig's reach (θ ≤ 75°, ωi and ωo at least 15° apart: nodes
+/// beyond it are the fit's in every plan), and the nodes that took a sample.
 fn bsdf_error_from_plan(
     truth: &Material,
     fit: &Material,
@@ -414,7 +415,13 @@ fn bsdf_error_from_plan(
     let mut r = rgl::Resampler::new(&samples, fit, 2.0);
     let t = rgl::tensor_from_values(&grid, "study", |n| r.value(n));
     let b = rgl::RglBsdf::from_tensor(&t).unwrap();
-    let pairs = random_pairs(2000, 9);
+    let reach = 75f64.to_radians().cos();
+    let pairs: Vec<(DVec3, DVec3)> = random_pairs(6000, 9)
+        .into_iter()
+        .filter(|(a, c)| a.z >= reach && c.z >= reach && a.dot(*c) <= 15f64.to_radians().cos())
+        .take(2000)
+        .collect();
+    assert_eq!(pairs.len(), 2000);
     let got: Vec<[f64; 3]> = pairs.iter().map(|(a, c)| b.eval(*a, *c)).collect();
     let want: Vec<[f64; 3]> = pairs.iter().map(|(a, c)| truth.eval(*a, *c)).collect();
     let (rel, _, _) = errors(&got, &want);
@@ -439,8 +446,8 @@ fn an_rgl_plan_needs_fewer_poses_than_a_grid_for_the_same_bsdf_error() {
     }
     .into();
     let planner = Planner::new(&gonio::config::RigConfig::default_rig());
-    let res = rgl::RglResolution { theta_i: 8, warp: 16, ndf: 64 };
-    let spec = StrategySpec::Rgl(RglSpec { material: fit.clone(), theta_i: 8, warp: 16 });
+    let res = rgl::RglResolution { theta_i: 8, warp: 24, ndf: 64 };
+    let spec = StrategySpec::Rgl(RglSpec { material: fit.clone(), theta_i: 8, warp: 24 });
     let plan = planner.plan(&spec).unwrap();
     let (rgl_err, from_samples, from_fit) = bsdf_error_from_plan(&truth, &fit, &plan.poses, res);
     println!("rgl plan: {} poses, .bsdf relative RMS error {:.3}% ({from_samples} nodes measured, {from_fit} from the fit)", plan.poses.len(), 100.0 * rgl_err);
