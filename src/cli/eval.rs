@@ -78,7 +78,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// `--compare`: the table's entries (at most 200,000) beside the material's values.
-fn compare(material: &Material, table: &PathBuf, out: Option<&PathBuf>) -> anyhow::Result<()> {
+fn compare(
+    material: &Material,
+    table: &std::path::Path,
+    out: Option<&PathBuf>,
+) -> anyhow::Result<()> {
     let data = gonio::export::Data::open(table, Some(200_000))?;
     let samples = data.samples()?;
     let sink: Box<dyn Write> = match out {

@@ -57,19 +57,18 @@ float fresnelConductor(float c, float n, float k) {
 /// The `.brdf` text of a material (Lambert: kd/π).
 pub fn brdf_text(material: &Material) -> String {
     let mut params = String::new();
-    let body;
     let norm = |n: Normalization| match n {
         Normalization::Classic => "(1.0 / PI)",
         Normalization::Walter => "(0.25 / PI)",
     };
-    match material {
+    let body = match material {
         Material::Lambert(l) => {
             for (c, v) in ["kd_r", "kd_g", "kd_b"].iter().zip(l.kd) {
                 params += &param(c, 0.0, 1.0, v);
             }
-            body = "    if (dot(N, L) <= 0.0 || dot(N, V) <= 0.0) return vec3(0.0);\n    \
+            "    if (dot(N, L) <= 0.0 || dot(N, V) <= 0.0) return vec3(0.0);\n    \
                     return vec3(kd_r, kd_g, kd_b) / PI;\n"
-                .to_string();
+                .to_string()
         }
         Material::CookTorrance(ct) => {
             for (c, v) in ["kd_r", "kd_g", "kd_b"].iter().zip(ct.kd) {
@@ -82,14 +81,14 @@ pub fn brdf_text(material: &Material) -> String {
                 Diffuse::Lambert => "1.0",
                 Diffuse::FresnelWeighted => "(1.0 - F)",
             };
-            body = format!(
+            format!(
                 "    float nl = dot(N, L), nv = dot(N, V);\n    if (nl <= 0.0 || nv <= 0.0) return vec3(0.0);\n    \
                  vec3 H = normalize(L + V);\n    float nh = dot(N, H), vh = dot(V, H);\n    \
                  float F = fresnelDielectric(vh, ior);\n    \
                  float spec = {} * F * beckmannD(nh, m) * vcavityG(nh, nl, nv, vh) / (nl * nv);\n    \
                  return vec3(kd_r, kd_g, kd_b) * ({diff} / PI) + vec3(ks * spec);\n",
                 norm(ct.normalization)
-            );
+            )
         }
         Material::Conductor(cd) => {
             for (c, v) in ["ks_r", "ks_g", "ks_b"].iter().zip(cd.ks) {
@@ -102,16 +101,16 @@ pub fn brdf_text(material: &Material) -> String {
             for (c, v) in ["k_r", "k_g", "k_b"].iter().zip(cd.k) {
                 params += &param(c, 0.0, 10.0, v);
             }
-            body = format!(
+            format!(
                 "    float nl = dot(N, L), nv = dot(N, V);\n    if (nl <= 0.0 || nv <= 0.0) return vec3(0.0);\n    \
                  vec3 H = normalize(L + V);\n    float nh = dot(N, H), vh = dot(V, H);\n    \
                  float s = {} * beckmannD(nh, m) * vcavityG(nh, nl, nv, vh) / (nl * nv);\n    \
                  vec3 F = vec3(fresnelConductor(vh, eta_r, k_r), fresnelConductor(vh, eta_g, k_g), \
                  fresnelConductor(vh, eta_b, k_b));\n    return vec3(ks_r, ks_g, ks_b) * F * s;\n",
                 norm(cd.normalization)
-            );
+            )
         }
-    }
+    };
     format!(
         "analytic\n\n# gonio {}: fitted {} material (the lecture's model); defaults are the fit.\n\
          # [type] [name] [min val] [max val] [default val]\n::begin parameters\n{params}::end parameters\n\n\

@@ -213,7 +213,7 @@ fn nonneg_ls(target: &[f64], basis: &[Vec<f64>]) -> (Vec<f64>, f64) {
     let w: Vec<f64> = target.iter().map(|t| 1.0 / t.abs().max(1e-9)).collect();
     let solve = |idx: &[usize]| -> Vec<f64> {
         let n = idx.len();
-        let mut a = vec![[0.0; 2]; 2];
+        let mut a = [[0.0; 2]; 2];
         let mut b = [0.0; 2];
         for j in 0..target.len() {
             let w2 = w[j] * w[j];

@@ -106,6 +106,9 @@ impl Data {
     }
 }
 
+/// One table entry: its directions, f and σ (NaN when the table gives none).
+type Entry = (Pose, [f64; 3], [f64; 3]);
+
 /// Which format `bytes` (from `path`) are: the content decides (tensor magic, MERL header,
 /// a CSV header with gonio's columns, an ASTM VARS line); else the extension (.binary, .bsdf,
 /// .astm, .csv), so that a damaged file still gets its own format's error.
@@ -149,7 +152,7 @@ pub fn read_table(path: &Path, max_samples: Option<usize>) -> Result<Table, Tabl
         std::fs::read(path).map_err(|error| TableInError::Io { path: path.into(), error })?;
     let format = detect(path, &bytes).ok_or_else(|| TableInError::Unknown { path: path.into() })?;
     let bad = |what: String| TableInError::Malformed { path: path.into(), format, what };
-    let entries: Vec<(Pose, [f64; 3], [f64; 3])> = match format {
+    let entries: Vec<Entry> = match format {
         TableFormat::Merl => {
             let t = MeasuredTable::from_merl_bytes(&bytes, &path.display().to_string())
                 .map_err(|e| bad(e.to_string()))?;
@@ -201,7 +204,7 @@ pub fn read_table(path: &Path, max_samples: Option<usize>) -> Result<Table, Tabl
 }
 
 /// Every MERL bin with data at its centre (φh = 0), as `MeasuredTable::filled_from` placed it.
-fn merl_entries(t: &MeasuredTable) -> Vec<(Pose, [f64; 3], [f64; 3])> {
+fn merl_entries(t: &MeasuredTable) -> Vec<Entry> {
     use gonio_brdf::coords::{from_half_diff, HalfDiff};
     (0..gonio_brdf::table::BINS)
         .filter_map(|idx| {
@@ -215,7 +218,7 @@ fn merl_entries(t: &MeasuredTable) -> Vec<(Pose, [f64; 3], [f64; 3])> {
 }
 
 /// A gonio CSV (`export::samples_csv`): the measured angles and brdf/std columns by name.
-fn csv_entries(bytes: &[u8]) -> Result<Vec<(Pose, [f64; 3], [f64; 3])>, String> {
+fn csv_entries(bytes: &[u8]) -> Result<Vec<Entry>, String> {
     let mut rd = csv::Reader::from_reader(bytes);
     let header: Vec<String> =
         rd.headers().map_err(|e| format!("line 1: {e}"))?.iter().map(|h| h.trim().into()).collect();

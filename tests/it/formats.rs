@@ -158,8 +158,8 @@ fn rgl_files_match_their_material_in_mitsuba() {
             max[1],
             max[2]
         );
-        for c in 0..3 {
-            assert!(rel[c] < 0.02, "{name} channel {c}: relative RMS {:.4} ≥ 2 %", rel[c]);
+        for (c, e) in rel.iter().enumerate() {
+            assert!(*e < 0.02, "{name} channel {c}: relative RMS {e:.4} ≥ 2 %");
         }
         // Our reader is a port of Mitsuba's evaluation: the two agree far closer than either
         // agrees with the model.
@@ -334,8 +334,8 @@ fn mitsuba_xml_matches_its_refitted_model_in_mitsuba() {
             max[1],
             max[2]
         );
-        for c in 0..3 {
-            assert!(rel[c] < 0.02, "{name} channel {c}: relative RMS {:.4} ≥ 2 %", rel[c]);
+        for (c, e) in rel.iter().enumerate() {
+            assert!(*e < 0.02, "{name} channel {c}: relative RMS {e:.4} ≥ 2 %");
         }
     }
 }

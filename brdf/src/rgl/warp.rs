@@ -98,14 +98,14 @@ impl Marginal2D {
             if enable_sampling {
                 let mut row_sum = vec![0f64; h as usize];
                 let c0 = cond_cdf.len();
-                for y in 0..h as usize {
+                for (y, sum) in row_sum.iter_mut().enumerate() {
                     let mut accum = 0f64;
                     for x in 0..(w - 1) as usize {
                         let i = y * w as usize + x;
                         accum += scale_x * (f64::from(slice[i]) + f64::from(slice[i + 1]));
                         cond_cdf.push(accum as f32);
                     }
-                    row_sum[y] = accum;
+                    *sum = accum;
                 }
                 let m0 = marg_cdf.len();
                 let mut accum = 0f64;
