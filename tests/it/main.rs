@@ -22,6 +22,7 @@ mod drift;
 mod export;
 mod fit;
 mod fit_roundtrip;
+mod formats;
 mod hardware_path;
 mod kinematics;
 mod layers;
