@@ -25,7 +25,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     // A table is thinned to at most 20,000 entries (a MERL table has ~1.4 million).
-    let samples = Data::open(&args.run, Some(20_000))?.samples()?;
+    let data = Data::open(&args.run, Some(20_000))?;
+    let samples = data.samples()?;
     let fit = match &args.fit {
         Some(p) => Some(
             gonio_brdf::Material::from_path(p)
@@ -33,7 +34,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    let sentinels = store.sentinels()?;
+    // A run's lamp-drift sentinels (drift.png); a table has none.
+    let sentinels = match &data {
+        Data::Run(store) => store.sentinels()?,
+        _ => Vec::new(),
+    };
     let fit = fit.as_ref().map(|m| m as &dyn gonio_brdf::Brdf);
     let made = chart::run_charts(&samples, &sentinels, fit, &args.out)?;
     for p in &made.written {
