@@ -57,6 +57,8 @@ enum Command {
     Chart(cli::chart::Args),
     /// Chart rig time against accuracy for sampling strategies.
     Tradeoff(cli::tradeoff::Args),
+    /// Check that the reported standard errors cover the truth (simulated rig).
+    Coverage(cli::coverage::Args),
 }
 
 impl Command {
@@ -134,6 +136,7 @@ fn main() -> std::process::ExitCode {
         Command::Fit(a) => cli::fit::run(a),
         Command::Chart(a) => cli::chart::run(a),
         Command::Tradeoff(a) => cli::tradeoff::run(a),
+        Command::Coverage(a) => cli::coverage::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -4,6 +4,7 @@
 pub mod calibrate;
 pub mod capture;
 pub mod chart;
+pub mod coverage;
 pub mod daemon;
 pub mod demo;
 pub mod eval;

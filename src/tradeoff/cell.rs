@@ -12,11 +12,12 @@ use super::truth::{param_errors, ParamErrors};
 use super::{CellStatus, StudyRow};
 use crate::accuracy::{rms_relative_error, sample_error};
 use crate::config::RigConfig;
-use crate::engine::{capture, CaptureJob, JobControl, Outcome};
+use crate::engine::{capture, CaptureJob, JobControl, Outcome, Summary};
 use crate::fit::{fit, ModelChoice};
 use crate::plan::Plan;
 use crate::pose::Pose;
 use crate::rig::Rig;
+use crate::sample::Sample;
 use crate::store::RunStore;
 
 /// What one cell measures.
@@ -38,30 +39,33 @@ fn remove_run(path: &Path) -> Result<(), String> {
     crate::store::remove_run_files(path).map_err(|e| e.to_string())
 }
 
+/// Captures `plan` on the in-process simulator `config` describes into `run_path` (replacing
+/// an earlier run there) and reads the samples back; every failure is a message.
+pub(super) async fn capture_run(
+    config: &RigConfig,
+    plan: &Plan,
+    run_path: &Path,
+    label: String,
+) -> Result<(Summary, Vec<Sample>), String> {
+    remove_run(run_path)?;
+    let mut rig = Rig::open(config).await.map_err(|e| format!("opening the rig: {e}"))?;
+    let job = CaptureJob { plan: plan.clone(), out: run_path.to_path_buf(), label, resume: false };
+    let (tx, _) = tokio::sync::broadcast::channel(16);
+    let summary =
+        capture(&mut rig, &job, &JobControl::new(), &tx).await.map_err(|e| e.to_string())?;
+    drop(rig);
+    let samples = RunStore::open(run_path)
+        .and_then(|s| s.samples())
+        .map_err(|e| format!("reading the run: {e}"))?;
+    Ok((summary, samples))
+}
+
 /// Captures, fits and measures one cell; the row comes back whatever happens.
 pub async fn measure(cell: Cell<'_>) -> StudyRow {
     let t0 = Instant::now();
     let mut row = cell.row;
     let label = cell.config.sim.material.clone();
-    let outcome = async {
-        remove_run(&cell.run_path)?;
-        let mut rig = Rig::open(&cell.config).await.map_err(|e| format!("opening the rig: {e}"))?;
-        let job = CaptureJob {
-            plan: cell.plan.clone(),
-            out: cell.run_path.clone(),
-            label,
-            resume: false,
-        };
-        let (tx, _) = tokio::sync::broadcast::channel(16);
-        let summary =
-            capture(&mut rig, &job, &JobControl::new(), &tx).await.map_err(|e| e.to_string())?;
-        drop(rig);
-        let samples = RunStore::open(&cell.run_path)
-            .and_then(|s| s.samples())
-            .map_err(|e| format!("reading the run: {e}"))?;
-        Ok::<_, String>((summary, samples))
-    }
-    .await;
+    let outcome = capture_run(&cell.config, cell.plan, &cell.run_path, label).await;
     let (summary, samples) = match outcome {
         Ok(x) => x,
         Err(e) => {
