@@ -54,14 +54,15 @@ pub fn rms_relative_error(model: &dyn Brdf, truth: &dyn Brdf, poses: &[Pose]) ->
 }
 
 /// RMS relative error of measured samples against `truth` at their actual angles (unflagged
-/// samples only), and the fraction of values within 3 of their own standard errors.
+/// samples only), and the fraction of values within 3 of their standard errors against
+/// absolute truth (`Sample::std_total`: the whole budget).
 pub fn sample_error(samples: &[Sample], truth: &dyn Brdf) -> SampleError {
     sample_error_calibrated(samples, truth, [0.0; 3])
 }
 
-/// As [`sample_error`], each value's error against absolute truth taking in the run's
-/// calibration scale error too: √(σ² + (ε_c·f)²) (`Calibration::total_std`), ε_c from
-/// `Calibration::scale_std_rel`.
+/// As [`sample_error`]; for samples without a budget (runs written before it was kept) the
+/// run's calibration scale error is taken in: √(σ² + (ε_c·f)²) (`Calibration::total_std`), ε_c
+/// from `Calibration::scale_std_rel`. A sample with a budget has it in `std_total` already.
 pub fn sample_error_calibrated(
     samples: &[Sample],
     truth: &dyn Brdf,
@@ -71,7 +72,11 @@ pub fn sample_error_calibrated(
     for s in samples.iter().filter(|s| s.flags == 0) {
         let f = truth.eval(s.measured.wi(), s.measured.wo());
         for (c, ((&t, &v), &own)) in f.iter().zip(&s.brdf).zip(&s.std).enumerate() {
-            let e = own.hypot(scale_std_rel[c] * v);
+            let e = if s.budget.is_known() {
+                s.std_total()[c]
+            } else {
+                own.hypot(scale_std_rel[c] * v)
+            };
             if t > 0.0 {
                 let r = (v - t) / t;
                 sum += r * r;

@@ -1,5 +1,6 @@
 //! `Sample`: one measured pose as the run store keeps it and every output reads it.
-//! Owns the record and its flag bits; storage is `store`, formats out are `export`.
+//! Owns the record, its flag bits and its uncertainty budget's components (their models and
+//! estimation are `measure::budget`'s); storage is `store`, formats out are `export`.
 
 use serde::{Deserialize, Serialize};
 
@@ -27,6 +28,10 @@ pub mod flags {
     /// Frames of the bracket disagreed in exposure-normalized rate beyond their noise (the
     /// sensor is not linear there, or it clipped): the longer ones were dropped from the merge.
     pub const NONLINEAR: u32 = 1 << 6;
+    /// The patch's pixels are not described by a quartic surface beyond their noise (structure
+    /// finer than the patch: a narrow peak, a kink), so the patch estimate's model error is not
+    /// bounded by the budget's `patch` part (`measure::patch::PatchFit::misfit`).
+    pub const PATCH_MODEL: u32 = 1 << 7;
 }
 
 /// One measured plan index.
@@ -40,10 +45,65 @@ pub struct Sample {
     pub measured: Pose,
     /// f per channel, 1/sr.
     pub brdf: [f64; 3],
-    /// Standard error of `brdf` per channel, 1/sr.
+    /// Standard error of `brdf` per channel, 1/sr: the part independent from sample to sample
+    /// (`Budget::independent`: noise, dark, angle, patch, drift), DESIGN §5's `std_*`.
     pub std: [f64; 3],
     /// Bits of [`flags`].
     pub flags: u32,
     /// Rig clock when the sample was committed, seconds since the run started.
     pub rig_time_s: f64,
+    /// The uncertainty budget by component (unknown in runs written before it was kept).
+    #[serde(default)]
+    pub budget: Budget,
+}
+
+impl Sample {
+    /// Standard error against absolute truth per channel, 1/sr (`std_total_*`): the budget's
+    /// total (calibration included); `std` alone when the budget is unknown.
+    pub fn std_total(&self) -> [f64; 3] {
+        if self.budget.is_known() {
+            self.budget.total()
+        } else {
+            self.std
+        }
+    }
+}
+
+/// A sample's uncertainty budget (DESIGN §5; models and estimation: `measure::budget`): per
+/// component, the standard error per channel (R, G, B), 1/sr. `None` = unknown (a run file written before the budget was kept), never a silent 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Budget {
+    pub noise: Option<[f64; 3]>,
+    pub dark: Option<[f64; 3]>,
+    pub calibration: Option<[f64; 3]>,
+    pub angle: Option<[f64; 3]>,
+    pub patch: Option<[f64; 3]>,
+    pub drift: Option<[f64; 3]>,
+}
+
+impl Budget {
+    /// The components in order of `measure::budget::COMPONENTS`.
+    pub fn components(&self) -> [Option<[f64; 3]>; 6] {
+        [self.noise, self.dark, self.calibration, self.angle, self.patch, self.drift]
+    }
+
+    /// True when the budget was measured (a run file from before it has none).
+    pub fn is_known(&self) -> bool {
+        self.noise.is_some()
+    }
+
+    /// Everything but the calibration, in quadrature: the part independent from sample to
+    /// sample (a sample's `std`). Unknown components count 0.
+    pub fn independent(&self) -> [f64; 3] {
+        quadrature(&[self.noise, self.dark, self.angle, self.patch, self.drift])
+    }
+
+    /// All components in quadrature: the error of one value against absolute truth.
+    pub fn total(&self) -> [f64; 3] {
+        quadrature(&self.components())
+    }
+}
+
+fn quadrature(parts: &[Option<[f64; 3]>]) -> [f64; 3] {
+    std::array::from_fn(|c| parts.iter().flatten().map(|p| p[c] * p[c]).sum::<f64>().sqrt())
 }

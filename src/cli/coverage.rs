@@ -18,7 +18,7 @@ pub struct Args {
     /// Captures per case (simulator seeds sim.seed, sim.seed + 1, …).
     #[arg(long, default_value_t = 1)]
     pub seeds: u32,
-    /// A small subset: two materials on a small grid.
+    /// A small subset: the plastic and a Lambert grey on the grid.
     #[arg(long)]
     pub quick: bool,
     /// Skip the fits.

@@ -33,6 +33,8 @@ retries = 3                  # retries of a corrupted or timed-out transaction
 # Soft limits are checked before any Goal Position is sent. Profile velocity/acceleration are
 # at the arm (°/s, °/s²) and are rounded to the servo's units (0.229 rpm, 214.577 rev/min²) at
 # the motor; acceleration 0 gives a rectangular velocity profile.
+# Optional per axis, for the uncertainty budget's angle part: repeatability_deg (1σ the encoder
+# does not see) and backlash_deg (full play between encoder and arm); both default to 0.
 
 [[axis]]
 name = "light-arm"           # sets θi in the plane φi = 0; negative angles are the far side
@@ -135,6 +137,8 @@ pub(super) fn default_rig() -> RigConfig {
         profile_velocity_deg_s: 30.0,
         profile_accel_deg_s2: 60.0,
         settle_ms: 200.0,
+        repeatability_deg: 0.0,
+        backlash_deg: 0.0,
     };
     RigConfig {
         min_separation_deg: 10.0,
@@ -162,6 +166,8 @@ pub(super) fn default_rig() -> RigConfig {
                 profile_velocity_deg_s: 60.0,
                 profile_accel_deg_s2: 120.0,
                 settle_ms: 150.0,
+                repeatability_deg: 0.0,
+                backlash_deg: 0.0,
             },
         ],
         light: LightConfig { id: 10, intensity: 1.0, distance_mm: 500.0 },

@@ -161,9 +161,28 @@ pub struct AxisConfig {
     pub profile_accel_deg_s2: f64,
     /// Time to wait after the axis stops before exposing (vibration), milliseconds.
     pub settle_ms: f64,
+    /// Repeatability of the coordinate the encoder does not see (arm flex, belt stretch), one
+    /// standard deviation in degrees; 0 (the default) = the encoder reads the coordinate.
+    /// Enters the uncertainty budget's angle part (`measure::budget`).
+    #[serde(default)]
+    pub repeatability_deg: f64,
+    /// Backlash between the encoder and the coordinate (belt or gear play), full width in
+    /// degrees: the coordinate sits ±backlash/2 from the reading, by the approach direction;
+    /// 0 (the default) = none. Enters the budget's angle part as σ = backlash/2.
+    #[serde(default)]
+    pub backlash_deg: f64,
 }
 
 impl AxisConfig {
+    /// Standard deviation of the coordinate about the encoder's reading, degrees: the tick
+    /// quantization (uniform over one tick, σ = tick/√12), `repeatability_deg` and the
+    /// backlash (a ±b/2 two-point spread, σ = b/2), independent, in quadrature.
+    pub fn angle_std_deg(&self) -> f64 {
+        let tick = 1.0 / self.ticks_per_deg;
+        let q = tick / 12f64.sqrt();
+        q.hypot(self.repeatability_deg).hypot(0.5 * self.backlash_deg)
+    }
+
     /// Motor turns per arm turn (3.0 for a 3:1 belt).
     pub fn gear_ratio(&self) -> f64 {
         self.ticks_per_deg * 360.0 / 4096.0

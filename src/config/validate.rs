@@ -184,6 +184,8 @@ fn validate_axis(p: &str, a: &AxisConfig) -> Result<(), Invalid> {
         return Err(bad(format!("{p}.id"), format!("must be 0…252, got {}", a.id)));
     }
     positive(&format!("{p}.ticks_per_deg"), a.ticks_per_deg)?;
+    in_range(&format!("{p}.repeatability_deg"), a.repeatability_deg, 0.0, 10.0)?;
+    in_range(&format!("{p}.backlash_deg"), a.backlash_deg, 0.0, 10.0)?;
     if a.sign != 1 && a.sign != -1 {
         return Err(bad(format!("{p}.sign"), format!("must be 1 or -1, got {}", a.sign)));
     }

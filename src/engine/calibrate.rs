@@ -168,6 +168,7 @@ mod tests {
             dark_frames: 4,
             valid_frames: [2; 3],
             patch_spread: [0.0; 3],
+            budget_inputs: Default::default(),
             frame_states: Vec::new(),
             frame_overhead_s: 0.0,
             rig_time: Duration::from_millis(50),

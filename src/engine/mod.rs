@@ -63,6 +63,8 @@ impl From<Outcome> for RunStatus {
 }
 
 /// What the engine reports while it runs (server-sent events carry these as JSON).
+// `Sample` carries its uncertainty budget (~330 bytes); a few events per pose, not worth a box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {

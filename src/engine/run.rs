@@ -325,12 +325,14 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
             s.dark_frames += m.dark_frames;
             next_exposure = m.next_start_us().unwrap_or(next_exposure);
             let mut f = [0.0; 3];
-            let mut std = [0.0; 3];
+            let mut budget = crate::measure::Budget::default();
             let mut sample_flags = m.flags;
             match calibration.brdf_at(&m, &settled.actual) {
-                Ok((v, e)) => {
+                Ok((v, _)) => {
                     f = v;
-                    std = e;
+                    let angles = crate::measure::AngleModel::from_config(s.rig.config());
+                    budget =
+                        crate::measure::budget::of(&m, &calibration, &settled.actual, f, &angles);
                 }
                 Err(e) => {
                     sample_flags |= flags::UNDER_NOISE;
@@ -342,9 +344,10 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
                 nominal: *pose,
                 measured: settled.actual,
                 brdf: f,
-                std,
+                std: budget.independent(),
                 flags: sample_flags,
                 rig_time_s: s.rig_offset + s.rig_time(),
+                budget,
             };
             s.store.commit_sample(&sample)?;
             let pose_bus = delta(s.rig.bus().counters(), bus_before);

@@ -6,8 +6,10 @@ use crate::sample::Sample;
 use super::ExportError;
 
 /// The CSV header, exactly (DESIGN §7): nominal angles, measured angles, f (1/sr), its standard
-/// error (1/sr), flag bits.
-pub const CSV_COLUMNS: [&str; 16] = [
+/// error independent between samples (1/sr), flag bits, then (added at the end, so readers by
+/// name keep working) the standard error against absolute truth, all of the budget (1/sr;
+/// empty where the run predates the budget: unknown, not zero).
+pub const CSV_COLUMNS: [&str; 19] = [
     "plan_index",
     "theta_i_deg",
     "phi_i_deg",
@@ -24,6 +26,9 @@ pub const CSV_COLUMNS: [&str; 16] = [
     "std_g",
     "std_b",
     "flags",
+    "std_total_r",
+    "std_total_g",
+    "std_total_b",
 ];
 
 /// Shortest text that parses back to exactly `x` (`{:?}`: `0.5`, `1e-7`, `2.0`).
@@ -47,6 +52,11 @@ pub fn samples_csv(samples: &[Sample]) -> Result<Vec<u8>, ExportError> {
         }
         row.extend(s.brdf.iter().chain(&s.std).map(|&v| real(v)));
         row.push(s.flags.to_string());
+        if s.budget.is_known() {
+            row.extend(s.std_total().iter().map(|&v| real(v)));
+        } else {
+            row.extend(std::iter::repeat_n(String::new(), 3));
+        }
         w.write_record(&row)?;
     }
     w.into_inner().map_err(|e| ExportError::Csv(e.into_error().into()))

@@ -6,6 +6,7 @@ use serde_json::{json, Map, Value};
 
 use super::csv_out::CSV_COLUMNS;
 use super::ExportError;
+use crate::measure::budget::COMPONENTS;
 use crate::measure::Calibration;
 use crate::store::RunStore;
 
@@ -94,6 +95,17 @@ fn header_fields(store: &RunStore) -> Result<Map<String, Value>, ExportError> {
     Ok(m)
 }
 
+/// The budget's components, each with its model in one line and whether it is correlated
+/// across samples (`measure::budget::COMPONENTS`), and what the CSV's two errors hold.
+fn budget_description() -> Value {
+    json!({
+        "components": COMPONENTS,
+        "std": "independent part: noise, dark, angle, patch, drift in quadrature",
+        "std_total": "all components in quadrature (std and calibration)",
+        "units": "1/sr, per channel",
+    })
+}
+
 /// Sidecar metadata of a CSV export: everything but the samples and events.
 pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
     let mut m = Map::new();
@@ -109,14 +121,19 @@ pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
             "frame": "z = sample normal, x = azimuth 0; theta from z, phi from x",
             "nominal": "theta_*_deg, phi_*_deg: commanded pose",
             "measured": "*_meas_deg: encoder-read pose after settling; brdf belongs to these",
-            "brdf": "f per RGB channel, linear, 1/sr; std is the standard error of the \
-                     sample's own noise (independent between samples)",
+            "brdf": "f per RGB channel, linear, 1/sr; std is its standard error independent \
+                     between samples (noise, dark, angle, patch, drift of the budget); std_total \
+                     all of the budget, the calibration's common scale error included (empty: \
+                     the run predates the budget)",
             "calibration_scale_std_rel": "relative standard error of the white calibration per \
                      channel: one factor common to every value of the run, not in std; a single \
                      value against absolute truth has sqrt(std^2 + (eps*brdf)^2)",
-            "flags": "bits: 1 few frames, 2 saturated, 4 under noise floor, 8 occluded, 16 position warning",
+            "flags": "bits: 1 few frames, 2 saturated, 4 under noise floor, 8 occluded, \
+                      16 position warning, 32 clipped, 64 nonlinear, 128 patch model (the patch \
+                      is not a quartic surface within its noise: the patch part is not bounded)",
         }),
     );
+    m.insert("uncertainty_budget".into(), budget_description());
     Ok(Value::Object(m))
 }
 

@@ -62,6 +62,7 @@ pub fn noisy_samples(
                 std,
                 flags: 0,
                 rig_time_s: i as f64,
+                budget: Default::default(),
             }
         })
         .collect()

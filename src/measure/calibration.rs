@@ -197,6 +197,11 @@ pub fn describe_flags(bits: u32) -> String {
             flags::NONLINEAR,
             "the bracket's frames disagree beyond their noise (nonlinear or clipped response)",
         ),
+        (
+            flags::PATCH_MODEL,
+            "the patch is not a quartic surface within its noise (structure finer than the \
+             patch): the patch estimate's model error is not bounded",
+        ),
     ];
     let parts: Vec<&str> = names.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
     if parts.is_empty() {
@@ -221,6 +226,7 @@ mod tests {
             dark_frames: 0,
             valid_frames: [2; 3],
             patch_spread: [0.0; 3],
+            budget_inputs: Default::default(),
             frame_states: Vec::new(),
             frame_overhead_s: 0.02,
             rig_time: Duration::ZERO,

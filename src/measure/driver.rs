@@ -120,6 +120,7 @@ pub async fn measure_pose_from<L: Light>(
         patch_spread: merged.patch_spread,
         frame_overhead_s: overhead.per_frame_s(),
         rig_time: began.elapsed(),
+        budget_inputs: merged.inputs,
     })
 }
 

@@ -3,10 +3,11 @@
 //! (S − dark)/t, the region-of-interest mean and its standard error. Choosing exposures is
 //! `bracket`; capturing is the driver in `pose`.
 
+use super::budget::BudgetInputs;
 use super::dark::DarkFrame;
 use super::datacheck::{check_linearity, pile_up};
 use super::noise::{pixel_noise_var, Welford};
-use super::patch::{weights, PatchEstimate};
+use super::patch::{patch_fit, weights, PatchEstimate, PatchFit};
 use super::MeasureError;
 use crate::camera::Frame;
 use crate::sample::flags;
@@ -87,6 +88,8 @@ pub struct HdrMerge {
     pub flags: u32,
     /// Per-channel state of every input frame, in input order (after the linearity check).
     pub states: Vec<[FrameState; 3]>,
+    /// The dark's share of `std` and the patch surface fits the uncertainty budget needs.
+    pub inputs: BudgetInputs,
 }
 
 /// Judges each channel of `frame` against `dark`: saturated if any pixel ≥ `saturation_dn`
@@ -161,7 +164,11 @@ pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
 /// the error of the value from sensor noise (shot, read, quantization, dark) — not the spread of
 /// the patch (`patch_spread`), and not calibration or angle errors. A cached dark frame serves
 /// every pose that uses its exposure, so its (small: read noise / √frames) share is common to
-/// those poses rather than independent.
+/// those poses rather than independent. For the uncertainty budget (`budget::of`) the dark's
+/// share of that variance is kept apart too (`inputs.dark_std`: read noise²/frames · Σ c_p²
+/// per frame for a per-pixel dark — inside v, so not added twice — or var(D̄_k)), with the
+/// patch surface fits of the merged rates (`patch::patch_fit`, per-pixel variance Σ_k v_k /
+/// (Σ_k t_k)²); a patch the quartic does not describe sets PATCH_MODEL.
 pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, MeasureError> {
     let first = frames.first().ok_or(MeasureError::NoFrames)?;
     let (w, h) = first.frame.dimensions();
@@ -180,7 +187,9 @@ pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, Mea
         patch_spread: [0.0; 3],
         flags: 0,
         states: Vec::new(),
+        inputs: BudgetInputs::default(),
     };
+    out.inputs.roi_px = (w, h);
     let weights = Weights { c_p, sum_c2 };
     for c in 0..3 {
         let ch = merge_channel(frames, &states, c, th, &weights)?;
@@ -189,6 +198,11 @@ pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, Mea
         out.valid_frames[c] = ch.valid;
         out.patch_spread[c] = ch.spread;
         out.flags |= ch.flags;
+        out.inputs.dark_std[c] = ch.dark_std;
+        out.inputs.patch[c] = ch.fit;
+        if ch.fit.is_some_and(|f| f.misfit) {
+            out.flags |= flags::PATCH_MODEL;
+        }
         if states.iter().any(|s| s[c] == FrameState::Clipped) {
             out.flags |= flags::CLIPPED;
         }
@@ -213,6 +227,9 @@ struct Channel {
     valid: usize,
     spread: f64,
     flags: u32,
+    /// The dark frames' share of `std` (in it, not beside it), DN/s.
+    dark_std: f64,
+    fit: Option<PatchFit>,
 }
 
 /// `merge` for channel `c` (frames already checked to be of one size).
@@ -249,6 +266,7 @@ fn merge_channel(
     // Σ_k (S_kp − D_kp) per pixel; divided by Σ t_k it is the exposure-weighted rate.
     let mut net = vec![0.0f64; (w * h) as usize];
     let mut var_sum = 0.0;
+    let (mut pixel_var_sum, mut dark_var_sum) = (0.0, 0.0);
     for &k in &used {
         let f = &frames[k];
         let per_pixel = f.dark.matches(w, h);
@@ -262,18 +280,31 @@ fn merge_channel(
             f64::from(f.frame.get_pixel(x, y).0[c]) - dark_at(x, y)
         })
         .ok_or(MeasureError::RoiTooSmall { width: w, height: h })?;
-        var_sum += v * weights.sum_c2 + if per_pixel { 0.0 } else { f.dark.level_var[c] };
+        // The dark as subtracted: per pixel, its noise (read noise²/frames) is inside v (the
+        // second differences of S − D see it); as a level, its variance is added.
+        let dark_var = if per_pixel {
+            f.dark.read_noise[c].powi(2) / f.dark.frames.max(1) as f64 * weights.sum_c2
+        } else {
+            f.dark.level_var[c]
+        };
+        var_sum += v * weights.sum_c2 + if per_pixel { 0.0 } else { dark_var };
+        dark_var_sum += dark_var;
+        pixel_var_sum += v;
     }
     let mut spread = Welford::default();
     for v in &net {
         spread.push(v / total_s);
     }
+    let rates: Vec<f64> = net.iter().map(|v| v / total_s).collect();
+    let fit = patch_fit(w, h, &rates, pixel_var_sum / (total_s * total_s), &weights.c_p);
     Ok(Channel {
         rate: net.iter().zip(&weights.c_p).map(|(v, c)| v * c).sum::<f64>() / total_s,
         std: var_sum.sqrt() / total_s,
         valid: n_valid,
         spread: spread.var().sqrt(),
         flags,
+        dark_std: dark_var_sum.min(var_sum).sqrt() / total_s,
+        fit,
     })
 }
 

@@ -4,6 +4,7 @@
 //! moving the rig and storing samples belong to `rig`/`engine`/`store`.
 
 pub mod bracket;
+pub mod budget;
 pub mod calibration;
 pub mod dark;
 pub mod datacheck;
@@ -20,6 +21,7 @@ use std::time::Duration;
 use thiserror::Error;
 
 pub use bracket::BracketSearch;
+pub use budget::{AngleModel, Budget, BudgetInputs};
 pub use calibration::{describe_flags, Calibration, CalibrationError};
 pub use dark::{DarkCache, DarkFrame};
 pub use driver::{calibrate, measure_pose, measure_pose_from};
@@ -65,6 +67,9 @@ pub struct PoseMeasurement {
     pub frame_overhead_s: f64,
     /// Rig time the measurement took (exposures, dark frames, light switching).
     pub rig_time: Duration,
+    /// What the uncertainty budget needs beyond `std` (DN/s): the dark's share of it and the
+    /// patch surface fits (`budget::Budget::of`).
+    pub budget_inputs: BudgetInputs,
 }
 
 impl PoseMeasurement {

@@ -1,6 +1,7 @@
 //! From per-pixel rates to one value for the patch: a weight map c_p (Σ c_p = 1) so that the
 //! value is Σ c_p R_p — the plain region-of-interest mean, or the patch-centre value of a
-//! least-squares quadratic surface. Owns only the weights; merging frames is `hdr`.
+//! least-squares quadratic surface — and the surface fits that judge that estimate's model
+//! error for the uncertainty budget (`PatchFit`). Owns the weights and fits; merging is `hdr`.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -33,43 +34,142 @@ pub fn weights(estimate: PatchEstimate, width: u32, height: u32) -> Vec<f64> {
     if estimate == PatchEstimate::Mean || n == 0 {
         return mean;
     }
+    // The quadratic's terms the ROI's shape supports (a power k needs k + 1 pixels along it).
+    match Surface::new(2, width, height) {
+        Some(s) => s.centre_weights(),
+        None => mean,
+    }
+}
+
+/// What the patch's pixels say about the estimate's model error, per channel (DN/s): the
+/// surface of the patch fitted twice by least squares — the estimate's own quadratic and a full
+/// quartic in (u, v) — with the pixel noise known (`noise::pixel_noise_var`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PatchFit {
+    /// Slope of the quadratic surface at the centre, DN/s per pixel along x (columns) and y
+    /// (rows), and each slope's variance from the pixel noise.
+    pub slope_px: [f64; 2],
+    pub slope_var: [f64; 2],
+    /// Quartic centre value minus the estimate, Δ = Σ (q_p − c_p) R_p, DN/s: the estimate's bias
+    /// to fourth order (odd terms do not bias a centre on a symmetric region; the even
+    /// quartic terms u⁴, u²v², v⁴ do), and the standard deviation of Δ from pixel noise alone,
+    /// √(v Σ (q_p − c_p)²).
+    pub bias: f64,
+    pub bias_std: f64,
+    /// The quartic itself leaves more than the pixel noise: its residual variance per pixel
+    /// exceeds v by more than four standard errors of a variance (4 √(2/dof)) — structure
+    /// finer than the patch (a narrow peak, a kink) that no bound from the surface covers.
+    pub misfit: bool,
+}
+
+/// Monomials uᵃvᵇ with a + b ≤ `order` that the ROI's shape supports (a power k along an axis
+/// needs k + 1 pixels along it), at pixel (x, y); u, v scaled by half the longer side.
+fn basis(order: u32, width: u32, height: u32) -> impl Fn(u32, u32) -> Vec<f64> {
     let (cx, cy) = ((f64::from(width) - 1.0) / 2.0, (f64::from(height) - 1.0) / 2.0);
     let scale = f64::from(width.max(height)) / 2.0;
-    // The basis terms the ROI's shape can support (a quadratic needs 3 pixels along its axis).
-    let (fit_u, fit_v) = (width >= 3, height >= 3);
-    let basis = |x: u32, y: u32| -> Vec<f64> {
+    let (max_a, max_b) = (order.min(width.saturating_sub(1)), order.min(height.saturating_sub(1)));
+    move |x: u32, y: u32| {
         let u = (f64::from(x) - cx) / scale;
         let v = (f64::from(y) - cy) / scale;
-        let mut b = vec![1.0];
-        if fit_u {
-            b.extend([u, u * u]);
-        }
-        if fit_v {
-            b.extend([v, v * v]);
-        }
-        if fit_u && fit_v {
-            b.push(u * v);
+        let mut b = Vec::new();
+        for a in 0..=max_a {
+            for c in 0..=max_b.min(order - a) {
+                b.push(u.powi(a as i32) * v.powi(c as i32));
+            }
         }
         b
-    };
-    let rows: Vec<Vec<f64>> = (0..height)
-        .flat_map(|y| (0..width).map(move |x| (x, y)))
-        .map(|(x, y)| basis(x, y))
-        .collect();
-    let k = rows[0].len(); // ok: n > 0
-    let mut gram = DMatrix::<f64>::zeros(k, k);
-    for r in &rows {
-        let phi = DVector::from_column_slice(r);
-        gram += &phi * phi.transpose();
     }
-    let Some(chol) = gram.cholesky() else {
-        return mean;
-    };
-    // c_p = (G⁻¹ φ_p)_0 = φ_p · (G⁻¹ e_0), G symmetric.
-    let mut e0 = DVector::<f64>::zeros(k);
-    e0[0] = 1.0;
-    let g0 = chol.solve(&e0);
-    rows.iter().map(|r| r.iter().zip(g0.iter()).map(|(a, b)| a * b).sum()).collect()
+}
+
+/// Least-squares surface of `order` on a `width`×`height` ROI: the design rows and the
+/// Cholesky factor of their Gram matrix (`None`: singular).
+struct Surface {
+    rows: Vec<Vec<f64>>,
+    chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+}
+
+impl Surface {
+    fn new(order: u32, width: u32, height: u32) -> Option<Surface> {
+        let b = basis(order, width, height);
+        let rows: Vec<Vec<f64>> = (0..height)
+            .flat_map(|y| (0..width).map(move |x| (x, y)))
+            .map(|(x, y)| b(x, y))
+            .collect();
+        let k = rows.first()?.len();
+        let mut gram = DMatrix::<f64>::zeros(k, k);
+        for r in &rows {
+            let phi = DVector::from_column_slice(r);
+            gram += &phi * phi.transpose();
+        }
+        Some(Surface { rows, chol: gram.cholesky()? })
+    }
+
+    fn k(&self) -> usize {
+        self.rows[0].len() // ok: `new` refuses an empty ROI
+    }
+
+    /// Coefficients of the fit to `values` (row-major like the rows).
+    fn coefficients(&self, values: &[f64]) -> DVector<f64> {
+        let mut rhs = DVector::<f64>::zeros(self.k());
+        for (r, v) in self.rows.iter().zip(values) {
+            for (acc, b) in rhs.iter_mut().zip(r) {
+                *acc += b * v;
+            }
+        }
+        self.chol.solve(&rhs)
+    }
+
+    /// (G⁻¹)ᵢᵢ: the variance of coefficient i per unit pixel variance.
+    fn coef_var(&self, i: usize) -> f64 {
+        let mut e = DVector::<f64>::zeros(self.k());
+        e[i] = 1.0;
+        self.chol.solve(&e)[i]
+    }
+
+    /// Weights c_p of the centre value (coefficient 0).
+    fn centre_weights(&self) -> Vec<f64> {
+        let mut e0 = DVector::<f64>::zeros(self.k());
+        e0[0] = 1.0;
+        let g0 = self.chol.solve(&e0);
+        self.rows.iter().map(|r| r.iter().zip(g0.iter()).map(|(a, b)| a * b).sum()).collect()
+    }
+}
+
+/// The [`PatchFit`] of per-pixel rates `values` (row-major, `width`×`height`) with per-pixel
+/// noise variance `pixel_var`, for the estimate with weights `c_p` (`weights`). `None` when the
+/// ROI is too small for a quartic (5 pixels along each side) or a fit is singular.
+pub fn patch_fit(
+    width: u32,
+    height: u32,
+    values: &[f64],
+    pixel_var: f64,
+    c_p: &[f64],
+) -> Option<PatchFit> {
+    if width < 5 || height < 5 || values.len() != c_p.len() {
+        return None;
+    }
+    let quad = Surface::new(2, width, height)?;
+    let quart = Surface::new(4, width, height)?;
+    let scale = f64::from(width.max(height)) / 2.0;
+    // Basis order of `basis(2, …)`: 1, v, v², u, uv, u²: the u slope is index 3, v's index 1.
+    let a2 = quad.coefficients(values);
+    let slope_px = [a2[3] / scale, a2[1] / scale];
+    let slope_var = [quad.coef_var(3), quad.coef_var(1)].map(|g| g * pixel_var / (scale * scale));
+    let q_p = quart.centre_weights();
+    let d: Vec<f64> = q_p.iter().zip(c_p).map(|(q, c)| q - c).collect();
+    let bias = d.iter().zip(values).map(|(d, v)| d * v).sum();
+    let bias_std = (pixel_var * d.iter().map(|x| x * x).sum::<f64>()).sqrt();
+    let a4 = quart.coefficients(values);
+    let rss: f64 = quart
+        .rows
+        .iter()
+        .zip(values)
+        .map(|(r, v)| v - r.iter().zip(a4.iter()).map(|(b, a)| b * a).sum::<f64>())
+        .map(|e| e * e)
+        .sum();
+    let dof = values.len().saturating_sub(quart.k()).max(1) as f64;
+    let misfit = rss / dof > pixel_var * (1.0 + 4.0 * (2.0 / dof).sqrt());
+    Some(PatchFit { slope_px, slope_var, bias, bias_std, misfit })
 }
 
 #[cfg(test)]
@@ -109,5 +209,40 @@ mod tests {
         let c = weights(PatchEstimate::Centre, 5, 2);
         assert!((apply(&c, 5, |x, _| 1.0 + (x - 2.0).powi(2)) - 1.0).abs() < 1e-9);
         assert_eq!(weights(PatchEstimate::Centre, 1, 1), vec![1.0]);
+    }
+
+    fn surface(w: u32, h: u32, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
+        (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| f(f64::from(x), f64::from(y)))
+            .collect()
+    }
+
+    #[test]
+    fn patch_fit_finds_slope_and_the_centre_bias_of_a_quartic() {
+        let (w, h) = (32, 32);
+        let (cx, cy) = (15.5, 15.5);
+        // 100 + 2 per pixel along x, −1 along y, plus a quartic bump along x.
+        let a4 = 1e-4;
+        let q = |x: f64, y: f64| 100.0 + 2.0 * (x - cx) - (y - cy) + a4 * (x - cx).powi(4);
+        let vals = surface(w, h, q);
+        let c = weights(PatchEstimate::Centre, w, h);
+        let fit = patch_fit(w, h, &vals, 1e-6, &c).unwrap();
+        // The quartic's centre value is exactly 100; the quadratic's is off by −bias.
+        let quad_centre: f64 = c.iter().zip(&vals).map(|(c, v)| c * v).sum();
+        assert!((quad_centre + fit.bias - 100.0).abs() < 1e-9, "{fit:?}");
+        // Continuous closed form: a quadratic fit to a·x⁴ on [−L, L] leaves (8/35)·a·L⁴·P4(x/L),
+        // P4(0) = 3/8: the quadratic's centre is low by (3/35)·a·L⁴ (L = 16 pixels).
+        let closed = 3.0 / 35.0 * a4 * 16f64.powi(4);
+        assert!((fit.bias / closed - 1.0).abs() < 0.02, "{} vs {closed}", fit.bias);
+        // Slopes at the centre: the quartic is even, so the linear terms are exact.
+        assert!((fit.slope_px[0] - 2.0).abs() < 1e-9 && (fit.slope_px[1] + 1.0).abs() < 1e-9);
+        assert!(!fit.misfit, "a quartic is described by a quartic");
+        // A peak far narrower than the patch is not.
+        let peak = surface(w, h, |x, y| {
+            100.0 + 50.0 * (-((x - cx).powi(2) + (y - cy).powi(2)) / 2.0).exp()
+        });
+        assert!(patch_fit(w, h, &peak, 1e-2, &c).unwrap().misfit);
+        assert_eq!(patch_fit(4, 4, &[1.0; 16], 1.0, &weights(PatchEstimate::Centre, 4, 4)), None);
     }
 }

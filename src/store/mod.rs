@@ -23,7 +23,9 @@ pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
 pub use types::{Durability, RunHeader, RunInfo, RunStatus, StoredEvent};
 
 use crate::sample::Sample;
-use rows::{check_pose, check_sample, sample_from_row, sample_params, SAMPLE_COLUMNS};
+use rows::{
+    check_pose, check_sample, sample_from_row, sample_insert_sql, sample_params, SAMPLE_COLUMNS,
+};
 use schema::sqlite;
 
 /// How long a statement waits for another connection's lock (a daemon export reading while the
@@ -154,10 +156,7 @@ impl RunStore {
     /// `DuplicateSample` and changes nothing; a non-finite number with `InvalidValue`.
     pub fn commit_sample(&self, sample: &Sample) -> Result<(), StoreError> {
         check_sample(&self.path, sample)?;
-        let sql = format!(
-            "INSERT INTO samples ({SAMPLE_COLUMNS}) VALUES \
-             (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17)"
-        );
+        let sql = sample_insert_sql();
         let mut stmt =
             self.conn.prepare_cached(&sql).map_err(|e| self.err("preparing a sample insert", e))?;
         match stmt.execute(rusqlite::params_from_iter(sample_params(sample))) {
@@ -308,6 +307,9 @@ fn initialize(path: &Path, info: &RunInfo) -> Result<Connection, StoreError> {
     configure(&conn, path)?;
     let tx = conn.transaction().map_err(|e| sqlite(path, "starting creation", e))?;
     tx.execute_batch(schema::SCHEMA_V1).map_err(|e| sqlite(path, "creating the schema", e))?;
+    for sql in schema::MIGRATIONS {
+        tx.execute_batch(sql).map_err(|e| sqlite(path, "creating the schema", e))?;
+    }
     tx.execute(
         "INSERT INTO run (id, gonio_version, material_label, config_toml, plan_json, status)
              VALUES (1, ?1, ?2, ?3, ?4, ?5)",

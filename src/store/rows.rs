@@ -8,13 +8,27 @@ use rusqlite::Row;
 
 use super::error::StoreError;
 use crate::pose::Pose;
-use crate::sample::Sample;
+use crate::sample::{Budget, Sample};
 
-/// Column list of `samples`, in the order `sample_params` binds and `sample_from_row` reads.
+/// Column list of `samples`, in the order `sample_params` binds and `sample_from_row` reads:
+/// the version-1 columns, then the budget's (`u_<component>_<r|g|b>`, schema version 2).
 pub(super) const SAMPLE_COLUMNS: &str = "plan_index, \
     theta_i_deg, phi_i_deg, theta_o_deg, phi_o_deg, \
     theta_i_meas_deg, phi_i_meas_deg, theta_o_meas_deg, phi_o_meas_deg, \
-    brdf_r, brdf_g, brdf_b, std_r, std_g, std_b, flags, rig_time_s";
+    brdf_r, brdf_g, brdf_b, std_r, std_g, std_b, flags, rig_time_s, \
+    u_noise_r, u_noise_g, u_noise_b, u_dark_r, u_dark_g, u_dark_b, \
+    u_calibration_r, u_calibration_g, u_calibration_b, u_angle_r, u_angle_g, u_angle_b, \
+    u_patch_r, u_patch_g, u_patch_b, u_drift_r, u_drift_g, u_drift_b";
+
+/// Columns before the budget's, and the budget's (6 components × 3 channels).
+const BASE_COLUMNS: usize = 17;
+const BUDGET_COLUMNS: usize = 18;
+
+/// `INSERT INTO samples (SAMPLE_COLUMNS) VALUES (?1, …)`.
+pub(super) fn sample_insert_sql() -> String {
+    let marks: Vec<String> = (1..=BASE_COLUMNS + BUDGET_COLUMNS).map(|k| format!("?{k}")).collect();
+    format!("INSERT INTO samples ({SAMPLE_COLUMNS}) VALUES ({})", marks.join(", "))
+}
 
 /// The 16 real-valued fields of a sample, named as their columns, in column order.
 fn sample_reals(s: &Sample) -> [(&'static str, f64); 16] {
@@ -41,7 +55,8 @@ fn sample_reals(s: &Sample) -> [(&'static str, f64); 16] {
 
 /// Refuses a sample with a non-finite number, naming the field.
 pub(super) fn check_sample(path: &Path, s: &Sample) -> Result<(), StoreError> {
-    for (name, v) in sample_reals(s) {
+    let budget = s.budget.components().into_iter().flatten().flatten().map(|v| ("budget", v));
+    for (name, v) in sample_reals(s).into_iter().chain(budget) {
         if !v.is_finite() {
             return Err(StoreError::InvalidValue {
                 path: path.to_path_buf(),
@@ -66,11 +81,15 @@ pub(super) fn check_pose(path: &Path, what: &str, p: &Pose) -> Result<(), StoreE
     }
 }
 
-/// Parameters for `INSERT INTO samples (SAMPLE_COLUMNS)`.
-pub(super) fn sample_params(s: &Sample) -> [rusqlite::types::Value; 17] {
-    use rusqlite::types::Value::{Integer, Real};
+/// Parameters for `INSERT INTO samples (SAMPLE_COLUMNS)`; an unknown budget component is NULL.
+pub(super) fn sample_params(s: &Sample) -> Vec<rusqlite::types::Value> {
+    use rusqlite::types::Value::{Integer, Null, Real};
     let (n, m) = (&s.nominal, &s.measured);
-    [
+    let budget = s.budget.components().into_iter().flat_map(|c| match c {
+        Some(v) => v.map(Real),
+        None => [Null, Null, Null],
+    });
+    let base = [
         Integer(i64::from(s.plan_index)),
         Real(n.theta_i_deg),
         Real(n.phi_i_deg),
@@ -88,7 +107,8 @@ pub(super) fn sample_params(s: &Sample) -> [rusqlite::types::Value; 17] {
         Real(s.std[2]),
         Integer(i64::from(s.flags)),
         Real(s.rig_time_s),
-    ]
+    ];
+    base.into_iter().chain(budget).collect()
 }
 
 /// A sample from a row selected with `SAMPLE_COLUMNS`.
@@ -101,5 +121,21 @@ pub(super) fn sample_from_row(r: &Row<'_>) -> rusqlite::Result<Sample> {
         std: [r.get(12)?, r.get(13)?, r.get(14)?],
         flags: r.get(15)?,
         rig_time_s: r.get(16)?,
+        budget: budget_from_row(r)?,
     })
+}
+
+/// The budget's columns of a row: a component is known only when all three channels are.
+fn budget_from_row(r: &Row<'_>) -> rusqlite::Result<Budget> {
+    let mut parts = [None; 6];
+    for (k, part) in parts.iter_mut().enumerate() {
+        let at = BASE_COLUMNS + 3 * k;
+        let v: [Option<f64>; 3] = [r.get(at)?, r.get(at + 1)?, r.get(at + 2)?];
+        *part = match v {
+            [Some(a), Some(b), Some(c)] => Some([a, b, c]),
+            _ => None,
+        };
+    }
+    let [noise, dark, calibration, angle, patch, drift] = parts;
+    Ok(Budget { noise, dark, calibration, angle, patch, drift })
 }

@@ -12,7 +12,7 @@ use super::error::StoreError;
 pub const APPLICATION_ID: i32 = 0x676F_6E69;
 
 /// The schema version this build writes and reads (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Schema version 1, created in one transaction by `RunStore::create`.
 pub(super) const SCHEMA_V1: &str = "
@@ -65,10 +65,34 @@ CREATE TABLE events (
 /// Tables every current run file has.
 const TABLES: [&str; 4] = ["run", "plan_poses", "samples", "events"];
 
+/// Version 2: the uncertainty budget's components per sample (`Sample::budget`), 1/sr, one
+/// column per component and channel (`u_<component>_<r|g|b>`). NULL = unknown: rows of a
+/// version-1 file keep NULL there and read back with those components unknown.
+const BUDGET_V2: &str = "
+ALTER TABLE samples ADD COLUMN u_noise_r REAL;
+ALTER TABLE samples ADD COLUMN u_noise_g REAL;
+ALTER TABLE samples ADD COLUMN u_noise_b REAL;
+ALTER TABLE samples ADD COLUMN u_dark_r REAL;
+ALTER TABLE samples ADD COLUMN u_dark_g REAL;
+ALTER TABLE samples ADD COLUMN u_dark_b REAL;
+ALTER TABLE samples ADD COLUMN u_calibration_r REAL;
+ALTER TABLE samples ADD COLUMN u_calibration_g REAL;
+ALTER TABLE samples ADD COLUMN u_calibration_b REAL;
+ALTER TABLE samples ADD COLUMN u_angle_r REAL;
+ALTER TABLE samples ADD COLUMN u_angle_g REAL;
+ALTER TABLE samples ADD COLUMN u_angle_b REAL;
+ALTER TABLE samples ADD COLUMN u_patch_r REAL;
+ALTER TABLE samples ADD COLUMN u_patch_g REAL;
+ALTER TABLE samples ADD COLUMN u_patch_b REAL;
+ALTER TABLE samples ADD COLUMN u_drift_r REAL;
+ALTER TABLE samples ADD COLUMN u_drift_g REAL;
+ALTER TABLE samples ADD COLUMN u_drift_b REAL;
+";
+
 /// Migrations from older schema versions: `MIGRATIONS[k]` takes version `k + 1` to `k + 2`.
-/// Empty while version 1 is the only one; a schema change appends its SQL here and bumps
-/// `SCHEMA_VERSION`.
-const MIGRATIONS: [&str; 0] = [];
+/// A new file is created as version 1 and then migrated in the same transaction; a schema
+/// change appends its SQL here and bumps `SCHEMA_VERSION`.
+pub(super) const MIGRATIONS: [&str; 1] = [BUDGET_V2];
 
 /// Checks that `conn` is a gonio run file this build can read, upgrading an older schema in one
 /// transaction. Errors: not SQLite / not gonio's / never finished creating → `NotAGonioRun`;

@@ -90,9 +90,9 @@ pub fn materials(quick: bool) -> Vec<(String, Material)> {
 
 /// The study's cases: every material on a grid with the default 20 mm patch; the issue's
 /// plastic and the sharpest ones also on a Rusinkiewicz plan and on a 5 mm patch. `quick`:
-/// two materials on a small grid.
+/// two materials on the grid.
 pub fn cases(quick: bool) -> Vec<Case> {
-    let budget = if quick { 40 } else { 150 };
+    let budget = 150;
     let mut out = Vec::new();
     for (name, m) in materials(quick) {
         let case = |strategy, patch_mm| Case {
@@ -253,9 +253,9 @@ fn sigma_distance(fit: &FitOutcome, truth: &Material) -> Option<(f64, String)> {
         .max_by(|a, b| a.0.total_cmp(&b.0))
 }
 
-/// The σ a sample reports against absolute truth.
+/// The σ a sample reports against absolute truth: `std_total`, the whole budget.
 pub fn reported_sigma(s: &Sample) -> [f64; 3] {
-    s.std
+    s.std_total()
 }
 
 /// Runs the study; `progress` hears each finished row.

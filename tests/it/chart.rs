@@ -46,6 +46,7 @@ fn s(i: u32, p: Pose, f: f64) -> Sample {
         std: [f * 0.05; 3],
         flags: 0,
         rig_time_s: 0.0,
+        budget: Default::default(),
     }
 }
 

@@ -13,7 +13,7 @@ use gonio::daemon::JobState;
 use gonio::store::RunStore;
 use serde_json::json;
 
-const CSV_HEADER: [&str; 16] = [
+const CSV_HEADER: [&str; 19] = [
     "plan_index",
     "theta_i_deg",
     "phi_i_deg",
@@ -30,6 +30,9 @@ const CSV_HEADER: [&str; 16] = [
     "std_g",
     "std_b",
     "flags",
+    "std_total_r",
+    "std_total_g",
+    "std_total_b",
 ];
 
 #[test]

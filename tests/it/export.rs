@@ -22,6 +22,7 @@ fn sample(i: u32, nominal: Pose, measured: Pose, brdf: [f64; 3]) -> Sample {
         std: [brdf[0] * 0.01, 1.0 / 3.0, 2e-17],
         flags: i % 3,
         rig_time_s: 12.345 * f64::from(i) + 0.1,
+        budget: Default::default(),
     }
 }
 
@@ -68,7 +69,8 @@ fn csv_header_is_exact_and_rows_parse_back_to_the_store_values() {
     assert_eq!(
         text.lines().next().unwrap(),
         "plan_index,theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,theta_i_meas_deg,phi_i_meas_deg,\
-         theta_o_meas_deg,phi_o_meas_deg,brdf_r,brdf_g,brdf_b,std_r,std_g,std_b,flags"
+         theta_o_meas_deg,phi_o_meas_deg,brdf_r,brdf_g,brdf_b,std_r,std_g,std_b,flags,\
+         std_total_r,std_total_g,std_total_b"
     );
     assert!(!text.lines().any(|l| l.starts_with('#')), "no comment lines");
     assert_eq!(text.lines().count(), 1 + 4, "one header row and one row per measured pose");
@@ -81,7 +83,7 @@ fn csv_header_is_exact_and_rows_parse_back_to_the_store_values() {
     let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), samples.len());
     for (row, s) in rows.iter().zip(&samples) {
-        assert_eq!(row.len(), 16);
+        assert_eq!(row.len(), 19);
         let got = Sample {
             plan_index: row[0].parse().unwrap(),
             nominal: Pose::new(f(&row[1]), f(&row[2]), f(&row[3]), f(&row[4])),
@@ -90,6 +92,7 @@ fn csv_header_is_exact_and_rows_parse_back_to_the_store_values() {
             std: [f(&row[12]), f(&row[13]), f(&row[14])],
             flags: row[15].parse().unwrap(),
             rig_time_s: s.rig_time_s, // not a CSV column
+            budget: s.budget,         // columns std_total_* checked below
         };
         // Bit-exact, including -0.0 and subnormals.
         let bits = |x: &Sample| {

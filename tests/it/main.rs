@@ -36,3 +36,4 @@ mod safety_separation;
 mod sdk_conformance;
 mod store;
 mod tradeoff;
+mod uncertainty;

@@ -418,6 +418,7 @@ fn sample(i: usize, p: &Pose) -> Sample {
         std: [0.0; 3],
         flags: 0,
         rig_time_s: 0.0,
+        budget: Default::default(),
     }
 }
 

@@ -33,6 +33,7 @@ fn sample(i: u32) -> Sample {
         std: [0.1 / (x + 1.0), 0.2, x.sqrt()],
         flags: i % 32,
         rig_time_s: 1.5 * x + 0.1,
+        budget: Default::default(),
     }
 }
 

@@ -1,0 +1,335 @@
+//! The uncertainty budget of one sample (DESIGN §5, issue 15): per channel, the standard error
+//! in 1/sr of each component of a value's error, each with its model, and how they combine
+//! (`independent`, `total`). Owns the components' models and their propagation to 1/sr; the
+//! frame statistics they start from are `hdr`'s (noise, dark) and `patch`'s (surface fits).
+
+use glam::DVec3;
+use serde::Serialize;
+
+use super::calibration::Calibration;
+use super::patch::PatchFit;
+use super::PoseMeasurement;
+use crate::config::{Coordinate, RigConfig};
+use crate::pose::Pose;
+pub use crate::sample::Budget;
+
+/// A component of the budget as the sidecar lists it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct Component {
+    /// Field name, and the store's column prefix (`u_<name>_r`).
+    pub name: &'static str,
+    /// Its model in one line.
+    pub model: &'static str,
+    /// Whether it is common to many samples (it then does not average away in a fit or table).
+    pub correlated: &'static str,
+}
+
+/// The components, in the order of [`Budget::components`].
+pub const COMPONENTS: [Component; 6] = [
+    Component {
+        name: "noise",
+        model: "photon and read noise of the merged frames, from each frame's own second \
+                differences (noise::pixel_noise_var), through the patch weights",
+        correlated: "no",
+    },
+    Component {
+        name: "dark",
+        model: "the subtracted dark frame's own noise: read noise²/frames per pixel through the \
+                patch weights (or the dark level's variance); inside std, not beside it",
+        correlated: "partly: poses sharing a cached dark of one exposure share it (counted as \
+                     independent)",
+    },
+    Component {
+        name: "calibration",
+        model: "white calibration scale error ε_c·f (white-frame noise and albedo error, \
+                Calibration::scale_std_rel)",
+        correlated: "yes: one factor per channel for every sample of the run",
+    },
+    Component {
+        name: "angle",
+        model: "encoder tick (σ = tick/√12), [[axis]] repeatability_deg and backlash_deg/2 \
+                per axis, through |∇ ln(f cos θi)| estimated from the patch's own slope",
+        correlated: "no",
+    },
+    Component {
+        name: "patch",
+        model: "bias of the patch estimate against the quartic surface's centre value, where \
+                significant (beyond 3σ of its own noise); beyond a quartic the sample is \
+                flagged PATCH_MODEL",
+        correlated: "no",
+    },
+    Component {
+        name: "drift",
+        model: "residual of the lamp-drift correction by sentinel poses (0: no correction \
+                model applied)",
+        correlated: "partly: samples between the same two sentinels",
+    },
+];
+
+/// What the budget needs from a measurement beyond its `std` (DN/s).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BudgetInputs {
+    /// The dark frames' share of `std` per channel (inside it), DN/s.
+    pub dark_std: [f64; 3],
+    /// The patch surface fits per channel (`None`: ROI too small).
+    pub patch: [Option<PatchFit>; 3],
+    /// Region of interest, pixels (width, height).
+    pub roi_px: (u32, u32),
+}
+
+/// How the angle errors reach a value: each axis's coordinate σ and the geometry that turns
+/// the patch's pixel slopes into a derivative per radian.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AngleModel {
+    /// Per axis: its coordinate and the σ of the coordinate about the reading, radians
+    /// (`AxisConfig::angle_std_deg`).
+    pub axes: Vec<(Coordinate, f64)>,
+    /// Patch side (the region of interest spans it, columns along the sample's x), light and
+    /// camera distance from the patch centre, mm.
+    pub patch_mm: f64,
+    pub light_mm: f64,
+    pub camera_mm: f64,
+}
+
+impl AngleModel {
+    pub fn from_config(config: &RigConfig) -> AngleModel {
+        AngleModel {
+            axes: config
+                .axes
+                .iter()
+                .map(|a| (a.coordinate, a.angle_std_deg().to_radians()))
+                .collect(),
+            patch_mm: config.sample.size_mm,
+            light_mm: config.light.distance_mm,
+            camera_mm: config.camera.distance_mm,
+        }
+    }
+
+    /// σ of the light arm's θi about its reading, radians (0 when no axis sets θi).
+    pub fn theta_i_std(&self) -> f64 {
+        let v: f64 =
+            self.axes.iter().filter(|(c, _)| *c == Coordinate::ThetaI).map(|(_, s)| s * s).sum();
+        v.sqrt()
+    }
+
+    /// The relative error of a value from the angle errors, dimensionless:
+    ///
+    ///   σ_rel² = (tan θi · σ_θi)² + Σ_axes (∂ln f/∂q_k · σ_k)²
+    ///
+    /// The first term is exact: the value is divided by cos θi at the read angle
+    /// (`Calibration::brdf`), and ∂ ln cos θi/∂θi = −tan θi. The second is f's own slope along
+    /// each axis's coordinate q_k ([`f_slopes`](Self::f_slopes)). Without a patch fit (ROI
+    /// too small) only the first term is known.
+    pub fn relative_error(
+        &self,
+        pose: &Pose,
+        rate: f64,
+        fit: Option<&PatchFit>,
+        roi_px: (u32, u32),
+    ) -> f64 {
+        let tan = pose.theta_i_deg.to_radians().tan().abs();
+        let cos_part = tan * self.theta_i_std();
+        let f_part = fit.map_or(0.0, |fit| {
+            let slopes = self.f_slopes(pose, rate, fit, roi_px);
+            self.axes.iter().zip(slopes).map(|((_, s), d)| (d * s).powi(2)).sum::<f64>().sqrt()
+        });
+        cos_part.hypot(f_part)
+    }
+
+    /// ∂ln f/∂q_k per radian of each axis's coordinate (in `axes` order), from one channel's
+    /// patch slopes.
+    ///
+    /// A pixel at patch point P sees ωi' = (L − P)/|L − P|, ωo' likewise; its rate is
+    /// R ∝ f(ωi', ωo') cos θi' / |L − P|². Moving P along the patch's x (columns) or y (rows),
+    /// unit e, turns the direction pair by v_e = (−Π_i e/dl, −Π_o e/dc) per mm (Π the
+    /// projection across ω; a 6-vector of (dωi, dωo)), and changes ln(1/r²) by 2 (e·ωi)/dl
+    /// and ln cos θi' by (e·ωi)/dl per mm — geometry known exactly, removed. What is left is
+    /// f's: g_e = ∂ln R/∂e − 3 (e·ωi)/dl = ∇ln f · v_e, shrunk by its noise (|g| → √(g² −
+    /// var g)⁺). Of the gradients that give these two slopes the smallest is taken,
+    /// ∇ = Σ_e α_e v_e with (v_e·v_f) α = g, and each axis's slope is ∇ · t_k, t_k the
+    /// directions' turn per radian of that axis. Limits: the patch sees a 2-D slice of the
+    /// 4-D direction pair; what f does across it (out of the two patch directions) is taken as
+    /// nothing. The in-plane and out-of-plane turns, which the patch's x and y sample, are the
+    /// ones the θ arms and the turntable make. Assumes the ROI is the patch with columns along
+    /// the sample's x (the simulated camera's convention).
+    pub fn f_slopes(&self, pose: &Pose, rate: f64, fit: &PatchFit, roi_px: (u32, u32)) -> Vec<f64> {
+        let zero = vec![0.0; self.axes.len()];
+        if !(rate > 0.0 && rate.is_finite()) || roi_px.0 == 0 || roi_px.1 == 0 {
+            return zero;
+        }
+        let (wi, wo) = (pose.wi(), pose.wo());
+        let pitch = [self.patch_mm / f64::from(roi_px.0), self.patch_mm / f64::from(roi_px.1)];
+        let across = |w: DVec3, e: DVec3| e - e.dot(w) * w;
+        let v: [(DVec3, DVec3); 2] = [DVec3::X, DVec3::Y]
+            .map(|e| (-across(wi, e) / self.light_mm, -across(wo, e) / self.camera_mm));
+        let dot = |a: &(DVec3, DVec3), b: &(DVec3, DVec3)| a.0.dot(b.0) + a.1.dot(b.1);
+        let g: [f64; 2] = std::array::from_fn(|k| {
+            let e = if k == 0 { DVec3::X } else { DVec3::Y };
+            let g = fit.slope_px[k] / (rate * pitch[k]) - 3.0 * e.dot(wi) / self.light_mm;
+            let var = fit.slope_var[k] / (rate * pitch[k]).powi(2);
+            g.signum() * (g * g - var).max(0.0).sqrt()
+        });
+        // Solve the 2×2 normal equations (v_e·v_f) α = g; a degenerate direction drops out.
+        let (m00, m01, m11) = (dot(&v[0], &v[0]), dot(&v[0], &v[1]), dot(&v[1], &v[1]));
+        let det = m00 * m11 - m01 * m01;
+        let alpha = if det > 1e-12 * (m00 * m11).max(f64::MIN_POSITIVE) {
+            [(m11 * g[0] - m01 * g[1]) / det, (m00 * g[1] - m01 * g[0]) / det]
+        } else if m00 >= m11 && m00 > 0.0 {
+            [g[0] / m00, 0.0]
+        } else if m11 > 0.0 {
+            [0.0, g[1] / m11]
+        } else {
+            return zero;
+        };
+        let grad = (v[0].0 * alpha[0] + v[1].0 * alpha[1], v[0].1 * alpha[0] + v[1].1 * alpha[1]);
+        self.axes.iter().map(|&(c, _)| dot(&grad, &turn(pose, c))).collect()
+    }
+}
+
+/// How (ωi, ωo) turn per radian of coordinate `c` at `pose` (central differences of the
+/// pose's own direction formulas, so every sign convention is the pose's).
+fn turn(pose: &Pose, c: Coordinate) -> (DVec3, DVec3) {
+    let h: f64 = 1e-4; // degrees
+    let diff = |plus: Pose, minus: Pose| {
+        let k = 1.0 / (2.0 * h).to_radians();
+        ((plus.wi() - minus.wi()) * k, (plus.wo() - minus.wo()) * k)
+    };
+    let at = |d: f64| -> Pose {
+        let mut p = *pose;
+        match c {
+            Coordinate::ThetaI => p.theta_i_deg += d,
+            Coordinate::PhiI => p.phi_i_deg += d,
+            Coordinate::ThetaO => p.theta_o_deg += d,
+            Coordinate::PhiO => p.phi_o_deg += d,
+            Coordinate::SamplePhi => {
+                p.phi_i_deg -= d;
+                p.phi_o_deg -= d;
+            }
+        }
+        p
+    };
+    diff(at(h), at(-h))
+}
+
+/// Significance (in its own standard deviations) beyond which the quartic's difference from
+/// the estimate counts as the estimate's bias.
+pub const PATCH_BIAS_SIGNIFICANCE: f64 = 3.0;
+
+/// The budget of a value `f` (1/sr) measured as `m` at `actual` angles with `calibration`:
+///
+/// - noise = √(σ² − σ_dark²) / (K cos θi), σ = `m.std` (sensor noise, the dark inside it);
+/// - dark = σ_dark / (K cos θi);
+/// - calibration = ε_c · |f|;
+/// - angle = |f| · σ_rel ([`AngleModel::relative_error`]);
+/// - patch = |Δ| / (K cos θi) where |Δ| > [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ, else 0
+///   (`PatchFit::bias`);
+/// - drift = 0 (no drift correction model in this measurement).
+pub fn of(
+    m: &PoseMeasurement,
+    calibration: &Calibration,
+    actual: &Pose,
+    f: [f64; 3],
+    angles: &AngleModel,
+) -> Budget {
+    let cos = actual.wi().z;
+    let conv: [f64; 3] = std::array::from_fn(|c| {
+        let d = calibration.rig_constant[c] * cos;
+        if d > 0.0 && d.is_finite() {
+            1.0 / d
+        } else {
+            0.0
+        }
+    });
+    let inputs = &m.budget_inputs;
+    let eps = calibration.scale_std_rel();
+    let per = |g: &dyn Fn(usize) -> f64| Some(std::array::from_fn(|c| finite(g(c))));
+    Budget {
+        noise: per(&|c| (m.std[c].powi(2) - inputs.dark_std[c].powi(2)).max(0.0).sqrt() * conv[c]),
+        dark: per(&|c| inputs.dark_std[c].min(m.std[c]) * conv[c]),
+        calibration: per(&|c| eps[c] * f[c].abs()),
+        angle: per(&|c| {
+            let fit = inputs.patch[c].as_ref();
+            f[c].abs() * angles.relative_error(actual, m.signal_rate[c], fit, inputs.roi_px)
+        }),
+        patch: per(&|c| {
+            inputs.patch[c].as_ref().map_or(0.0, |fit| {
+                let significant = fit.bias.abs() > PATCH_BIAS_SIGNIFICANCE * fit.bias_std;
+                if significant {
+                    fit.bias.abs() * conv[c]
+                } else {
+                    0.0
+                }
+            })
+        }),
+        drift: Some([0.0; 3]),
+    }
+}
+
+fn finite(x: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn components_combine_in_quadrature_and_calibration_stays_apart() {
+        let b = Budget {
+            noise: Some([3.0; 3]),
+            dark: Some([0.0; 3]),
+            calibration: Some([12.0; 3]),
+            angle: Some([4.0; 3]),
+            patch: Some([0.0; 3]),
+            drift: Some([0.0; 3]),
+        };
+        assert_eq!(b.independent(), [5.0; 3]);
+        assert_eq!(b.total(), [13.0; 3]);
+        assert!(!Budget::default().is_known());
+        assert_eq!(COMPONENTS.len(), b.components().len());
+    }
+
+    #[test]
+    fn a_lambert_patch_has_no_slope_of_its_own_and_its_angle_error_is_tan_theta_i() {
+        // Light at θi = 60° in the x–z plane, camera overhead and far: across the patch only
+        // the geometry varies (cos θi', 1/r²), so f's own slope is 0 and the angle error is the
+        // cosine's, tan θi · σ_θi.
+        let pose = Pose::new(60.0, 0.0, 0.0, 0.0);
+        let model = AngleModel {
+            axes: vec![(Coordinate::ThetaI, 1e-4)],
+            patch_mm: 20.0,
+            light_mm: 500.0,
+            camera_mm: 1e9,
+        };
+        let (dl, th) = (500.0, 60f64.to_radians());
+        // Along x the light's direction turns by cos θi/dl per mm; ln cos θi' changes by
+        // tan θi · cos θi/dl per mm (moving towards the light lowers θi'), and ln(1/r²) by
+        // 2 sin θi/dl (r shrinks): the slope the pixels show, per mm.
+        let per_mm = th.tan() * th.cos() / dl + 2.0 * th.sin() / dl;
+        let rate = 1000.0;
+        let pitch = 20.0 / 32.0;
+        let fit = PatchFit {
+            slope_px: [per_mm * rate * pitch, 0.0],
+            slope_var: [0.0; 2],
+            bias: 0.0,
+            bias_std: 0.0,
+            misfit: false,
+        };
+        assert!(model.f_slopes(&pose, rate, &fit, (32, 32))[0].abs() < 1e-6);
+        let rel = model.relative_error(&pose, rate, Some(&fit), (32, 32));
+        assert!((rel / (th.tan() * 1e-4) - 1.0).abs() < 1e-6, "{rel}");
+        // A lobe with a slope of its own along θi, 10 per radian: moving along x turns the
+        // light by cos θi/dl per mm (towards lower θi), so the pixels show −10 · cos θi/dl per
+        // mm on top of the geometry; the slope comes back along the light arm's θi.
+        let lobe =
+            PatchFit { slope_px: [(per_mm - 10.0 * th.cos() / dl) * rate * pitch, 0.0], ..fit };
+        let d = model.f_slopes(&pose, rate, &lobe, (32, 32))[0];
+        assert!((d / 10.0 - 1.0).abs() < 1e-6, "{d}");
+        let rel = model.relative_error(&pose, rate, Some(&lobe), (32, 32));
+        assert!((rel / (th.tan().hypot(10.0) * 1e-4) - 1.0).abs() < 1e-6, "{rel}");
+    }
+}
