@@ -28,9 +28,10 @@ pub mod flags {
     /// Frames of the bracket disagreed in exposure-normalized rate beyond their noise (the
     /// sensor is not linear there, or it clipped): the longer ones were dropped from the merge.
     pub const NONLINEAR: u32 = 1 << 6;
-    /// The patch's pixels are not described by a quartic surface beyond their noise (structure
-    /// finer than the patch: a narrow peak, a kink), so the patch estimate's model error is not
-    /// bounded by the budget's `patch` part (`measure::patch::PatchFit::misfit`).
+    /// The patch estimate's model error dominates: the patch's pixels are not described by a
+    /// quartic surface beyond their noise (structure finer than the patch: a narrow peak, a
+    /// kink; `measure::patch::PatchFit::misfit`), so the budget's `patch` part does not bound
+    /// it, or its bias is clearly detected and exceeds the noise (`measure::budget::flags`).
     pub const PATCH_MODEL: u32 = 1 << 7;
 }
 

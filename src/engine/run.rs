@@ -333,6 +333,7 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
                     let angles = crate::measure::AngleModel::from_config(s.rig.config());
                     budget =
                         crate::measure::budget::of(&m, &calibration, &settled.actual, f, &angles);
+                    sample_flags |= crate::measure::budget::flags(&m);
                 }
                 Err(e) => {
                     sample_flags |= flags::UNDER_NOISE;

@@ -54,8 +54,8 @@ pub const COMPONENTS: [Component; 6] = [
     Component {
         name: "patch",
         model: "bias of the patch estimate against the quartic surface's centre value, where \
-                significant (beyond 3σ of its own noise); beyond a quartic the sample is \
-                flagged PATCH_MODEL",
+                significant (beyond 2σ of its own noise; then with that noise); beyond a \
+                quartic the sample is flagged PATCH_MODEL",
         correlated: "no",
     },
     Component {
@@ -92,12 +92,18 @@ pub struct AngleModel {
 }
 
 impl AngleModel {
+    /// The axes' errors and the geometry of `config`. On the in-process simulator
+    /// (`bus.port = "sim"`) the encoders read the arms exactly — its servos settle on a tick
+    /// and `sim_spec` gives them no backlash or repeatability — so every axis's σ is 0 there;
+    /// on a real port each axis has `AxisConfig::angle_std_deg` (tick, repeatability,
+    /// backlash).
     pub fn from_config(config: &RigConfig) -> AngleModel {
+        let exact = config.bus.port == "sim";
         AngleModel {
             axes: config
                 .axes
                 .iter()
-                .map(|a| (a.coordinate, a.angle_std_deg().to_radians()))
+                .map(|a| (a.coordinate, if exact { 0.0 } else { a.angle_std_deg().to_radians() }))
                 .collect(),
             patch_mm: config.sample.size_mm,
             light_mm: config.light.distance_mm,
@@ -213,7 +219,7 @@ fn turn(pose: &Pose, c: Coordinate) -> (DVec3, DVec3) {
 
 /// Significance (in its own standard deviations) beyond which the quartic's difference from
 /// the estimate counts as the estimate's bias.
-pub const PATCH_BIAS_SIGNIFICANCE: f64 = 3.0;
+pub const PATCH_BIAS_SIGNIFICANCE: f64 = 2.0;
 
 /// The budget of a value `f` (1/sr) measured as `m` at `actual` angles with `calibration`:
 ///
@@ -221,8 +227,8 @@ pub const PATCH_BIAS_SIGNIFICANCE: f64 = 3.0;
 /// - dark = σ_dark / (K cos θi);
 /// - calibration = ε_c · |f|;
 /// - angle = |f| · σ_rel ([`AngleModel::relative_error`]);
-/// - patch = |Δ| / (K cos θi) where |Δ| > [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ, else 0
-///   (`PatchFit::bias`);
+/// - patch = √(Δ² + σ_Δ²) / (K cos θi) where |Δ| > [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ, else 0
+///   (`PatchFit::bias`: the quartic's bias estimate, with its own noise);
 /// - drift = 0 (no drift correction model in this measurement).
 pub fn of(
     m: &PoseMeasurement,
@@ -262,6 +268,28 @@ pub fn of(
             })
         }),
         drift: Some([0.0; 3]),
+    }
+}
+
+/// Significance of the patch bias beyond which, when it also exceeds the noise, the sample is
+/// flagged PATCH_MODEL (stricter than [`PATCH_BIAS_SIGNIFICANCE`], so a flat material is
+/// flagged by chance in about 1 sample in 100, not 1 in 8).
+pub const PATCH_FLAG_SIGNIFICANCE: f64 = 3.0;
+
+/// Flag bits the budget sets from a measurement: PATCH_MODEL where, in some channel, the patch
+/// estimate's bias is clearly detected (beyond [`PATCH_FLAG_SIGNIFICANCE`] of its own noise) and
+/// larger than the value's noise — the model error dominates the value's error, and the budget's
+/// patch part is an estimate of it, not a bound.
+pub fn flags(m: &PoseMeasurement) -> u32 {
+    let dominated = (0..3).any(|c| {
+        m.budget_inputs.patch[c].is_some_and(|fit| {
+            fit.bias.abs() > PATCH_FLAG_SIGNIFICANCE * fit.bias_std && fit.bias.abs() > m.std[c]
+        })
+    });
+    if dominated {
+        crate::sample::flags::PATCH_MODEL
+    } else {
+        0
     }
 }
 
