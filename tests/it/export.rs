@@ -92,7 +92,7 @@ fn csv_header_is_exact_and_rows_parse_back_to_the_store_values() {
             std: [f(&row[12]), f(&row[13]), f(&row[14])],
             flags: row[15].parse().unwrap(),
             rig_time_s: s.rig_time_s, // not a CSV column
-            budget: s.budget,         // columns std_total_* checked below
+            budget: s.budget,         // the CSV has its total only (std_total_*)
         };
         // Bit-exact, including -0.0 and subnormals.
         let bits = |x: &Sample| {
