@@ -38,3 +38,4 @@ mod safety_separation;
 mod sdk_conformance;
 mod store;
 mod tradeoff;
+mod uncertainty;
