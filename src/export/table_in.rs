@@ -198,6 +198,8 @@ pub fn read_table(path: &Path, max_samples: Option<usize>) -> Result<Table, Tabl
             }),
             flags: 0,
             rig_time_s: 0.0,
+            // A table carries no uncertainty budget: unknown, not zero.
+            budget: Default::default(),
         })
         .collect();
     Ok(Table { format, samples, entries: n })

@@ -60,9 +60,11 @@ pub const COMPONENTS: [Component; 6] = [
     },
     Component {
         name: "drift",
-        model: "residual of the lamp-drift correction by sentinel poses (0: no correction \
-                model applied)",
-        correlated: "partly: samples between the same two sentinels",
+        model: "residual of the lamp-drift correction by sentinel poses ([capture] \
+                sentinel_every; store::drift: sentinel noise and the series' curvature between \
+                two sentinels); 0 in a run without sentinels, whose drift is uncorrected",
+        correlated: "partly: samples between the same two sentinels, and the first \
+                     sentinel's noise across the run",
     },
 ];
 
@@ -229,7 +231,8 @@ pub const PATCH_BIAS_SIGNIFICANCE: f64 = 2.0;
 /// - angle = |f| · σ_rel ([`AngleModel::relative_error`]);
 /// - patch = √(Δ² + σ_Δ²) / (K cos θi) where |Δ| > [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ, else 0
 ///   (`PatchFit::bias`: the quartic's bias estimate, with its own noise);
-/// - drift = 0 (no drift correction model in this measurement).
+/// - drift = 0 here: the correction and its residual come later, when a reader asks the store
+///   for the samples (`store::drift::apply`) and the run has sentinels.
 pub fn of(
     m: &PoseMeasurement,
     calibration: &Calibration,

@@ -152,17 +152,30 @@ pub fn correct(samples: &[Sample], series: &[Sentinel]) -> Vec<Correction> {
         .collect()
 }
 
-/// `samples` with the correction applied: value and `std` divided by the ratio per channel.
-/// Without usable sentinels the samples come back unchanged, bit for bit.
+/// `samples` with the correction applied: value, `std` and every part of the budget divided
+/// by the ratio per channel, and the residual as the budget's `drift` part (so `std`, the
+/// independent part, takes it in). Without usable sentinels the samples come back unchanged,
+/// bit for bit.
 pub fn apply(mut samples: Vec<Sample>, series: &[Sentinel]) -> Vec<Sample> {
     if !series.iter().any(usable) {
         return samples;
     }
     let corrections = correct(&samples, series);
     for (s, k) in samples.iter_mut().zip(corrections) {
-        for c in 0..3 {
-            s.brdf[c] /= k.ratio[c];
-            s.std[c] /= k.ratio[c];
+        let divide = |v: &mut [f64; 3]| (0..3).for_each(|c| v[c] /= k.ratio[c]);
+        divide(&mut s.brdf);
+        divide(&mut s.std);
+        let b = &mut s.budget;
+        for part in [&mut b.noise, &mut b.dark, &mut b.calibration, &mut b.angle, &mut b.patch] {
+            if let Some(v) = part.as_mut() {
+                divide(v);
+            }
+        }
+        if b.is_known() {
+            b.drift = Some(k.residual);
+            s.std = b.independent();
+        } else {
+            s.std = std::array::from_fn(|c| s.std[c].hypot(k.residual[c]));
         }
     }
     samples
@@ -306,6 +319,7 @@ mod tests {
             std: [1e-3; 3],
             flags: 0,
             rig_time_s: t,
+            budget: Default::default(),
         }
     }
 

@@ -409,6 +409,7 @@ fn bsdf_error_from_plan(
             std: [1e-3; 3],
             flags: 0,
             rig_time_s: 0.0,
+            budget: Default::default(),
         })
         .collect();
     let grid = rgl::grid_of(fit, res).unwrap();
