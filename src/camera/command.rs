@@ -185,6 +185,8 @@ pub struct CommandCamera {
     template: CommandTemplate,
     dir: SessionDir,
     frames: u64,
+    /// The latest frame (`Camera::last_frame`).
+    pub(super) last: super::LastFrame,
 }
 
 impl CommandCamera {
@@ -192,7 +194,7 @@ impl CommandCamera {
     pub fn new(config: CommandCameraConfig) -> Result<Self, CameraError> {
         let template = config.validate()?;
         let dir = SessionDir::create()?;
-        Ok(Self { config, template, dir, frames: 0 })
+        Ok(Self { config, template, dir, frames: 0, last: super::LastFrame::default() })
     }
 
     /// The session's temporary directory where `{out}` files are written.

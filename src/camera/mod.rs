@@ -8,6 +8,7 @@ pub mod command;
 pub mod sim;
 
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
@@ -101,6 +102,33 @@ pub fn check_full_scale(frame: &Frame, max_dn: u16, source: &str) -> Result<(), 
     }
 }
 
+/// A frame a camera took: its number (1, 2, … since the camera opened) and the camera's
+/// full scale.
+#[derive(Clone, Debug)]
+pub struct TakenFrame {
+    pub number: u64,
+    pub frame: Arc<Frame>,
+    pub max_dn: u16,
+}
+
+/// The latest frame a camera took, shared with whoever shows it (the daemon's dashboard).
+/// Cheap to clone; setting it is one small copy.
+#[derive(Clone, Default)]
+pub struct LastFrame(Arc<Mutex<Option<TakenFrame>>>);
+
+impl LastFrame {
+    /// The latest frame, if any was taken.
+    pub fn get(&self) -> Option<TakenFrame> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    fn set(&self, frame: &Frame, max_dn: u16) {
+        let mut last = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        let number = last.as_ref().map_or(1, |l| l.number + 1);
+        *last = Some(TakenFrame { number, frame: Arc::new(frame.clone()), max_dn });
+    }
+}
+
 /// A camera the measurement drives. An enum rather than a trait object because `capture` is
 /// async (async trait methods are not dyn-compatible).
 pub enum Camera {
@@ -123,10 +151,25 @@ impl Camera {
 
     /// Takes one frame of the region of interest with the given exposure time (µs).
     pub async fn capture(&mut self, exposure_us: u32) -> Result<Frame, CameraError> {
-        match self {
+        let frame = match self {
             Camera::Sim(c) => c.capture(exposure_us).await,
             Camera::Command(c) => c.capture(exposure_us).await,
+        }?;
+        let max_dn = self.info().max_dn;
+        self.tap().set(&frame, max_dn);
+        Ok(frame)
+    }
+
+    fn tap(&self) -> &LastFrame {
+        match self {
+            Camera::Sim(c) => &c.last,
+            Camera::Command(c) => &c.last,
         }
+    }
+
+    /// The handle that always holds this camera's latest frame.
+    pub fn last_frame(&self) -> LastFrame {
+        self.tap().clone()
     }
 
     /// What the measurement needs to know about the sensor.

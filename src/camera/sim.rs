@@ -11,11 +11,13 @@ pub struct SimCameraBackend {
     /// When set, the camera is described as a command camera with these settings would be
     /// (`described_by`), instead of by the simulator's data sheet.
     described: Option<CommandSettings>,
+    /// The latest frame (`Camera::last_frame`).
+    pub(super) last: super::LastFrame,
 }
 
 impl SimCameraBackend {
     pub fn new(camera: gonio_sim::SimCamera) -> Self {
-        Self { camera, described: None }
+        Self { camera, described: None, last: super::LastFrame::default() }
     }
 
     /// The simulated camera as the measurement sees a `command` camera configured with

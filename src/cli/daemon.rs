@@ -1,6 +1,6 @@
 //! `gonio daemon`: run the daemon that owns the rig and serves the HTTP API (issue 7). Thin:
 //! parses arguments, opens the rig through `daemon::runner`, and calls `daemon::serve` until
-//! SIGINT/SIGTERM.
+//! SIGINT/SIGTERM; prints the address and the dashboard's one-time login URL.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -55,6 +55,9 @@ pub struct Args {
     /// Longest job label in bytes (else 422).
     #[arg(long, default_value_t = daemon::DEFAULT_MAX_LABEL_BYTES)]
     pub max_label_bytes: usize,
+    /// Hours a dashboard session (and an unused login link) lasts.
+    #[arg(long, default_value_t = daemon::session::DEFAULT_SESSION_TTL.as_secs_f64() / 3600.0)]
+    pub session_ttl_h: f64,
 }
 
 /// A positive, finite number of seconds from the command line.
@@ -105,6 +108,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut opts = Options::new(args.listen, state_dir);
     opts.limits = lim;
     opts.token_file = args.token_file;
+    let ttl_h = args.session_ttl_h;
+    if !(ttl_h.is_finite() && ttl_h > 0.0 && ttl_h <= 720.0) {
+        anyhow::bail!("--session-ttl-h must be a number of hours in (0, 720], got {ttl_h}");
+    }
+    opts.session_ttl = std::time::Duration::from_secs_f64(ttl_h * 3600.0);
     let token_path = opts.token_path();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -112,10 +120,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .context("starting the async runtime")?;
     rt.block_on(async move {
         let backend = daemon::runner::EngineBackend::open(config, clock).await?;
-        let ready = |addr: SocketAddr| {
-            println!("gonio daemon listening on http://{addr} (token: {})", token_path.display());
+        let ready = |r: daemon::Ready| {
+            println!(
+                "gonio daemon listening on http://{} (token: {})",
+                r.addr,
+                token_path.display()
+            );
+            println!("dashboard: open {} (a one-time login link)", r.login_url);
         };
-        daemon::serve(opts, Arc::new(backend), daemon::signals::terminate(), ready).await?;
+        daemon::serve_with(opts, Arc::new(backend), daemon::signals::terminate(), ready).await?;
         anyhow::Ok(())
     })?;
     // Runtime tasks still blocked on the rig are not waited for: the job is recorded already.

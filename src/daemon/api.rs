@@ -2,7 +2,7 @@
 //! with a JSON body `{"error": "...", ...}` — bad JSON, unknown fields, unreachable plans,
 //! unknown ids, oversized bodies, wrong methods and unknown paths are 4xx, never 500; the limits
 //! of `Limits` answer 408 (slow body), 413 (body), 422 (label) and 429 (queue full).
-//! Owns no job logic (`state`) and no auth policy beyond wiring `auth::require_token` in.
+//! Owns no job logic (`state`) and no auth policy beyond wiring `session::require_access` in.
 
 use std::sync::Arc;
 
@@ -14,9 +14,10 @@ use axum::routing::{get, post};
 use axum::{middleware, Json, Router};
 use serde_json::{json, Value};
 
-use super::auth::{require_token, Token};
 use super::backend::{ExportFormat, PrepareError};
+use super::dashboard::{self, Dash};
 use super::jobs::{check_name, JobRequest};
+use super::session::{require_access, Access};
 use super::state::{App, JobError};
 use super::Limits;
 
@@ -94,10 +95,16 @@ struct Ctx {
     limits: Limits,
 }
 
-/// Builds the API router. Every route, fallback and rejection answers JSON.
-pub fn router(app: Arc<App>, token: Token, body_limit: usize, limits: Limits) -> Router {
-    let ctx = Ctx { app, body_limit, limits };
-    Router::new()
+/// Largest body the public routes (the login) accept.
+const PUBLIC_BODY_LIMIT: usize = 4096;
+
+/// Builds the API router: the `/v1` API and the dashboard's own routes behind
+/// `session::require_access` (the bearer token or a session), the page and the login without.
+/// Every route, fallback and rejection answers JSON (the page and its assets aside).
+pub fn router(dash: Dash, body_limit: usize, limits: Limits) -> Router {
+    let ctx = Ctx { app: dash.app.clone(), body_limit, limits };
+    let access = dash.access.clone();
+    let authed = Router::new()
         .route("/v1/status", get(status))
         .route("/v1/jobs", get(list).post(submit))
         .route("/v1/jobs/{id}", get(job))
@@ -108,18 +115,29 @@ pub fn router(app: Arc<App>, token: Token, body_limit: usize, limits: Limits) ->
         .route("/v1/jobs/{id}/events", get(events))
         .route("/v1/estop", post(estop))
         .route("/v1/runs/{id}/export", get(export))
-        .fallback(not_found)
-        .method_not_allowed_fallback(method_not_allowed)
-        .layer(DefaultBodyLimit::max(body_limit))
-        .layer(middleware::from_fn_with_state((body_limit, limits.body_timeout), read_body))
-        .layer(middleware::from_fn_with_state(body_limit, reject_oversized))
-        .layer(middleware::from_fn_with_state(token, require_token))
         .with_state(ctx)
+        .merge(dashboard::authed_routes(dash))
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed);
+    let public =
+        dashboard::public_routes(access.clone()).method_not_allowed_fallback(method_not_allowed);
+    with_body_limits(public, PUBLIC_BODY_LIMIT, limits).merge(
+        with_body_limits(authed, body_limit, limits)
+            .layer(middleware::from_fn_with_state(access, require_access)),
+    )
 }
 
-/// The router of connections past the connection cap: the e-stop and the status (token
-/// required); anything else is 503. Each such connection serves one request.
-pub fn reserved_router(app: Arc<App>, token: Token, limits: Limits) -> Router {
+/// The body limits of `Limits` on `r`: 413 for a declared or actual body over `limit`, 408
+/// for one that does not arrive in time.
+fn with_body_limits(r: Router, limit: usize, limits: Limits) -> Router {
+    r.layer(DefaultBodyLimit::max(limit))
+        .layer(middleware::from_fn_with_state((limit, limits.body_timeout), read_body))
+        .layer(middleware::from_fn_with_state(limit, reject_oversized))
+}
+
+/// The router of connections past the connection cap: the e-stop and the status (token or
+/// session required); anything else is 503. Each such connection serves one request.
+pub fn reserved_router(app: Arc<App>, access: Access, limits: Limits) -> Router {
     let ctx = Ctx { app, body_limit: 0, limits };
     Router::new()
         .route("/v1/status", get(status))
@@ -130,7 +148,7 @@ pub fn reserved_router(app: Arc<App>, token: Token, limits: Limits) -> Router {
             (RESERVED_BODY_LIMIT, limits.body_timeout),
             read_body,
         ))
-        .layer(middleware::from_fn_with_state(token, require_token))
+        .layer(middleware::from_fn_with_state(access, require_access))
         .with_state(ctx)
 }
 

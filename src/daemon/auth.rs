@@ -1,6 +1,6 @@
 //! Bearer-token auth: the token file (32 random bytes as hex, created 0600 on first start) and
 //! the middleware that answers 401 with a JSON error unless `Authorization: Bearer <token>`
-//! matches, compared in constant time. Owns nothing else of the API.
+//! matches, compared in constant time. Browser sessions are `session`; nothing else of the API.
 
 use std::io::Write;
 use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use axum::extract::{Request, State};
-use axum::http::{header, StatusCode};
+use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use rand::TryRngCore;
@@ -98,19 +98,24 @@ impl Token {
 
 /// Middleware: 401 unless the request carries the bearer token.
 pub async fn require_token(State(token): State<Token>, req: Request, next: Next) -> Response {
-    let given = req
-        .headers()
-        .get(header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer ").or_else(|| v.strip_prefix("bearer ")));
-    match given {
-        Some(t) if token.matches(t.trim()) => next.run(req).await,
+    match bearer(req.headers()) {
+        Some(t) if token.matches(t) => next.run(req).await,
         Some(_) => unauthorized("wrong bearer token"),
         None => unauthorized("missing `Authorization: Bearer <token>` header (the token is in the daemon's token file)"),
     }
 }
 
-fn unauthorized(msg: &str) -> Response {
+/// The bearer token a request carries in `Authorization: Bearer <token>`, if any.
+pub fn bearer(headers: &HeaderMap) -> Option<&str> {
+    headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer ").or_else(|| v.strip_prefix("bearer ")))
+        .map(str::trim)
+}
+
+/// 401 with a JSON error and `WWW-Authenticate: Bearer`.
+pub fn unauthorized(msg: &str) -> Response {
     let mut resp =
         (StatusCode::UNAUTHORIZED, axum::Json(serde_json::json!({"error": msg}))).into_response();
     resp.headers_mut().insert(

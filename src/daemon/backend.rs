@@ -124,6 +124,11 @@ pub trait Backend: Send + Sync + 'static {
         settle_within: std::time::Duration,
     ) -> BoxFuture<'_, Result<Value, String>>;
 
+    /// The camera's latest frame, if any was taken.
+    fn last_frame(&self) -> Option<crate::camera::TakenFrame> {
+        None
+    }
+
     /// Plan indices already measured in a run file, if it exists and opens.
     fn measured(&self, run: &Path) -> Option<usize>;
 

@@ -3,16 +3,19 @@
 //! records in `<state>/jobs.db` so a restart lists interrupted jobs (which resume only when
 //! asked), and on SIGINT/SIGTERM stops motion and exits within 2 s. What it accepts is bounded
 //! (`Limits`: connections, header and body time, label and queue sizes; `listener`, `api`).
+//! Serves the live dashboard at `/` (`dashboard`) with browser sessions (`session`).
 //! Owns no capture internals.
 
 pub mod api;
 pub mod auth;
 pub mod backend;
+pub mod dashboard;
 pub mod hub;
 pub mod jobs;
 pub mod listener;
 pub mod rig_thread;
 pub mod runner;
+pub mod session;
 pub mod signals;
 pub mod sse;
 pub mod state;
@@ -67,6 +70,8 @@ pub struct Options {
     pub token_file: Option<PathBuf>,
     pub body_limit: usize,
     pub limits: Limits,
+    /// How long a dashboard session (and an unused login link) lasts.
+    pub session_ttl: Duration,
 }
 
 /// What the daemon accepts from clients, so that none can starve it (issue 14).
@@ -105,6 +110,7 @@ impl Options {
             token_file: None,
             body_limit: DEFAULT_BODY_LIMIT,
             limits: Limits::default(),
+            session_ttl: session::DEFAULT_SESSION_TTL,
         }
     }
 
@@ -164,6 +170,16 @@ fn record_stop(state_dir: &Path, reason: &str, stopped: serde_json::Value) {
     }
 }
 
+/// What a started daemon tells its caller.
+#[derive(Clone, Debug)]
+pub struct Ready {
+    /// The bound address.
+    pub addr: SocketAddr,
+    /// The dashboard's one-time login URL (`http://ADDR/login#SECRET`): opening it gives a
+    /// browser a session; it is spent on first use.
+    pub login_url: String,
+}
+
 /// Runs the daemon until `shutdown` resolves (with the reason, e.g. "SIGTERM"): binds, calls
 /// `on_ready` with the bound address, serves, then stops motion, records the running job as
 /// interrupted and returns within about 2 s of the signal.
@@ -172,6 +188,16 @@ pub async fn serve(
     backend: Arc<dyn Backend>,
     shutdown: impl Future<Output = String> + Send,
     on_ready: impl FnOnce(SocketAddr),
+) -> Result<(), DaemonError> {
+    serve_with(opts, backend, shutdown, |r: Ready| on_ready(r.addr)).await
+}
+
+/// [`serve`], telling `on_ready` the dashboard's one-time login URL too.
+pub async fn serve_with(
+    opts: Options,
+    backend: Arc<dyn Backend>,
+    shutdown: impl Future<Output = String> + Send,
+    on_ready: impl FnOnce(Ready),
 ) -> Result<(), DaemonError> {
     create_private_dir(&opts.state_dir)?;
     create_private_dir(&opts.state_dir.join("runs"))?;
@@ -193,8 +219,19 @@ pub async fn serve(
         "state_dir": opts.state_dir.display().to_string(),
     });
     let app = state::App::open(&opts.state_dir, backend, info)?;
-    let router = api::router(app.clone(), token.clone(), opts.body_limit, opts.limits);
-    let reserved = api::reserved_router(app.clone(), token, opts.limits);
+    let access = session::Access {
+        token,
+        sessions: Arc::new(session::Sessions::new(opts.session_ttl)),
+        origins: session::Origins::of(addr),
+    };
+    let login_url = access.origins.login_url(&access.sessions.mint_link()?);
+    let dash = dashboard::Dash {
+        app: app.clone(),
+        snapshots: dashboard::Snapshots::start(app.clone()),
+        access: access.clone(),
+    };
+    let router = api::router(dash, opts.body_limit, opts.limits);
+    let reserved = api::reserved_router(app.clone(), access, opts.limits);
     let conns = opts.limits.connections.fit(listener::nofile_limit());
     if conns != opts.limits.connections {
         tracing::warn!(
@@ -206,7 +243,7 @@ pub async fn serve(
     let server = listener::serve(listener, router, reserved, conns, app.shutdown_signal());
     let mut server = tokio::spawn(server);
     let mut worker = tokio::spawn(worker::run(app.clone()));
-    on_ready(addr);
+    on_ready(Ready { addr, login_url });
 
     let reason = tokio::select! {
         r = shutdown => r,

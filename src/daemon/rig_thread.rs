@@ -14,6 +14,7 @@ use serde_json::{json, Value};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
 use super::backend::RunSummary;
+use crate::camera::LastFrame;
 use crate::config::RigConfig;
 use crate::engine::{
     self, CaptureJob, Command, Event, JobControl, Outcome, Setup, StoredCalibration,
@@ -64,6 +65,8 @@ pub enum RigCmd {
 pub struct RigThread {
     pub tx: mpsc::UnboundedSender<RigCmd>,
     pub status: watch::Receiver<RigStatus>,
+    /// The camera's latest frame (the dashboard's picture of the region of interest).
+    pub frame: LastFrame,
     pub busy: Arc<AtomicBool>,
     pub sim: Option<gonio_sim::SimRig>,
 }
@@ -99,12 +102,12 @@ pub async fn start(config: RigConfig, clock: SimClock) -> Result<RigThread, Stri
             rt.block_on(run(config, clock, rx, open_tx, busy2));
         })
         .map_err(|e| format!("starting the rig thread: {e}"))?;
-    let (status, sim) =
+    let (status, frame, sim) =
         open_rx.await.map_err(|_| "the rig thread died while opening the rig".to_owned())??;
-    Ok(RigThread { tx, status, busy, sim })
+    Ok(RigThread { tx, status, frame, busy, sim })
 }
 
-type Opened = Result<(watch::Receiver<RigStatus>, Option<gonio_sim::SimRig>), String>;
+type Opened = Result<(watch::Receiver<RigStatus>, LastFrame, Option<gonio_sim::SimRig>), String>;
 
 async fn run(
     config: RigConfig,
@@ -124,7 +127,7 @@ async fn run(
             return;
         }
     };
-    if open_tx.send(Ok((rig.status_watch(), rig.sim().cloned()))).is_err() {
+    if open_tx.send(Ok((rig.status_watch(), rig.last_frame(), rig.sim().cloned()))).is_err() {
         return;
     }
     // Rig time at which the last capture saw its e-stop (the stop's request time).

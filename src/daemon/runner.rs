@@ -222,6 +222,10 @@ impl Backend for EngineBackend {
         measured(run)
     }
 
+    fn last_frame(&self) -> Option<crate::camera::TakenFrame> {
+        self.rig.frame.get()
+    }
+
     fn export(&self, run: &Path, format: ExportFormat) -> Result<Vec<u8>, String> {
         export(run, format)
     }

@@ -56,6 +56,8 @@ pub struct AxisStatus {
     pub name: String,
     pub id: u8,
     pub position_deg: f64,
+    /// The last commanded goal as an angle (the dashboard shows it beside the position).
+    pub goal_deg: f64,
     pub present_ticks: i32,
     pub goal_ticks: i32,
     pub moving: bool,
@@ -71,6 +73,8 @@ pub struct RigStatus {
     pub light_on: bool,
     pub rig_time_s: f64,
     pub torque_enabled: bool,
+    /// The bus client's counters (transactions, retries, timeouts, CRC errors …).
+    pub bus: crate::bus::BusCounters,
 }
 
 /// Rig time without the rig: the simulator's clock, or the wall clock since the rig was opened.
@@ -226,6 +230,11 @@ impl Rig {
         tokio::time::sleep(d.div_f64(self.time_scale)).await;
     }
 
+    /// The camera's latest frame, as a handle that stays current (free to read).
+    pub fn last_frame(&self) -> crate::camera::LastFrame {
+        self.camera.last_frame()
+    }
+
     /// A receiver of the rig's status, updated on every poll (free to read).
     pub fn status_watch(&self) -> watch::Receiver<RigStatus> {
         self.status_tx.subscribe()
@@ -309,12 +318,14 @@ impl Rig {
             .map(|(i, a)| {
                 let present = self.ticks.get(i).copied().unwrap_or_default();
                 let (temperature_c, hardware_error) = extra.get(i).cloned().unwrap_or_default();
+                let goal = self.goals.get(i).copied().unwrap_or_default();
                 AxisStatus {
                     name: a.name.clone(),
                     id: a.id,
                     position_deg: self.kin.tick_to_angle(i, present),
+                    goal_deg: self.kin.tick_to_angle(i, goal),
                     present_ticks: present,
-                    goal_ticks: self.goals.get(i).copied().unwrap_or_default(),
+                    goal_ticks: goal,
                     moving: self.goals.get(i) != Some(&present),
                     temperature_c,
                     hardware_error,
@@ -322,8 +333,9 @@ impl Rig {
             })
             .collect();
         let rig_time_s = self.now_s();
-        let (light_on, torque_enabled) = (self.light_on, self.torque);
+        let (light_on, torque_enabled, bus) = (self.light_on, self.torque, self.bus.counters());
         self.status_tx.send_modify(|s| {
+            s.bus = bus;
             s.axes = axes;
             s.light_on = light_on;
             s.rig_time_s = rig_time_s;

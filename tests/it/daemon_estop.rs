@@ -27,6 +27,8 @@ const STOP_WITHIN_S: f64 = 0.050;
 pub struct InProcess {
     pub url: String,
     pub token: String,
+    /// The dashboard's one-time login URL (`daemon::Ready`).
+    pub login_url: String,
     pub sim: SimRig,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -47,16 +49,17 @@ impl InProcess {
                     let _ = stop_rx.await;
                     "test over".to_owned()
                 };
-                let ready = |addr| ready_tx.send((addr, sim)).unwrap();
-                gonio::daemon::serve(opts, Arc::new(backend), shutdown, ready).await.unwrap();
+                let ready = |r: gonio::daemon::Ready| ready_tx.send((r, sim)).unwrap();
+                gonio::daemon::serve_with(opts, Arc::new(backend), shutdown, ready).await.unwrap();
             });
             rt.shutdown_timeout(Duration::from_millis(100));
         });
-        let (addr, sim) = ready_rx.recv_timeout(Duration::from_secs(60)).expect("daemon up");
+        let (ready, sim) = ready_rx.recv_timeout(Duration::from_secs(60)).expect("daemon up");
         let token = std::fs::read_to_string(state.join("token")).unwrap().trim().to_owned();
         InProcess {
-            url: format!("http://{addr}"),
+            url: format!("http://{}", ready.addr),
             token,
+            login_url: ready.login_url,
             sim,
             stop: Some(stop),
             thread: Some(thread),

@@ -18,6 +18,7 @@ mod daemon_estop;
 mod daemon_limits;
 mod daemon_load;
 mod daemon_restart;
+mod dashboard;
 mod export;
 mod fit;
 mod fit_roundtrip;

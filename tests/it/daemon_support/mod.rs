@@ -3,6 +3,9 @@
 //! `gonio::client`), and stop it with SIGTERM or SIGKILL. Every wait is bounded.
 #![allow(dead_code)] // each test file uses a different part
 
+pub mod browser;
+pub mod webdriver;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -18,6 +21,8 @@ pub struct Daemon {
     pub url: String,
     pub state: PathBuf,
     pub log: PathBuf,
+    /// Later URLs the daemon printed (the dashboard's login link).
+    printed: std::sync::mpsc::Receiver<String>,
 }
 
 impl Daemon {
@@ -64,7 +69,14 @@ impl Daemon {
                 )
             }
         };
-        Daemon { child, url, state: state.to_owned(), log }
+        Daemon { child, url, state: state.to_owned(), log, printed: rx }
+    }
+
+    /// The one-time dashboard login URL the daemon printed at start (≤ 10 s after the address).
+    pub fn printed_login_url(&self) -> String {
+        let url = self.printed.recv_timeout(Duration::from_secs(10)).expect("a printed login URL");
+        assert!(url.starts_with(&format!("{}/login#", self.url)), "{url}");
+        url
     }
 
     pub fn token(&self) -> String {
