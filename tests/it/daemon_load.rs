@@ -25,10 +25,10 @@ const DASHBOARDS: usize = 10;
 /// Poses the loaded capture must have at least.
 const POSES: usize = 400;
 /// How long the daemon's cost with the dashboards open is measured (a report, not a test).
-const COST_WINDOW: Duration = Duration::from_secs(5);
+const COST_WINDOW: Duration = Duration::from_secs(4);
 
 fn spec() -> serde_json::Value {
-    in_plane_grid(4.0, 80.0)
+    in_plane_grid(5.0, 75.0)
 }
 
 /// What one dashboard saw: snapshots in all, snapshots showing the job running, the job's
@@ -69,14 +69,13 @@ fn dashboard(url: String, link: String, job: String, closed: Arc<AtomicBool>) ->
     (all, running, last, bytes)
 }
 
-/// The daemon process's CPU seconds (user + system) and resident memory (kB) from /proc.
+/// The daemon process's CPU seconds (user + system of every thread, exited ones too; clock
+/// ticks) and resident memory (kB), from /proc.
 fn cost(pid: u32) -> (f64, u64) {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
     let fields: Vec<&str> = stat.rsplit_once(')').unwrap().1.split_whitespace().collect();
     // After the command name: state is field 3, utime 14 and stime 15 (1-based, proc(5)).
     let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
-    // SAFETY: sysconf reads a system constant; no memory is touched.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
     let rss = status
         .lines()
@@ -84,7 +83,20 @@ fn cost(pid: u32) -> (f64, u64) {
         .and_then(|v| v.split_whitespace().next())
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
-    (ticks / hz, rss)
+    (ticks / clock_ticks_per_s(), rss)
+}
+
+fn clock_ticks_per_s() -> f64 {
+    // SAFETY: sysconf reads a system constant; no memory is touched.
+    unsafe { libc::sysconf(libc::_SC_CLK_TCK) as f64 }
+}
+
+/// Share of one core the daemon `pid` used over [`COST_WINDOW`], and its resident kB after.
+fn cpu_over_window(pid: u32) -> (f64, u64) {
+    let (cpu0, _) = cost(pid);
+    std::thread::sleep(COST_WINDOW);
+    let (cpu1, rss_kb) = cost(pid);
+    (100.0 * (cpu1 - cpu0) / COST_WINDOW.as_secs_f64(), rss_kb)
 }
 
 /// Runs the capture on a fresh daemon; returns (engine rig time, samples' rig times, plan size).
@@ -137,17 +149,17 @@ fn capture(dir: &std::path::Path, load: bool) -> (f64, Vec<f64>, usize) {
         // The daemon's cost with the 10 dashboards open on an idle rig (they keep their
         // snapshot streams until `closed`).
         let pid = d.child.id();
-        let (cpu0, _) = cost(pid);
-        std::thread::sleep(COST_WINDOW);
-        let (cpu1, rss_kb) = cost(pid);
+        let (open_cpu, open_kb) = cpu_over_window(pid);
         closed.store(true, Ordering::SeqCst);
         let seen: Vec<Seen> = dashboards.into_iter().map(|h| h.join().unwrap()).collect();
+        let (none_cpu, none_kb) = cpu_over_window(pid);
         eprintln!(
-            "{DASHBOARDS} open dashboards on an idle daemon: {:.1} % of one core over {} s, \
-             {} MB resident",
-            100.0 * (cpu1 - cpu0) / COST_WINDOW.as_secs_f64(),
+            "idle daemon over {} s: {DASHBOARDS} dashboards open {open_cpu:.2} % of one core, \
+             {} kB resident; none open {none_cpu:.2} %, {} kB (CPU resolution {:.2} %)",
             COST_WINDOW.as_secs(),
-            rss_kb / 1024
+            open_kb,
+            none_kb,
+            100.0 / clock_ticks_per_s() / COST_WINDOW.as_secs_f64()
         );
         report = Some((f, results, seen));
     }
