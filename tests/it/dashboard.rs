@@ -257,6 +257,11 @@ fn the_printed_link_logs_in_once_and_a_run_downloads_in_every_export_format() {
     let (s, plan) = b.json("GET", &format!("/v1/jobs/{}/plan", job.id), None);
     assert_eq!(s, 200);
     assert_eq!(plan["poses"].as_array().map(Vec::len), Some(j.total));
+    let (s, samples) = b.json("GET", &format!("/v1/jobs/{}/samples", job.id), None);
+    assert_eq!(s, 200);
+    let store = gonio::store::RunStore::open(d.state.join("runs/dl.gonio")).unwrap();
+    let truth = serde_json::to_value(store.samples().unwrap()).unwrap();
+    assert_eq!(samples, truth, "the samples are the run file's");
 
     // State-changing requests with the cookie need the daemon's own Origin.
     for origin in [Some(FOREIGN), None] {

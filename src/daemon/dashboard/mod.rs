@@ -1,7 +1,7 @@
 //! The live dashboard (issue 17) the daemon serves at `/` on its own listener: the embedded
 //! page (`assets`), the routes only the page needs — the daemon-wide snapshot stream
-//! (`snapshot`), a job's plan for the hemisphere map, the last frame (`frame`), a finished
-//! run's downloads and charts (`runs`) — and which of them need a session. Owns no auth policy (`session`) and no job
+//! (`snapshot`), a job's plan and samples so far, the last frame (`frame`), a finished run's
+//! downloads and charts (`runs`) — and which of them need a session. Owns no auth policy (`session`) and no job
 //! logic (`state`); everything else the page reads or does is the ordinary `/v1` API.
 
 pub mod assets;
@@ -51,6 +51,7 @@ pub fn authed_routes(d: Dash) -> Router {
         .route("/v1/dashboard", get(runs::info))
         .route("/v1/events", get(events))
         .route("/v1/jobs/{id}/plan", get(plan))
+        .route("/v1/jobs/{id}/samples", get(samples))
         .route("/v1/frame.png", get(frame::frame_png))
         .route("/v1/runs/{id}/download/{format}", get(runs::download))
         .route("/v1/runs/{id}/charts/{chart}", get(runs::chart))
@@ -81,6 +82,21 @@ async fn plan(State(d): State<Dash>, Path(id): Path<String>) -> Result<Json<Valu
         "rejected": rejected,
         "estimate_rig_s": plan.estimate.as_ref().map(|e| e.total_s),
     })))
+}
+
+/// `GET /v1/jobs/{id}/samples`: every sample the job's run holds so far (plan order), so a
+/// page opened late draws what its event stream no longer replays; `[]` before the run exists.
+async fn samples(State(d): State<Dash>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    let run = d.app.run_path(&d.app.get(&id)?.name);
+    let read = tokio::task::spawn_blocking(move || {
+        if !run.exists() {
+            return Ok(Vec::new());
+        }
+        crate::store::RunStore::open(&run).and_then(|s| s.samples()).map_err(|e| e.to_string())
+    });
+    let internal = |e: String| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e);
+    let list = read.await.map_err(|e| internal(e.to_string()))?.map_err(internal)?;
+    Ok(Json(json!(list)))
 }
 
 impl App {

@@ -267,8 +267,14 @@ function follow(id) {
   unfollow();
   const f = { id, source: null, plan: null, samples: new Map(), progress: null, view: ui.jobs.find((j) => j.id === id) };
   ui.follow = f;
-  api("GET", `/v1/jobs/${encodeURIComponent(id)}/plan`).then((p) => { f.plan = p; draw(); }, () => {});
-  const es = new EventSource(`/v1/jobs/${encodeURIComponent(id)}/events`);
+  const base = `/v1/jobs/${encodeURIComponent(id)}`;
+  api("GET", `${base}/plan`).then((p) => { f.plan = p; draw(); }, () => {});
+  // What the run holds already (the event stream replays only its recent history).
+  api("GET", `${base}/samples`).then((list) => {
+    for (const s of list) if (!f.samples.has(s.plan_index)) f.samples.set(s.plan_index, s);
+    draw();
+  }, () => {});
+  const es = new EventSource(`${base}/events`);
   f.source = es;
   es.addEventListener("sample", (ev) => {
     const s = JSON.parse(ev.data);
