@@ -55,6 +55,11 @@ pub struct Args {
     /// Longest job label in bytes (else 422).
     #[arg(long, default_value_t = daemon::DEFAULT_MAX_LABEL_BYTES)]
     pub max_label_bytes: usize,
+    /// An origin the dashboard is opened under besides the listen address, e.g.
+    /// `http://lab-pc:7878` with `--listen 0.0.0.0:7878` (repeatable; the first makes the
+    /// printed login URL). Browsers elsewhere are refused.
+    #[arg(long, value_name = "URL")]
+    pub dashboard_origin: Vec<String>,
     /// Hours a dashboard session (and an unused login link) lasts.
     #[arg(long, default_value_t = daemon::session::DEFAULT_SESSION_TTL.as_secs_f64() / 3600.0)]
     pub session_ttl_h: f64,
@@ -113,6 +118,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         anyhow::bail!("--session-ttl-h must be a number of hours in (0, 720], got {ttl_h}");
     }
     opts.session_ttl = std::time::Duration::from_secs_f64(ttl_h * 3600.0);
+    for o in &args.dashboard_origin {
+        let host = o.strip_prefix("http://").unwrap_or_default().trim_end_matches('/');
+        if host.is_empty() || host.contains('/') {
+            anyhow::bail!("--dashboard-origin must be http://HOST:PORT, got {o:?}");
+        }
+    }
+    opts.dashboard_origins = args.dashboard_origin;
     let token_path = opts.token_path();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

@@ -72,6 +72,9 @@ pub struct Options {
     pub limits: Limits,
     /// How long a dashboard session (and an unused login link) lasts.
     pub session_ttl: Duration,
+    /// Origins the dashboard is reached under besides the bound address (`http://host:port`,
+    /// e.g. the lab PC's name when listening beyond loopback); the first makes the login URL.
+    pub dashboard_origins: Vec<String>,
 }
 
 /// What the daemon accepts from clients, so that none can starve it (issue 14).
@@ -111,6 +114,7 @@ impl Options {
             body_limit: DEFAULT_BODY_LIMIT,
             limits: Limits::default(),
             session_ttl: session::DEFAULT_SESSION_TTL,
+            dashboard_origins: Vec::new(),
         }
     }
 
@@ -222,7 +226,7 @@ pub async fn serve_with(
     let access = session::Access {
         token,
         sessions: Arc::new(session::Sessions::new(opts.session_ttl)),
-        origins: session::Origins::of(addr),
+        origins: session::Origins::of(addr, &opts.dashboard_origins),
     };
     let login_url = access.origins.login_url(&access.sessions.mint_link()?);
     let dash = dashboard::Dash {

@@ -132,14 +132,17 @@ impl Sessions {
     }
 }
 
-/// The origins the daemon's own pages have: `http://<bound address>`, and on loopback the
-/// same port under `localhost`. Cookie requests that change state must carry one of them.
+/// The origins the daemon's own pages have: those the operator named (`--dashboard-origin`,
+/// e.g. `http://lab-pc:7878` for a tablet on the lab network; the first is the canonical
+/// one), `http://<bound address>`, and on loopback the same port under `localhost`. Cookie
+/// requests that change state must carry one of them.
 #[derive(Clone, Debug)]
 pub struct Origins(Vec<String>);
 
 impl Origins {
-    pub fn of(addr: SocketAddr) -> Self {
-        let mut v = vec![format!("http://{addr}")];
+    pub fn of(addr: SocketAddr, named: &[String]) -> Self {
+        let mut v: Vec<String> = named.iter().map(|o| o.trim_end_matches('/').to_owned()).collect();
+        v.push(format!("http://{addr}"));
         if addr.ip().is_loopback() {
             v.push(format!("http://localhost:{}", addr.port()));
         }
@@ -338,8 +341,11 @@ mod tests {
 
     #[test]
     fn origins_and_cookies_parse() {
-        let o = Origins::of("127.0.0.1:7878".parse().unwrap());
+        let o = Origins::of("127.0.0.1:7878".parse().unwrap(), &[]);
         assert!(o.allows("http://127.0.0.1:7878") && o.allows("http://localhost:7878"));
+        let lab = Origins::of("0.0.0.0:7878".parse().unwrap(), &["http://lab-pc:7878/".into()]);
+        assert_eq!(lab.login_url("ab"), "http://lab-pc:7878/login#ab", "the named one first");
+        assert!(lab.host_allowed("lab-pc:7878") && !lab.allows("http://localhost:7878"));
         assert!(!o.allows("http://evil.example") && !o.allows("http://127.0.0.1:7879"));
         assert!(o.host_allowed("localhost:7878") && !o.host_allowed("evil.example:7878"));
         assert_eq!(o.login_url("ab"), "http://127.0.0.1:7878/login#ab");
