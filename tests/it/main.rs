@@ -19,6 +19,7 @@ mod daemon_limits;
 mod daemon_load;
 mod daemon_restart;
 mod dashboard;
+mod drift;
 mod export;
 mod fit;
 mod fit_roundtrip;
