@@ -18,6 +18,7 @@ mod daemon_estop;
 mod daemon_limits;
 mod daemon_load;
 mod daemon_restart;
+mod dashboard;
 mod drift;
 mod export;
 mod fit;
