@@ -220,7 +220,14 @@ fn the_printed_link_logs_in_once_and_a_run_downloads_in_every_export_format() {
     for f in formats {
         let name = f["name"].as_str().unwrap();
         let (s, bytes) = b.request("GET", &format!("/v1/runs/dl/download/{name}"), None);
-        assert_eq!(s, 200, "{name}: {}", String::from_utf8_lossy(&bytes));
+        let text = String::from_utf8_lossy(&bytes);
+        if s == 422 && name == "mitsuba-xml" {
+            // The run's `auto` fit of this short in-plane scan may be Lambert, which Mitsuba's
+            // roughplastic does not describe: refused with the reason, not a broken file.
+            assert!(text.contains("lambert"), "{name}: {text}");
+            continue;
+        }
+        assert_eq!(s, 200, "{name}: {text}");
         match name {
             "csv" => {
                 assert_eq!(csv_header(&bytes), gonio::export::CSV_COLUMNS.map(String::from));
@@ -238,7 +245,11 @@ fn the_printed_link_logs_in_once_and_a_run_downloads_in_every_export_format() {
                 let v: Value = serde_json::from_slice(&bytes).unwrap();
                 assert_eq!(v["samples"].as_array().map(Vec::len), Some(j.done));
             }
-            other => assert!(!bytes.is_empty(), "{other} is empty"),
+            "rgl" => assert!(bytes.starts_with(b"tensor_file\0"), "rgl: not a tensor file"),
+            "astm" => assert!(text.contains("NUM_POINTS"), "astm: {text:.200}"),
+            "mitsuba-xml" => assert!(text.contains("<bsdf"), "mitsuba-xml: {text:.200}"),
+            "brdf-explorer" => assert!(text.contains("analytic"), "brdf-explorer: {text:.200}"),
+            other => panic!("{other}: a format this test does not check"),
         }
     }
     assert_eq!(b.json("GET", "/v1/runs/dl/download/nope", None).0, 404);

@@ -17,11 +17,22 @@ use crate::chart::{self, ChartError, RUN_CHART_SIZE};
 use crate::daemon::api::ApiError;
 use crate::daemon::jobs::check_name;
 use crate::export::{self, Format, MerlBinning};
+use crate::fit;
 use crate::store::RunStore;
 
-/// Every format of `export::Format`, in its declaration order. [`describe`] matches on the
-/// enum without a wildcard, so a format added there fails to compile until it is offered here.
-pub const FORMATS: [Format; 3] = [Format::Csv, Format::Merl, Format::Json];
+/// Every format of `export::Format` that is one file, in its declaration order. PAB-Opto is
+/// one file per incidence direction, a directory (`gonio export --format pabopto`). [`describe`]
+/// matches on the enum without a wildcard, so a format added there fails to compile until it is
+/// described (and offered here or said why not).
+pub const FORMATS: [Format; 7] = [
+    Format::Csv,
+    Format::Merl,
+    Format::Json,
+    Format::Rgl,
+    Format::Astm,
+    Format::MitsubaXml,
+    Format::BrdfExplorer,
+];
 
 /// A format's URL name, file extension, media type and one-line description.
 pub fn describe(f: Format) -> (&'static str, &'static str, &'static str, &'static str) {
@@ -31,6 +42,26 @@ pub fn describe(f: Format) -> (&'static str, &'static str, &'static str, &'stati
             ("merl", "binary", "application/octet-stream", "MERL table of the measured samples")
         }
         Format::Json => ("json", "json", "application/json", "everything in the run, JSON"),
+        Format::Rgl => (
+            "rgl",
+            "bsdf",
+            "application/octet-stream",
+            "RGL .bsdf for Mitsuba 3 / pbrt-v4 (samples on the grid, gaps from a fit of the run)",
+        ),
+        Format::Astm => ("astm", "astm", "text/plain; charset=utf-8", "ASTM E1392 table"),
+        Format::MitsubaXml => (
+            "mitsuba-xml",
+            "xml",
+            "application/xml",
+            "Mitsuba 3 XML of a fit of the run (refitted to Mitsuba's model)",
+        ),
+        Format::PabOpto => ("pabopto", "", "text/plain; charset=utf-8", "PAB-Opto, a directory"),
+        Format::BrdfExplorer => (
+            "brdf-explorer",
+            "brdf",
+            "text/plain; charset=utf-8",
+            "BRDF Explorer analytic .brdf of a fit of the run",
+        ),
     }
 }
 
@@ -72,20 +103,62 @@ impl Drop for Scratch {
     }
 }
 
-/// The run file's bytes in `format`.
-fn export_bytes(run: &Path, format: Format) -> Result<Vec<u8>, String> {
+/// The run file's bytes in `format`; `Ok(Err(reason))` when these data cannot be had in it
+/// (the run's fit is a Lambert material, which Mitsuba's `roughplastic` does not describe;
+/// a fit that does not converge; PAB-Opto's directory), `Err` when something broke.
+fn export_bytes(run: &Path, format: Format) -> Result<Result<Vec<u8>, String>, String> {
     let store = RunStore::open(run).map_err(|e| e.to_string())?;
-    let s = |e: export::ExportError| e.to_string();
-    match format {
-        Format::Csv => export::run_csv(&store).map_err(s),
-        Format::Json => export::run_json_string(&store).map(String::into_bytes).map_err(s),
-        Format::Merl => {
-            let tmp = Scratch::new("binary");
-            export::write_merl_from_samples(&store, &tmp.0, MerlBinning::default()).map_err(s)?;
-            tmp.read()
+    let refused = |e: export::ExportError| match e {
+        export::ExportError::Format { reason, .. } => Ok(Err(reason)),
+        e => Err(e.to_string()),
+    };
+    let fitted = || -> Result<Result<gonio_brdf::Material, String>, String> {
+        let samples = store.samples().map_err(|e| e.to_string())?;
+        let scale = fit::run_scale_std_rel(&store)?;
+        Ok(fit::fit_calibrated(&samples, fit::ModelChoice::Auto, scale)
+            .map(|o| o.material)
+            .map_err(|e| format!("fitting the run: {e}")))
+    };
+    let (_, ext, _, _) = describe(format);
+    let tmp = Scratch::new(ext);
+    let written = match format {
+        Format::Csv => return export::run_csv(&store).map(Ok).or_else(refused),
+        Format::Json => {
+            return export::run_json_string(&store).map(|t| Ok(t.into_bytes())).or_else(refused)
         }
+        Format::Merl => {
+            export::write_merl_from_samples(&store, &tmp.0, MerlBinning::default()).map(|_| ())
+        }
+        Format::Rgl => {
+            let res = export::rgl::RglResolution::default();
+            let m = match fitted()? {
+                Ok(m) => m,
+                Err(why) => return Ok(Err(why)),
+            };
+            export::write_rgl_from_run(&store, &m, None, res, RGL_RADIUS_DEG, &tmp.0).map(|_| ())
+        }
+        Format::Astm => export::write_astm_from_run(&store, &tmp.0).map(|_| ()),
+        Format::MitsubaXml => match fitted()? {
+            Ok(m) => export::write_mitsuba_xml(&m, &tmp.0).map(|_| ()),
+            Err(why) => return Ok(Err(why)),
+        },
+        Format::BrdfExplorer => {
+            return Ok(fitted()?.map(|m| export::brdf_explorer::brdf_text(&m).into_bytes()))
+        }
+        Format::PabOpto => {
+            return Ok(Err("PAB-Opto is one file per incidence direction: use `gonio export \
+                           --format pabopto`"
+                .into()))
+        }
+    };
+    match written {
+        Ok(()) => Ok(Ok(tmp.read()?)),
+        Err(e) => refused(e),
     }
 }
+
+/// How far (degrees in θi, θo, φd) an RGL node takes a sample from, as `gonio export`'s default.
+const RGL_RADIUS_DEG: f64 = 2.0;
 
 /// The run's chart `name` as PNG bytes; `Ok(None)` with the reason when it has no data for it.
 fn chart_png(run: &Path, name: &str) -> Result<Result<Vec<u8>, String>, String> {
@@ -131,7 +204,9 @@ pub async fn download(
         ));
     };
     let run = run_of(&d, &id)?;
-    let bytes = blocking(move || export_bytes(&run, f)).await?;
+    let bytes = blocking(move || export_bytes(&run, f))
+        .await?
+        .map_err(|why| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, why))?;
     let (_, ext, media, _) = describe(f);
     let disposition = HeaderValue::from_str(&format!("attachment; filename=\"{id}.{ext}\""))
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
