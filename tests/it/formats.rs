@@ -99,7 +99,7 @@ fn mitsuba_eval(bsdf: &[PathBuf], xml: &[PathBuf], pairs: &[(DVec3, DVec3)]) -> 
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         out.status.success(),
-        "Mitsuba 3 is needed for this test (`python3 -m pip install mitsuba==3.9.1`, as .ci/run \
+        "Mitsuba 3 is needed for this test (`python3 -m pip install mitsuba==3.9.1`, as tests/setup.sh \
          does): {} {stderr}",
         out.status
     );

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 const INSTALL_HINT: &str = "install it with `python3 -m pip install dynamixel-sdk==4.1.0` \
-                            (README's test command does)";
+                            (tests/setup.sh, in README's test command, does)";
 
 /// Fails (never skips) when the outside tool is missing: this test is the proof that the
 /// official client drives the simulator.

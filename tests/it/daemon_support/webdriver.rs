@@ -14,7 +14,7 @@ use serde_json::{json, Value};
 
 pub const CHROMIUM: &str = "/usr/bin/chromium";
 pub const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
-pub const INSTALL: &str = "sudo apt-get install -y chromium chromium-driver";
+pub const INSTALL: &str = "sudo apt-get install -y chromium chromium-driver (tests/setup.sh does)";
 /// Flags that work on the CI machine (no GPU, no sandbox in a container, nothing phoning out).
 pub const CHROMIUM_FLAGS: [&str; 9] = [
     "--headless",
