@@ -1,13 +1,15 @@
 //! Fit time for 2,000 samples (DESIGN.md §8): synthetic red-plastic samples (2 % + 0.001/sr
 //! Gaussian noise, rig-like angles) fitted with Cook–Torrance (6 starts) and with `auto`
-//! (three models). The samples go to $GONIO_BENCH_DIR/fit_samples.csv (the export CSV format)
+//! (four models), on point values; and as `gonio fit` runs on a run of the default rig: the
+//! samples through the patch forward model (20 mm patch, 0.3 % + 2e-4/sr noise) fitted with
+//! it, with the calibration error. The samples go to $GONIO_BENCH_DIR/fit_samples.csv (the export CSV format)
 //! and the Rust fit to fit_rust.json, so `benches/fit_scipy.py` fits the same samples with
 //! scipy.optimize.least_squares and compares time and parameters.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gonio::fit::synthetic::{noisy_samples, rig_poses};
-use gonio::fit::{fit, fit_calibrated, FitModel, ModelChoice};
-use gonio_brdf::Material;
+use gonio::fit::synthetic::{noisy_samples, patch_samples, rig_poses};
+use gonio::fit::{fit, fit_calibrated, fit_with, FitModel, FitOptions, ModelChoice};
+use gonio_brdf::{Material, PatchGeometry, PatchWeight};
 use std::hint::black_box;
 use std::path::PathBuf;
 
@@ -39,8 +41,22 @@ fn bench(c: &mut Criterion) {
             fit_calibrated(black_box(&samples), m, Some([2e-4; 3])).unwrap()
         })
     });
-    g.bench_function("auto_3_models", |b| {
+    g.bench_function("auto_4_models", |b| {
         b.iter(|| fit(black_box(&samples), ModelChoice::Auto).unwrap())
+    });
+    let white = gonio::measure::white::WHITE_POSE.wi();
+    let geometry =
+        PatchGeometry::new(20.0, 500.0, 400.0, PatchWeight::Centre).unwrap().with_white(white);
+    let measured = patch_samples(&truth, &rig_poses(2000, 1), &geometry, 0.003, 2e-4, 2);
+    let options = FitOptions { scale_std_rel: Some([2e-4; 3]), geometry: Some(geometry) };
+    let m = ModelChoice::Fixed(FitModel::CookTorrance);
+    let out = fit_with(&measured, m, &options).unwrap();
+    eprintln!("patch model orders: {:?}", out.report.patch.as_ref().map(|p| &p.orders));
+    g.bench_function("cook_torrance_6_starts_patch_model_with_calibration_error", |b| {
+        b.iter(|| fit_with(black_box(&measured), m, &options).unwrap())
+    });
+    g.bench_function("auto_4_models_patch_model_with_calibration_error", |b| {
+        b.iter(|| fit_with(black_box(&measured), ModelChoice::Auto, &options).unwrap())
     });
     g.finish();
 }

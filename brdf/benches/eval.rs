@@ -2,6 +2,8 @@
 //! 1M direction pairs (on one thread, and on every core). The batch is written to $GONIO_BENCH_DIR (default: the temp dir) as
 //! raw little-endian f64 (`wi.f64`, `wo.f64`: N×3; `f.f64`: N×3 values) so that
 //! `benches/numpy_ct.py` times numpy on the same pairs and checks it computes the same f.
+//! Group `patch_order`: the cost of one measured value of the patch forward model at each
+//! order, and of choosing the order on a flat and on a sharp pose (`-- patch_order`).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::DVec3;
@@ -89,5 +91,38 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+fn patch_orders(c: &mut Criterion) {
+    use gonio_brdf::patch::{Order, PatchGeometry, PatchWeight};
+    let m = Material::preset("red-plastic").unwrap();
+    let white = spherical_to_vec(30f64.to_radians(), 0.0);
+    let geometry =
+        PatchGeometry::new(20.0, 500.0, 400.0, PatchWeight::Centre).unwrap().with_white(white);
+    let (wi, wo) = (spherical_to_vec(0.5, 0.0), spherical_to_vec(0.5, std::f64::consts::PI));
+    let mut g = c.benchmark_group("patch_order");
+    for order in [Order::Point, Order::Gauss(3), Order::Gauss(5), Order::Gauss(8), Order::Gauss(12)]
+    {
+        g.bench_function(order.name(), |b| {
+            b.iter(|| geometry.measured(&m, black_box(wi), black_box(wo), order))
+        });
+    }
+    let mean = PatchGeometry::new(20.0, 500.0, 400.0, PatchWeight::Mean).unwrap();
+    g.bench_function("curvature_mean_estimate", |b| {
+        b.iter(|| mean.measured(&m, black_box(wi), black_box(wo), Order::Curvature))
+    });
+    let flat = (spherical_to_vec(0.5, 0.0), spherical_to_vec(0.3, 1.0));
+    let f = m.eval(flat.0, flat.1);
+    let tol = f.map(|v| 1e-3 * v);
+    eprintln!("flat pose: {:?}", geometry.choose(&m, flat.0, flat.1, tol).order);
+    g.bench_function("choose_flat_pose", |b| {
+        b.iter(|| geometry.choose(&m, black_box(flat.0), black_box(flat.1), tol))
+    });
+    let tol = m.eval(wi, wo).map(|v| 1e-3 * v);
+    eprintln!("specular pose: {:?}", geometry.choose(&m, wi, wo, tol).order);
+    g.bench_function("choose_specular_pose", |b| {
+        b.iter(|| geometry.choose(&m, black_box(wi), black_box(wo), tol))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, patch_orders);
 criterion_main!(benches);

@@ -1,6 +1,7 @@
 //! gonio-brdf: the lecture's BRDF terms and models (Cook–Torrance exact, classic and Walter
-//! normalizations, conductors), the `Material` type and its presets, sample-frame coordinates
-//! and MERL-format measured tables. Knows nothing of tokio, the rig or the protocol.
+//! normalizations, conductors, sums of lobes), the `Material` type and its presets, the forward
+//! model of a measured patch value (`patch`), sample-frame coordinates and MERL-format
+//! measured tables. Knows nothing of tokio, the rig or the protocol.
 //!
 //! Every function takes radians and unit `glam::DVec3` vectors in the sample frame (z = normal,
 //! DESIGN.md §2) and returns f in 1/sr.
@@ -12,7 +13,9 @@ pub mod material;
 pub mod merl;
 pub mod microfacet;
 pub mod models;
+pub mod patch;
 pub mod presets;
+pub mod sum;
 pub mod table;
 
 pub use fresnel::{f0_conductor, f0_dielectric, fresnel, fresnel_conductor, schlick};
@@ -21,4 +24,6 @@ pub use microfacet::{beckmann, beckmann_normalized, geometry, HalfVector, HORIZO
 pub use models::{
     Brdf, Conductor, CookTorrance, Diffuse, FresnelKind, Lambert, Normalization, Term,
 };
+pub use patch::{Order, PatchError, PatchGeometry, PatchWeight};
+pub use sum::Sum;
 pub use table::{MeasuredTable, TableError};

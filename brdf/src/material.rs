@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::models::{Brdf, Conductor, CookTorrance, Lambert, Term};
 use crate::presets;
+use crate::sum::Sum;
 
 /// A material: a model name and its parameters.
 ///
@@ -28,7 +29,8 @@ use crate::presets;
 ///
 /// `lambert` takes only `kd`; `conductor` takes `roughness`, `eta` and `k` (RGB complex index
 /// n + ik, n in (0, 10], k in [0, 100]), optional `ks` (default [1, 1, 1]), `normalization`
-/// and `fresnel`. Unknown keys are errors. A file may also be a document with the material
+/// and `fresnel`. `sum` takes `lobes`, a list of materials whose values add up (see [`Sum`]).
+/// Unknown keys are errors. A file may also be a document with the material
 /// under a top-level `material` key (the fitter's `fit.json`: `{"material": {…}, "fit": {…}}`);
 /// the document's other keys are ignored.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -37,6 +39,7 @@ pub enum Material {
     Lambert(Lambert),
     CookTorrance(CookTorrance),
     Conductor(Conductor),
+    Sum(Sum),
 }
 
 /// What can go wrong reading, validating or using a material.
@@ -57,6 +60,13 @@ pub enum MaterialError {
     Unresolved { spec: String, error: std::io::Error },
     #[error("a `{model}` material has no {term:?} term (only microfacet models do)")]
     NoTerm { model: &'static str, term: Term },
+    #[error(
+        "a sum's {term:?} term is defined only where its microfacet lobes agree on it; \
+         lobes[{first}] and lobes[{other}] differ (evaluate each lobe as a material of its own)"
+    )]
+    LobesDiffer { term: Term, first: usize, other: usize },
+    #[error("material {origin}: `lobes` is empty; a sum needs at least one lobe")]
+    NoLobes { origin: String },
 }
 
 /// The value of one term at one direction pair ([`Material::term`]).
@@ -150,6 +160,7 @@ impl Material {
             Material::Lambert(_) => "lambert",
             Material::CookTorrance(_) => "cook-torrance",
             Material::Conductor(_) => "conductor",
+            Material::Sum(_) => "sum",
         }
     }
 
@@ -161,9 +172,21 @@ impl Material {
 
     /// As [`Material::validate`]; with the source text, the origin also gets the field's line.
     fn validate_in(&self, origin: &str, text: Option<&str>) -> Result<(), MaterialError> {
+        self.validate_path(origin, text, "")
+    }
+
+    /// Validation of this material as the part `path` (`""`, or `lobes[1].` inside a sum) of
+    /// the document.
+    fn validate_path(
+        &self,
+        origin: &str,
+        text: Option<&str>,
+        path: &str,
+    ) -> Result<(), MaterialError> {
         let origin_of = |field: &str| {
-            let key = field.split('[').next().unwrap_or(field);
-            match text.and_then(|t| line_of_key(t, key)) {
+            let key = field.rsplit('.').next().unwrap_or(field);
+            let key = key.split('[').next().unwrap_or(key);
+            match text.and_then(|t| line_of_field(t, field, key)) {
                 Some(line) => format!("{origin}, line {line}"),
                 None => origin.to_string(),
             }
@@ -173,9 +196,10 @@ impl Material {
             if above && value <= hi {
                 Ok(())
             } else {
+                let field = format!("{path}{field}");
                 Err(MaterialError::OutOfRange {
-                    origin: origin_of(field),
-                    field: field.to_string(),
+                    origin: origin_of(&field),
+                    field,
                     value,
                     allowed: text,
                 })
@@ -198,6 +222,15 @@ impl Material {
                 rgb("eta", &c.eta, INDEX)?;
                 rgb("k", &c.k, EXTINCTION)
             }
+            Material::Sum(s) => {
+                if s.lobes.is_empty() {
+                    let field = format!("{path}lobes");
+                    return Err(MaterialError::NoLobes { origin: origin_of(&field) });
+                }
+                s.lobes.iter().enumerate().try_for_each(|(i, lobe)| {
+                    lobe.validate_path(origin, text, &format!("{path}lobes[{i}]."))
+                })
+            }
         }
     }
 
@@ -211,6 +244,24 @@ impl Material {
                 Term::F => TermValue::Rgb(c.term(term, wi, wo).unwrap_or([0.0; 3])),
                 _ => TermValue::One(c.term(term, wi, wo).map_or(0.0, |v| v[0])),
             }),
+            Material::Sum(s) => {
+                let mut agreed: Option<(usize, TermValue)> = None;
+                for (i, lobe) in s.lobes.iter().enumerate() {
+                    let v = match lobe.term(term, wi, wo) {
+                        Ok(v) => v,
+                        Err(MaterialError::NoTerm { .. }) => continue,
+                        Err(e) => return Err(e),
+                    };
+                    match agreed {
+                        None => agreed = Some((i, v)),
+                        Some((first, a)) if a != v => {
+                            return Err(MaterialError::LobesDiffer { term, first, other: i })
+                        }
+                        Some(_) => {}
+                    }
+                }
+                agreed.map(|(_, v)| v).ok_or(MaterialError::NoTerm { model: "sum", term })
+            }
         }
     }
 
@@ -219,6 +270,19 @@ impl Material {
     pub fn term_columns(&self, term: Term) -> Result<&'static [&'static str], MaterialError> {
         match (self, term) {
             (Material::Lambert(_), _) => Err(MaterialError::NoTerm { model: "lambert", term }),
+            (Material::Sum(s), _) => {
+                let mut columns = s
+                    .lobes
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, l)| l.term_columns(term).ok().map(|c| (i, c)));
+                let (first, c) =
+                    columns.next().ok_or(MaterialError::NoTerm { model: "sum", term })?;
+                match columns.find(|(_, other)| other != &c) {
+                    Some((other, _)) => Err(MaterialError::LobesDiffer { term, first, other }),
+                    None => Ok(c),
+                }
+            }
             (Material::Conductor(_), Term::F) => Ok(&["F_r", "F_g", "F_b"]),
             (_, Term::F) => Ok(&["F"]),
             (_, Term::D) => Ok(&["D"]),
@@ -274,6 +338,36 @@ fn parse_error(text: &str, origin: &str, message: String) -> MaterialError {
     MaterialError::Parse { origin, message: message.trim_end().to_string() }
 }
 
+/// 1-based line of `field` (`roughness`, `kd[1]`, or `lobes[1].roughness` in a sum) whose
+/// last key is `key`: for a lobe, the first `key` from that lobe's `model` key on (the i-th
+/// `model` key after `lobes`), else the line of that `model` key.
+fn line_of_field(text: &str, field: &str, key: &str) -> Option<usize> {
+    let Some(rest) = field.strip_prefix("lobes[") else {
+        return line_of_key(text, key);
+    };
+    let lobe: usize = rest.split(']').next()?.parse().ok()?;
+    let after = text.find("lobes")? + "lobes".len();
+    let starts = key_offsets(&text[after..], "model");
+    let start = after + *starts.get(lobe)?;
+    let end = starts.get(lobe + 1).map_or(text.len(), |&e| after + e);
+    let at = key_offsets(&text[start..end], key).first().map_or(start, |&k| start + k);
+    Some(text[..at].matches('\n').count() + 1)
+}
+
+/// Byte offsets of `key` used as a key in `text`: not inside a longer word, followed (after an
+/// optional closing quote and spaces) by `=` or `:`.
+fn key_offsets(text: &str, key: &str) -> Vec<usize> {
+    let word = |c: char| c.is_alphanumeric() || c == '_' || c == '-';
+    text.match_indices(key)
+        .filter(|&(at, _)| {
+            let before = text[..at].chars().next_back().is_none_or(|c| !word(c));
+            let rest = text[at + key.len()..].trim_start_matches('"').trim_start();
+            before && (rest.starts_with('=') || rest.starts_with(':'))
+        })
+        .map(|(at, _)| at)
+        .collect()
+}
+
 /// 1-based line of the first `key = …` (TOML) or `"key":` (JSON) in `text`.
 fn line_of_key(text: &str, key: &str) -> Option<usize> {
     let quoted = format!("\"{key}\"");
@@ -293,6 +387,7 @@ impl Brdf for Material {
             Material::Lambert(m) => m.eval(wi, wo),
             Material::CookTorrance(m) => m.eval(wi, wo),
             Material::Conductor(m) => m.eval(wi, wo),
+            Material::Sum(m) => m.eval(wi, wo),
         }
     }
 
@@ -301,6 +396,7 @@ impl Brdf for Material {
             Material::Lambert(m) => m.eval_batch(wi, wo, out),
             Material::CookTorrance(m) => m.eval_batch(wi, wo, out),
             Material::Conductor(m) => m.eval_batch(wi, wo, out),
+            Material::Sum(m) => m.eval_batch(wi, wo, out),
         }
     }
 }
@@ -314,6 +410,12 @@ impl From<Lambert> for Material {
 impl From<CookTorrance> for Material {
     fn from(m: CookTorrance) -> Self {
         Material::CookTorrance(m)
+    }
+}
+
+impl From<Sum> for Material {
+    fn from(m: Sum) -> Self {
+        Material::Sum(m)
     }
 }
 

@@ -9,15 +9,27 @@
 //! | `glossy-black` | cook-torrance, classic | kd = 0.02, ks = 1.0, m = 0.08, n = 1.5 |
 //! | `blue-satin` | cook-torrance, walter, fresnel-weighted diffuse | kd = (0.05, 0.10, 0.45), ks = 0.9, m = 0.3, n = 1.45 |
 //! | `gold` | conductor, classic | ks = 1, m = 0.2, n + ik = (0.14 + 3.697i, 0.43 + 2.455i, 1.38 + 1.914i) |
+//! | `two-lobe-plastic` | sum of two cook-torrance, classic | kd = (0.30, 0.15, 0.08); lobes ks = 0.25, m = 0.08 and ks = 0.5, m = 0.35; n = 1.5 |
+//!
+//! `two-lobe-plastic` is a truth outside the one-lobe family (a sharp coat reflection over a
+//! broad sheen, one interface so one n); its diffuse term is in the first lobe.
 //!
 //! Gold's complex index is Johnson & Christy (1972) at 659, 549 and 451 nm (R, G, B), giving
 //! normal-incidence reflectances of about 0.963, 0.787 and 0.408.
 
 use crate::material::Material;
 use crate::models::{Conductor, CookTorrance, Diffuse, FresnelKind, Lambert, Normalization};
+use crate::sum::Sum;
 
-const NAMES: [&str; 6] =
-    ["white-reference", "grey-card", "red-plastic", "glossy-black", "blue-satin", "gold"];
+const NAMES: [&str; 7] = [
+    "white-reference",
+    "grey-card",
+    "red-plastic",
+    "glossy-black",
+    "blue-satin",
+    "gold",
+    "two-lobe-plastic",
+];
 
 /// Preset names in documentation order.
 pub fn names() -> Vec<&'static str> {
@@ -53,6 +65,13 @@ pub fn get(name: &str) -> Option<Material> {
             k: [3.697, 2.455, 1.914],
             normalization: Normalization::Classic,
             fresnel: FresnelKind::Exact,
+        }
+        .into(),
+        "two-lobe-plastic" => Sum {
+            lobes: vec![
+                dielectric([0.30, 0.15, 0.08], [0.25; 3], 0.08, 1.5).into(),
+                dielectric([0.0; 3], [0.5; 3], 0.35, 1.5).into(),
+            ],
         }
         .into(),
         _ => return None,

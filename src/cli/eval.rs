@@ -190,6 +190,35 @@ mod tests {
     }
 
     #[test]
+    fn a_sum_of_lobes_evaluates_and_its_terms_where_the_lobes_agree() {
+        let dir = tempfile::tempdir().unwrap();
+        let (inp, out) = (dir.path().join("dirs.csv"), dir.path().join("values.csv"));
+        std::fs::write(&inp, "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg\n30,0,30,180\n").unwrap();
+        let args = |term| Args {
+            material: "two-lobe-plastic".into(),
+            input: Some(inp.clone()),
+            out: Some(out.clone()),
+            term,
+        };
+        run(args(None)).unwrap();
+        let text = std::fs::read_to_string(&out).unwrap();
+        let row: Vec<f64> =
+            text.lines().nth(1).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+        let Material::Sum(sum) = Material::preset("two-lobe-plastic").unwrap() else { panic!() };
+        let p = Pose::new(30.0, 0.0, 30.0, 180.0);
+        let parts: Vec<[f64; 3]> = sum.lobes.iter().map(|l| l.eval(p.wi(), p.wo())).collect();
+        for c in 0..3 {
+            assert_eq!(row[4 + c], parts[0][c] + parts[1][c]);
+        }
+        run(args(Some(Term::G))).unwrap();
+        assert!(std::fs::read_to_string(&out)
+            .unwrap()
+            .starts_with("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,G\n"));
+        let e = run(args(Some(Term::D))).unwrap_err().to_string();
+        assert!(e.contains("lobes[0]") && e.contains("lobes[1]"), "{e}");
+    }
+
+    #[test]
     fn default_grid_is_the_documented_one() {
         let (header, rows) = default_grid();
         assert_eq!(header, DIRECTION_COLUMNS);

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use gonio::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
+use gonio::fit::{fit_with, run_geometry, run_scale_std_rel, FitOptions, ModelChoice};
 use gonio::store::RunStore;
 
 #[derive(Debug, clap::Args)]
@@ -13,14 +13,20 @@ use gonio::store::RunStore;
 Writes {\"material\": …, \"fit\": …}: the material (readable by --material of gonio eval and \
 gonio sim as it is) and the fit's statistics: model, reduced χ², samples used and left out, \
 every parameter with its standard error, the starts tried, BIC per model. ks is one grey value; \
-kd is per channel. auto takes the simplest of lambert, cook-torrance, cook-torrance-walter whose \
-BIC is within 2 of the lowest. Degenerate data (too few samples, all saturated, parameters the \
-samples do not determine) and fits that do not converge are errors, not reports.")]
+kd is per channel. The data are compared with what the rig measured: the patch forward model \
+(each pose's patch value, from the run's stored geometry: patch edge, light and camera \
+distances), or point values when the run stores no config (said on the output). Samples whose \
+patch effect exceeds their noise are counted and listed in fit.json (fit.patch.flagged). When \
+χ²_red exceeds 1 + 3·√(2/dof) the model does not describe the data: the errors are inflated by \
+√χ²_red and a warning is printed. auto takes the simplest of lambert, cook-torrance, \
+cook-torrance-walter, cook-torrance-2 (two lobes sharing n) whose BIC is within 2 of the lowest. \
+Degenerate data (too few samples, all saturated, parameters the samples do not determine) and \
+fits that do not converge are errors, not reports.")]
 pub struct Args {
     /// The run file (SQLite) to fit.
     #[arg(value_name = "RUN")]
     pub run: PathBuf,
-    /// lambert, cook-torrance, cook-torrance-walter or auto.
+    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-2 or auto.
     #[arg(long, default_value = "auto", value_name = "MODEL")]
     pub model: ModelChoice,
     /// Where to write the fit document.
@@ -31,8 +37,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let store = RunStore::open(&args.run)?;
     let samples = store.samples()?;
-    let scale = run_scale_std_rel(&store).map_err(anyhow::Error::msg)?;
-    let out = fit_calibrated(&samples, args.model, scale)
+    let scale_std_rel = run_scale_std_rel(&store).map_err(anyhow::Error::msg)?;
+    let geometry = run_geometry(&store).map_err(anyhow::Error::msg)?;
+    let out = fit_with(&samples, args.model, &FitOptions { scale_std_rel, geometry })
         .with_context(|| format!("fitting {}", args.run.display()))?;
     std::fs::write(&args.out, out.to_json())
         .with_context(|| format!("cannot write {}", args.out.display()))?;
@@ -51,8 +58,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None => println!("  {name:<10} {:.6} (at a bound)", p.value),
         }
     }
+    println!("  compared with {}", r.forward_model);
+    if let Some(p) = &r.patch {
+        let orders: Vec<String> = p.orders.iter().map(|(o, n)| format!("{o} {n}")).collect();
+        println!("  orders: {}", orders.join(", "));
+        if p.n_flagged > 0 {
+            let list: Vec<String> =
+                p.flagged.iter().take(10).map(|f| f.plan_index.to_string()).collect();
+            let more = if p.n_flagged > 10 { ", …" } else { "" };
+            println!(
+                "  {} samples with a patch effect beyond their noise (plan index {}{more}; all \
+                 in fit.patch.flagged)",
+                p.n_flagged,
+                list.join(", ")
+            );
+        }
+    }
     for (model, bic) in &r.bic {
         println!("  BIC {model:<22} {bic:.1}");
+    }
+    if let Some(w) = &r.warning {
+        eprintln!("warning: {w}");
     }
     Ok(())
 }

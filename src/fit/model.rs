@@ -1,9 +1,10 @@
-//! The fitted models and their parameterization: which `Material` each `FitModel` produces, the
-//! unbounded coordinates u the optimizer moves (bounds by transformation), the map back to
-//! physical values with its derivative (for standard errors), and the starting points.
+//! The fitted models and their parameterization: which `Material` each `FitModel` produces (one
+//! or two Cook–Torrance lobes), the unbounded coordinates u the optimizer moves (bounds by
+//! transformation), the map back to physical values with its derivative (for standard errors),
+//! and the starting points.
 //! Residuals and the optimizer are `problem`'s.
 
-use gonio_brdf::{CookTorrance, Diffuse, FresnelKind, Lambert, Material, Normalization};
+use gonio_brdf::{CookTorrance, Diffuse, FresnelKind, Lambert, Material, Normalization, Sum};
 use serde::{Deserialize, Serialize};
 
 /// Lower end of the fitted Beckmann m (the `Material` range is [1e-3, 1]).
@@ -26,12 +27,31 @@ pub enum FitModel {
     /// The same with the Walter normalization. Note f_classic(ks) = f_walter(4 ks): the two
     /// are one family, so they fit equally well and their BIC ties.
     CookTorranceWalter,
+    /// Two classic Cook–Torrance lobes over one diffuse term: kd per channel, (ks, m) and
+    /// (ks_2, m_2), one shared n (8 parameters). One n because the lobes are two roughness
+    /// scales of one interface (a coat's sharp reflection over a broad sheen): one dielectric,
+    /// one Fresnel — and two indices would hardly be determined by the data. The lobes are
+    /// reported sharper first (roughness < roughness_2). The fitted material is a `sum`.
+    CookTorrance2,
+}
+
+/// What a parameter is (its range and transform).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Kd,
+    Ks,
+    Roughness,
+    Ior,
 }
 
 impl FitModel {
-    /// The three models `auto` chooses among, simplest first.
-    pub const ALL: [FitModel; 3] =
-        [FitModel::Lambert, FitModel::CookTorrance, FitModel::CookTorranceWalter];
+    /// The models `auto` chooses among, simplest first.
+    pub const ALL: [FitModel; 4] = [
+        FitModel::Lambert,
+        FitModel::CookTorrance,
+        FitModel::CookTorranceWalter,
+        FitModel::CookTorrance2,
+    ];
 
     /// Name as on the command line and in fit.json.
     pub fn name(self) -> &'static str {
@@ -39,23 +59,50 @@ impl FitModel {
             FitModel::Lambert => "lambert",
             FitModel::CookTorrance => "cook-torrance",
             FitModel::CookTorranceWalter => "cook-torrance-walter",
+            FitModel::CookTorrance2 => "cook-torrance-2",
         }
     }
 
-    /// Number of fitted parameters.
-    pub fn n_params(self) -> usize {
+    /// Number of specular lobes.
+    pub fn lobes(self) -> usize {
         match self {
-            FitModel::Lambert => 3,
-            _ => 6,
+            FitModel::Lambert => 0,
+            FitModel::CookTorrance | FitModel::CookTorranceWalter => 1,
+            FitModel::CookTorrance2 => 2,
         }
     }
 
-    /// Parameter names in the order of the parameter vector.
+    /// Number of fitted parameters: kd (3), (ks, m) per lobe, and n when there is a lobe.
+    pub fn n_params(self) -> usize {
+        let l = self.lobes();
+        3 + 2 * l + usize::from(l > 0)
+    }
+
+    /// Parameter names in the order of the parameter vector: kd_r, kd_g, kd_b; then per lobe
+    /// j its ks at 3 + 2j and m at 4 + 2j; then ior at 3 + 2·lobes.
     pub fn param_names(self) -> &'static [&'static str] {
         match self {
             FitModel::Lambert => &["kd_r", "kd_g", "kd_b"],
+            FitModel::CookTorrance2 => {
+                &["kd_r", "kd_g", "kd_b", "ks", "roughness", "ks_2", "roughness_2", "ior"]
+            }
             _ => &["kd_r", "kd_g", "kd_b", "ks", "roughness", "ior"],
         }
+    }
+
+    /// The kind of parameter `i`.
+    pub fn kind(self, i: usize) -> Kind {
+        match i {
+            0..=2 => Kind::Kd,
+            _ if i == 3 + 2 * self.lobes() => Kind::Ior,
+            _ if (i - 3) % 2 == 0 => Kind::Ks,
+            _ => Kind::Roughness,
+        }
+    }
+
+    /// Index of the shared ior (models with a lobe).
+    pub fn ior_index(self) -> usize {
+        3 + 2 * self.lobes()
     }
 }
 
@@ -63,7 +110,10 @@ impl std::str::FromStr for FitModel {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         FitModel::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
-            format!("unknown model `{s}`; expected lambert, cook-torrance or cook-torrance-walter")
+            format!(
+                "unknown model `{s}`; expected lambert, cook-torrance, cook-torrance-walter or \
+                 cook-torrance-2"
+            )
         })
     }
 }
@@ -84,11 +134,11 @@ pub fn physical(model: FitModel, u: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let mut slope = Vec::with_capacity(u.len());
     for (i, &x) in u.iter().enumerate() {
         let s = logistic(x);
-        let (v, d) = match i {
-            0..=2 => (s, s * (1.0 - s)),
-            3 => (x.exp(), x.exp()),
-            4 => (M_MIN + (M_MAX - M_MIN) * s, (M_MAX - M_MIN) * s * (1.0 - s)),
-            _ => (IOR_MIN + (IOR_MAX - IOR_MIN) * s, (IOR_MAX - IOR_MIN) * s * (1.0 - s)),
+        let (v, d) = match model.kind(i) {
+            Kind::Kd => (s, s * (1.0 - s)),
+            Kind::Ks => (x.exp(), x.exp()),
+            Kind::Roughness => (M_MIN + (M_MAX - M_MIN) * s, (M_MAX - M_MIN) * s * (1.0 - s)),
+            Kind::Ior => (IOR_MIN + (IOR_MAX - IOR_MIN) * s, (IOR_MAX - IOR_MIN) * s * (1.0 - s)),
         };
         value.push(v);
         slope.push(d);
@@ -104,47 +154,66 @@ pub fn at_bound(model: FitModel, u: &[f64]) -> Vec<bool> {
     let (p, _) = physical(model, u);
     p.iter()
         .enumerate()
-        .map(|(i, &v)| match i {
-            0..=2 => !(1e-6..=1.0 - 1e-6).contains(&v),
-            3 => v < 1e-8,
-            4 => !(M_MIN + 1e-6..=M_MAX - 1e-6).contains(&v),
-            _ => !(IOR_MIN + 1e-6..=IOR_MAX - 1e-6).contains(&v),
+        .map(|(i, &v)| match model.kind(i) {
+            Kind::Kd => !(1e-6..=1.0 - 1e-6).contains(&v),
+            Kind::Ks => v < 1e-8,
+            Kind::Roughness => !(M_MIN + 1e-6..=M_MAX - 1e-6).contains(&v),
+            Kind::Ior => !(IOR_MIN + 1e-6..=IOR_MAX - 1e-6).contains(&v),
         })
         .collect()
 }
 
-/// The parameter vector u of physical values (clamped strictly inside their ranges).
+fn inside(p: f64) -> f64 {
+    p.clamp(1e-6, 1.0 - 1e-6)
+}
+
+/// The parameter vector u of physical values (clamped strictly inside their ranges); for
+/// Lambert only kd is used, for two lobes both get (ks, m) (see [`unbounded_lobes`]).
 pub fn unbounded(model: FitModel, kd: [f64; 3], ks: f64, m: f64, n: f64) -> Vec<f64> {
-    let inside = |p: f64| p.clamp(1e-6, 1.0 - 1e-6);
+    let lobes = vec![(ks, m); model.lobes()];
+    unbounded_lobes(kd, &lobes, n)
+}
+
+/// u of kd, one (ks, m) per lobe and a shared n (no n without lobes).
+pub fn unbounded_lobes(kd: [f64; 3], lobes: &[(f64, f64)], n: f64) -> Vec<f64> {
     let mut u: Vec<f64> = kd.iter().map(|&k| logit(inside(k))).collect();
-    if model != FitModel::Lambert {
+    for &(ks, m) in lobes {
         u.push(ks.max(1e-9).ln());
         u.push(logit(inside((m - M_MIN) / (M_MAX - M_MIN))));
+    }
+    if !lobes.is_empty() {
         u.push(logit(inside((n - IOR_MIN) / (IOR_MAX - IOR_MIN))));
     }
     u
+}
+
+/// Puts the lobes of a two-lobe u in order of roughness (sharper first): the model is the same
+/// under the swap, the report's names are not.
+pub fn order_lobes(model: FitModel, u: &mut [f64]) {
+    if model.lobes() == 2 && u[6] < u[4] {
+        u.swap(3, 5);
+        u.swap(4, 6);
+    }
 }
 
 /// The material of a parameter vector.
 pub fn material(model: FitModel, u: &[f64]) -> Material {
     let (p, _) = physical(model, u);
     let kd = [p[0], p[1], p[2]];
-    match model {
-        FitModel::Lambert => Lambert { kd }.into(),
-        FitModel::CookTorrance | FitModel::CookTorranceWalter => CookTorrance {
-            kd,
-            ks: [p[3]; 3],
-            roughness: p[4],
-            ior: p[5],
-            normalization: if model == FitModel::CookTorrance {
-                Normalization::Classic
-            } else {
-                Normalization::Walter
-            },
-            diffuse: Diffuse::Lambert,
-            fresnel: FresnelKind::Exact,
-        }
-        .into(),
+    if model == FitModel::Lambert {
+        return Lambert { kd }.into();
+    }
+    let n = p[model.ior_index()];
+    let mut lobes: Vec<Material> = (0..model.lobes())
+        .map(|j| {
+            let kd = if j == 0 { kd } else { [0.0; 3] };
+            CookTorrance { kd, ks: [p[3 + 2 * j]; 3], ..lobe(model, p[4 + 2 * j], n) }.into()
+        })
+        .collect();
+    if lobes.len() == 1 {
+        lobes.remove(0)
+    } else {
+        Sum { lobes }.into()
     }
 }
 

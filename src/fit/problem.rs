@@ -1,6 +1,8 @@
-//! The least-squares problem: which samples take part (`Observations`), the weighted log-type
-//! residual, and the `levenberg_marquardt::LeastSquaresProblem` over the unbounded parameters
-//! with a semi-analytic Jacobian. Parameterization is `model`'s; statistics `report`'s.
+//! The least-squares problem: which samples take part (`Observations`, each σ from
+//! [`sample_sigma`]), the model's predicted value (the point value, or the patch forward
+//! model's nodes when the geometry is known: `fit::patch`), the weighted log-type residual,
+//! and the `levenberg_marquardt::LeastSquaresProblem` over the unbounded parameters with a
+//! semi-analytic Jacobian. Parameterization is `model`'s; statistics `report`'s.
 
 use glam::DVec3;
 use gonio_brdf::Brdf;
@@ -9,7 +11,14 @@ use nalgebra::{storage::Owned, DMatrix, DVector, Dyn};
 use serde::{Deserialize, Serialize};
 
 use super::model::{self, FitModel};
+use super::patch::PatchNodes;
 use crate::sample::{flags, Sample};
+
+/// The standard error a sample is weighted by, per channel, 1/sr: its independent noise
+/// (`Sample::std`). The one place the fit takes σ from.
+pub fn sample_sigma(s: &Sample) -> [f64; 3] {
+    s.std
+}
 
 /// Above this signal-to-noise ratio (f/σ) a channel's residual is the log-type one; at or below
 /// it, the plain Gaussian one (see [`residual`]).
@@ -47,6 +56,10 @@ pub struct Observations {
     pub excluded: Excluded,
     /// Samples offered (used + excluded).
     pub offered: usize,
+    /// Plan index of each observation (for the report's lists).
+    pub plan_index: Vec<u32>,
+    /// The patch forward model's nodes per observation; `None`: point values.
+    pub patch: Option<PatchNodes>,
 }
 
 impl Observations {
@@ -70,9 +83,10 @@ impl Observations {
                 continue;
             }
             let (wi, wo) = (s.measured.wi(), s.measured.wo());
+            let sigma = sample_sigma(s);
             let ok = s.measured.is_finite()
                 && s.brdf.iter().all(|v| v.is_finite())
-                && s.std.iter().all(|v| v.is_finite() && *v > 0.0)
+                && sigma.iter().all(|v| v.is_finite() && *v > 0.0)
                 && wi.z > gonio_brdf::HORIZON_COS
                 && wo.z > gonio_brdf::HORIZON_COS;
             if !ok {
@@ -82,9 +96,17 @@ impl Observations {
             o.wi.push(wi);
             o.wo.push(wo);
             o.f.push(s.brdf);
-            o.sigma.push(s.std);
+            o.sigma.push(sigma);
+            o.plan_index.push(s.plan_index);
         }
         o
+    }
+
+    /// The geometric factor M[1] of observation `i` (1 for point values): what the diffuse
+    /// term kd/π is multiplied by.
+    #[inline]
+    pub fn gamma(&self, i: usize) -> f64 {
+        self.patch.as_ref().map_or(1.0, |p| p.gamma[i])
     }
 
     pub fn len(&self) -> usize {
@@ -139,17 +161,30 @@ impl Observations {
 #[inline]
 pub fn residual(fm: f64, f: f64, sigma: f64) -> f64 {
     if f > LOG_SNR * sigma {
-        let (a, y) = (fm + sigma, f + sigma);
+        let (a, y) = (model_offset(fm, sigma), f + sigma);
         (a / y).ln() * (a * y).sqrt() / sigma
     } else {
         (fm - f) / sigma
     }
 }
 
+/// fm + σ, held at MIN_OFFSET·σ from below. A BRDF is ≥ 0, but the patch model's predicted
+/// value may dip below 0 for a trial lobe (the centre estimator's weights are negative at the
+/// patch corners); the logarithm then stays finite. No effect for fm ≥ −σ/2.
+#[inline]
+fn model_offset(fm: f64, sigma: f64) -> f64 {
+    (fm + sigma).max(MIN_OFFSET * sigma)
+}
+
+const MIN_OFFSET: f64 = 0.5;
+
 /// d r / d fm of [`residual`] (analytic).
 #[inline]
 pub fn residual_slope(fm: f64, f: f64, sigma: f64) -> f64 {
     if f > LOG_SNR * sigma {
+        if fm + sigma < MIN_OFFSET * sigma {
+            return 0.0;
+        }
         let (a, y) = (fm + sigma, f + sigma);
         (y / a).sqrt() * (1.0 + 0.5 * (a / y).ln()) / sigma
     } else {
@@ -158,22 +193,62 @@ pub fn residual_slope(fm: f64, f: f64, sigma: f64) -> f64 {
 }
 
 /// The specular lobe S (1/sr, with F; Ks = 1) at every observation, for the microfacet models:
-/// the model is f_c = kd_c/π + ks·S (every observation is above the horizon).
+/// the model is f_c = kd_c/π·γ + Σ_j ks_j·S_j (every observation is above the horizon). With
+/// the patch model, S is the lobe's measured value Σ_q w_q S(node q).
 fn lobe_values(obs: &Observations, model: FitModel, roughness: f64, ior: f64) -> Vec<f64> {
     let lobe = model::lobe(model, roughness, ior);
-    let mut v = vec![[0.0; 3]; obs.len()];
-    lobe.eval_batch(&obs.wi, &obs.wo, &mut v);
-    v.iter().map(|x| x[0]).collect()
+    match &obs.patch {
+        None => {
+            let mut v = vec![[0.0; 3]; obs.len()];
+            lobe.eval_batch(&obs.wi, &obs.wo, &mut v);
+            v.iter().map(|x| x[0]).collect()
+        }
+        Some(p) => p.apply(&lobe),
+    }
 }
 
-/// Model values f per observation and channel for parameters `u`.
-fn model_values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64; 3]> {
-    let diffuse = [p[0], p[1], p[2]].map(|kd| kd * std::f64::consts::FRAC_1_PI);
-    if model == FitModel::Lambert {
-        return vec![diffuse; obs.len()];
+/// Per lobe j: S_j at every observation, and when `derivatives`, dS_j/dm_j and dS_j/dn by
+/// central differences (relative step 1e-6).
+struct Lobes {
+    s: Vec<Vec<f64>>,
+    ds_dm: Vec<Vec<f64>>,
+    ds_dn: Vec<Vec<f64>>,
+}
+
+fn lobes(obs: &Observations, model: FitModel, p: &[f64], derivatives: bool) -> Lobes {
+    let n = p.get(model.ior_index()).copied().unwrap_or(1.5);
+    let mut out = Lobes { s: Vec::new(), ds_dm: Vec::new(), ds_dn: Vec::new() };
+    let diff = |m: f64, n: f64, hm: f64, hn: f64| {
+        let (a, b) =
+            (lobe_values(obs, model, m + hm, n + hn), lobe_values(obs, model, m - hm, n - hn));
+        let h = 2.0 * (hm + hn);
+        a.iter().zip(&b).map(|(x, y)| (x - y) / h).collect::<Vec<f64>>()
+    };
+    for j in 0..model.lobes() {
+        let m = p[4 + 2 * j];
+        out.s.push(lobe_values(obs, model, m, n));
+        if derivatives {
+            out.ds_dm.push(diff(m, n, 1e-6 * m, 0.0));
+            out.ds_dn.push(diff(m, n, 0.0, 1e-6 * n));
+        }
     }
-    let s = lobe_values(obs, model, p[4], p[5]);
-    s.iter().map(|&s| [0, 1, 2].map(|c| diffuse[c] + p[3] * s)).collect()
+    out
+}
+
+/// Model values from the diffuse level and the lobes.
+fn values_of(obs: &Observations, model: FitModel, p: &[f64], l: &Lobes) -> Vec<[f64; 3]> {
+    (0..obs.len())
+        .map(|i| {
+            let g = obs.gamma(i) * std::f64::consts::FRAC_1_PI;
+            let spec: f64 = (0..model.lobes()).map(|j| p[3 + 2 * j] * l.s[j][i]).sum();
+            [0, 1, 2].map(|c| p[c] * g + spec)
+        })
+        .collect()
+}
+
+/// Model values f per observation and channel for physical parameters `p`.
+pub fn model_values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64; 3]> {
+    values_of(obs, model, p, &lobes(obs, model, p, false))
 }
 
 /// The residual vector (3 per sample, channel-major within a sample) of parameters `u`.
@@ -190,32 +265,30 @@ pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64>
 }
 
 /// Jacobian of [`residuals`] with respect to u: analytic in kd and ks (the model is linear in
-/// them) and through the residual and the transforms; the lobe's derivatives in m and n by
+/// them) and through the residual and the transforms; the lobes' derivatives in m and n by
 /// central differences (relative step 1e-6).
 pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> {
     let (p, slope) = model::physical(model, u);
-    let values = model_values(obs, model, &p);
+    let l = lobes(obs, model, &p, true);
+    let values = values_of(obs, model, &p, &l);
     let k = u.len();
+    let ni = model.ior_index();
     let mut j = DMatrix::zeros(3 * obs.len(), k);
-    let lobe = (model != FitModel::Lambert).then(|| {
-        let d = |m: f64, n: f64, hm: f64, hn: f64| {
-            let (a, b) =
-                (lobe_values(obs, model, m + hm, n + hn), lobe_values(obs, model, m - hm, n - hn));
-            let h = 2.0 * (hm + hn);
-            a.iter().zip(&b).map(|(x, y)| (x - y) / h).collect::<Vec<f64>>()
-        };
-        let (m, n) = (p[4], p[5]);
-        (lobe_values(obs, model, m, n), d(m, n, 1e-6 * m, 0.0), d(m, n, 0.0, 1e-6 * n))
-    });
-    for i in 0..obs.len() {
+    for (i, fm) in values.iter().enumerate() {
+        let gamma = obs.gamma(i) * std::f64::consts::FRAC_1_PI;
         for c in 0..3 {
             let row = 3 * i + c;
-            let g = residual_slope(values[i][c], obs.f[i][c], obs.sigma[i][c]);
-            j[(row, c)] = g * std::f64::consts::FRAC_1_PI * slope[c];
-            if let Some((s, ds_dm, ds_dn)) = &lobe {
-                j[(row, 3)] = g * s[i] * slope[3];
-                j[(row, 4)] = g * p[3] * ds_dm[i] * slope[4];
-                j[(row, 5)] = g * p[3] * ds_dn[i] * slope[5];
+            let g = residual_slope(fm[c], obs.f[i][c], obs.sigma[i][c]);
+            j[(row, c)] = g * gamma * slope[c];
+            let mut dn = 0.0;
+            for lobe in 0..model.lobes() {
+                let (ks, m) = (3 + 2 * lobe, 4 + 2 * lobe);
+                j[(row, ks)] = g * l.s[lobe][i] * slope[ks];
+                j[(row, m)] = g * p[ks] * l.ds_dm[lobe][i] * slope[m];
+                dn += p[ks] * l.ds_dn[lobe][i];
+            }
+            if model.lobes() > 0 {
+                j[(row, ni)] = g * dn * slope[ni];
             }
         }
     }
@@ -258,26 +331,49 @@ mod tests {
     use super::*;
     use crate::fit::synthetic::{noisy_samples, rig_poses};
 
+    fn check_jacobian(obs: &Observations, models: &[FitModel]) {
+        for &model in models {
+            let mut u = model::unbounded(model, [0.4, 0.1, 0.05], 0.3, 0.25, 1.6);
+            if model.lobes() == 2 {
+                u[6] += 1.0; // two different roughnesses
+            }
+            let j = jacobian(obs, model, &u);
+            for k in 0..u.len() {
+                let h = 1e-6 * (1.0 + u[k].abs());
+                let (mut a, mut b) = (u.clone(), u.clone());
+                a[k] += h;
+                b[k] -= h;
+                let col = (residuals(obs, model, &a) - residuals(obs, model, &b)) / (2.0 * h);
+                let scale = col.amax().max(1e-12);
+                let err = (j.column(k) - &col).amax();
+                assert!(err <= 1e-6 * scale, "{model:?} column {k}: error {err:e} of {scale:e}");
+            }
+        }
+    }
+
     /// The analytic/semi-analytic Jacobian against central differences of the residuals.
     #[test]
     fn jacobian_matches_finite_differences() {
         let truth = gonio_brdf::Material::preset("red-plastic").unwrap();
         let obs =
             Observations::from_samples(&noisy_samples(&truth, &rig_poses(200, 1), 0.02, 1e-3, 2));
-        for model in FitModel::ALL {
-            let u = model::unbounded(model, [0.4, 0.1, 0.05], 0.3, 0.25, 1.6);
-            let u = &u[..model.n_params()];
-            let j = jacobian(&obs, model, u);
-            for k in 0..u.len() {
-                let h = 1e-6 * (1.0 + u[k].abs());
-                let (mut a, mut b) = (u.to_vec(), u.to_vec());
-                a[k] += h;
-                b[k] -= h;
-                let col = (residuals(&obs, model, &a) - residuals(&obs, model, &b)) / (2.0 * h);
-                let scale = col.amax().max(1e-12);
-                let err = (j.column(k) - &col).amax();
-                assert!(err <= 1e-6 * scale, "{model:?} column {k}: error {err:e} of {scale:e}");
-            }
-        }
+        check_jacobian(&obs, &FitModel::ALL);
+    }
+
+    /// The same through the patch forward model's nodes (sharp lobe: some poses at Gauss
+    /// orders), where the diffuse term carries the geometric factor.
+    #[test]
+    fn jacobian_matches_finite_differences_through_the_patch_model() {
+        let truth = gonio_brdf::Material::preset("glossy-black").unwrap();
+        let geometry =
+            gonio_brdf::PatchGeometry::new(20.0, 500.0, 400.0, gonio_brdf::PatchWeight::Mean)
+                .unwrap();
+        let mut obs =
+            Observations::from_samples(&noisy_samples(&truth, &rig_poses(150, 3), 3e-3, 2e-4, 4));
+        let (nodes, _) = super::super::patch::PatchNodes::chosen(&geometry, &obs, &truth);
+        assert!(nodes.orders.iter().any(|o| *o != gonio_brdf::Order::Point), "{nodes:?}");
+        assert!(nodes.gamma.iter().any(|g| (g - 1.0).abs() > 1e-6));
+        obs.patch = Some(nodes);
+        check_jacobian(&obs, &FitModel::ALL);
     }
 }

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
+use super::patch::PatchReport;
 use super::problem::Excluded;
 
 /// One fitted parameter: value and standard error (same units; kd, ks, m, n dimensionless).
@@ -83,10 +84,30 @@ pub struct FitReport {
     pub n_residuals: usize,
     /// Samples left out, by reason.
     pub excluded: Excluded,
-    /// Fitted parameters by name (kd_r, kd_g, kd_b, and for Cook–Torrance ks, roughness, ior).
-    /// Statistical standard errors: covariance (JᵀJ)⁻¹·χ²_red in the unbounded coordinates,
-    /// mapped to the physical ones by the transform's derivative (delta method). Calibration
-    /// standard errors: see `calibration_scale_std_rel`.
+    /// The spread χ²_red is expected to have when the model is the truth and σ is right:
+    /// √(2/dof).
+    #[serde(default)]
+    pub chi2_reduced_sd: f64,
+    /// √χ²_red when χ²_red exceeds 1 + 3·`chi2_reduced_sd` (the model does not describe the
+    /// data; see [`inflation`]): the statistical errors are multiplied by it. Absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error_inflation: Option<f64>,
+    /// Said to the user when the model does not describe the data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
+    /// What the data were compared with: the patch forward model (geometry from the run), or
+    /// point values, in words.
+    #[serde(default)]
+    pub forward_model: String,
+    /// The patch forward model's orders and the samples whose patch effect exceeds their
+    /// noise; absent for point values.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patch: Option<PatchReport>,
+    /// Fitted parameters by name (kd_r, kd_g, kd_b, and for Cook–Torrance ks, roughness, ior;
+    /// for two lobes also ks_2, roughness_2). Statistical standard errors: covariance (JᵀJ)⁻¹
+    /// in the unbounded coordinates (σ known), times χ²_red when [`inflation`] says so, mapped
+    /// to the physical ones by the transform's derivative (delta method). Calibration standard
+    /// errors: see `calibration_scale_std_rel`.
     pub params: BTreeMap<String, ParamEstimate>,
     /// The calibration's relative scale error per channel (R, G, B) the fit was given: every
     /// value of channel c is off by one common factor (1 + ε_c), ε_c of this standard
@@ -127,13 +148,14 @@ pub struct Unidentified {
 /// (logistic: 0.007…0.993).
 pub const MAX_STD_U: f64 = 5.0;
 
-/// Parameter covariance in u from the Jacobian at the optimum: (JᵀJ)⁻¹·χ²_red. Checks
+/// Parameter covariance in u from the Jacobian at the optimum: (JᵀJ)⁻¹·`variance_factor`
+/// (1, or χ²_red when the errors are inflated). Checks
 /// identifiability first: a zero column (the residuals ignore the parameter), a correlation
 /// matrix with condition number above 1e12 (parameters that trade off exactly), or an unscaled
 /// standard error above [`MAX_STD_U`].
 pub fn covariance(
     j: &DMatrix<f64>,
-    chi2_red: f64,
+    variance_factor: f64,
     names: &[&str],
 ) -> Result<DMatrix<f64>, Unidentified> {
     let jtj = j.transpose() * j;
@@ -176,8 +198,8 @@ pub fn covariance(
         });
     };
     let info_inv = DMatrix::from_fn(n, n, |a, b| inv[(a, b)] / (d[a] * d[b]));
-    // Identifiability is a property of the design (JᵀJ), not of the misfit: judged before the
-    // χ²_red scaling, so a poor but determined fit (Lambert on a glossy sample) still reports.
+    // Identifiability is a property of the design (JᵀJ), not of the misfit: judged before any
+    // inflation, so a poor but determined fit (Lambert on a glossy sample) still reports.
     let wide: Vec<String> = (0..n)
         .filter(|&i| {
             let s = info_inv[(i, i)].sqrt();
@@ -191,7 +213,33 @@ pub fn covariance(
             why: "their standard errors span their whole ranges".into(),
         });
     }
-    Ok(info_inv * chi2_red)
+    Ok(info_inv * variance_factor)
+}
+
+/// How many expected standard deviations χ²_red may exceed 1 before the model is said not to
+/// describe the data.
+pub const MISFIT_SDS: f64 = 3.0;
+
+/// √(2/ν): the standard deviation of χ²_red with ν degrees of freedom (χ²_ν/ν has variance
+/// 2/ν) when the model is right and the σ are.
+pub fn chi2_reduced_sd(dof: usize) -> f64 {
+    (2.0 / dof.max(1) as f64).sqrt()
+}
+
+/// The error inflation √χ²_red when χ²_red > 1 + [`MISFIT_SDS`]·√(2/ν) (a 3-sd rule: a right
+/// model exceeds it with probability ≈ 0.1 % for large ν); `None` within the spread. Below
+/// 1 the errors are kept, never deflated (the σ of the samples are then conservative).
+pub fn inflation(chi2_red: f64, dof: usize) -> Option<f64> {
+    (chi2_red > 1.0 + MISFIT_SDS * chi2_reduced_sd(dof)).then(|| chi2_red.sqrt())
+}
+
+/// The warning that goes with an inflation.
+pub fn misfit_warning(chi2_red: f64, dof: usize, factor: f64) -> String {
+    format!(
+        "the model does not describe the data: χ²_red = {chi2_red:.2} ± {:.2}; errors inflated \
+         by {factor:.2}",
+        chi2_reduced_sd(dof)
+    )
 }
 
 /// BIC of a Gaussian fit with known σ: χ² + k·ln(n) (−2 ln L up to a constant).

@@ -1,8 +1,9 @@
 //! Synthetic samples of a known material with Gaussian noise of known σ, at rig-like angles —
-//! the independent truth for the fitter's tests and benchmarks. Not the rig simulator (that
-//! renders camera frames, `gonio_sim`); no optics, no flags, no exposure.
+//! the independent truth for the fitter's tests and benchmarks: point values, or what a rig of
+//! a given patch geometry measures (the patch forward model, evaluated well below the noise).
+//! Not the rig simulator (that renders camera frames, `gonio_sim`); no flags, no exposure.
 
-use gonio_brdf::{Brdf, Material};
+use gonio_brdf::{Brdf, Material, PatchGeometry};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -41,6 +42,35 @@ pub fn noisy_samples(
     floor: f64,
     seed: u64,
 ) -> Vec<Sample> {
+    samples_of(poses, |p| material.eval(p.wi(), p.wo()), rel, floor, seed)
+}
+
+/// As [`noisy_samples`], but each value is what a rig of `geometry` measures: the patch
+/// forward model M[f] of `material` at the pose, evaluated at the order whose error is below
+/// 1 % of σ (`PatchGeometry::choose`), with σ = rel·M + floor.
+pub fn patch_samples(
+    material: &Material,
+    poses: &[Pose],
+    geometry: &PatchGeometry,
+    rel: f64,
+    floor: f64,
+    seed: u64,
+) -> Vec<Sample> {
+    let truth = |p: &Pose| {
+        let (wi, wo) = (p.wi(), p.wo());
+        let tol = material.eval(wi, wo).map(|f| 0.01 * (rel * f + floor));
+        geometry.choose(material, wi, wo, tol).value
+    };
+    samples_of(poses, truth, rel, floor, seed)
+}
+
+fn samples_of(
+    poses: &[Pose],
+    truth: impl Fn(&Pose) -> [f64; 3],
+    rel: f64,
+    floor: f64,
+    seed: u64,
+) -> Vec<Sample> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut gauss = move || {
         // Box–Muller; 1 − u keeps the logarithm's argument in (0, 1].
@@ -51,7 +81,7 @@ pub fn noisy_samples(
         .iter()
         .enumerate()
         .map(|(i, p)| {
-            let f = material.eval(p.wi(), p.wo());
+            let f = truth(p);
             let std = f.map(|v| rel * v + floor);
             let brdf = [0, 1, 2].map(|c| f[c] + std[c] * gauss());
             Sample {

@@ -16,6 +16,7 @@ pub fn model_for(truth: &Material) -> ModelChoice {
             FitModel::CookTorranceWalter
         }
         Material::CookTorrance(_) | Material::Conductor(_) => FitModel::CookTorrance,
+        Material::Sum(_) => FitModel::CookTorrance2,
     })
 }
 
@@ -23,7 +24,7 @@ pub fn model_for(truth: &Material) -> ModelChoice {
 pub fn with_roughness(truth: &Material, roughness: f64) -> Option<Material> {
     let mut m = truth.clone();
     match &mut m {
-        Material::Lambert(_) => return None,
+        Material::Lambert(_) | Material::Sum(_) => return None,
         Material::CookTorrance(c) => c.roughness = roughness,
         Material::Conductor(c) => c.roughness = roughness,
     }
@@ -98,6 +99,8 @@ pub fn param_errors(fitted: &Material, truth: &Material) -> ParamErrors {
         (M::Lambert(_), M::Conductor(_)) | (M::Conductor(_), M::Lambert(_)) => {
             ParamErrors::default()
         }
+        // A sum of lobes has no one (ks, m) to compare.
+        (M::Sum(_), _) | (_, M::Sum(_)) => ParamErrors::default(),
     }
 }
 

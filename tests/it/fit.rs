@@ -11,7 +11,8 @@ use gonio::pose::Pose;
 use gonio::sample::flags;
 use gonio_brdf::{CookTorrance, Diffuse, FresnelKind, Material, Normalization};
 
-fn truth_params(m: &Material) -> Vec<(&'static str, f64)> {
+/// (name, value) of the parameters a fit of `m` should recover (also `fit_coverage`'s).
+pub(crate) fn truth_params(m: &Material) -> Vec<(&'static str, f64)> {
     match m {
         Material::Lambert(l) => vec![("kd_r", l.kd[0]), ("kd_g", l.kd[1]), ("kd_b", l.kd[2])],
         Material::CookTorrance(c) => vec![
@@ -22,6 +23,22 @@ fn truth_params(m: &Material) -> Vec<(&'static str, f64)> {
             ("roughness", c.roughness),
             ("ior", c.ior),
         ],
+        Material::Sum(s) => {
+            let (Material::CookTorrance(a), Material::CookTorrance(b)) = (&s.lobes[0], &s.lobes[1])
+            else {
+                panic!("two Cook–Torrance lobes: {s:?}")
+            };
+            vec![
+                ("kd_r", a.kd[0]),
+                ("kd_g", a.kd[1]),
+                ("kd_b", a.kd[2]),
+                ("ks", a.ks[0]),
+                ("roughness", a.roughness),
+                ("ks_2", b.ks[0]),
+                ("roughness_2", b.roughness),
+                ("ior", a.ior),
+            ]
+        }
         Material::Conductor(_) => unreachable!("not fitted"),
     }
 }
@@ -106,7 +123,10 @@ fn auto_picks_lambert_for_white_reference_and_cook_torrance_for_red_plastic() {
     let red = noisy_samples(&red_plastic(), &poses, 0.02, 1e-3, 9);
     let out = fit(&red, ModelChoice::Auto).unwrap();
     assert_eq!(out.report.model, "cook-torrance", "{:?}", out.report.bic);
-    assert!(out.report.rejected.is_empty(), "{:?}", out.report.rejected);
+    // Two lobes are tried too; on a one-lobe truth the data do not determine a second lobe.
+    for (model, why) in &out.report.rejected {
+        assert!(model == "cook-torrance-2" && why.contains("second lobe"), "{model}: {why}");
+    }
     let bic = &out.report.bic;
     assert!(bic["lambert"] > bic["cook-torrance"] + 100.0, "{bic:?}");
     assert!(out.report.at_bound.is_empty());

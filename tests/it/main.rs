@@ -20,6 +20,7 @@ mod daemon_load;
 mod daemon_restart;
 mod export;
 mod fit;
+mod fit_coverage;
 mod fit_roundtrip;
 mod hardware_path;
 mod kinematics;

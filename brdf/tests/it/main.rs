@@ -6,5 +6,7 @@ mod coords;
 mod material;
 mod merl;
 mod oracles;
+mod patch;
 mod stability;
+mod sum;
 mod terms;
