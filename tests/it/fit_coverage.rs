@@ -200,3 +200,88 @@ fn a_one_lobe_fit_of_two_lobes_says_so_and_its_sigmas_still_cover_the_data() {
     eprintln!("share of the table within 3σ of the fit: {inflated:.3} inflated, {plain:.3} not");
     assert!(inflated >= 0.9 && plain < 0.5, "{inflated} {plain}");
 }
+
+/// A capture of `material` (a preset or a file) on the default rig (20 mm patch) with the
+/// simulator's seed `seed`; the run's samples and what `gonio fit` takes from the run file:
+/// its geometry and calibration scale error.
+async fn captured(material: &str, seed: u64) -> (Vec<gonio::sample::Sample>, FitOptions) {
+    use gonio::engine::{capture, CaptureJob, JobControl};
+    use gonio::plan::{GridSpec, Planner, StrategySpec};
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = gonio::config::RigConfig::default_rig();
+    config.sim.material = material.into();
+    config.sim.seed = seed;
+    let spec = StrategySpec::Grid(GridSpec {
+        theta_i_step_deg: 10.0,
+        theta_o_step_deg: 10.0,
+        phi_d_step_deg: 45.0,
+        in_plane: false,
+        theta_max_deg: Some(75.0),
+    });
+    let plan = Planner::new(&config).plan(&spec).unwrap();
+    let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
+    let job = CaptureJob {
+        plan,
+        out: dir.path().join("run.gonio"),
+        label: material.into(),
+        resume: false,
+    };
+    let (tx, _rx) = tokio::sync::broadcast::channel(16);
+    let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
+    assert_eq!(summary.outcome, "completed");
+    let store = gonio::store::RunStore::open(&job.out).unwrap();
+    let options = FitOptions {
+        scale_std_rel: gonio::fit::run_scale_std_rel(&store).unwrap(),
+        geometry: gonio::fit::run_geometry(&store).unwrap(),
+    };
+    assert!(options.geometry.is_some() && options.scale_std_rel.is_some());
+    (store.samples().unwrap(), options)
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_capture_with_the_default_20_mm_patch_is_fitted_within_3_sigma() {
+    let red = Material::preset("red-plastic").unwrap();
+    let mut bad = Vec::new();
+    for seed in [1, 2] {
+        let (samples, options) = captured("red-plastic", seed).await;
+        let model = ModelChoice::Fixed(FitModel::CookTorrance);
+        let out = fit_with(&samples, model, &options).unwrap();
+        let point = fit_with(&samples, model, &FitOptions { geometry: None, ..options }).unwrap();
+        let (z, at) = worst_z(&out, &red);
+        let (zp, atp) = worst_z(&point, &red);
+        let r = &out.report;
+        let patch = r.patch.as_ref().unwrap();
+        eprintln!(
+            "red-plastic seed {seed}: {} samples, χ²_red {:.3} ± {:.3}, worst z {z:+.2} ({at}), \
+             orders {:?}, {} flagged; point values: χ²_red {:.3}, worst z {zp:+.2} ({atp})",
+            r.n_samples,
+            r.chi2_reduced,
+            r.chi2_reduced_sd,
+            patch.orders,
+            patch.n_flagged,
+            point.report.chi2_reduced
+        );
+        if z.abs() > 3.0 {
+            bad.push(format!("seed {seed}: {at} (z {z:.2})"));
+        }
+    }
+    assert!(bad.is_empty(), "{bad:?}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_captured_two_lobe_sample_is_told_apart_from_one_lobe() {
+    let (samples, options) = captured("two-lobe-plastic", 3).await;
+    let one = fit_with(&samples, ModelChoice::Fixed(FitModel::CookTorrance), &options).unwrap();
+    let warning = one.report.warning.clone().unwrap_or_default();
+    eprintln!("one lobe: χ²_red {:.2}: {warning}", one.report.chi2_reduced);
+    assert!(warning.contains("does not describe the data"), "{:?}", one.report);
+    let auto = fit_with(&samples, ModelChoice::Auto, &options).unwrap();
+    let two = Material::preset("two-lobe-plastic").unwrap();
+    let (z, at) = worst_z(&auto, &two);
+    eprintln!(
+        "auto: {} χ²_red {:.3} ± {:.3}, worst z {z:+.2} ({at}); BIC {:?}",
+        auto.report.model, auto.report.chi2_reduced, auto.report.chi2_reduced_sd, auto.report.bic
+    );
+    assert_eq!(auto.report.model, "cook-torrance-2", "{:?}", auto.report.rejected);
+    assert!(z.abs() <= 3.0, "{at}");
+}

@@ -85,7 +85,10 @@ async fn red_plastic_fit_recovers_the_material_within_5_percent() {
 /// fit then comes out biased in the specular parameters, by 1–3σ and always the same way: over
 /// seeds 1–10 with 20 mm, ks z = −0.4…−2.8, roughness −0.3…−3.5 (seed 8 fails), ior
 /// +0.6…+2.5. At 5 mm that bias is 3–4× smaller, and the same seeds give |z| ≤ 2.7 with no
-/// consistent sign in ks, m or n. The 5 % test above keeps the default patch.
+/// consistent sign in ks, m or n. The 5 % test above keeps the default patch. These fits use
+/// point values (`fit_calibrated`); with the run's geometry, `gonio fit` compares the data
+/// with the patch forward model instead, and the default 20 mm patch needs no special case
+/// (`fit_coverage::a_capture_with_the_default_20_mm_patch_is_fitted_within_3_sigma`).
 const ROUND_TRIP_PATCH_MM: f64 = 5.0;
 
 /// Every parameter within 3 reported σ of the truth. The σ has two parts, both printed:
