@@ -46,6 +46,17 @@ impl PatchWeight {
         }
     }
 
+    /// κ in the cheap bound |M − point| ≲ κ·|Λ| of [`PatchGeometry::choose`] (Λ the
+    /// five-point Laplacian at the patch edges): the mean's value differs from the point value
+    /// by Λ/6 for a quadratic f; the centre value not at all, and for a quartic by 0.043·Λ
+    /// (P[u⁴] = −3/35, Λ[u⁴] = 2), so 0.05.
+    pub fn point_bound_factor(self) -> f64 {
+        match self {
+            PatchWeight::Centre => 0.05,
+            PatchWeight::Mean => 1.0 / 6.0,
+        }
+    }
+
     /// μ₂ = ∫∫ c u² du dv / 4 (the same in v): 0 for the centre value, 1/3 for the mean.
     pub fn second_moment(self) -> f64 {
         match self {
@@ -267,11 +278,14 @@ impl PatchGeometry {
     /// The cheap curvature estimate first: the BRDF's five-point Laplacian at the patch edges,
     /// Λ = Σ_edges f − 4 f(centre) (5 evaluations, the centre's being the point value). For a
     /// quadratic f the mean estimator's value differs from the point value by Λ/6, the centre
-    /// estimator's by 0 (and by ≤ 0.05·Λ for a quartic); so where |Λ|/6 ≤ tol the point value
-    /// is kept. Elsewhere the point value is not (it may agree with a low order by chance: a
-    /// lobe narrower than the patch falls between the nodes) and the orders are compared
-    /// cheapest first — curvature (mean estimator only), Gauss 3, 5, 8, 12 — the first that
-    /// agrees with the next to within tol taken; if none does, Gauss 12, marked unresolved.
+    /// estimator's by 0 (and by ≤ 0.05·Λ for a quartic); so where κ·|Λ| ≤ tol
+    /// ([`PatchWeight::point_bound_factor`]) the point value is kept at once. Elsewhere the
+    /// orders are compared cheapest first — curvature (mean estimator only), Gauss 3, 5, 8,
+    /// 12 — until one agrees with the next to within tol; that one is trusted, and the cheapest
+    /// value tried that agrees with it (the point value included: the bound is conservative)
+    /// is taken. The point value is never taken on its own agreement with Gauss 3 (a lobe
+    /// narrower than the patch can fall between the nodes). If no order agrees with the next,
+    /// Gauss 12, marked unresolved.
     pub fn choose(&self, brdf: &dyn Brdf, wi: DVec3, wo: DVec3, tol: [f64; 3]) -> Choice {
         let point = brdf.eval(wi, wo);
         let mut lap = point.map(|f| -4.0 * f);
@@ -282,7 +296,8 @@ impl PatchGeometry {
                 lap[c] += f[c];
             }
         }
-        let bound = lap.map(|l| l.abs() / 6.0);
+        let kappa = self.weight.point_bound_factor();
+        let bound = lap.map(|l| kappa * l.abs());
         let gamma = self.geometric_factor(wi);
         let point_value = point.map(|f| f * gamma);
         if (0..3).all(|c| bound[c] <= tol[c]) {
@@ -299,18 +314,28 @@ impl PatchGeometry {
             candidates.push(Order::Curvature);
         }
         candidates.extend(GAUSS_ORDERS.iter().map(|&k| Order::Gauss(k)));
-        let first = candidates[0];
-        let mut prev = (first, self.measured(brdf, wi, wo, first));
+        // Computed so far, cheapest first: the point value, then each order tried.
+        let mut tried = vec![(Order::Point, point_value)];
         let mut error = bound;
-        for next in candidates.into_iter().skip(1) {
+        for next in candidates {
             let v = self.measured(brdf, wi, wo, next);
-            error = std::array::from_fn(|c| (prev.1[c] - v[c]).abs());
-            if (0..3).all(|c| error[c] <= tol[c]) {
-                return Choice { order: prev.0, value: prev.1, point, error, unresolved: false };
+            let prev = tried[tried.len() - 1];
+            if tried.len() > 1 {
+                error = std::array::from_fn(|c| (prev.1[c] - v[c]).abs());
+                if (0..3).all(|c| error[c] <= tol[c]) {
+                    // `prev` is trusted (it agrees with a finer order): take the cheapest order
+                    // tried that agrees with it, the point value included.
+                    let within = |o: &(Order, [f64; 3])| {
+                        (0..3).all(|c| (o.1[c] - prev.1[c]).abs() + error[c] <= tol[c])
+                    };
+                    let (order, value) = *tried.iter().find(|o| within(o)).unwrap_or(&prev);
+                    return Choice { order, value, point, error, unresolved: false };
+                }
             }
-            prev = (next, v);
+            tried.push((next, v));
         }
-        Choice { order: prev.0, value: prev.1, point, error, unresolved: true }
+        let (order, value) = tried[tried.len() - 1];
+        Choice { order, value, point, error, unresolved: true }
     }
 }
 
