@@ -19,7 +19,8 @@ distances), or point values when the run stores no config (said on the output). 
 patch effect exceeds their noise are counted and listed in fit.json (fit.patch.flagged). When \
 χ²_red exceeds 1 + 3·√(2/dof) the model does not describe the data: the errors are inflated by \
 √χ²_red and a warning is printed. auto takes the simplest of lambert, cook-torrance, \
-cook-torrance-walter, cook-torrance-2 (two lobes sharing n) whose BIC is within 2 of the lowest. \
+cook-torrance-walter and cook-torrance-2 (two lobes sharing n, tried only when one lobe does not \
+describe the data) whose BIC is within 2 of the lowest. \
 Degenerate data (too few samples, all saturated, parameters the samples do not determine) and \
 fits that do not converge are errors, not reports.")]
 pub struct Args {

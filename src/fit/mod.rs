@@ -23,7 +23,8 @@
 //! - The statistical errors assume the samples' σ: when χ²_red exceeds its expected spread
 //!   (1 + 3·√(2/ν)) the model does not describe the data, the errors are multiplied by
 //!   √χ²_red and the report carries a warning (`report::inflation`).
-//! - `auto` fits lambert, cook-torrance, cook-torrance-walter and cook-torrance-2 (two lobes,
+//! - `auto` fits lambert, cook-torrance, cook-torrance-walter and — when one lobe does not
+//!   describe the data (the same χ²_red rule as the inflation) — cook-torrance-2 (two lobes,
 //!   started from the one-lobe optimum), all with the same σ and forward model, and takes the
 //!   simplest model whose BIC is within 2 of the lowest. Classic and Walter are one family
 //!   (f_classic(ks) = f_walter(4 ks)), so they tie and the lecture's classic form is chosen;
@@ -187,8 +188,9 @@ pub fn fit_with(
     Ok(outcome)
 }
 
-/// Every model of [`FitModel::ALL`] (two lobes started from the one-lobe optimum), then the
-/// simplest whose BIC is within 2 of the lowest.
+/// Every model of [`FitModel::ALL`] (two lobes started from the one-lobe optimum, and only
+/// when one lobe does not describe the data), then the simplest whose BIC is within 2 of the
+/// lowest.
 fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, FitError> {
     let mut fitted: Vec<Fitted> = Vec::new();
     let mut rejected = BTreeMap::new();
@@ -197,9 +199,23 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
             .iter()
             .find(|f| f.model == FitModel::CookTorrance)
             .map(|f| model::physical(f.model, f.u.as_slice()).0);
-        if m.lobes() == 2 && one.is_none() {
-            rejected.insert(m.name().to_string(), "no one-lobe fit to start from".to_string());
-            continue;
+        if m.lobes() == 2 {
+            let Some(ct) = fitted.iter().find(|f| f.model == FitModel::CookTorrance) else {
+                rejected.insert(m.name().into(), "no one-lobe fit to start from".into());
+                continue;
+            };
+            let r = &ct.outcome.report;
+            if r.error_inflation.is_none() {
+                let why = format!(
+                    "no second lobe tried: cook-torrance describes the data (χ²_red = {:.3} \
+                     within 1 + {}·{:.3})",
+                    r.chi2_reduced,
+                    report::MISFIT_SDS,
+                    r.chi2_reduced_sd
+                );
+                rejected.insert(m.name().into(), why);
+                continue;
+            }
         }
         match fit_model_at(obs, m, geometry, one.as_deref()) {
             Ok(f) => fitted.push(f),
