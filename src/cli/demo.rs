@@ -86,8 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fill = gonio::export::write_merl_from_samples(&store, &merl, Default::default())?;
     wrote.push(merl);
 
-    let scale = fit::run_scale_std_rel(&store).map_err(anyhow::Error::msg)?;
-    let fitted = fit::fit_calibrated(&samples, ModelChoice::Auto, scale);
+    let fitted = fit::fit_run(&store, ModelChoice::Auto);
     let fit_error = match &fitted {
         Ok(outcome) => {
             let p = dir.join("fit.json");
@@ -114,7 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let charts = gonio::chart::run_charts(&samples, &store.sentinels()?, fit_brdf, dir)?;
     wrote.extend(charts.written.iter().cloned());
 
-    let err = accuracy::sample_error_calibrated(&samples, &truth, scale.unwrap_or([0.0; 3]));
+    let err = accuracy::sample_error(&samples, &truth);
     println!();
     println!("wrote:");
     for p in &wrote {

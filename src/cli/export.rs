@@ -10,7 +10,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 
 use gonio::export::{self, rgl::RglResolution, MerlBinning};
-use gonio::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
+use gonio::fit::{fit_run, ModelChoice};
 use gonio::store::RunStore;
 use gonio_brdf::Material;
 
@@ -177,9 +177,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let (m, fit_file) = match &args.fit {
                 Some(f) => (material(f)?, Some(f.as_path())),
                 None => {
-                    let samples = store.samples()?;
-                    let scale = run_scale_std_rel(store).map_err(anyhow::Error::msg)?;
-                    let o = fit_calibrated(&samples, ModelChoice::Auto, scale)
+                    let o = fit_run(store, ModelChoice::Auto)
+                        .map_err(anyhow::Error::msg)
                         .context("fitting the run for the RGL grid and its gaps (or give --fit)")?;
                     eprintln!(
                         "fitted {} to the run for the grid and the gaps",
@@ -240,8 +239,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         (FormatArg::BrdfExplorer, _, Some(fit)) => {
             let m = material(fit)?;
-            std::fs::write(out, export::brdf_explorer::brdf_text(&m))
-                .with_context(|| format!("cannot write {}", out.display()))?;
+            let text = export::brdf_explorer::brdf_text(&m).map_err(anyhow::Error::msg)?;
+            std::fs::write(out, text).with_context(|| format!("cannot write {}", out.display()))?;
             println!(
                 "wrote {} (BRDF Explorer analytic .brdf of the {} material)",
                 out.display(),

@@ -6,22 +6,29 @@ use std::path::PathBuf;
 use anyhow::Context;
 
 use gonio::export::Data;
-use gonio::fit::{fit_calibrated, run_scale_std_rel, ModelChoice};
+use gonio::fit::{fit_run, fit_with, FitOptions, ModelChoice};
 
 #[derive(Debug, clap::Args)]
 #[command(after_help = "\
 Writes {\"material\": …, \"fit\": …}: the material (readable by --material of gonio eval and \
 gonio sim as it is) and the fit's statistics: model, reduced χ², samples used and left out, \
 every parameter with its standard error, the starts tried, BIC per model. ks is one grey value; \
-kd is per channel. auto takes the simplest of lambert, cook-torrance, cook-torrance-walter whose \
-BIC is within 2 of the lowest. Degenerate data (too few samples, all saturated, parameters the \
-samples do not determine) and fits that do not converge are errors, not reports.")]
+kd is per channel. The data are compared with what the rig measured: the patch forward model \
+(each pose's patch value, from the run's stored geometry: patch edge, light and camera \
+distances), or point values when the run stores no config (said on the output). Samples whose \
+patch effect exceeds their noise are counted and listed in fit.json (fit.patch.flagged). When \
+χ²_red exceeds 1 + 3·√(2/dof) the model does not describe the data: the errors are inflated by \
+√χ²_red and a warning is printed. auto takes the simplest of lambert, cook-torrance, \
+cook-torrance-walter and cook-torrance-2 (two lobes sharing n, tried only when one lobe does not \
+describe the data) whose BIC is within 2 of the lowest. \
+Degenerate data (too few samples, all saturated, parameters the samples do not determine) and \
+fits that do not converge are errors, not reports.")]
 pub struct Args {
     /// The run file (SQLite) to fit, or a table: a MERL .binary, an ASTM E1392 file, a gonio
     /// CSV or an RGL .bsdf (detected from the content).
     #[arg(value_name = "RUN|TABLE")]
     pub run: PathBuf,
-    /// lambert, cook-torrance, cook-torrance-walter or auto.
+    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-2 or auto.
     #[arg(long, default_value = "auto", value_name = "MODEL")]
     pub model: ModelChoice,
     /// Where to write the fit document.
@@ -34,13 +41,15 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let data = Data::open(&args.run, Some(args.max_samples))?;
-    let samples = data.samples()?;
-    let scale = match &data {
-        Data::Run(store) => run_scale_std_rel(store).map_err(anyhow::Error::msg)?,
-        Data::Table(_) => None,
-    };
-    let out = fit_calibrated(&samples, args.model, scale)
-        .with_context(|| format!("fitting {}", args.run.display()))?;
+    // A run knows its calibration's scale error and its geometry (the patch forward model); a
+    // table knows neither: point values, statistical errors only.
+    let out = match &data {
+        Data::Run(store) => fit_run(store, args.model).map_err(anyhow::Error::msg),
+        Data::Table(_) => {
+            fit_with(&data.samples()?, args.model, &FitOptions::default()).map_err(Into::into)
+        }
+    }
+    .with_context(|| format!("fitting {}", args.run.display()))?;
     std::fs::write(&args.out, out.to_json())
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     let r = &out.report;
@@ -58,8 +67,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None => println!("  {name:<10} {:.6} (at a bound)", p.value),
         }
     }
+    println!("  compared with {}", r.forward_model);
+    if let Some(p) = &r.patch {
+        let orders: Vec<String> = p.orders.iter().map(|(o, n)| format!("{o} {n}")).collect();
+        println!("  orders: {}", orders.join(", "));
+        if p.n_flagged > 0 {
+            let list: Vec<String> =
+                p.flagged.iter().take(10).map(|f| f.plan_index.to_string()).collect();
+            let more = if p.n_flagged > 10 { ", …" } else { "" };
+            println!(
+                "  {} samples with a patch effect beyond their noise (plan index {}{more}; all \
+                 in fit.patch.flagged)",
+                p.n_flagged,
+                list.join(", ")
+            );
+        }
+    }
     for (model, bic) in &r.bic {
         println!("  BIC {model:<22} {bic:.1}");
+    }
+    if let Some(w) = &r.warning {
+        eprintln!("warning: {w}");
     }
     Ok(())
 }

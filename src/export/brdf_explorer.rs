@@ -54,8 +54,9 @@ float fresnelConductor(float c, float n, float k) {
 }
 ";
 
-/// The `.brdf` text of a material (Lambert: kd/π).
-pub fn brdf_text(material: &Material) -> String {
+/// The `.brdf` text of a material (Lambert: kd/π); a sum of lobes is refused (the parameters
+/// block holds one lobe's names), naming what to do.
+pub fn brdf_text(material: &Material) -> Result<String, String> {
     let mut params = String::new();
     let norm = |n: Normalization| match n {
         Normalization::Classic => "(1.0 / PI)",
@@ -90,6 +91,11 @@ pub fn brdf_text(material: &Material) -> String {
                 norm(ct.normalization)
             )
         }
+        Material::Sum(_) => {
+            return Err("a sum of lobes has no one-lobe BRDF Explorer form: fit one lobe \
+                        (`gonio fit --model cook-torrance`) for this export"
+                .into())
+        }
         Material::Conductor(cd) => {
             for (c, v) in ["ks_r", "ks_g", "ks_b"].iter().zip(cd.ks) {
                 params += &param(c, 0.0, v.max(1.0) * 4.0, v);
@@ -111,13 +117,13 @@ pub fn brdf_text(material: &Material) -> String {
             )
         }
     };
-    format!(
+    Ok(format!(
         "analytic\n\n# gonio {}: fitted {} material (the lecture's model); defaults are the fit.\n\
          # [type] [name] [min val] [max val] [default val]\n::begin parameters\n{params}::end parameters\n\n\
          ::begin shader\n{TERMS}\nvec3 BRDF(vec3 L, vec3 V, vec3 N, vec3 X, vec3 Y)\n{{\n{body}}}\n::end shader\n",
         env!("CARGO_PKG_VERSION"),
         material.model_name()
-    )
+    ))
 }
 
 /// The defaults of a `.brdf` file's parameters block, by name (what a reader of the file sees).
@@ -152,12 +158,14 @@ mod tests {
     #[test]
     fn defaults_are_the_fitted_values() {
         let m = Material::preset("red-plastic").unwrap();
-        let d = parse_defaults(&brdf_text(&m)).unwrap();
+        let d = parse_defaults(&brdf_text(&m).unwrap()).unwrap();
         let get = |n: &str| d.iter().find(|(k, _)| k == n).map(|(_, v)| *v).unwrap();
         assert_eq!((get("kd_r"), get("ks"), get("m"), get("ior")), (0.5, 0.5, 0.2, 1.5));
         let g = Material::preset("gold").unwrap();
-        let t = brdf_text(&g);
+        let t = brdf_text(&g).unwrap();
         assert!(t.contains("vec3 BRDF(vec3 L, vec3 V, vec3 N, vec3 X, vec3 Y)"));
         assert_eq!(parse_defaults(&t).unwrap().iter().find(|(k, _)| k == "k_r").unwrap().1, 3.697);
+        let two = Material::preset("two-lobe-plastic").unwrap();
+        assert!(brdf_text(&two).unwrap_err().contains("one lobe"));
     }
 }

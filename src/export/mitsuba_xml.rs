@@ -328,7 +328,7 @@ fn fit_at(
                 / 3.0;
             MitsubaModel::Conductor(RoughConductor { specular: [s; 3], ..probe })
         }
-        Material::Lambert(_) => return None,
+        Material::Lambert(_) | Material::Sum(_) => return None,
     };
     let values: Vec<[f64; 3]> = pairs.iter().map(|(a, b)| model.eval(*a, *b)).collect();
     let cost = misfit2(&values, target);
@@ -338,12 +338,13 @@ fn fit_at(
 /// The refit: α by golden-section search over [0.5 m, 1.5 m] (within Mitsuba's range), the
 /// reflectances by non-negative weighted least squares for each α, on relative error over
 /// [`refit_pairs`]. Returns the model and its relative RMS misfit to the material; `None` for a
-/// Lambert material (it needs no refit: Mitsuba's `diffuse`).
+/// Lambert material (it needs no refit: Mitsuba's `diffuse`) and a sum of lobes (one
+/// `roughplastic` is one lobe).
 pub fn refit(material: &Material) -> Option<(MitsubaModel, f64)> {
     let m = match material {
         Material::CookTorrance(c) => c.roughness,
         Material::Conductor(c) => c.roughness,
-        Material::Lambert(_) => return None,
+        Material::Lambert(_) | Material::Sum(_) => return None,
     };
     let pairs = refit_pairs();
     let target: Vec<[f64; 3]> = pairs.iter().map(|(a, b)| material.eval(*a, *b)).collect();

@@ -349,9 +349,14 @@ pub fn write_mitsuba_xml(material: &Material, out: &Path) -> Result<f64, ExportE
     let (model, misfit) = mitsuba_xml::refit(material).ok_or_else(|| ExportError::Format {
         path: out.to_path_buf(),
         format: "Mitsuba XML",
-        reason: "a lambert material is Mitsuba's `diffuse` with reflectance = kd; only microfacet \
-                 materials are refitted"
-            .into(),
+        reason: match material {
+            Material::Sum(_) => "a sum of lobes is not one Mitsuba roughplastic: fit one lobe \
+                                 (`gonio fit --model cook-torrance`) for this export"
+                .into(),
+            _ => "a lambert material is Mitsuba's `diffuse` with reflectance = kd; only \
+                  microfacet materials are refitted"
+                .into(),
+        },
     })?;
     write_file(out, mitsuba_xml::xml_text(material, &model, misfit).as_bytes())?;
     Ok(misfit)

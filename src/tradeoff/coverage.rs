@@ -236,7 +236,7 @@ fn truth_param(truth: &Material, name: &str) -> Option<f64> {
             "ior" => Some(c.ior),
             _ => kd(&c.kd),
         },
-        Material::Conductor(_) => None,
+        Material::Conductor(_) | Material::Sum(_) => None,
     }
 }
 

@@ -22,6 +22,7 @@ mod dashboard;
 mod drift;
 mod export;
 mod fit;
+mod fit_coverage;
 mod fit_roundtrip;
 mod formats;
 mod hardware_path;

@@ -113,9 +113,7 @@ fn export_bytes(run: &Path, format: Format) -> Result<Result<Vec<u8>, String>, S
         e => Err(e.to_string()),
     };
     let fitted = || -> Result<Result<gonio_brdf::Material, String>, String> {
-        let samples = store.samples().map_err(|e| e.to_string())?;
-        let scale = fit::run_scale_std_rel(&store)?;
-        Ok(fit::fit_calibrated(&samples, fit::ModelChoice::Auto, scale)
+        Ok(fit::fit_run(&store, fit::ModelChoice::Auto)
             .map(|o| o.material)
             .map_err(|e| format!("fitting the run: {e}")))
     };
@@ -143,7 +141,9 @@ fn export_bytes(run: &Path, format: Format) -> Result<Result<Vec<u8>, String>, S
             Err(why) => return Ok(Err(why)),
         },
         Format::BrdfExplorer => {
-            return Ok(fitted()?.map(|m| export::brdf_explorer::brdf_text(&m).into_bytes()))
+            return Ok(fitted()?
+                .and_then(|m| export::brdf_explorer::brdf_text(&m))
+                .map(String::into_bytes))
         }
         Format::PabOpto => {
             return Ok(Err("PAB-Opto is one file per incidence direction: use `gonio export \
