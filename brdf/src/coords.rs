@@ -14,8 +14,9 @@ pub fn spherical_to_vec(theta: f64, phi: f64) -> DVec3 {
 
 /// (θ, φ) in radians of a direction (need not be normalized); φ in [0, 2π).
 pub fn vec_to_spherical(v: DVec3) -> (f64, f64) {
-    let v = v.normalize_or_zero();
-    let theta = v.z.clamp(-1.0, 1.0).acos();
+    // θ = atan2(|v_xy|, v_z): exact to an ulp everywhere, and needs no normalization; acos(z)
+    // loses digits near the normal (1 ulp of z is ~1e-12 rad of θ at θ ≈ 1e-4).
+    let theta = v.x.hypot(v.y).atan2(v.z);
     (theta, wrap_tau(v.y.atan2(v.x)))
 }
 

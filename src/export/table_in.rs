@@ -224,21 +224,10 @@ fn csv_entries(bytes: &[u8]) -> Result<Vec<Entry>, String> {
     let mut rd = csv::Reader::from_reader(bytes);
     let header: Vec<String> =
         rd.headers().map_err(|e| format!("line 1: {e}"))?.iter().map(|h| h.trim().into()).collect();
-    let want = [
-        "theta_i_meas_deg",
-        "phi_i_meas_deg",
-        "theta_o_meas_deg",
-        "phi_o_meas_deg",
-        "brdf_r",
-        "brdf_g",
-        "brdf_b",
-        "std_r",
-        "std_g",
-        "std_b",
-        "flags",
-    ];
+    // The measured angles, f, its independent error and the flags: the CSV's own column names.
+    let want = &super::CSV_COLUMNS[5..16];
     let mut cols = [0usize; 11];
-    for (slot, name) in cols.iter_mut().zip(want) {
+    for (slot, name) in cols.iter_mut().zip(want.iter().copied()) {
         *slot = header
             .iter()
             .position(|h| h == name)

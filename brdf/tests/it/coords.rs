@@ -75,7 +75,10 @@ proptest! {
     fn isotropic_reduction(wi in up(), wo in up(), rot in 0.0..TAU) {
         let (ti, to, pd) = to_isotropic(wi, wo);
         prop_assert!((0.0..=PI).contains(&pd));
-        prop_assert!(close(ti, wi.z.acos(), 1e-12) && close(to, wo.z.acos(), 1e-12));
+        // θ from atan2(|xy|, z), well conditioned everywhere: acos(z) loses digits near the
+        // normal (θ ≈ 1.5e-4 rad: 1 ulp of z is 5e-9 of θ).
+        let theta = |v: DVec3| v.x.hypot(v.y).atan2(v.z);
+        prop_assert!(close(ti, theta(wi), 1e-12) && close(to, theta(wo), 1e-12));
         // Invariant under a rotation of both directions about the normal, and under mirroring.
         let r = |v: DVec3| DVec3::new(v.x * rot.cos() - v.y * rot.sin(), v.x * rot.sin() + v.y * rot.cos(), v.z);
         let (ti2, to2, pd2) = to_isotropic(r(wi), r(wo));
