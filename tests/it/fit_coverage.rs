@@ -205,31 +205,7 @@ fn a_one_lobe_fit_of_two_lobes_says_so_and_its_sigmas_still_cover_the_data() {
 /// simulator's seed `seed`; the run's samples and what `gonio fit` takes from the run file:
 /// its geometry and calibration scale error.
 async fn captured(material: &str, seed: u64) -> (Vec<gonio::sample::Sample>, FitOptions) {
-    use gonio::engine::{capture, CaptureJob, JobControl};
-    use gonio::plan::{GridSpec, Planner, StrategySpec};
-    let dir = tempfile::tempdir().unwrap();
-    let mut config = gonio::config::RigConfig::default_rig();
-    config.sim.material = material.into();
-    config.sim.seed = seed;
-    let spec = StrategySpec::Grid(GridSpec {
-        theta_i_step_deg: 10.0,
-        theta_o_step_deg: 10.0,
-        phi_d_step_deg: 45.0,
-        in_plane: false,
-        theta_max_deg: Some(75.0),
-    });
-    let plan = Planner::new(&config).plan(&spec).unwrap();
-    let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-    let job = CaptureJob {
-        plan,
-        out: dir.path().join("run.gonio"),
-        label: material.into(),
-        resume: false,
-    };
-    let (tx, _rx) = tokio::sync::broadcast::channel(16);
-    let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-    assert_eq!(summary.outcome, "completed");
-    let store = gonio::store::RunStore::open(&job.out).unwrap();
+    let (_dir, store) = crate::fit_roundtrip::capture_grid(material, |c| c.sim.seed = seed).await;
     let options = FitOptions {
         scale_std_rel: gonio::fit::run_scale_std_rel(&store).unwrap(),
         geometry: gonio::fit::run_geometry(&store).unwrap(),

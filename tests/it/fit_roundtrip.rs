@@ -18,12 +18,12 @@ use gonio::plan::{GridSpec, Planner, StrategySpec};
 use gonio::sample::Sample;
 use gonio::store::RunStore;
 
-/// The run's samples and its white calibration, as the store keeps them, of a capture of
-/// `material` on the default rig changed by `setup`.
-async fn captured_run(
+/// A capture of `material` on the default rig changed by `setup`, over a 10° grid (θ ≤ 75°,
+/// φd every 45°), completed: the run file (in the returned directory).
+pub(crate) async fn capture_grid(
     material: &str,
     setup: impl FnOnce(&mut RigConfig),
-) -> (Vec<Sample>, Calibration) {
+) -> (tempfile::TempDir, RunStore) {
     let dir = tempfile::tempdir().unwrap();
     let mut config = RigConfig::default_rig();
     config.sim.material = material.into();
@@ -47,6 +47,16 @@ async fn captured_run(
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
     assert_eq!(summary.outcome, "completed");
     let store = RunStore::open(&job.out).unwrap();
+    (dir, store)
+}
+
+/// The run's samples and its white calibration, as the store keeps them, of a capture of
+/// `material` on the default rig changed by `setup`.
+async fn captured_run(
+    material: &str,
+    setup: impl FnOnce(&mut RigConfig),
+) -> (Vec<Sample>, Calibration) {
+    let (_dir, store) = capture_grid(material, setup).await;
     let calibration = Calibration::from_stored(&store.calibration().unwrap().unwrap()).unwrap();
     (store.samples().unwrap(), calibration)
 }
