@@ -208,6 +208,12 @@ impl Kinematics {
             (0..n).filter(|&i| arm(i)).map(|i| (y[i] - x[i]).abs()).sum()
         };
         let sep = |angles: &[f64]| separation_deg(&self.pose_of_angles(angles));
+        // Most moves are clear on the bound of the whole move: no pieces needed.
+        let (s_from, s_to) = (sep(&from), sep(&to));
+        let whole = (s_from + s_to - change(&from, &to)) / 2.0;
+        if s_from >= floor && s_to >= floor && whole >= floor {
+            return Ok(whole.min(s_from).min(s_to));
+        }
         // Pieces of about a degree of arm motion to start with; halved where needed.
         let pieces = change(&from, &to).ceil().clamp(1.0, 4096.0) as usize;
         let mut stack: Vec<(f64, f64, u32)> = (0..pieces)
