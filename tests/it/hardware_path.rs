@@ -24,18 +24,26 @@ use gonio_brdf::{Brdf, Material};
 use crate::daemon_support::{wait_job_within, Daemon};
 use crate::sim_process::SimProcess;
 
-/// Rig seconds per real second in `gonio sim` (motion and exposures), so a run of a few dozen
-/// poses takes tens of seconds of wall time.
+/// Rig seconds per real second in `gonio sim` (motion and exposures). The controller on a serial
+/// port cannot know the simulator runs fast (it sleeps through each move on the wall clock, as on
+/// hardware), so the test's rig also has quick axes: see [`hardware_config`].
 const TIME_SCALE: &str = "5";
 /// How long one CLI step (calibrate, capture) may take: well above the ~1 min it needs loaded.
 const PATIENCE: Duration = Duration::from_secs(600);
 const MATERIAL: &str = "red-plastic";
 
 /// The rig of the test: the default rig with a 5 mm patch (capture_e2e.rs says why), its bus
-/// on `port` and a command camera reading `socket`, full scale `max_dn`.
+/// on `port` and a command camera reading `socket`, full scale `max_dn`. Its axes are five times
+/// quicker than the default's (profile velocity and acceleration; settle ⅕): a run of a few dozen
+/// poses then takes seconds of wall time, with every move still slept through and polled.
 fn hardware_config(port: &Path, socket: &Path, max_dn: u16) -> RigConfig {
     let mut c = RigConfig::default_rig();
     c.sample.size_mm = 5.0;
+    for axis in &mut c.axes {
+        axis.profile_velocity_deg_s *= 5.0;
+        axis.profile_accel_deg_s2 *= 25.0;
+        axis.settle_ms /= 5.0;
+    }
     c.bus.port = port.display().to_string();
     c.camera.backend = CameraBackend::Command;
     let program = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/camera/sim_camera.py");
