@@ -322,7 +322,11 @@ async fn serial_transport_over_the_sim_pty() {
 async fn a_thousand_transactions_over_gonio_sim_without_a_retry() {
     let sim = SimProcess::start::<&str>(&[]);
     let port = SerialTransport::open(&sim.link.to_string_lossy(), 1_000_000).expect("open the pty");
-    let mut bus = BusClient::new(port, BusTiming::default());
+    // The test is of the protocol, not of the host's scheduler: with another build running, a
+    // 2-core machine can hold a reply past the serial slack of 100 ms now and then, so the
+    // test's adapter is given 400 ms of latency — a deadline of half a second per transaction.
+    let timing = BusTiming { adapter_latency: Duration::from_millis(400), ..BusTiming::default() };
+    let mut bus = BusClient::new(port, timing);
     let models: Vec<(u8, u16)> =
         bus.broadcast_ping().await.unwrap().iter().map(|p| (p.id, p.model)).collect();
     assert_eq!(models, vec![(1, 1020), (2, 1020), (3, 1020), (10, 0x6A10)]);

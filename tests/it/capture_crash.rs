@@ -70,13 +70,17 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
     let mut done = 0;
     // Wall seconds per pose of a child, an upper bound learnt as we go (start-up included).
     let mut per_pose = f64::INFINITY;
+    // Wall ms a child needs before it commits a pose, learnt as we go: a loaded machine can
+    // take longer than the whole window to start a process, so a kill that found no progress
+    // waits longer next time (up to 10 s) instead of landing in start-up again and again.
+    let mut lead_ms: f64 = 0.0;
     while kills < KILLS {
         spawns += 1;
         assert!(spawns < 200, "could not land {KILLS} kills");
         // Spread the work left over the kills still to come (at half the observed speed).
         let guess = if per_pose.is_finite() { 0.5 * per_pose } else { 0.001 };
         let room_ms = 50.0 + 1e3 * guess * (n - done) as f64 / (KILLS - kills + 1) as f64;
-        let delay_ms = rng.random_range(50.0..room_ms.clamp(60.0, 400.0));
+        let delay_ms = lead_ms + rng.random_range(50.0..room_ms.clamp(60.0, 400.0));
         let started = Instant::now();
         let mut child = spawn(&plan_path, &out);
         std::thread::sleep(Duration::from_secs_f64(delay_ms / 1e3));
@@ -91,6 +95,8 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
         if now > done {
             per_pose = per_pose.min(elapsed / (now - done) as f64);
             kills_mid_loop += usize::from(done > 0);
+        } else if finished.is_none() {
+            lead_ms = (lead_ms + 100.0).max(1.5 * lead_ms).min(10_000.0);
         }
         done = now;
         if let Some(status) = finished {
