@@ -24,6 +24,7 @@ fn plan_of(config: &RigConfig, n: usize) -> Plan {
         phi_d_step_deg: 30.0,
         in_plane: false,
         theta_max_deg: Some(75.0),
+        phi_i_step_deg: None,
     });
     let (candidates, _) = planner.candidates(&spec).expect("grid");
     let reachable: Vec<_> =

@@ -51,6 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         phi_d_step_deg: 30.0,
         in_plane: false,
         theta_max_deg: Some(80.0),
+        phi_i_step_deg: None,
     });
     let plan = Planner::new(&config).plan(&spec)?;
     let plan_path = dir.join("plan.json");

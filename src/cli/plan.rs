@@ -48,6 +48,10 @@ pub struct Args {
     /// grid / adaptive coarse pass: φd step, degrees [30; adaptive 45].
     #[arg(long)]
     pub phi_d_step_deg: Option<f64>,
+    /// grid / adaptive coarse pass: φi step, degrees — an anisotropic plan (φi over 0°…180°,
+    /// φd over 0°…360°), for a rig with a sample rotation stage [none: isotropic].
+    #[arg(long)]
+    pub phi_i_step_deg: Option<f64>,
     /// grid: only the plane of incidence (φd = 0° and 180°).
     #[arg(long)]
     pub in_plane: bool,
@@ -63,6 +67,10 @@ pub struct Args {
     /// rusinkiewicz: φd bins over 0°…180° [8].
     #[arg(long)]
     pub phi_d_bins: Option<u32>,
+    /// rusinkiewicz: φh bins over 0°…180° — an anisotropic plan, for a rig with a sample
+    /// rotation stage [none: isotropic].
+    #[arg(long)]
+    pub phi_h_bins: Option<u32>,
     /// list: CSV with header theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg.
     #[arg(long)]
     pub poses: Option<PathBuf>,
@@ -107,6 +115,7 @@ fn grid_spec(a: &Args, base: GridSpec) -> GridSpec {
         phi_d_step_deg: a.phi_d_step_deg.unwrap_or(base.phi_d_step_deg),
         in_plane: a.in_plane || base.in_plane,
         theta_max_deg: a.theta_max_deg.or(base.theta_max_deg),
+        phi_i_step_deg: a.phi_i_step_deg.or(base.phi_i_step_deg),
     }
 }
 
@@ -119,6 +128,7 @@ fn spec(a: &Args, strategy: Strategy) -> anyhow::Result<StrategySpec> {
                 theta_h_bins: a.theta_h_bins.unwrap_or(d.theta_h_bins),
                 theta_d_bins: a.theta_d_bins.unwrap_or(d.theta_d_bins),
                 phi_d_bins: a.phi_d_bins.unwrap_or(d.phi_d_bins),
+                phi_h_bins: a.phi_h_bins,
             })
         }
         Strategy::List => {

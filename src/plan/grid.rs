@@ -1,9 +1,19 @@
 //! The grid strategy: poses on regular steps of θi, θo and φd (or in the plane of incidence),
-//! in loop order. Reachability filtering and ordering are the planner's (`plan`).
+//! in loop order — and, for anisotropic materials, of φi too. Reachability filtering and
+//! ordering are the planner's (`plan`).
+//!
+//! # Anisotropic grids
+//! An anisotropic BRDF depends on φi as well as on φd = φo − φi. Every model gonio renders and
+//! fits is symmetric under a half turn about the normal (the anisotropic Beckmann D depends on
+//! h_x² and h_y²; Fresnel and G on dot products): f(R_π ωi, R_π ωo) = f(ωi, ωo). So φi steps
+//! over [0°, 180°) and φd over [0°, 360°). At θi = 0, φi means nothing (φi = 0) and the half
+//! turn leaves ωi alone: φo over [0°, 180°). At θo = 0: φo = φi. In the plane of incidence,
+//! each φi is one plane through the normal, swept as the isotropic in-plane grid sweeps φi = 0.
 
 use super::bounds::check_pose_count;
 use super::spec::GridSpec;
 use super::PlanError;
+use crate::kinematics::wrap360;
 use crate::pose::Pose;
 
 /// How many values 0, step, 2·step, … up to `max` (inclusive, within 1e-9°) there are, in
@@ -18,11 +28,32 @@ fn steps(max: f64, step: f64) -> Vec<f64> {
     (0..n).map(|k| k as f64 * step).collect()
 }
 
+/// How many values 0, step, 2·step, … lie below `max` (a period: `max` itself is 0 again).
+fn step_count_below(max: f64, step: f64) -> f64 {
+    ((max / step) - 1e-9).ceil().max(1.0)
+}
+
+/// 0, step, 2·step, … below `max`; `step_count_below(max, step)` values (checked to be small).
+fn steps_below(max: f64, step: f64) -> Vec<f64> {
+    let n = step_count_below(max, step) as usize;
+    (0..n).map(|k| k as f64 * step).collect()
+}
+
 /// The number of poses `poses` makes, in closed form (θi = 0 or θo = 0 taken once; in-plane:
 /// both sides of the normal for θi > 0), computed before anything is allocated.
 pub fn pose_count(spec: &GridSpec, theta_max: f64) -> f64 {
     let ni = step_count(theta_max, spec.theta_i_step_deg);
     let no = step_count(theta_max, spec.theta_o_step_deg);
+    if let Some(step) = spec.phi_i_step_deg {
+        let np = step_count_below(180.0, step);
+        return if spec.in_plane {
+            (ni - 1.0) * np * (2.0 * no - 1.0) + (no - 1.0) * np + 1.0
+        } else {
+            let nd = step_count_below(360.0, spec.phi_d_step_deg);
+            let nd_half = step_count_below(180.0, spec.phi_d_step_deg);
+            (ni - 1.0) * (no - 1.0) * np * nd + (no - 1.0) * nd_half + (ni - 1.0) * np + 1.0
+        };
+    }
     if spec.in_plane {
         no + (ni - 1.0) * (2.0 * no - 1.0)
     } else {
@@ -69,10 +100,18 @@ pub fn poses(spec: &GridSpec, default_theta_max_deg: f64) -> Result<Vec<Pose>, P
         step_count(theta_max, spec.theta_o_step_deg),
     )?;
     if !spec.in_plane {
-        check_pose_count("phi_d_step_deg", "this step", step_count(180.0, spec.phi_d_step_deg))?;
+        let range = if spec.anisotropic() { 360.0 } else { 180.0 };
+        check_pose_count("phi_d_step_deg", "this step", step_count(range, spec.phi_d_step_deg))?;
+    }
+    if let Some(step) = spec.phi_i_step_deg {
+        check_step("phi_i_step_deg", step, 180.0)?;
+        check_pose_count("phi_i_step_deg", "this step", step_count(180.0, step))?;
     }
     let count = pose_count(spec, theta_max);
     check_pose_count("grid", "the grid", count)?;
+    if let Some(step) = spec.phi_i_step_deg {
+        return Ok(anisotropic_poses(spec, theta_max, step, count as usize));
+    }
     let ti = steps(theta_max, spec.theta_i_step_deg);
     let to = steps(theta_max, spec.theta_o_step_deg);
     let pd = if spec.in_plane { vec![0.0, 180.0] } else { steps(180.0, spec.phi_d_step_deg) };
@@ -99,4 +138,49 @@ pub fn poses(spec: &GridSpec, default_theta_max_deg: f64) -> Result<Vec<Pose>, P
         }
     }
     Ok(out)
+}
+
+/// The anisotropic grid (module header, "Anisotropic grids") in strategy order: θi outer, θo,
+/// φi, then φd; `count` poses (`pose_count`).
+fn anisotropic_poses(spec: &GridSpec, theta_max: f64, phi_i_step: f64, count: usize) -> Vec<Pose> {
+    let ti = steps(theta_max, spec.theta_i_step_deg);
+    let to = steps(theta_max, spec.theta_o_step_deg);
+    let pi = steps_below(180.0, phi_i_step);
+    let mut out = Vec::with_capacity(count);
+    if spec.in_plane {
+        for &a in &ti {
+            if a == 0.0 {
+                // The planes through the normal differ only in the camera's azimuth.
+                out.push(Pose::new(0.0, 0.0, 0.0, 0.0));
+                for &p in &pi {
+                    out.extend(to.iter().filter(|&&b| b > 0.0).map(|&b| Pose::new(0.0, 0.0, b, p)));
+                }
+                continue;
+            }
+            for &p in &pi {
+                for &b in to.iter().rev().filter(|&&b| b > 0.0) {
+                    out.push(Pose::new(a, p, b, p + 180.0));
+                }
+                out.extend(to.iter().map(|&b| Pose::new(a, p, b, p)));
+            }
+        }
+        return out;
+    }
+    let pd = steps_below(360.0, spec.phi_d_step_deg);
+    let pd_half = steps_below(180.0, spec.phi_d_step_deg);
+    for &a in &ti {
+        for &b in &to {
+            match (a == 0.0, b == 0.0) {
+                (true, true) => out.push(Pose::new(0.0, 0.0, 0.0, 0.0)),
+                (true, false) => out.extend(pd_half.iter().map(|&d| Pose::new(0.0, 0.0, b, d))),
+                (false, true) => out.extend(pi.iter().map(|&p| Pose::new(a, p, 0.0, p))),
+                (false, false) => {
+                    for &p in &pi {
+                        out.extend(pd.iter().map(|&d| Pose::new(a, p, b, wrap360(p + d))));
+                    }
+                }
+            }
+        }
+    }
+    out
 }

@@ -66,6 +66,10 @@ pub enum PlanError {
     /// A strategy parameter out of range.
     #[error("strategy parameter {field}: {message}")]
     BadSpec { field: String, message: String },
+    /// An anisotropic strategy on a rig that cannot turn the sample or the light about the
+    /// normal: all but the poses at φi ∈ {0°, 180°} would be unreachable.
+    #[error("strategy {strategy}: {field} makes an anisotropic plan (φi ≠ 0), which needs an axis that turns the sample or the light about the normal (a `sample_phi` or `phi_i` axis); this rig has neither (`gonio init --axes 4` writes a four-axis rig)")]
+    NeedsAzimuthAxis { strategy: &'static str, field: &'static str },
     /// A pose of a plan that the rig cannot reach (checked before anything moves).
     #[error("pose {index} ({pose:?}) is unreachable: {reason}")]
     Unreachable { index: usize, pose: Pose, reason: Unreachable },
@@ -300,6 +304,7 @@ impl Planner {
 
     /// Generate, filter, order and estimate a plan for `spec`.
     pub fn plan(&self, spec: &StrategySpec) -> Result<Plan, PlanError> {
+        self.check_anisotropy(spec)?;
         let (candidates, rotated) = self.candidates(spec)?;
         let isotropic = matches!(spec, StrategySpec::List(l) if l.isotropic);
         let mut plan = self.plan_poses(spec.clone(), candidates)?;
@@ -318,6 +323,22 @@ impl Planner {
             }
         }
         Ok(plan)
+    }
+
+    /// An anisotropic `spec` needs a rig that can set φi: a sample turntable or a light azimuth.
+    pub fn check_anisotropy(&self, spec: &StrategySpec) -> Result<(), PlanError> {
+        use crate::config::Coordinate;
+        let can_turn = [Coordinate::SamplePhi, Coordinate::PhiI]
+            .iter()
+            .any(|&c| self.kinematics.axis_index(c).is_some());
+        if !spec.anisotropic() || can_turn {
+            return Ok(());
+        }
+        let field = match spec {
+            StrategySpec::Rusinkiewicz(_) => "phi_h_bins",
+            _ => "phi_i_step_deg",
+        };
+        Err(PlanError::NeedsAzimuthAxis { strategy: spec.name(), field })
     }
 
     /// The strategy's requested poses in strategy order, and how many were rotated to φi = 0.
@@ -494,7 +515,7 @@ impl Planner {
             .map(|c| c.iter().filter(|p| self.kinematics.check(p).is_ok()).count())
             .unwrap_or(0);
         let count = adaptive::pass_size(a, coarse).min(remaining_budget);
-        let fresh = adaptive::refine(measured, count, &self.kinematics);
+        let fresh = adaptive::refine(measured, count, &self.kinematics, a.coarse.anisotropic());
         let start = measured
             .last()
             .and_then(|s| self.kinematics.to_ticks(&s.measured, &self.kinematics.home_ticks()).ok())

@@ -1,6 +1,11 @@
 //! The Rusinkiewicz strategy: one pose per (θh, θd, φd) bin centre, θh on MERL's √ spacing,
 //! and the inverse — the bin a pose falls in — so a plan's poses can be traced to their bins.
 //! The coordinate transforms are `gonio_brdf::coords`'; filtering and ordering are `plan`'s.
+//!
+//! # Anisotropic bins
+//! With `phi_h_bins`, φh (the half vector's azimuth, which an isotropic BRDF ignores) gets
+//! uniform bins over [0°, 180°): a half turn about the normal leaves every model gonio fits
+//! unchanged (`plan::grid`, "Anisotropic grids"), and reciprocity keeps φd in [0°, 180°).
 
 use gonio_brdf::coords::{from_half_diff, to_half_diff, HalfDiff};
 
@@ -21,9 +26,19 @@ fn check(spec: &RusinkiewiczSpec) -> Result<(), PlanError> {
     ] {
         check_u32(field, n, 1, 360)?;
     }
-    let count =
-        f64::from(spec.theta_h_bins) * f64::from(spec.theta_d_bins) * f64::from(spec.phi_d_bins);
+    if let Some(n) = spec.phi_h_bins {
+        check_u32("phi_h_bins", n, 1, 360)?;
+    }
+    let count = f64::from(spec.theta_h_bins)
+        * f64::from(spec.theta_d_bins)
+        * f64::from(spec.phi_d_bins)
+        * f64::from(spec.phi_h_bins.unwrap_or(1));
     check_pose_count("rusinkiewicz", "one pose per bin", count)
+}
+
+/// Centre of φh bin `k` of an anisotropic plan, degrees: (k + ½)·180°/n.
+pub fn phi_h_center(spec: &RusinkiewiczSpec, k: u32) -> f64 {
+    (f64::from(k) + 0.5) * 180.0 / f64::from(spec.phi_h_bins.unwrap_or(1))
 }
 
 /// Centre of a bin, (θh, θd, φd) in degrees: θh = 90°·((k + ½)/n)² (the middle of the bin in
@@ -56,26 +71,43 @@ pub fn bin_of(spec: &RusinkiewiczSpec, pose: &Pose) -> Option<Bin> {
 /// The pose at a bin's centre, with φh chosen so that φi = 0 (θh, θd, φd are unchanged by a
 /// rotation about the normal).
 pub fn bin_pose(spec: &RusinkiewiczSpec, bin: Bin) -> Pose {
+    let p = bin_pose_at(spec, bin, 0.0);
+    Pose::new(p.theta_i_deg, 0.0, p.theta_o_deg, wrap360(p.phi_o_deg - p.phi_i_deg))
+}
+
+/// The pose at a bin's centre with the half vector at azimuth `phi_h_deg` (an anisotropic
+/// plan's φh bin centre): the directions as they are, not rotated.
+pub fn bin_pose_at(spec: &RusinkiewiczSpec, bin: Bin, phi_h_deg: f64) -> Pose {
     let (th, td, pd) = bin_center(spec, bin);
     let (wi, wo) = from_half_diff(HalfDiff {
         theta_h: th.to_radians(),
-        phi_h: 0.0,
+        phi_h: phi_h_deg.to_radians(),
         theta_d: td.to_radians(),
         phi_d: pd.to_radians(),
     });
     let p = Pose::from_dirs(wi, wo);
-    Pose::new(p.theta_i_deg, 0.0, p.theta_o_deg, wrap360(p.phi_o_deg - p.phi_i_deg))
+    Pose::new(p.theta_i_deg, wrap360(p.phi_i_deg), p.theta_o_deg, wrap360(p.phi_o_deg))
 }
 
-/// Every bin's pose in strategy order (θh outer, θd, φd inner), with its bin.
+/// Every bin's pose in strategy order (θh outer, θd, φd, then φh when anisotropic), with its
+/// (θh, θd, φd) bin.
 pub fn poses(spec: &RusinkiewiczSpec) -> Result<Vec<(Bin, Pose)>, PlanError> {
     check(spec)?;
-    let count = spec.theta_h_bins as usize * spec.theta_d_bins as usize * spec.phi_d_bins as usize;
+    let nh = spec.phi_h_bins.unwrap_or(1);
+    let count = spec.theta_h_bins as usize
+        * spec.theta_d_bins as usize
+        * spec.phi_d_bins as usize
+        * nh as usize;
     let mut out = Vec::with_capacity(count);
     for h in 0..spec.theta_h_bins {
         for d in 0..spec.theta_d_bins {
             for p in 0..spec.phi_d_bins {
-                out.push(((h, d, p), bin_pose(spec, (h, d, p))));
+                let bin = (h, d, p);
+                if spec.phi_h_bins.is_none() {
+                    out.push((bin, bin_pose(spec, bin)));
+                    continue;
+                }
+                out.extend((0..nh).map(|k| (bin, bin_pose_at(spec, bin, phi_h_center(spec, k)))));
             }
         }
     }

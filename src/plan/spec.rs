@@ -24,6 +24,17 @@ pub enum StrategySpec {
 }
 
 impl StrategySpec {
+    /// True when the strategy samples the azimuth of incidence too (an anisotropic plan): it
+    /// needs a rig that turns the sample or the light about the normal.
+    pub fn anisotropic(&self) -> bool {
+        match self {
+            StrategySpec::Grid(g) => g.anisotropic(),
+            StrategySpec::Adaptive(a) => a.coarse.anisotropic(),
+            StrategySpec::Rusinkiewicz(r) => r.phi_h_bins.is_some(),
+            StrategySpec::List(_) | StrategySpec::Rgl(_) | StrategySpec::Poses => false,
+        }
+    }
+
     /// The strategy's name as the CLI spells it.
     pub fn name(&self) -> &'static str {
         match self {
@@ -42,6 +53,10 @@ impl StrategySpec {
 /// `in_plane`, only φd ∈ {0°, 180°} (the camera swept through the plane of incidence).
 /// Poses with θi = 0 or θo = 0 are taken once (φd does not change them for an isotropic
 /// material). Loop order (the "strategy order"): θi outer, θo, then φd.
+///
+/// With `phi_i_step_deg` the grid is anisotropic (`plan::grid`, "Anisotropic grids"): φi
+/// also steps, over [0°, 180°), and φd over [0°, 360°); it needs a rig that can turn the
+/// sample (or the light) about the normal.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GridSpec {
@@ -52,6 +67,16 @@ pub struct GridSpec {
     pub in_plane: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta_max_deg: Option<f64>,
+    /// φi step, degrees: an anisotropic grid (none: isotropic, φi = 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi_i_step_deg: Option<f64>,
+}
+
+impl GridSpec {
+    /// True when the grid steps φi (anisotropic materials).
+    pub fn anisotropic(&self) -> bool {
+        self.phi_i_step_deg.is_some()
+    }
 }
 
 impl Default for GridSpec {
@@ -63,6 +88,7 @@ impl Default for GridSpec {
             phi_d_step_deg: 30.0,
             in_plane: false,
             theta_max_deg: None,
+            phi_i_step_deg: None,
         }
     }
 }
@@ -72,17 +98,23 @@ impl Default for GridSpec {
 /// the specular peak), θd ∈ [0°, 90°) and φd ∈ [0°, 180°) uniform. With 90/90/180 bins these are
 /// MERL's bins. φh is free for an isotropic material; it is chosen so that φi = 0. Loop order:
 /// θh outer, θd, φd.
+///
+/// With `phi_h_bins` the plan is anisotropic: φh ∈ [0°, 180°) in that many uniform bins too
+/// (`plan::rusinkiewicz`, "Anisotropic bins"), the loop innermost.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RusinkiewiczSpec {
     pub theta_h_bins: u32,
     pub theta_d_bins: u32,
     pub phi_d_bins: u32,
+    /// φh bins over [0°, 180°): an anisotropic plan (none: isotropic, φi = 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi_h_bins: Option<u32>,
 }
 
 impl Default for RusinkiewiczSpec {
     fn default() -> Self {
-        RusinkiewiczSpec { theta_h_bins: 12, theta_d_bins: 10, phi_d_bins: 8 }
+        RusinkiewiczSpec { theta_h_bins: 12, theta_d_bins: 10, phi_d_bins: 8, phi_h_bins: None }
     }
 }
 
@@ -118,6 +150,7 @@ impl Default for AdaptiveSpec {
                 phi_d_step_deg: 45.0,
                 in_plane: false,
                 theta_max_deg: None,
+                phi_i_step_deg: None,
             },
             passes: 4,
             budget: 500,

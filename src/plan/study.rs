@@ -35,6 +35,7 @@ pub fn study_specs() -> Vec<StrategySpec> {
             phi_d_step_deg: p,
             in_plane: false,
             theta_max_deg: None,
+            phi_i_step_deg: None,
         })
     };
     let rus = |h, d, p| {
@@ -42,6 +43,7 @@ pub fn study_specs() -> Vec<StrategySpec> {
             theta_h_bins: h,
             theta_d_bins: d,
             phi_d_bins: p,
+            phi_h_bins: None,
         })
     };
     vec![

@@ -66,9 +66,26 @@ impl RunStore {
     }
 
     /// Takes the run file's exclusive writer lock (an advisory `flock` held until this store
-    /// is dropped): a second writer — another process or another `RunStore` — is refused at
-    /// once with `StoreError::Locked`. Readers (export, status) do not lock.
+    /// is dropped): a second writer — another process or another `RunStore` — is refused
+    /// within [`LOCK_PATIENCE`] with `StoreError::Locked`. Readers (export, status) do not lock.
+    ///
+    /// Why not at once: a lock released by dropping a store is still held by any process that
+    /// another thread is forking at that moment, until that child's `exec` closes its copy of
+    /// the descriptor (`O_CLOEXEC` closes it at exec, not at fork). A resume right after a run
+    /// ends, while a camera program or a test's child is being started, would be refused.
     pub fn lock_for_writing(&mut self) -> Result<(), StoreError> {
+        let deadline = std::time::Instant::now() + LOCK_PATIENCE;
+        loop {
+            match self.try_lock_for_writing() {
+                Err(StoreError::Locked { .. }) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(LOCK_RETRY);
+                }
+                other => return other,
+            }
+        }
+    }
+
+    fn try_lock_for_writing(&mut self) -> Result<(), StoreError> {
         if self.writer_lock.is_some() {
             return Ok(());
         }
@@ -91,6 +108,11 @@ impl RunStore {
         Err(StoreError::Io { path: self.path.clone(), doing: "locking the run file", source })
     }
 }
+
+/// How long [`RunStore::lock_for_writing`] waits for a held lock before it refuses.
+pub const LOCK_PATIENCE: std::time::Duration = std::time::Duration::from_secs(2);
+/// Pause between two attempts at a held lock.
+const LOCK_RETRY: std::time::Duration = std::time::Duration::from_millis(10);
 
 fn temp_name(out: &Path) -> PathBuf {
     let name = out.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());

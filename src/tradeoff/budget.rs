@@ -88,6 +88,7 @@ pub fn grid_for(budget: u32, planner: &Planner) -> Result<(GridSpec, usize), Tra
                 phi_d_step_deg: 180.0 / j.max(1.0),
                 in_plane: false,
                 theta_max_deg: Some(theta_max),
+                phi_i_step_deg: None,
             };
             let s = StrategySpec::Grid(spec);
             let n = reachable_count(&s, planner)?;
@@ -122,6 +123,7 @@ pub fn rusinkiewicz_for(
                     theta_h_bins: h,
                     theta_d_bins: d,
                     phi_d_bins: p,
+                    phi_h_bins: None,
                 });
                 let n = reachable_count(&s, planner)?;
                 smallest = smallest.min(n);

@@ -29,6 +29,7 @@ fn small_plan(config: &RigConfig) -> Plan {
             phi_d_step_deg: 180.0,
             in_plane: true,
             theta_max_deg: Some(60.0),
+            phi_i_step_deg: None,
         }))
         .unwrap()
 }

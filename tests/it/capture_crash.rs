@@ -57,6 +57,7 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
             phi_d_step_deg: 30.0,
             in_plane: false,
             theta_max_deg: Some(70.0),
+            phi_i_step_deg: None,
         }))
         .unwrap();
     let n = plan.poses.len();

@@ -34,6 +34,7 @@ fn in_plane_grid() -> StrategySpec {
         phi_d_step_deg: 180.0,
         in_plane: true,
         theta_max_deg: Some(75.0),
+        phi_i_step_deg: None,
     })
 }
 

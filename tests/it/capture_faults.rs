@@ -26,6 +26,7 @@ fn grid_plan(config: &RigConfig) -> Plan {
         phi_d_step_deg: 180.0,
         in_plane: true,
         theta_max_deg: Some(70.0),
+        phi_i_step_deg: None,
     });
     Planner::new(config).plan(&spec).unwrap()
 }

@@ -34,6 +34,7 @@ pub(crate) async fn capture_grid(
         phi_d_step_deg: 45.0,
         in_plane: false,
         theta_max_deg: Some(75.0),
+        phi_i_step_deg: None,
     });
     let plan = Planner::new(&config).plan(&spec).unwrap();
     let mut rig = gonio::rig::Rig::open(&config).await.unwrap();

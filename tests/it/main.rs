@@ -33,6 +33,7 @@ mod operator;
 mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;
+mod plan_four_axes;
 mod safety_bounds;
 mod safety_errors;
 mod safety_resume;

@@ -179,7 +179,8 @@ fn every_rejected_pose_breaks_its_rule() {
 
 #[test]
 fn rusinkiewicz_poses_sit_at_the_centres_of_their_bins() {
-    let spec = RusinkiewiczSpec { theta_h_bins: 10, theta_d_bins: 9, phi_d_bins: 6 };
+    let spec =
+        RusinkiewiczSpec { theta_h_bins: 10, theta_d_bins: 9, phi_d_bins: 6, phi_h_bins: None };
     let plan = Planner::new(&RigConfig::default_rig())
         .plan(&StrategySpec::Rusinkiewicz(spec.clone()))
         .unwrap();
@@ -202,7 +203,8 @@ fn rusinkiewicz_poses_sit_at_the_centres_of_their_bins() {
 #[test]
 fn rusinkiewicz_bins_at_merl_resolution_are_merls() {
     use gonio_brdf::table::MeasuredTable;
-    let spec = RusinkiewiczSpec { theta_h_bins: 90, theta_d_bins: 90, phi_d_bins: 180 };
+    let spec =
+        RusinkiewiczSpec { theta_h_bins: 90, theta_d_bins: 90, phi_d_bins: 180, phi_h_bins: None };
     let mut state = 12345u64;
     let mut next = || {
         state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);

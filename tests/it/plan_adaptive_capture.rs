@@ -33,6 +33,7 @@ async fn adaptive_capture_of_glossy_black_concentrates_at_the_specular_peak() {
             phi_d_step_deg: 45.0,
             in_plane: false,
             theta_max_deg: None,
+            phi_i_step_deg: None,
         }))
         .unwrap();
     let budget = grid.poses.len();
@@ -43,6 +44,7 @@ async fn adaptive_capture_of_glossy_black_concentrates_at_the_specular_peak() {
             phi_d_step_deg: 60.0,
             in_plane: false,
             theta_max_deg: None,
+            phi_i_step_deg: None,
         },
         passes: 4,
         budget: budget as u32,

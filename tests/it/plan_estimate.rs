@@ -9,7 +9,11 @@ async fn rig_time_vs_estimate(spec: StrategySpec) -> (f64, f64, usize) {
     rig_time_vs_estimate_on(RigConfig::default_rig(), spec).await
 }
 
-async fn rig_time_vs_estimate_on(config: RigConfig, spec: StrategySpec) -> (f64, f64, usize) {
+/// (rig time, estimate, poses) of `spec` planned for and captured on `config`'s in-process rig.
+pub(crate) async fn rig_time_vs_estimate_on(
+    config: RigConfig,
+    spec: StrategySpec,
+) -> (f64, f64, usize) {
     let dir = tempfile::tempdir().unwrap();
     let plan = Planner::new(&config).plan(&spec).unwrap();
     let estimate = plan.estimate.clone().unwrap();
@@ -34,6 +38,7 @@ async fn grid_estimate_matches_the_simulated_rig_time_within_2_percent() {
         phi_d_step_deg: 45.0,
         in_plane: false,
         theta_max_deg: Some(75.0),
+        phi_i_step_deg: None,
     });
     let (rig, est, n) = rig_time_vs_estimate(spec).await;
     eprintln!(
@@ -49,6 +54,7 @@ async fn rusinkiewicz_estimate_matches_the_simulated_rig_time_within_2_percent()
         theta_h_bins: 8,
         theta_d_bins: 6,
         phi_d_bins: 4,
+        phi_h_bins: None,
     });
     let (rig, est, n) = rig_time_vs_estimate(spec).await;
     eprintln!(
@@ -70,6 +76,7 @@ async fn glossy_black_estimate_matches_the_simulated_rig_time_within_2_percent()
         phi_d_step_deg: 60.0,
         in_plane: false,
         theta_max_deg: Some(70.0),
+        phi_i_step_deg: None,
     });
     let (rig, est, n) = rig_time_vs_estimate_on(config, spec).await;
     eprintln!(

@@ -38,6 +38,7 @@ fn grid_spec(ti: f64, to: f64, pd: f64, in_plane: bool) -> StrategySpec {
         phi_d_step_deg: pd,
         in_plane,
         theta_max_deg: None,
+        phi_i_step_deg: None,
     })
 }
 
@@ -72,6 +73,7 @@ fn the_issue_steps_are_refused_with_the_number_they_would_have_made() {
         phi_d_step_deg: 30.0,
         in_plane: false,
         theta_max_deg: None,
+        phi_i_step_deg: None,
     };
     let e = refusal(p.plan(&StrategySpec::Grid(g.clone()))).to_string();
     let n = 8000.0 * 800.0 * 7.0 + 8001.0 + 801.0 - 1.0;
@@ -87,6 +89,7 @@ fn the_issue_steps_are_refused_with_the_number_they_would_have_made() {
             theta_h_bins: h,
             theta_d_bins: d,
             phi_d_bins: f,
+            phi_h_bins: None,
         })
     };
     assert!(refusal(p.plan(&r(u32::MAX, 1, 1))).to_string().contains("theta_h_bins"));
@@ -172,6 +175,7 @@ fn any_grid() -> impl Strategy<Value = GridSpec> {
             phi_d_step_deg: pd,
             in_plane,
             theta_max_deg: tm,
+            phi_i_step_deg: None,
         },
     )
 }
@@ -189,6 +193,7 @@ fn any_strategy() -> impl Strategy<Value = StrategySpec> {
                 theta_h_bins: h,
                 theta_d_bins: d,
                 phi_d_bins: f,
+                phi_h_bins: None,
             })
         }),
         (any_grid(), any::<u32>(), prop_oneof![0..30_000u32, any::<u32>()]).prop_map(

@@ -267,12 +267,19 @@ fn crash_child() {
     }
     store.set_status(RunStatus::Running).unwrap();
     println!("\nGONIO_CHILD_READY");
+    let mut first = true;
     while let Some(i) = store.first_unmeasured(CRASH_PLAN_LEN).unwrap() {
         store.commit_sample(&sample(i)).unwrap();
+        if std::mem::take(&mut first) {
+            // The parent kills from here on: a loaded machine may take longer than the whole
+            // kill window to schedule a child between READY and its first commit.
+            println!("GONIO_CHILD_COMMITTING");
+        }
         if i % 16 == 0 {
             store.log_event("progress", &format!("{i} committed"), &json!({"i": i})).unwrap();
         }
-        // At most 15 commits per run (kills land within 30 ms), so 25 kills leave the plan unfinished.
+        // At most 14 commits per run (kills land within 25 ms of the first), so 25 kills leave the
+        // plan unfinished.
         std::thread::sleep(Duration::from_millis(2));
     }
     store.set_status(RunStatus::Completed).unwrap();
@@ -316,19 +323,20 @@ fn crash_test(durability: Durability, seed: u64) {
         assert!(attempts < 200, "could not land 25 kills in 200 attempts");
         let mut child = spawn_child(&path, durability);
         let mut out = BufReader::new(child.stdout.take().unwrap());
-        // Wait until the child is inside its commit loop, then kill it at a random moment.
+        // Wait until the child is inside its commit loop (its first commit of this run is
+        // made), then kill it at a random moment.
         let mut line = String::new();
         let ready = loop {
             line.clear();
             if out.read_line(&mut line).unwrap() == 0 {
                 break false;
             }
-            if line.contains("GONIO_CHILD_READY") {
+            if line.contains("GONIO_CHILD_COMMITTING") {
                 break true;
             }
         };
-        assert!(ready, "child exited before it was ready");
-        std::thread::sleep(Duration::from_micros(rng.random_range(0..30_000)));
+        assert!(ready, "child exited before its first commit");
+        std::thread::sleep(Duration::from_micros(rng.random_range(0..25_000)));
         let was_running = child.try_wait().unwrap().is_none();
         child.kill().unwrap(); // SIGKILL on Unix
         child.wait().unwrap();
