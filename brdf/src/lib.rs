@@ -1,12 +1,15 @@
 //! gonio-brdf: the lecture's BRDF terms and models (Cook–Torrance exact, classic and Walter
-//! normalizations, conductors, sums of lobes), the `Material` type and its presets, the forward
-//! model of a measured patch value (`patch`), sample-frame coordinates, MERL-format measured
-//! tables and the RGL parameterization (`rgl`). Knows nothing of tokio, the rig or the protocol.
+//! normalizations, conductors, sums of lobes, the anisotropic Beckmann models of `aniso`), the
+//! `Material` type and its presets, the forward model of a measured patch value (`patch`),
+//! sample-frame coordinates, MERL-format measured tables and the RGL parameterization (`rgl`).
+//! Knows nothing of tokio, the rig or the protocol.
 //!
 //! Every function takes radians and unit `glam::DVec3` vectors in the sample frame (z = normal,
 //! DESIGN.md §2) and returns f in 1/sr.
 
+pub mod aniso;
 pub mod coords;
+mod form;
 pub mod fresnel;
 mod kernel;
 pub mod material;
@@ -19,6 +22,7 @@ pub mod rgl;
 pub mod sum;
 pub mod table;
 
+pub use aniso::{beckmann_aniso, AnisoConductor, AnisoCookTorrance, Tangent};
 pub use fresnel::{f0_conductor, f0_dielectric, fresnel, fresnel_conductor, schlick};
 pub use material::{Material, MaterialError, TermValue};
 pub use microfacet::{beckmann, beckmann_normalized, geometry, HalfVector, HORIZON_COS};

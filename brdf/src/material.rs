@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use crate::aniso::{AnisoConductor, AnisoCookTorrance};
+use crate::form::Form;
 use crate::models::{Brdf, Conductor, CookTorrance, Lambert, Term};
 use crate::presets;
 use crate::sum::Sum;
@@ -27,6 +29,11 @@ use crate::sum::Sum;
 /// fresnel = "exact"         # or "schlick"            (default exact)
 /// ```
 ///
+/// An anisotropic material (`cook-torrance` or `conductor`) gives two roughnesses and the
+/// tangent: `roughness = [0.05, 0.35]` (m_x along the tangent, m_y along the bitangent, each
+/// [0.001, 1]) and `tangent_deg = 0.0` (the tangent's azimuth from the sample's x axis,
+/// [−360, 360]; default 0); see [`AnisoCookTorrance`]. A scalar `roughness` is isotropic.
+///
 /// `lambert` takes only `kd`; `conductor` takes `roughness`, `eta` and `k` (RGB complex index
 /// n + ik, n in (0, 10], k in [0, 100]), optional `ks` (default [1, 1, 1]), `normalization`
 /// and `fresnel`. `sum` takes `lobes`, a list of materials whose values add up (see [`Sum`]).
@@ -34,12 +41,16 @@ use crate::sum::Sum;
 /// under a top-level `material` key (the fitter's `fit.json`: `{"material": {…}, "fit": {…}}`);
 /// the document's other keys are ignored.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "model", rename_all = "kebab-case")]
+#[serde(try_from = "Form", into = "Form")]
 pub enum Material {
     Lambert(Lambert),
     CookTorrance(CookTorrance),
     Conductor(Conductor),
     Sum(Sum),
+    /// `cook-torrance` with `roughness = [m_x, m_y]`.
+    CookTorranceAniso(AnisoCookTorrance),
+    /// `conductor` with `roughness = [m_x, m_y]`.
+    ConductorAniso(AnisoConductor),
 }
 
 /// What can go wrong reading, validating or using a material.
@@ -100,6 +111,7 @@ const WEIGHT: Range = (0.0, 100.0, true, "[0, 100]");
 const ROUGHNESS: Range = (1e-3, 1.0, true, "[0.001, 1]");
 const INDEX: Range = (0.0, 10.0, false, "(0, 10]");
 const EXTINCTION: Range = (0.0, 100.0, true, "[0, 100]");
+const TANGENT: Range = (-360.0, 360.0, true, "a finite angle in [-360, 360] degrees");
 
 impl Material {
     /// Parses TOML (bare material or a document with a `material` key) and validates it.
@@ -159,8 +171,9 @@ impl Material {
         match self {
             Material::Lambert(_) => "lambert",
             Material::CookTorrance(_) => "cook-torrance",
-            Material::Conductor(_) => "conductor",
+            Material::Conductor(_) | Material::ConductorAniso(_) => "conductor",
             Material::Sum(_) => "sum",
+            Material::CookTorranceAniso(_) => "cook-torrance",
         }
     }
 
@@ -222,6 +235,22 @@ impl Material {
                 rgb("eta", &c.eta, INDEX)?;
                 rgb("k", &c.k, EXTINCTION)
             }
+            Material::CookTorranceAniso(c) => {
+                rgb("kd", &c.kd, UNIT)?;
+                rgb("ks", &c.ks, WEIGHT)?;
+                check("roughness[0]", c.roughness[0], ROUGHNESS)?;
+                check("roughness[1]", c.roughness[1], ROUGHNESS)?;
+                check("tangent_deg", c.tangent_deg, TANGENT)?;
+                check("ior", c.ior, INDEX)
+            }
+            Material::ConductorAniso(c) => {
+                rgb("ks", &c.ks, WEIGHT)?;
+                check("roughness[0]", c.roughness[0], ROUGHNESS)?;
+                check("roughness[1]", c.roughness[1], ROUGHNESS)?;
+                check("tangent_deg", c.tangent_deg, TANGENT)?;
+                rgb("eta", &c.eta, INDEX)?;
+                rgb("k", &c.k, EXTINCTION)
+            }
             Material::Sum(s) => {
                 if s.lobes.is_empty() {
                     let field = format!("{path}lobes");
@@ -241,6 +270,13 @@ impl Material {
             Material::Lambert(_) => Err(MaterialError::NoTerm { model: "lambert", term }),
             Material::CookTorrance(c) => Ok(TermValue::One(c.term(term, wi, wo).unwrap_or(0.0))),
             Material::Conductor(c) => Ok(match term {
+                Term::F => TermValue::Rgb(c.term(term, wi, wo).unwrap_or([0.0; 3])),
+                _ => TermValue::One(c.term(term, wi, wo).map_or(0.0, |v| v[0])),
+            }),
+            Material::CookTorranceAniso(c) => {
+                Ok(TermValue::One(c.term(term, wi, wo).unwrap_or(0.0)))
+            }
+            Material::ConductorAniso(c) => Ok(match term {
                 Term::F => TermValue::Rgb(c.term(term, wi, wo).unwrap_or([0.0; 3])),
                 _ => TermValue::One(c.term(term, wi, wo).map_or(0.0, |v| v[0])),
             }),
@@ -283,7 +319,9 @@ impl Material {
                     None => Ok(c),
                 }
             }
-            (Material::Conductor(_), Term::F) => Ok(&["F_r", "F_g", "F_b"]),
+            (Material::Conductor(_) | Material::ConductorAniso(_), Term::F) => {
+                Ok(&["F_r", "F_g", "F_b"])
+            }
             (_, Term::F) => Ok(&["F"]),
             (_, Term::D) => Ok(&["D"]),
             (_, Term::G) => Ok(&["G"]),
@@ -324,11 +362,12 @@ impl Material {
     }
 }
 
-/// A parse error; an unknown or misplaced field also gets the line where it stands (the
-/// model-tagged form loses serde's positions).
+/// A parse error; an error naming a field (unknown, misplaced, or of the wrong shape: "field
+/// `roughness` has 3 entries") also gets the line where it stands (the model-tagged form loses
+/// serde's positions).
 fn parse_error(text: &str, origin: &str, message: String) -> MaterialError {
     let located = message
-        .split_once("unknown field `")
+        .split_once("field `")
         .and_then(|(_, rest)| rest.split_once('`'))
         .and_then(|(key, _)| line_of_key(text, key));
     let origin = match located {
@@ -388,6 +427,8 @@ impl Brdf for Material {
             Material::CookTorrance(m) => m.eval(wi, wo),
             Material::Conductor(m) => m.eval(wi, wo),
             Material::Sum(m) => m.eval(wi, wo),
+            Material::CookTorranceAniso(m) => m.eval(wi, wo),
+            Material::ConductorAniso(m) => m.eval(wi, wo),
         }
     }
 
@@ -397,6 +438,8 @@ impl Brdf for Material {
             Material::CookTorrance(m) => m.eval_batch(wi, wo, out),
             Material::Conductor(m) => m.eval_batch(wi, wo, out),
             Material::Sum(m) => m.eval_batch(wi, wo, out),
+            Material::CookTorranceAniso(m) => m.eval_batch(wi, wo, out),
+            Material::ConductorAniso(m) => m.eval_batch(wi, wo, out),
         }
     }
 }
@@ -422,5 +465,17 @@ impl From<Sum> for Material {
 impl From<Conductor> for Material {
     fn from(m: Conductor) -> Self {
         Material::Conductor(m)
+    }
+}
+
+impl From<AnisoCookTorrance> for Material {
+    fn from(m: AnisoCookTorrance) -> Self {
+        Material::CookTorranceAniso(m)
+    }
+}
+
+impl From<AnisoConductor> for Material {
+    fn from(m: AnisoConductor) -> Self {
+        Material::ConductorAniso(m)
     }
 }

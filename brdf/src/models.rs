@@ -61,6 +61,18 @@ pub enum Diffuse {
     FresnelWeighted,
 }
 
+impl Diffuse {
+    /// The diffuse term per unit Kd at a pair whose Fresnel reflectance is `f`: 1/π, or
+    /// (1 − F)/π (1/sr).
+    #[inline]
+    pub fn factor(self, f: f64) -> f64 {
+        match self {
+            Diffuse::Lambert => FRAC_1_PI,
+            Diffuse::FresnelWeighted => (1.0 - f) * FRAC_1_PI,
+        }
+    }
+}
+
 /// Which Fresnel term a microfacet model uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -70,6 +82,28 @@ pub enum FresnelKind {
     Exact,
     /// Schlick's approximation with F0 from the index ([`schlick`]).
     Schlick,
+}
+
+impl FresnelKind {
+    /// F of a dielectric of real index `n` at c = ωo·h: [`fresnel`], or [`schlick`] with
+    /// F0 = [`f0_dielectric`]`(n)` (dimensionless).
+    #[inline]
+    pub fn dielectric(self, c: f64, n: f64) -> f64 {
+        match self {
+            FresnelKind::Exact => fresnel(c, n),
+            FresnelKind::Schlick => schlick(c, f0_dielectric(n)),
+        }
+    }
+
+    /// F of a conductor of complex index n + ik at c = ωo·h: [`fresnel_conductor`], or
+    /// [`schlick`] with F0 = [`f0_conductor`]`(n, k)` (dimensionless).
+    #[inline]
+    pub fn conductor(self, c: f64, n: f64, k: f64) -> f64 {
+        match self {
+            FresnelKind::Exact => fresnel_conductor(c, n, k),
+            FresnelKind::Schlick => schlick(c, f0_conductor(n, k)),
+        }
+    }
 }
 
 /// One of the lecture's terms, for `gonio eval --term`.
@@ -140,7 +174,14 @@ pub struct CookTorrance {
 /// Units 1/sr. With F ≡ 1 this is a perfect-mirror microfacet surface (energy tests use it).
 #[inline]
 pub fn specular(hv: &HalfVector, m: f64, normalization: Normalization) -> f64 {
-    let d = beckmann(hv.cos_h, m);
+    specular_with(hv, beckmann(hv.cos_h, m), normalization)
+}
+
+/// [`specular`] for a given raw distribution value `d` (1/sr·π, the lecture's D at this pair;
+/// the anisotropic models give theirs): (1/π)·D·G/((n·ωi)(n·ωo)) for classic,
+/// (D/π)·G/(4 (n·ωi)(n·ωo)) for Walter, with the V-cavity [`geometry`] G. Units 1/sr.
+#[inline]
+pub fn specular_with(hv: &HalfVector, d: f64, normalization: Normalization) -> f64 {
     let g = geometry(hv.cos_h, hv.cos_i, hv.cos_o, hv.c);
     let base = FRAC_1_PI * d * g / (hv.cos_i * hv.cos_o);
     match normalization {
@@ -153,10 +194,7 @@ impl CookTorrance {
     /// F at c = ωo·h with this material's Fresnel choice.
     #[inline]
     pub fn fresnel_at(&self, c: f64) -> f64 {
-        match self.fresnel {
-            FresnelKind::Exact => fresnel(c, self.ior),
-            FresnelKind::Schlick => schlick(c, f0_dielectric(self.ior)),
-        }
+        self.fresnel.dielectric(c, self.ior)
     }
 
     /// One term at a direction pair; `None` when either direction is at or below the horizon.
@@ -211,10 +249,7 @@ impl Brdf for CookTorrance {
         };
         let f = self.fresnel_at(hv.c);
         let spec = f * specular(&hv, self.roughness, self.normalization);
-        let diff = match self.diffuse {
-            Diffuse::Lambert => FRAC_1_PI,
-            Diffuse::FresnelWeighted => (1.0 - f) * FRAC_1_PI,
-        };
+        let diff = self.diffuse.factor(f);
         [
             self.kd[0] * diff + self.ks[0] * spec,
             self.kd[1] * diff + self.ks[1] * spec,
@@ -257,10 +292,7 @@ impl Conductor {
     /// F of channel `ch` (0 = R, 1 = G, 2 = B) at c = ωo·h.
     #[inline]
     pub fn fresnel_at(&self, ch: usize, c: f64) -> f64 {
-        match self.fresnel {
-            FresnelKind::Exact => fresnel_conductor(c, self.eta[ch], self.k[ch]),
-            FresnelKind::Schlick => schlick(c, f0_conductor(self.eta[ch], self.k[ch])),
-        }
+        self.fresnel.conductor(c, self.eta[ch], self.k[ch])
     }
 
     /// One term at a direction pair (F per channel; D and G repeated); `None` at or below the

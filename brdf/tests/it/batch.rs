@@ -7,7 +7,7 @@ use gonio_brdf::*;
 use proptest::prelude::*;
 use std::f64::consts::{FRAC_PI_2, TAU};
 
-fn dir() -> impl Strategy<Value = DVec3> {
+pub(crate) fn dir() -> impl Strategy<Value = DVec3> {
     prop_oneof![
         8 => (0.0..=FRAC_PI_2, 0.0..TAU).prop_map(|(t, p)| spherical_to_vec(t, p)),
         1 => (FRAC_PI_2..=3.2f64, 0.0..TAU).prop_map(|(t, p)| spherical_to_vec(t, p)),
@@ -103,7 +103,7 @@ fn material_batch_dispatches_for_every_model() {
 }
 
 /// splitmix64 → uniform in [0, 1): the parallel tests' pairs, reproducible.
-fn uniform(state: &mut u64) -> f64 {
+pub(crate) fn uniform(state: &mut u64) -> f64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *state;
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -112,7 +112,7 @@ fn uniform(state: &mut u64) -> f64 {
 }
 
 /// `n` pairs, θ in [0°, 100°] (a tenth below the horizon, so the zero lanes are covered).
-fn pairs(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
+pub(crate) fn pairs(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
     let mut s = seed;
     let mut dir = || {
         let t = uniform(&mut s) * 100f64.to_radians();
