@@ -1,5 +1,6 @@
 //! The default rig (DESIGN.md §4) twice: as the commented TOML `gonio init` writes, and as a
-//! value. A test parses the text and compares it with the value, so the two cannot drift.
+//! value; and the four-axis default (`gonio init --axes 4`: the same rig with a sample rotation
+//! stage on ID 4). Tests parse each text and compare it with its value, so they cannot drift.
 
 use crate::camera::CommandSettings;
 
@@ -129,9 +130,68 @@ seed = 1
 # sentinel_pose = { theta_i_deg = 40.0, phi_i_deg = 0.0, theta_o_deg = 20.0, phi_o_deg = 0.0 }
 "#;
 
+/// The four-axis default's sample rotation stage, inserted before `[light]`.
+const SAMPLE_STAGE_TOML: &str = r#"[[axis]]
+name = "sample-stage"        # turns the sample about its normal (a sample rotation stage)
+id = 4
+coordinate = "sample_phi"
+ticks_per_deg = 11.377777777777778  # 4096 / 360: direct drive
+zero_ticks = 0
+sign = 1
+# A positive angle s turns the sample counter-clockwise seen from above: a direction at
+# azimuth α on the sample (its tangent, for an anisotropic one) is at rig azimuth α + s.
+# Poses are in the sample's frame; the stage turns the sample so that the light arm's plane
+# (φ = 0 on the rig) holds the pose's φi. The extra half turn each side lets a move take the
+# short way round.
+soft_min_deg = -180.0
+soft_max_deg = 540.0
+mode = "extended"
+profile_velocity_deg_s = 60.0
+profile_accel_deg_s2 = 120.0
+settle_ms = 150.0
+
+"#;
+
 /// The commented default config that `gonio init` writes.
 pub fn default_config_toml() -> &'static str {
     DEFAULT_CONFIG_TOML
+}
+
+/// Axis counts `gonio init --axes` writes.
+pub const DEFAULT_AXES: [u8; 2] = [3, 4];
+
+/// The commented default config with `axes` servo axes: 3 is [`default_config_toml`]; 4 adds
+/// the sample rotation stage (ID 4, `sample_phi`). `None` for another count.
+pub fn default_config_toml_axes(axes: u8) -> Option<String> {
+    match axes {
+        3 => Some(DEFAULT_CONFIG_TOML.to_string()),
+        4 => {
+            let at = DEFAULT_CONFIG_TOML.find("[light]")?;
+            let text = format!(
+                "{}{SAMPLE_STAGE_TOML}{}",
+                &DEFAULT_CONFIG_TOML[..at],
+                &DEFAULT_CONFIG_TOML[at..]
+            );
+            Some(text.replacen(
+                "(light arm, camera arm, camera turntable, light)",
+                "(light arm, camera arm, camera turntable, sample rotation\n# stage, light)",
+                1,
+            ))
+        }
+        _ => None,
+    }
+}
+
+/// The value of [`default_config_toml_axes`]`(4)`.
+pub(super) fn default_rig_four_axes() -> RigConfig {
+    let mut rig = default_rig();
+    rig.axes.push(AxisConfig {
+        name: "sample-stage".to_string(),
+        id: 4,
+        coordinate: Coordinate::SamplePhi,
+        ..rig.axes[2].clone()
+    });
+    rig
 }
 
 pub(super) fn default_rig() -> RigConfig {

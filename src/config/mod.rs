@@ -11,7 +11,7 @@ mod validate;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-pub use default::default_config_toml;
+pub use default::{default_config_toml, default_config_toml_axes, DEFAULT_AXES};
 pub use types::{
     AxisConfig, AxisMode, BusConfig, CameraBackend, CameraConfig, CaptureConfig, Coordinate,
     LightConfig, RigConfig, SampleConfig, SentinelEvery, SimConfig, SimNoise,
@@ -133,6 +133,13 @@ impl RigConfig {
     /// controller; bus port `sim`). Equal to parsing [`default_config_toml`].
     pub fn default_rig() -> RigConfig {
         default::default_rig()
+    }
+
+    /// The four-axis default: [`RigConfig::default_rig`] with a sample rotation stage
+    /// (`sample-stage`, ID 4, `sample_phi`, direct drive, −180°…540°, as the camera
+    /// turntable's profile). Equal to parsing [`default_config_toml_axes`]`(4)`.
+    pub fn default_rig_four_axes() -> RigConfig {
+        default::default_rig_four_axes()
     }
 
     /// Check every value; the first problem found is returned with its field path.

@@ -91,6 +91,11 @@ pub fn brdf_text(material: &Material) -> Result<String, String> {
                 norm(ct.normalization)
             )
         }
+        Material::CookTorranceAniso(_) | Material::ConductorAniso(_) => {
+            return Err("an anisotropic material has no BRDF Explorer form here: the export \
+                        writes the isotropic Cook-Torrance shaders only"
+                .into())
+        }
         Material::Sum(_) => {
             return Err("a sum of lobes has no one-lobe BRDF Explorer form: fit one lobe \
                         (`gonio fit --model cook-torrance`) for this export"

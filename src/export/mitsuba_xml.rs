@@ -329,6 +329,7 @@ fn fit_at(
             MitsubaModel::Conductor(RoughConductor { specular: [s; 3], ..probe })
         }
         Material::Lambert(_) | Material::Sum(_) => return None,
+        Material::CookTorranceAniso(_) | Material::ConductorAniso(_) => return None,
     };
     let values: Vec<[f64; 3]> = pairs.iter().map(|(a, b)| model.eval(*a, *b)).collect();
     let cost = misfit2(&values, target);
@@ -345,6 +346,7 @@ pub fn refit(material: &Material) -> Option<(MitsubaModel, f64)> {
         Material::CookTorrance(c) => c.roughness,
         Material::Conductor(c) => c.roughness,
         Material::Lambert(_) | Material::Sum(_) => return None,
+        Material::CookTorranceAniso(_) | Material::ConductorAniso(_) => return None,
     };
     let pairs = refit_pairs();
     let target: Vec<[f64; 3]> = pairs.iter().map(|(a, b)| material.eval(*a, *b)).collect();

@@ -353,6 +353,11 @@ pub fn write_mitsuba_xml(material: &Material, out: &Path) -> Result<f64, ExportE
             Material::Sum(_) => "a sum of lobes is not one Mitsuba roughplastic: fit one lobe \
                                  (`gonio fit --model cook-torrance`) for this export"
                 .into(),
+            Material::CookTorranceAniso(_) | Material::ConductorAniso(_) => {
+                "an anisotropic material is not refitted to Mitsuba's isotropic \
+                 roughplastic/roughconductor"
+                    .into()
+            }
             _ => "a lambert material is Mitsuba's `diffuse` with reflectance = kd; only \
                   microfacet materials are refitted"
                 .into(),

@@ -29,11 +29,14 @@
 //!   simplest model whose BIC is within 2 of the lowest. Classic and Walter are one family
 //!   (f_classic(ks) = f_walter(4 ks)), so they tie and the lecture's classic form is chosen;
 //!   two lobes win only by more than 2 + 2·ln(3n) in χ² (their two extra parameters), and are
-//!   rejected (listed) where the data do not determine a second lobe.
+//!   rejected (listed) where the data do not determine a second lobe. The anisotropic
+//!   cook-torrance-aniso (`aniso`: m_x, m_y and the tangent; 8 parameters) is tried under the
+//!   same rule and chosen by the same BIC, so an isotropic sample comes out isotropic.
 //! - A sample's σ is its own, independent noise; the white calibration's scale error is common
 //!   to the whole run and given separately ([`fit_calibrated`]): each parameter reports a
 //!   statistical and a calibration part and their quadrature sum (`scale`).
 
+pub mod aniso;
 pub mod model;
 pub mod patch;
 pub mod problem;
@@ -210,15 +213,19 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
             .iter()
             .find(|f| f.model == FitModel::CookTorrance)
             .map(|f| model::physical(f.model, f.u.as_slice()).0);
-        if m.lobes() == 2 {
-            let Some(ct) = fitted.iter().find(|f| f.model == FitModel::CookTorrance) else {
+        // A second lobe and anisotropy are tried only where one isotropic lobe misfits (the
+        // anisotropic model also where it fails: it has starts of its own).
+        let ct = fitted.iter().find(|f| f.model == FitModel::CookTorrance);
+        if m.lobes() == 2 || (m == FitModel::CookTorranceAniso && ct.is_some()) {
+            let Some(ct) = ct else {
                 rejected.insert(m.name().into(), "no one-lobe fit to start from".into());
                 continue;
             };
             let r = &ct.outcome.report;
             if r.error_inflation.is_none() {
+                let what = if m.lobes() == 2 { "second lobe" } else { "anisotropy" };
                 let why = format!(
-                    "no second lobe tried: cook-torrance describes the data (χ²_red = {:.3} \
+                    "no {what} tried: cook-torrance describes the data (χ²_red = {:.3} \
                      within 1 + {}·{:.3})",
                     r.chi2_reduced,
                     report::MISFIT_SDS,

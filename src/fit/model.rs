@@ -15,6 +15,8 @@ pub const M_MAX: f64 = 1.0;
 /// (no interface, F = 0, which would leave ks and n unidentified) to 3.
 pub const IOR_MIN: f64 = 1.0;
 pub const IOR_MAX: f64 = 3.0;
+/// Upper end of the anisotropic model's index (the `Material` range's end).
+pub const IOR_WIDE_MAX: f64 = 10.0;
 
 /// A model the fitter can fit (`gonio fit --model`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -33,6 +35,10 @@ pub enum FitModel {
     /// one Fresnel — and two indices would hardly be determined by the data. The lobes are
     /// reported sharper first (roughness < roughness_2). The fitted material is a `sum`.
     CookTorrance2,
+    /// Classic Cook–Torrance with the anisotropic Beckmann D: kd per channel, one grey ks,
+    /// (m_x, m_y) along the tangent and the bitangent, the tangent's azimuth τ (degrees, on the
+    /// sample) and n (8 parameters; `fit::aniso`).
+    CookTorranceAniso,
 }
 
 /// What a parameter is (its range and transform).
@@ -42,15 +48,21 @@ pub enum Kind {
     Ks,
     Roughness,
     Ior,
+    /// An azimuth (the anisotropic model's tangent): unbounded, u in radians.
+    Tangent,
+    /// The anisotropic model's index, (IOR_MIN, IOR_WIDE_MAX): wide enough for the flat
+    /// Fresnel of a metal (n = 10: F0 = 0.67, within 10 % to 70°).
+    IorWide,
 }
 
 impl FitModel {
     /// The models `auto` chooses among, simplest first.
-    pub const ALL: [FitModel; 4] = [
+    pub const ALL: [FitModel; 5] = [
         FitModel::Lambert,
         FitModel::CookTorrance,
         FitModel::CookTorranceWalter,
         FitModel::CookTorrance2,
+        FitModel::CookTorranceAniso,
     ];
 
     /// Name as on the command line and in fit.json.
@@ -60,6 +72,7 @@ impl FitModel {
             FitModel::CookTorrance => "cook-torrance",
             FitModel::CookTorranceWalter => "cook-torrance-walter",
             FitModel::CookTorrance2 => "cook-torrance-2",
+            FitModel::CookTorranceAniso => "cook-torrance-aniso",
         }
     }
 
@@ -68,12 +81,16 @@ impl FitModel {
         match self {
             FitModel::Lambert => 0,
             FitModel::CookTorrance | FitModel::CookTorranceWalter => 1,
+            FitModel::CookTorranceAniso => 1,
             FitModel::CookTorrance2 => 2,
         }
     }
 
     /// Number of fitted parameters: kd (3), (ks, m) per lobe, and n when there is a lobe.
     pub fn n_params(self) -> usize {
+        if self == FitModel::CookTorranceAniso {
+            return super::aniso::N_PARAMS;
+        }
         let l = self.lobes();
         3 + 2 * l + usize::from(l > 0)
     }
@@ -83,6 +100,7 @@ impl FitModel {
     pub fn param_names(self) -> &'static [&'static str] {
         match self {
             FitModel::Lambert => &["kd_r", "kd_g", "kd_b"],
+            FitModel::CookTorranceAniso => &super::aniso::PARAM_NAMES,
             FitModel::CookTorrance2 => {
                 &["kd_r", "kd_g", "kd_b", "ks", "roughness", "ks_2", "roughness_2", "ior"]
             }
@@ -92,6 +110,9 @@ impl FitModel {
 
     /// The kind of parameter `i`.
     pub fn kind(self, i: usize) -> Kind {
+        if self == FitModel::CookTorranceAniso {
+            return super::aniso::kind(i);
+        }
         match i {
             0..=2 => Kind::Kd,
             _ if i == 3 + 2 * self.lobes() => Kind::Ior,
@@ -102,6 +123,9 @@ impl FitModel {
 
     /// Index of the shared ior (models with a lobe).
     pub fn ior_index(self) -> usize {
+        if self == FitModel::CookTorranceAniso {
+            return super::aniso::IOR_INDEX;
+        }
         3 + 2 * self.lobes()
     }
 }
@@ -111,8 +135,8 @@ impl std::str::FromStr for FitModel {
     fn from_str(s: &str) -> Result<Self, String> {
         FitModel::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
             format!(
-                "unknown model `{s}`; expected lambert, cook-torrance, cook-torrance-walter or \
-                 cook-torrance-2"
+                "unknown model `{s}`; expected lambert, cook-torrance, cook-torrance-walter, \
+                 cook-torrance-2 or cook-torrance-aniso"
             )
         })
     }
@@ -139,6 +163,11 @@ pub fn physical(model: FitModel, u: &[f64]) -> (Vec<f64>, Vec<f64>) {
             Kind::Ks => (x.exp(), x.exp()),
             Kind::Roughness => (M_MIN + (M_MAX - M_MIN) * s, (M_MAX - M_MIN) * s * (1.0 - s)),
             Kind::Ior => (IOR_MIN + (IOR_MAX - IOR_MIN) * s, (IOR_MAX - IOR_MIN) * s * (1.0 - s)),
+            Kind::Tangent => (x.to_degrees(), 1f64.to_degrees()),
+            Kind::IorWide => {
+                let w = IOR_WIDE_MAX - IOR_MIN;
+                (IOR_MIN + w * s, w * s * (1.0 - s))
+            }
         };
         value.push(v);
         slope.push(d);
@@ -159,6 +188,8 @@ pub fn at_bound(model: FitModel, u: &[f64]) -> Vec<bool> {
             Kind::Ks => v < 1e-8,
             Kind::Roughness => !(M_MIN + 1e-6..=M_MAX - 1e-6).contains(&v),
             Kind::Ior => !(IOR_MIN + 1e-6..=IOR_MAX - 1e-6).contains(&v),
+            Kind::Tangent => false,
+            Kind::IorWide => !(IOR_MIN + 1e-6..=IOR_WIDE_MAX - 1e-6).contains(&v),
         })
         .collect()
 }
@@ -170,6 +201,9 @@ fn inside(p: f64) -> f64 {
 /// The parameter vector u of physical values (clamped strictly inside their ranges); for
 /// Lambert only kd is used, for two lobes both get (ks, m) (see [`unbounded_lobes`]).
 pub fn unbounded(model: FitModel, kd: [f64; 3], ks: f64, m: f64, n: f64) -> Vec<f64> {
+    if model == FitModel::CookTorranceAniso {
+        return super::aniso::unbounded(kd, ks, [m, m], 0.0, n);
+    }
     let lobes = vec![(ks, m); model.lobes()];
     unbounded_lobes(kd, &lobes, n)
 }
@@ -188,8 +222,12 @@ pub fn unbounded_lobes(kd: [f64; 3], lobes: &[(f64, f64)], n: f64) -> Vec<f64> {
 }
 
 /// Puts the lobes of a two-lobe u in order of roughness (sharper first): the model is the same
-/// under the swap, the report's names are not.
+/// under the swap, the report's names are not. (The anisotropic model's canonical form:
+/// `aniso::canonical`.)
 pub fn order_lobes(model: FitModel, u: &mut [f64]) {
+    if model == FitModel::CookTorranceAniso {
+        return super::aniso::canonical(u);
+    }
     if model.lobes() == 2 && u[6] < u[4] {
         u.swap(3, 5);
         u.swap(4, 6);
@@ -198,6 +236,9 @@ pub fn order_lobes(model: FitModel, u: &mut [f64]) {
 
 /// The material of a parameter vector.
 pub fn material(model: FitModel, u: &[f64]) -> Material {
+    if model == FitModel::CookTorranceAniso {
+        return super::aniso::material(u);
+    }
     let (p, _) = physical(model, u);
     let kd = [p[0], p[1], p[2]];
     if model == FitModel::Lambert {

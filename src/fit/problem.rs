@@ -248,11 +248,17 @@ fn values_of(obs: &Observations, model: FitModel, p: &[f64], l: &Lobes) -> Vec<[
 
 /// Model values f per observation and channel for physical parameters `p`.
 pub fn model_values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64; 3]> {
+    if model == FitModel::CookTorranceAniso {
+        return super::aniso::model_values(obs, p);
+    }
     values_of(obs, model, p, &lobes(obs, model, p, false))
 }
 
 /// The residual vector (3 per sample, channel-major within a sample) of parameters `u`.
 pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64> {
+    if model == FitModel::CookTorranceAniso {
+        return super::aniso::residuals(obs, u);
+    }
     let (p, _) = model::physical(model, u);
     let values = model_values(obs, model, &p);
     DVector::from_iterator(
@@ -268,6 +274,9 @@ pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64>
 /// them) and through the residual and the transforms; the lobes' derivatives in m and n by
 /// central differences (relative step 1e-6).
 pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> {
+    if model == FitModel::CookTorranceAniso {
+        return super::aniso::jacobian(obs, u);
+    }
     let (p, slope) = model::physical(model, u);
     let l = lobes(obs, model, &p, true);
     let values = values_of(obs, model, &p, &l);
@@ -336,6 +345,9 @@ mod tests {
             let mut u = model::unbounded(model, [0.4, 0.1, 0.05], 0.3, 0.25, 1.6);
             if model.lobes() == 2 {
                 u[6] += 1.0; // two different roughnesses
+            }
+            if model == FitModel::CookTorranceAniso {
+                (u[5], u[6]) = (u[5] + 0.5, 0.3); // m_x ≠ m_y (else τ does nothing), τ ≈ 17°
             }
             let j = jacobian(obs, model, &u);
             for k in 0..u.len() {

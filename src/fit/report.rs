@@ -160,6 +160,10 @@ pub fn covariance(
 ) -> Result<DMatrix<f64>, Unidentified> {
     let jtj = j.transpose() * j;
     let n = jtj.nrows();
+    if n == 0 {
+        // Every parameter at a bound (e.g. lambert's kd → 0 on a metal): nothing to estimate.
+        return Ok(jtj);
+    }
     let d: Vec<f64> = (0..n).map(|i| jtj[(i, i)].sqrt()).collect();
     let zero: Vec<String> = (0..n)
         .filter(|&i| !(d[i] > 0.0 && d[i].is_finite()))

@@ -29,7 +29,7 @@ pub struct Fitted {
 
 /// Starting kd per channel: π × a low quantile of the measured f (off-specular samples sit
 /// there), clamped into (0, 1).
-fn kd_start(obs: &Observations, quantile: f64) -> [f64; 3] {
+pub(super) fn kd_start(obs: &Observations, quantile: f64) -> [f64; 3] {
     [0, 1, 2].map(|c| {
         let mut v: Vec<f64> = obs.f.iter().map(|f| f[c]).collect();
         v.sort_by(f64::total_cmp);
@@ -46,6 +46,9 @@ type Start = (Option<(f64, f64)>, Vec<f64>);
 /// lobes, splits of the one-lobe optimum `one` (kd, ks, m, n): the lobe's weight shared
 /// between a sharper and a broader lobe in three ways.
 fn starts(obs: &Observations, m: FitModel, one: Option<&[f64]>) -> Vec<Start> {
+    if m == FitModel::CookTorranceAniso {
+        return super::aniso::starts(obs, one);
+    }
     if m == FitModel::Lambert {
         return vec![(None, model::unbounded(m, kd_start(obs, 0.5), 0.0, 0.0, 0.0))];
     }

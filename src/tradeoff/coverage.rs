@@ -237,6 +237,7 @@ fn truth_param(truth: &Material, name: &str) -> Option<f64> {
             _ => kd(&c.kd),
         },
         Material::Conductor(_) | Material::Sum(_) => None,
+        Material::CookTorranceAniso(_) | Material::ConductorAniso(_) => None,
     }
 }
 

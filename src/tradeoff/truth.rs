@@ -17,6 +17,7 @@ pub fn model_for(truth: &Material) -> ModelChoice {
         }
         Material::CookTorrance(_) | Material::Conductor(_) => FitModel::CookTorrance,
         Material::Sum(_) => FitModel::CookTorrance2,
+        Material::CookTorranceAniso(_) | Material::ConductorAniso(_) => FitModel::CookTorranceAniso,
     })
 }
 
@@ -25,6 +26,7 @@ pub fn with_roughness(truth: &Material, roughness: f64) -> Option<Material> {
     let mut m = truth.clone();
     match &mut m {
         Material::Lambert(_) | Material::Sum(_) => return None,
+        Material::CookTorranceAniso(_) | Material::ConductorAniso(_) => return None,
         Material::CookTorrance(c) => c.roughness = roughness,
         Material::Conductor(c) => c.roughness = roughness,
     }
@@ -101,6 +103,9 @@ pub fn param_errors(fitted: &Material, truth: &Material) -> ParamErrors {
         }
         // A sum of lobes has no one (ks, m) to compare.
         (M::Sum(_), _) | (_, M::Sum(_)) => ParamErrors::default(),
+        // Anisotropic: no one m (the tradeoff study has no anisotropy sweep yet).
+        (M::CookTorranceAniso(_) | M::ConductorAniso(_), _)
+        | (_, M::CookTorranceAniso(_) | M::ConductorAniso(_)) => ParamErrors::default(),
     }
 }
 

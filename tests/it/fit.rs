@@ -39,7 +39,17 @@ pub(crate) fn truth_params(m: &Material) -> Vec<(&'static str, f64)> {
                 ("ior", a.ior),
             ]
         }
-        Material::Conductor(_) => unreachable!("not fitted"),
+        Material::CookTorranceAniso(c) => vec![
+            ("kd_r", c.kd[0]),
+            ("kd_g", c.kd[1]),
+            ("kd_b", c.kd[2]),
+            ("ks", c.ks[0]),
+            ("roughness_x", c.roughness[0]),
+            ("roughness_y", c.roughness[1]),
+            ("tangent_deg", c.tangent_deg),
+            ("ior", c.ior),
+        ],
+        Material::Conductor(_) | Material::ConductorAniso(_) => unreachable!("not fitted"),
     }
 }
 
@@ -123,9 +133,12 @@ fn auto_picks_lambert_for_white_reference_and_cook_torrance_for_red_plastic() {
     let red = noisy_samples(&red_plastic(), &poses, 0.02, 1e-3, 9);
     let out = fit(&red, ModelChoice::Auto).unwrap();
     assert_eq!(out.report.model, "cook-torrance", "{:?}", out.report.bic);
-    // Two lobes are tried too; on a one-lobe truth the data do not determine a second lobe.
+    // Two lobes and anisotropy are tried too; on a one-lobe isotropic truth the data do not
+    // determine a second lobe, nor an anisotropy.
     for (model, why) in &out.report.rejected {
-        assert!(model == "cook-torrance-2" && why.contains("second lobe"), "{model}: {why}");
+        let second = model == "cook-torrance-2" && why.contains("second lobe");
+        let aniso = model == "cook-torrance-aniso" && why.contains("anisotropy");
+        assert!(second || aniso, "{model}: {why}");
     }
     let bic = &out.report.bic;
     assert!(bic["lambert"] > bic["cook-torrance"] + 100.0, "{bic:?}");

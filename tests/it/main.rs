@@ -4,6 +4,7 @@
 mod daemon_support;
 mod sim_process;
 
+mod aniso;
 mod bus_client;
 mod calibration;
 mod camera_command;

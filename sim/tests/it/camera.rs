@@ -14,11 +14,11 @@ use gonio_brdf::{Brdf, Material, MeasuredTable};
 use gonio_protocol::table::{light as l, x_series as x};
 use gonio_sim::{Frame, Mounted, RigSpec, SimRig};
 
-const D_LIGHT: f64 = 0.5; // m, default geometry
-const D_CAM: f64 = 0.4;
-const PATCH: f64 = 0.020;
+pub(crate) const D_LIGHT: f64 = 0.5; // m, default geometry
+pub(crate) const D_CAM: f64 = 0.4;
+pub(crate) const PATCH: f64 = 0.020;
 
-fn dir(theta_deg: f64, phi_deg: f64) -> DVec3 {
+pub(crate) fn dir(theta_deg: f64, phi_deg: f64) -> DVec3 {
     let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
     DVec3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos())
 }
@@ -55,7 +55,7 @@ async fn rig_at_patch(
     (sim, c)
 }
 
-fn channel_means(f: &Frame) -> [f64; 3] {
+pub(crate) fn channel_means(f: &Frame) -> [f64; 3] {
     let mut m = [0.0; 3];
     for p in f.image.pixels() {
         for (acc, &v) in m.iter_mut().zip(&p.0) {
@@ -68,7 +68,7 @@ fn channel_means(f: &Frame) -> [f64; 3] {
 
 /// The closed form at one patch point p: f(ωi', ωo')·I·cos θi'/r² (W·m⁻²·sr⁻¹), the test's
 /// own geometry: light at D_LIGHT·ωi, camera at D_CAM·ωo, point source of intensity `i`.
-fn closed_form(brdf: &dyn Brdf, wi: DVec3, wo: DVec3, i: f64, p: DVec3) -> [f64; 3] {
+pub(crate) fn closed_form(brdf: &dyn Brdf, wi: DVec3, wo: DVec3, i: f64, p: DVec3) -> [f64; 3] {
     let to_light = wi * D_LIGHT - p;
     let r2 = to_light.length_squared();
     let wi_p = to_light.normalize();

@@ -3,6 +3,7 @@
 
 mod common;
 
+mod aniso;
 mod bus;
 mod camera;
 mod faults;
