@@ -16,6 +16,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::model::{self, FitModel, Kind};
 use super::problem::{residual, residual_slope, Observations};
+use super::solve::Start;
 
 /// kd (3), ks, m_x, m_y, τ, n.
 pub const N_PARAMS: usize = 8;
@@ -173,7 +174,7 @@ const START_MEANS: [f64; 2] = [0.06, 0.25];
 /// has it) and around each of [`START_MEANS`] (kd from the data's low quantile, ks matched to
 /// the brightest sample, n = 1.5 — the isotropic optimum of a metal may not exist). The start's
 /// (roughness, ior) reported is (m_x, n).
-pub fn starts(obs: &Observations, one: Option<&[f64]>) -> Vec<(Option<(f64, f64)>, Vec<f64>)> {
+pub fn starts(obs: &Observations, one: Option<&[f64]>) -> Vec<Start> {
     let kd = super::solve::kd_start(obs, 0.25);
     let diffuse: f64 = kd.iter().sum::<f64>() / (3.0 * PI);
     let (peak, excess) = obs

@@ -39,7 +39,7 @@ pub(super) fn kd_start(obs: &Observations, quantile: f64) -> [f64; 3] {
 }
 
 /// A start: its (roughness, ior) if any, and the parameter vector u.
-type Start = (Option<(f64, f64)>, Vec<f64>);
+pub(super) type Start = (Option<(f64, f64)>, Vec<f64>);
 
 /// Starting points in u: for one lobe, each (m, n) of [`model::STARTS`] with ks chosen so
 /// the model's specular lobe matches the brightest excess over the diffuse level. For two
