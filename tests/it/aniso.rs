@@ -123,3 +123,95 @@ fn auto_chooses_isotropic_for_red_plastic_and_anisotropic_for_brushed_aluminium(
         assert!(my > 1.2 * mx, "seed {seed}: m = ({mx}, {my})");
     }
 }
+
+/// A hand-made four-axis plan (a `list` of poses with φi on the sample, so the stage turns):
+/// the light at θi ∈ {25°, 45°} and φi every 45°, the camera at the mirror direction and
+/// around it (θo ± 6°, ± 12°; φo ± 10°, ± 20°) — where a brushed metal reflects.
+fn streak_plan_csv() -> String {
+    let mut csv = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg\n");
+    for ti in [25.0, 45.0] {
+        for pi in [0.0, 45.0, 90.0, 135.0] {
+            let offsets = [(0.0, 0.0), (-12.0, 0.0), (-6.0, 0.0), (6.0, 0.0), (12.0, 0.0)]
+                .into_iter()
+                .chain([-20.0, -10.0, 10.0, 20.0].map(|d| (0.0, d)));
+            for (dt, dp) in offsets {
+                let po: f64 = pi + 180.0 + dp;
+                csv += &format!("{ti},{pi},{},{}\n", ti + dt, po.rem_euclid(360.0));
+            }
+        }
+    }
+    csv
+}
+
+/// Issue 18's acceptance on the simulated four-axis rig (paused clock, sensor noise on, 5 mm
+/// patch as `capture_e2e`): every usable sample of `brushed-aluminium` against the truth at its
+/// measured angles (median relative error, share within 3 σ_total), and the anisotropic fit of
+/// the run (the patch forward model on its geometry) against the preset's (m_x, m_y, τ).
+#[tokio::test(start_paused = true)]
+async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
+    use gonio::engine::{capture, CaptureJob, JobControl};
+    use gonio::plan::{ListSpec, Planner, StrategySpec};
+    use gonio::store::RunStore;
+    use gonio_brdf::Brdf;
+
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = RigConfig::default_rig_four_axes();
+    config.sim.material = "brushed-aluminium".into();
+    config.sample.size_mm = 5.0;
+    let list = dir.path().join("streak.csv");
+    std::fs::write(&list, streak_plan_csv()).unwrap();
+    let spec = StrategySpec::List(ListSpec { path: list.display().to_string(), isotropic: false });
+    let plan = Planner::new(&config).plan(&spec).unwrap();
+    assert_eq!(plan.poses.len(), 72, "every pose reachable: {:?}", plan.rejected);
+    let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
+    let job = CaptureJob {
+        plan,
+        out: dir.path().join("run.gonio"),
+        label: "brushed-aluminium".into(),
+        resume: false,
+    };
+    let (tx, _rx) = tokio::sync::broadcast::channel(4096);
+    let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
+    assert_eq!(summary.outcome, "completed");
+    let store = RunStore::open(&job.out).unwrap();
+    let samples = store.samples().unwrap();
+    let truth = Material::preset("brushed-aluminium").unwrap();
+    let (mut rel, mut within, mut n) = (Vec::new(), 0, 0);
+    let mut phi_i = std::collections::BTreeSet::new();
+    for s in samples.iter().filter(|s| s.flags == 0) {
+        phi_i.insert(s.measured.phi_i_deg.round() as i64);
+        let f = truth.eval(s.measured.wi(), s.measured.wo());
+        let sigma = s.std_total();
+        for c in 0..3 {
+            n += 1;
+            within += usize::from((s.brdf[c] - f[c]).abs() <= 3.0 * sigma[c]);
+            if f[c] > 10.0 * sigma[c] {
+                rel.push(((s.brdf[c] - f[c]) / f[c]).abs());
+            }
+        }
+    }
+    assert!(phi_i.len() >= 4, "φi on the sample: {phi_i:?}");
+    rel.sort_by(f64::total_cmp);
+    let median = rel[rel.len() / 2];
+    let share = within as f64 / n as f64;
+    let out = gonio::fit::fit_run(&store, ModelChoice::Fixed(FitModel::CookTorranceAniso)).unwrap();
+    let p = &out.report.params;
+    let (mx, my, tau) = (p["roughness_x"].value, p["roughness_y"].value, p["tangent_deg"].value);
+    eprintln!(
+        "four-axis brushed-aluminium: {} samples ({} usable), median |rel. error| {:.4} % over \
+         {} values, {:.2} % within 3σ_total; fit m = ({mx:.5}, {my:.5}) τ = {tau:.3}°, \
+         χ²_red {:.2}; rig time {:.0} s",
+        samples.len(),
+        samples.iter().filter(|s| s.flags == 0).count(),
+        100.0 * median,
+        rel.len(),
+        100.0 * share,
+        out.report.chi2_reduced,
+        summary.rig_time_s,
+    );
+    assert!(median <= 0.002, "median relative error {median}");
+    assert!(share >= 0.99, "{:.2} % within 3σ", 100.0 * share);
+    assert!((mx / 0.05 - 1.0).abs() <= 0.02, "m_x {mx}");
+    assert!((my / 0.35 - 1.0).abs() <= 0.02, "m_y {my}");
+    assert!(tau.abs() <= 1.0, "τ {tau}°");
+}
