@@ -1,8 +1,9 @@
 //! Anisotropic samples end to end against known truth: the four-axis default rig (`gonio init
 //! --axes 4`: its text is its value; three axes unchanged), the anisotropic fit of synthetic
 //! samples (`gonio::fit::synthetic`, poses turned by a sample stage) recovering (m_x, m_y, τ)
-//! within 2 % / 1°, and `auto` choosing isotropic for red-plastic and anisotropic for
-//! brushed-aluminium over 5 seeds each.
+//! within 2 % / 1°, `auto` choosing isotropic for red-plastic and anisotropic for
+//! brushed-aluminium over 5 seeds each, and a simulated four-axis capture of brushed-aluminium
+//! against the simulator's truth and fitted.
 
 use gonio::config::{default_config_toml, default_config_toml_axes, Coordinate, RigConfig};
 use gonio::fit::synthetic::{noisy_samples, rig_poses};
@@ -116,11 +117,14 @@ fn auto_chooses_isotropic_for_red_plastic_and_anisotropic_for_brushed_aluminium(
             "seed {seed}: {:?} {:?}",
             out.report.bic, out.report.rejected
         );
-        // The lobe is anisotropic; its parameters are those of the nearest dielectric, not
-        // the metal's (the fit model's Fresnel is the dielectric one, n ≤ 3).
+        // The preset's lobe, m = (0.05, 0.35) brushed along x, within 2 % / 1° (the fit
+        // model's Fresnel is the dielectric one with n up to 10: flat as a metal's).
         let p = &out.report.params;
-        let (mx, my) = (p["roughness_x"].value, p["roughness_y"].value);
-        assert!(my > 1.2 * mx, "seed {seed}: m = ({mx}, {my})");
+        let (mx, my, tau) =
+            (p["roughness_x"].value, p["roughness_y"].value, p["tangent_deg"].value);
+        eprintln!("seed {seed}: brushed-aluminium by auto: m = ({mx:.4}, {my:.4}), τ = {tau:.2}°");
+        let ok = (mx / 0.05 - 1.0).abs() < 0.02 && (my / 0.35 - 1.0).abs() < 0.02;
+        assert!(ok && tau.abs() < 1.0, "seed {seed}: m = ({mx}, {my}), τ = {tau}°");
     }
 }
 
@@ -209,6 +213,8 @@ async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
         out.report.chi2_reduced,
         summary.rig_time_s,
     );
+    let auto = gonio::fit::fit_run(&store, ModelChoice::Auto).unwrap();
+    assert_eq!(auto.report.model, "cook-torrance-aniso", "{:?}", auto.report.bic);
     assert!(median <= 0.002, "median relative error {median}");
     assert!(share >= 0.99, "{:.2} % within 3σ", 100.0 * share);
     assert!((mx / 0.05 - 1.0).abs() <= 0.02, "m_x {mx}");
