@@ -19,8 +19,11 @@ distances), or point values when the run stores no config (said on the output). 
 patch effect exceeds their noise are counted and listed in fit.json (fit.patch.flagged). When \
 χ²_red exceeds 1 + 3·√(2/dof) the model does not describe the data: the errors are inflated by \
 √χ²_red and a warning is printed. auto takes the simplest of lambert, cook-torrance, \
-cook-torrance-walter and cook-torrance-2 (two lobes sharing n, tried only when one lobe does not \
-describe the data) whose BIC is within 2 of the lowest. \
+cook-torrance-walter, cook-torrance-2 (two lobes sharing n) and cook-torrance-aniso (the \
+anisotropic Beckmann lobe: roughness_x, roughness_y along the tangent and the bitangent, \
+tangent_deg on the sample; needs samples over φi on the sample, e.g. from a sample stage) — \
+the last two tried only when one isotropic lobe does not describe the data — whose BIC is \
+within 2 of the lowest. \
 Degenerate data (too few samples, all saturated, parameters the samples do not determine) and \
 fits that do not converge are errors, not reports.")]
 pub struct Args {
@@ -28,7 +31,8 @@ pub struct Args {
     /// CSV or an RGL .bsdf (detected from the content).
     #[arg(value_name = "RUN|TABLE")]
     pub run: PathBuf,
-    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-2 or auto.
+    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-2, cook-torrance-aniso or
+    /// auto.
     #[arg(long, default_value = "auto", value_name = "MODEL")]
     pub model: ModelChoice,
     /// Where to write the fit document.
