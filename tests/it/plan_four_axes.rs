@@ -11,16 +11,10 @@ use gonio::plan::{
 };
 use gonio::pose::Pose;
 
-/// The default rig with a sample rotation stage on ID 4: the camera turntable's drive, ±200°.
+/// The four-axis default rig (`gonio init --axes 4`: a sample rotation stage on ID 4).
 fn four_axis_rig() -> RigConfig {
-    let mut c = RigConfig::default_rig();
-    let mut stage = c.axes[2].clone();
-    assert_eq!(stage.coordinate, Coordinate::PhiO);
-    stage.name = "sample-stage".into();
-    stage.id = 4;
-    stage.coordinate = Coordinate::SamplePhi;
-    (stage.soft_min_deg, stage.soft_max_deg) = (-200.0, 200.0);
-    c.axes.push(stage);
+    let c = RigConfig::default_rig_four_axes();
+    assert_eq!(c.axes[3].coordinate, Coordinate::SamplePhi);
     c
 }
 
