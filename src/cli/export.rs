@@ -1,15 +1,16 @@
 //! `gonio export [RUN] --format csv|merl|json|rgl|astm --out FILE [--from-fit fit.json]`:
 //! writes a run out as CSV (+ `<FILE>.json` metadata), a MERL binary table, one JSON document
-//! with everything, an RGL `.bsdf` (Mitsuba 3, pbrt-v4) or an ASTM E1392 table — from the
-//! samples, or (MERL, RGL, ASTM) from a fitted material, with or without the run. Thin:
-//! arguments in, `export` does the work.
+//! with everything, an RGL `.bsdf` (Mitsuba 3; spectral: pbrt-v4) or an ASTM E1392 table —
+//! from the samples, or (MERL, RGL, ASTM) from a fitted material, with or without the run.
+//! Thin: arguments in, `export` does the work.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
 
-use gonio::export::{self, rgl::RglResolution, MerlBinning};
+use gonio::export::rgl::{PhiRange, RglLayout, RglOptions, RglResolution, Values};
+use gonio::export::{self, MerlBinning};
 use gonio::fit::{fit_run, ModelChoice};
 use gonio::store::RunStore;
 use gonio_brdf::Material;
@@ -23,7 +24,8 @@ pub enum FormatArg {
     Merl,
     /// Everything in the run: header, config, calibration, plan, samples, events.
     Json,
-    /// RGL-EPFL `.bsdf` tensor file (Mitsuba 3 `measured`), isotropic RGB, plus a sidecar.
+    /// RGL-EPFL `.bsdf` tensor file (Mitsuba 3 `measured`; with --spectral also pbrt-v4),
+    /// isotropic RGB unless --spectral / --rgl-azimuths say otherwise, plus a sidecar.
     Rgl,
     /// ASTM E1392 table (radians, RGB), plus a sidecar.
     Astm,
@@ -40,7 +42,9 @@ pub enum FormatArg {
 RGL from a run: the grid is the run's fit's (--fit, else an `auto` fit of the run made now); \
 each node takes the nearest sample within --rgl-radius degrees (in θi, θo and φd), carried to \
 the node by the fit, and the gaps take the fit; the sidecar counts both. RGL from a fit \
-(--from-fit) needs no run. Resolution: --rgl-theta-i slices × --rgl-warp² nodes.")]
+(--from-fit) needs no run. Resolution: --rgl-theta-i slices × --rgl-warp² nodes (× \
+--rgl-azimuths + 1 φi slices for the full range). --spectral writes `spectra` + `wavelengths` \
+(Mitsuba's spectral variants, pbrt-v4) instead of `rgb` (Mitsuba's RGB variants).")]
 pub struct Args {
     /// The run file (written by `gonio capture` or the daemon); optional with --from-fit.
     pub run: Option<PathBuf>,
@@ -67,6 +71,14 @@ pub struct Args {
     /// RGL: nodes per side of each slice's value grid.
     #[arg(long, default_value_t = RglResolution::default().warp, value_name = "N")]
     pub rgl_warp: usize,
+    /// RGL: write `spectra` + `wavelengths` (the RGB values uplifted to spectra, see the
+    /// sidecar) instead of `rgb`: the file pbrt-v4 and Mitsuba's spectral variants read.
+    #[arg(long)]
+    pub spectral: bool,
+    /// RGL: cover the full φi range with N incidence azimuths (N + 1 φi slices from −180° to
+    /// 180°) instead of one isotropic slice; for anisotropic materials. 0 = isotropic.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub rgl_azimuths: usize,
     /// RGL from a run: how near (degrees, in each of θi, θo, φd) a sample must be to a node.
     #[arg(long, default_value_t = 2.0, value_name = "DEG")]
     pub rgl_radius: f64,
@@ -106,9 +118,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.rgl_radius.is_finite() && args.rgl_radius > 0.0 && args.rgl_radius <= 90.0) {
         bail!("--rgl-radius {} must be in (0, 90] degrees", args.rgl_radius);
     }
+    if (args.spectral || args.rgl_azimuths != 0) && args.format != FormatArg::Rgl {
+        bail!("--spectral and --rgl-azimuths apply to --format rgl only");
+    }
     let res =
         RglResolution { theta_i: args.rgl_theta_i, warp: args.rgl_warp, ..Default::default() };
     export::rgl::check_resolution(res).map_err(anyhow::Error::msg)?;
+    let phi = match args.rgl_azimuths {
+        0 => PhiRange::Isotropic,
+        azimuths => PhiRange::Full { azimuths },
+    };
+    phi.check().map_err(anyhow::Error::msg).context("--rgl-azimuths")?;
+    let values = if args.spectral { Values::Spectral } else { Values::Rgb };
+    let rgl_opts = RglOptions { res, layout: RglLayout { phi, values } };
     let store = match &args.run {
         Some(run) => Some(RunStore::open(run)?),
         None if args.from_fit.is_some() => None,
@@ -160,12 +182,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (FormatArg::Rgl, store, Some(fit)) => {
             let m = material(fit)?;
             let t0 = Instant::now();
-            let r = export::write_rgl_from_material(&m, store.as_ref(), Some(fit), res, out)?;
+            let r = export::write_rgl_from_material(&m, store.as_ref(), Some(fit), rgl_opts, out)?;
             println!(
-                "wrote {} (RGL .bsdf, {} bytes, {} θi × {}² nodes from the fitted {} material, \
-                 {:.2} s) and {}",
+                "wrote {} (RGL .bsdf, {}, {} bytes, {} φi × {} θi × {}² nodes from the fitted {} \
+                 material, {:.2} s) and {}",
                 out.display(),
+                if args.spectral { "spectral" } else { "RGB" },
                 r.bytes,
+                phi.phi_i().len(),
                 res.theta_i,
                 res.warp,
                 m.model_name(),
@@ -187,7 +211,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     (o.material, None)
                 }
             };
-            let r = export::write_rgl_from_run(store, &m, fit_file, res, args.rgl_radius, out)?;
+            let r =
+                export::write_rgl_from_run(store, &m, fit_file, rgl_opts, args.rgl_radius, out)?;
             let f = r.fill.unwrap_or_default();
             println!(
                 "wrote {} (RGL .bsdf, {} bytes: {} nodes from samples, {} from the fit, {} below \

@@ -200,6 +200,7 @@ fn format_sidecar(
 pub struct RglReport {
     pub bytes: usize,
     pub resolution: rgl::RglResolution,
+    pub layout: rgl::RglLayout,
     /// From a run: which nodes came from samples and which from the fit.
     pub fill: Option<rgl::RglFill>,
 }
@@ -208,19 +209,32 @@ fn rgl_error(out: &Path, reason: String) -> ExportError {
     ExportError::Format { path: out.to_path_buf(), format: "RGL .bsdf", reason }
 }
 
+/// The sidecar's account of a file's layout (φi slices, channels, the RGB → spectrum step).
+fn rgl_layout_json(layout: rgl::RglLayout) -> serde_json::Value {
+    let mut v = json!({"phi": layout.phi, "values": layout.values});
+    if layout.values == rgl::Values::Spectral {
+        v["wavelengths_nm"] = json!(rgl::spectral::WAVELENGTHS_NM);
+        v["uplift"] = "linear: the piecewise-linear spectrum through (λB, B), (λG, G), (λR, R) \
+                       at the wavelengths, constant beyond; CIE Y of it = BT.709 luminance"
+            .into();
+    }
+    v
+}
+
 /// Writes the `.bsdf` of a fitted `material` (every node from the model) to `out`, and a
-/// sidecar `<out>.json` naming the material, the grid and, when given, the run.
+/// sidecar `<out>.json` naming the material, the grid, the layout and, when given, the run.
 pub fn write_rgl_from_material(
     material: &Material,
     store: Option<&RunStore>,
     fit_file: Option<&Path>,
-    res: rgl::RglResolution,
+    opts: impl Into<rgl::RglOptions>,
     out: &Path,
 ) -> Result<RglReport, ExportError> {
+    let rgl::RglOptions { res, layout } = opts.into();
     let description =
         format!("gonio {}: fitted {} material", env!("CARGO_PKG_VERSION"), material.model_name());
-    let tensor =
-        rgl::tensor_from_brdf(material, res, &description).map_err(|r| rgl_error(out, r))?;
+    let tensor = rgl::tensor_of_brdf(material, rgl::RglOptions { res, layout }, &description)
+        .map_err(|r| rgl_error(out, r))?;
     let bytes = tensor.to_bytes();
     write_file(out, &bytes)?;
     let meta = format_sidecar(
@@ -232,13 +246,14 @@ pub fn write_rgl_from_material(
             "fit_file": fit_file.map(|p| p.display().to_string()),
             "material": material,
             "resolution": res,
+            "layout": rgl_layout_json(layout),
             "values": "f·cosθo·4σ(ωi)/D(m) at each node of the warped grid (jacobian = 1); \
                        D is the material's retro-reflection NDF (Dupuy & Jakob 2018, §4); the \
                        warp density is the VNDF mixed with a uniform one (1/3 : 2/3)",
         }),
     )?;
     write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
-    Ok(RglReport { bytes: bytes.len(), resolution: res, fill: None })
+    Ok(RglReport { bytes: bytes.len(), resolution: res, layout, fill: None })
 }
 
 /// Writes the `.bsdf` of a run: the grid of its `fit`, each node from the nearest measured
@@ -248,10 +263,11 @@ pub fn write_rgl_from_run(
     store: &RunStore,
     fit: &Material,
     fit_file: Option<&Path>,
-    res: rgl::RglResolution,
+    opts: impl Into<rgl::RglOptions>,
     radius_deg: f64,
     out: &Path,
 ) -> Result<RglReport, ExportError> {
+    let rgl::RglOptions { res, layout } = opts.into();
     let samples = store.samples()?;
     if samples.is_empty() {
         return Err(ExportError::Empty {
@@ -259,16 +275,16 @@ pub fn write_rgl_from_run(
             reason: "the run has no measured samples to put in an RGL file".into(),
         });
     }
-    let grid = rgl::grid_of(fit, res).map_err(|r| rgl_error(out, r))?;
+    let grid = rgl::grid_with(fit, res, layout.phi).map_err(|r| rgl_error(out, r))?;
     let mut resampler = rgl::Resampler::new(&samples, fit, radius_deg);
     let description = format!(
         "gonio {}: measured run {}",
         env!("CARGO_PKG_VERSION"),
         store.info()?.material_label
     );
-    let tensor = rgl::tensor_from_values(&grid, &description, |n| resampler.value(n));
+    let tensor = rgl::tensor_with(&grid, layout.values, &description, |n| resampler.value(n));
     let mut fill = resampler.fill;
-    fill.nodes = res.theta_i * res.warp * res.warp;
+    fill.nodes = layout.phi.distinct() * res.theta_i * res.warp * res.warp;
     fill.nodes_below_horizon = fill.nodes - fill.nodes_from_samples - fill.nodes_from_fit;
     let bytes = tensor.to_bytes();
     write_file(out, &bytes)?;
@@ -281,6 +297,7 @@ pub fn write_rgl_from_run(
             "fit_file": fit_file.map(|p| p.display().to_string()),
             "fit_material": fit,
             "resolution": res,
+            "layout": rgl_layout_json(layout),
             "resampling": "each node takes the nearest sample (measured angles) within \
                            radius_deg in each of theta_i, theta_o, phi_d, times \
                            f_fit(node)/f_fit(sample); nodes with none take the fit",
@@ -288,7 +305,7 @@ pub fn write_rgl_from_run(
         }),
     )?;
     write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
-    Ok(RglReport { bytes: bytes.len(), resolution: res, fill: Some(fill) })
+    Ok(RglReport { bytes: bytes.len(), resolution: res, layout, fill: Some(fill) })
 }
 
 /// Writes an ASTM E1392 table of the run's usable samples (measured angles) to `out`.

@@ -1,8 +1,8 @@
 //! Renderer and exchange formats (issue 16): every `.bsdf` gonio writes is loaded by Mitsuba 3
-//! (pip `mitsuba`, `scalar_rgb`, the `measured` BSDF) and evaluated at 2,000 random direction
-//! pairs against the material it was written from; our own reader (the port of Mitsuba's
-//! evaluation) agrees with Mitsuba; each reader reads back what its writer wrote; a fit of a
-//! MERL file written from a known material recovers it; malformed files are clear errors.
+//! (pip `mitsuba`, `measured`: `scalar_rgb` for RGB files, `scalar_spectral` for spectral ones)
+//! at 2,000 random pairs against its material; our reader (a port of Mitsuba's) agrees; each
+//! reader reads back what its writer wrote; a fit of a MERL file written from a known material
+//! recovers it; malformed files are clear errors.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -54,11 +54,11 @@ fn random_pairs(n: usize, seed: u64) -> Vec<(DVec3, DVec3)> {
 
 /// Relative RMS error per channel, √(Σ(a − b)²/Σb²), and the worst decile: the 90th
 /// percentile and the maximum of |a − b| / rms(b).
-fn errors(got: &[[f64; 3]], want: &[[f64; 3]]) -> ([f64; 3], [f64; 3], [f64; 3]) {
-    let mut rel = [0.0; 3];
-    let mut p90 = [0.0; 3];
-    let mut max = [0.0; 3];
-    for c in 0..3 {
+fn errors<const N: usize>(got: &[[f64; N]], want: &[[f64; N]]) -> ([f64; N], [f64; N], [f64; N]) {
+    let mut rel = [0.0; N];
+    let mut p90 = [0.0; N];
+    let mut max = [0.0; N];
+    for c in 0..N {
         let num: f64 = got.iter().zip(want).map(|(a, b)| (a[c] - b[c]).powi(2)).sum();
         let den: f64 = want.iter().map(|b| b[c] * b[c]).sum();
         rel[c] = (num / den).sqrt();
@@ -72,15 +72,25 @@ fn errors(got: &[[f64; 3]], want: &[[f64; 3]]) -> ([f64; 3], [f64; 3], [f64; 3])
     (rel, p90, max)
 }
 
-/// Runs `tests/mitsuba/eval_measured.py` on `bsdf` files at `pairs`: f·cosθo per file.
-/// A missing mitsuba fails with the install hint.
+fn paths(p: &[PathBuf]) -> Vec<String> {
+    p.iter().map(|p| p.display().to_string()).collect()
+}
+
+fn pair_rows(pairs: &[(DVec3, DVec3)]) -> Vec<[f64; 6]> {
+    pairs.iter().map(|(a, b)| [a.x, a.y, a.z, b.x, b.y, b.z]).collect()
+}
+
+/// Runs `tests/mitsuba/eval_measured.py` on RGB `bsdf` files and `xml` materials at `pairs`:
+/// f·cosθo per file. A missing mitsuba fails with the install hint.
 fn mitsuba_eval(bsdf: &[PathBuf], xml: &[PathBuf], pairs: &[(DVec3, DVec3)]) -> serde_json::Value {
+    mitsuba_run(
+        serde_json::json!({"bsdf": paths(bsdf), "xml": paths(xml), "pairs": pair_rows(pairs)}),
+    )
+}
+
+/// The script on a job (see its doc string).
+fn mitsuba_run(job: serde_json::Value) -> serde_json::Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/mitsuba/eval_measured.py");
-    let job = serde_json::json!({
-        "bsdf": bsdf.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "xml": xml.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "pairs": pairs.iter().map(|(a, b)| [a.x, a.y, a.z, b.x, b.y, b.z]).collect::<Vec<_>>(),
-    });
     let child = Command::new("python3")
         .arg(&script)
         .stdin(Stdio::piped())
@@ -170,9 +180,132 @@ fn rgl_files_match_their_material_in_mitsuba() {
     }
 }
 
+/// The full-φi files of the spectral test: θi slices, N and azimuths (kept small: the file
+/// has azimuths + 1 φi slices), and how close (relative RMS) they must evaluate to their
+/// material and to the isotropic file of that resolution. The readers interpolate linearly in
+/// φi between values at one m, so the error grows as (2π/azimuths)², fastest at grazing ωo.
+const FULL_THETA_I: usize = 24;
+const FULL_WARP: usize = 64;
+const FULL_AZIMUTHS: usize = 24;
+const FULL_TOL: f64 = 0.04;
+
+/// The four bands of the spectral comparison (nm): Mitsuba's and pbrt-v4's 360–830 nm split
+/// so that each holds one of the uplift's knots or its ends.
+const BANDS_NM: [(f64, f64); 4] = [(360.0, 460.0), (460.0, 560.0), (560.0, 660.0), (660.0, 830.0)];
+
+/// Four wavelengths per pair (nm), one uniform in each of [`BANDS_NM`].
+fn random_wavelengths(n: usize, seed: u64) -> Vec<[f64; 4]> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n).map(|_| BANDS_NM.map(|(a, b)| rng.random_range(a..b))).collect()
+}
+
+/// Issue 16: every spectral `.bsdf` we write, isotropic at the default resolution and over the
+/// full φi range, is loaded by Mitsuba 3 (`scalar_spectral`, the `measured` BSDF, one process
+/// for all files) and evaluated at 2,000 random pairs, each at four random wavelengths, against
+/// the material's uplifted spectrum (`rgl::spectral::spectrum` of its RGB f). Also: our
+/// reader agrees with Mitsuba; the full-φi file evaluates as the isotropic one of its
+/// resolution.
+#[test]
+fn spectral_rgl_files_match_their_material_in_mitsuba() {
+    use rgl::{PhiRange, RglLayout, RglOptions, Values};
+    let dir = tempfile::tempdir().unwrap();
+    let res = rgl::RglResolution::default();
+    let iso = RglLayout { phi: PhiRange::Isotropic, values: Values::Spectral };
+    let full_res = rgl::RglResolution { theta_i: FULL_THETA_I, warp: FULL_WARP, ndf: 64 };
+    let full =
+        RglLayout { phi: PhiRange::Full { azimuths: FULL_AZIMUTHS }, values: Values::Spectral };
+    let cases: Vec<(&str, Material, RglOptions)> = vec![
+        ("plastic-m0.10", plastic(0.10), RglOptions { res, layout: iso }),
+        ("plastic-m0.25", plastic(0.25), RglOptions { res, layout: iso }),
+        ("plastic-m0.40", plastic(0.40), RglOptions { res, layout: iso }),
+        ("gold-m0.20", gold(0.20), RglOptions { res, layout: iso }),
+        ("plastic-m0.25-iso-small", plastic(0.25), RglOptions { res: full_res, layout: iso }),
+        ("plastic-m0.25-full", plastic(0.25), RglOptions { res: full_res, layout: full }),
+        ("gold-m0.20-iso-small", gold(0.20), RglOptions { res: full_res, layout: iso }),
+        ("gold-m0.20-full", gold(0.20), RglOptions { res: full_res, layout: full }),
+    ];
+    let mut files = Vec::new();
+    for (name, m, opts) in &cases {
+        let path = dir.path().join(format!("{name}.bsdf"));
+        let r = export::write_rgl_from_material(m, None, None, *opts, &path).unwrap();
+        assert_eq!(r.bytes as u64, std::fs::metadata(&path).unwrap().len());
+        files.push(path);
+    }
+    let pairs = random_pairs(2000, 18);
+    let wl = random_wavelengths(pairs.len(), 19);
+    let mitsuba = mitsuba_run(serde_json::json!({
+        "spectral": paths(&files), "pairs": pair_rows(&pairs), "wavelengths": wl,
+    }));
+    println!(
+        "Mitsuba {} scalar_spectral at {} random pairs (θ ≤ 85°), one wavelength per pair in \
+         each band {BANDS_NM:?} nm",
+        mitsuba["mitsuba_version"],
+        pairs.len()
+    );
+    let mut by_name = std::collections::HashMap::new();
+    for ((name, m, opts), path) in cases.iter().zip(&files) {
+        let rows = mitsuba[path.display().to_string()].as_array().unwrap();
+        let got: Vec<[f64; 4]> = rows
+            .iter()
+            .zip(&pairs)
+            .map(|(r, (_, wo))| [0, 1, 2, 3].map(|c| r[c].as_f64().unwrap() / wo.z))
+            .collect();
+        let want: Vec<[f64; 4]> = pairs
+            .iter()
+            .zip(&wl)
+            .map(|((a, b), l)| {
+                let f = m.eval(*a, *b);
+                l.map(|l| rgl::spectral::spectrum(f, l))
+            })
+            .collect();
+        let (rel, p90, max) = errors(&got, &want);
+        let pct = rel.map(|e| format!("{:.3}%", 100.0 * e));
+        println!(
+            "{name} ({:?}, {:?}): relative RMS error per band {pct:?}; worst decile |Δ|/rms \
+             {p90:.4?} (p90) to {max:.3?} (max)",
+            opts.res, opts.layout.phi
+        );
+        let tol = if opts.res == res { 0.02 } else { FULL_TOL };
+        for (c, e) in rel.iter().enumerate() {
+            assert!(*e < tol, "{name} band {:?}: relative RMS {e:.4} ≥ {tol}", BANDS_NM[c]);
+        }
+        let ours = rgl::RglBsdf::from_bytes(&std::fs::read(path).unwrap()).unwrap();
+        assert!(ours.spectral && ours.isotropic == (opts.layout.phi == PhiRange::Isotropic));
+        let mine: Vec<[f64; 4]> = pairs
+            .iter()
+            .zip(&wl)
+            .map(|((a, b), l)| {
+                let v = ours.eval_cos_at(*a, *b, &l.map(|l| l as f32));
+                [0, 1, 2, 3].map(|c| v[c] / b.z)
+            })
+            .collect();
+        let (rel, _, _) = errors(&mine, &got);
+        assert!(rel.iter().all(|&e| e < 1e-3), "{name}: our reader vs Mitsuba {rel:?}");
+        by_name.insert(*name, got);
+    }
+    for m in ["plastic-m0.25", "gold-m0.20"] {
+        let (f, i) =
+            (&by_name[format!("{m}-full").as_str()], &by_name[format!("{m}-iso-small").as_str()]);
+        let (rel, _, _) = errors(f, i);
+        println!("{m}: full φi ({FULL_AZIMUTHS} azimuths) against the isotropic file in Mitsuba: {rel:.4?}");
+        assert!(rel.iter().all(|&e| e < FULL_TOL), "{m}: full vs isotropic {rel:?}");
+    }
+}
+
 /// A run-like table of a material at the rig's kind of directions.
 fn model_rows(m: &Material, n: usize) -> Vec<(DVec3, DVec3, [f64; 3])> {
     random_pairs(n, 5).into_iter().map(|(a, b)| (a, b, m.eval(a, b))).collect()
+}
+
+/// Relative RMS error (R) of a table's samples against a material at their angles.
+fn table_error(t: &gonio::export::Table, m: &Material) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for s in &t.samples {
+        let f = m.eval(s.measured.wi(), s.measured.wo());
+        num += (s.brdf[0] - f[0]).powi(2);
+        den += f[0] * f[0];
+    }
+    (num / den).sqrt()
 }
 
 #[test]
@@ -202,13 +335,36 @@ fn astm_and_rgl_tables_read_back_what_was_written() {
     let t = read_table(&bsdf, None).unwrap();
     assert_eq!(t.format, TableFormat::Rgl);
     assert!(t.samples.len() > 6 * 16 * 16 / 2, "{}", t.samples.len());
-    let (mut num, mut den) = (0.0, 0.0);
-    for s in &t.samples {
-        let f = m.eval(s.measured.wi(), s.measured.wo());
-        num += (s.brdf[0] - f[0]).powi(2);
-        den += f[0] * f[0];
+    let e = table_error(&t, &m);
+    assert!(e < 1e-3, "nodes read back {e:.2e}");
+    // Spectral, full φi: bit-exact through our reader and writer; its `spectra` are the RGB
+    // file's values at the uplift's knots ([B, G, R] per slice); read as a table, the nodes hold
+    // the model.
+    use rgl::{PhiRange, RglLayout, RglOptions, Values};
+    let layout = RglLayout { phi: PhiRange::Full { azimuths: 4 }, values: Values::Spectral };
+    let spec = dir.path().join("s.bsdf");
+    export::write_rgl_from_material(&m, None, None, RglOptions { res, layout }, &spec).unwrap();
+    let bytes = std::fs::read(&spec).unwrap();
+    let tf = rgl::TensorFile::from_bytes(&bytes).unwrap();
+    assert_eq!(tf.to_bytes(), bytes, "reading and writing again is bit-exact");
+    assert!(tf.get("rgb").is_none());
+    assert_eq!(tf.get("wavelengths").unwrap().as_f32(), rgl::spectral::WAVELENGTHS_NM);
+    assert_eq!(tf.get("phi_i").unwrap().shape, [5]);
+    let iso =
+        RglOptions { res, layout: RglLayout { values: Values::Spectral, ..Default::default() } };
+    let s = rgl::tensor_of_brdf(&m, iso, "x").unwrap();
+    let (s, rgb) = (s.get("spectra").unwrap().as_f32(), want.get("rgb").unwrap().as_f32());
+    let block = res.warp * res.warp;
+    for (k, chunk) in s.chunks(3 * block).enumerate() {
+        for c in 0..3 {
+            let from = &rgb[(3 * k + 2 - c) * block..(3 * k + 3 - c) * block];
+            assert_eq!(&chunk[c * block..(c + 1) * block], from, "slice {k}, wavelength {c}");
+        }
     }
-    assert!((num / den).sqrt() < 1e-3, "nodes read back {:.2e}", (num / den).sqrt());
+    let t = read_table(&spec, None).unwrap();
+    assert!(t.samples.len() > 4 * 6 * 16 * 16 / 2, "{}", t.samples.len());
+    let e = table_error(&t, &m);
+    assert!(e < 1e-3, "spectral nodes read back {e:.2e}");
     let _ = model_rows;
 }
 
@@ -271,6 +427,35 @@ fn malformed_tables_are_errors_that_say_where() {
     std::fs::write(&p, &raw).unwrap();
     let e = read_table(&p, None).unwrap_err().to_string();
     assert!(e.contains(&format!("byte {at}")) && e.contains("unknown dtype 42"), "{e}");
+    // Spectral files: `wavelengths` of the wrong shape, or not increasing.
+    let spectral = rgl::RglOptions {
+        res,
+        layout: rgl::RglLayout { values: rgl::Values::Spectral, ..Default::default() },
+    };
+    let good = rgl::tensor_of_brdf(&m, spectral, "x").unwrap();
+    let mut t = good.clone();
+    t.insert("wavelengths", rgl::Field::f32(&[4], &[400.0, 500.0, 600.0, 700.0]));
+    let p = dir.path().join("wl4.bsdf");
+    std::fs::write(&p, t.to_bytes()).unwrap();
+    let e = read_table(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("byte ")
+            && e.contains("`spectra` has 3 channels")
+            && e.contains("`wavelengths` has shape [4]"),
+        "{e}"
+    );
+    let mut t = good.clone();
+    t.insert("wavelengths", rgl::Field::f32(&[3], &[600.0, 500.0, 700.0]));
+    let p = dir.path().join("wl-order.bsdf");
+    std::fs::write(&p, t.to_bytes()).unwrap();
+    let e = read_table(&p, None).unwrap_err().to_string();
+    assert!(e.contains("byte ") && e.contains("`wavelengths` must increase"), "{e}");
+    let mut t = good.clone();
+    t.insert("wavelengths", rgl::Field::f32(&[1, 3], &[425.0, 540.0, 675.0]));
+    let p = dir.path().join("wl-rank.bsdf");
+    std::fs::write(&p, t.to_bytes()).unwrap();
+    let e = read_table(&p, None).unwrap_err().to_string();
+    assert!(e.contains("`wavelengths` has shape [1, 3]; expected 1 axes"), "{e}");
     // Bad ASTM header: VARS without the angle columns.
     let p = dir.path().join("bad.astm");
     std::fs::write(&p, "SOURCE x\nNUM_POINTS 1\nVARS theta_i,R,G,B\n0,1,1,1\n").unwrap();
@@ -379,6 +564,38 @@ fn cli_writes_from_a_fit_and_fits_tables_back() {
         assert!(close(ct.ks[0], want.ks[0], 0.02), "{format}: ks {}", ct.ks[0]);
         assert!(close(ct.kd[0], want.kd[0], 0.02), "{format}: kd {}", ct.kd[0]);
     }
+    // --spectral --rgl-azimuths: the spectral, full-φi file (pbrt-v4's kind), its sidecar
+    // saying so; a φi range readers would take as isotropic is refused.
+    let out = dir.path().join("s.bsdf");
+    let rgl_args = ["--format", "rgl", "--spectral", "--rgl-theta-i", "4", "--rgl-warp", "8"];
+    let o = Command::new(gonio)
+        .args(["export", "--from-fit"])
+        .arg(&fit_in)
+        .args(rgl_args)
+        .args(["--rgl-azimuths", "4", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b = rgl::RglBsdf::from_bytes(&std::fs::read(&out).unwrap()).unwrap();
+    assert!(b.spectral && !b.isotropic && b.phi_i.len() == 5 && b.theta_i.len() == 4);
+    let side: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(export::sidecar_path(&out)).unwrap()).unwrap();
+    let layout = &side["rgl_source"]["layout"];
+    assert_eq!(
+        (layout["values"].as_str(), layout["phi"]["azimuths"].as_u64()),
+        (Some("spectral"), Some(4))
+    );
+    let o = Command::new(gonio)
+        .args(["export", "--from-fit"])
+        .arg(&fit_in)
+        .args(rgl_args)
+        .args(["--rgl-azimuths", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("--rgl-azimuths") && e.contains("isotropic"), "{e}");
     // A run is needed for exports from samples.
     let o = Command::new(gonio)
         .args(["export", "--format", "csv", "--out"])

@@ -1,29 +1,86 @@
-//! RGL-EPFL measured BRDF files (`.bsdf`, Dupuy & Jakob 2018), as Mitsuba 3's `measured` BSDF
-//! (`src/bsdfs/measured.cpp`) and RGL's reference reader (`powitacq_rgb.inl`, `BRDF::BRDF` and
-//! `BRDF::eval`) read them: fields `description` (u8), `theta_i`, `phi_i` (f32, radians),
-//! `ndf`, `sigma` (f32, [n, n] on the unit square), `vndf`, `luminance` (f32,
-//! [φi, θi, N, N]), `rgb` (f32, [φi, θi, 3, N, N]: f·cosθo·4σ(ωi)/D(m) at the warped nodes) and
-//! `jacobian` (u8 [1] = 1). Isotropic (one φi). Owns the field layout, the writer (from a
-//! material or resampled samples) and the reader; the container is `tensor`; the
-//! parameterization (warp, NDF, grid) is `gonio_brdf::rgl`'s.
+//! RGL-EPFL measured BRDF files (`.bsdf`, Dupuy & Jakob 2018) as Mitsuba 3 (`measured.cpp`),
+//! pbrt-v4 (`bxdfs.cpp`, `MeasuredBxDFData::Create`, `MeasuredBxDF::f`) and RGL's `powitacq`
+//! read them. Owns the field layout ([`RglLayout`]) and the writer (from a material or resampled
+//! samples); the reader is `reader`'s, the container `tensor`'s, the RGB → spectrum step
+//! `spectral`'s, the parameterization (warp, NDF, grid) `gonio_brdf::rgl`'s.
+//!
+//! Fields: `description` (u8), `theta_i`, `phi_i` (f32, radians), `ndf`, `sigma` (f32, [n, n]
+//! on the unit square), `vndf`, `luminance` (f32, [φi, θi, N, N]), the values
+//! f·cosθo·4σ(ωi)/D(m) at the warped nodes — `rgb` (f32, [φi, θi, 3, N, N]) or `spectra` (f32,
+//! [φi, θi, W, N, N]) with `wavelengths` (f32 [W], nm) — and `jacobian` (u8 [1] = 1).
+//! Mitsuba reads `rgb` files only in its RGB variants, `spectra` files only in its spectral
+//! ones; pbrt-v4 reads only `spectra` files and ignores `jacobian` (it always scales by
+//! D/(4σ cosθ), so the values must be jacobian = 1 ones, as ours are). Both take ≤ 2 φi values
+//! as an isotropic file; pbrt-v4 reads other φi ranges only when they span the whole circle
+//! ([`PhiRange::Full`]); Mitsuba also reads mirrored half and quarter ranges (we write none).
 
+mod reader;
 mod resample;
+pub mod spectral;
 pub mod tensor;
 
-use glam::DVec3;
-use gonio_brdf::rgl::{grid, ndf, warp};
+use gonio_brdf::rgl::ndf;
 use gonio_brdf::Brdf;
 
-pub use gonio_brdf::rgl::{Grid, Node, RglResolution};
+pub use gonio_brdf::rgl::{Grid, Node, PhiRange, RglResolution};
+pub use reader::RglBsdf;
 pub use resample::{Resampler, RglFill};
 pub use tensor::{Dtype, Field, TensorError, TensorFile};
-use warp::Marginal2D;
 
-/// The grid of a material: its retro-reflection NDF (`ndf::retro_ndf`) on `res`.
+/// The channels a file stores its values in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Values {
+    /// `rgb`: linear RGB (Mitsuba's RGB variants).
+    #[default]
+    Rgb,
+    /// `spectra` + `wavelengths`: the RGB values uplifted as `spectral` says (Mitsuba's
+    /// spectral variants, pbrt-v4).
+    Spectral,
+}
+
+/// How a file lays out its values: the φi slices and the channels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct RglLayout {
+    pub phi: PhiRange,
+    pub values: Values,
+}
+
+impl Default for RglLayout {
+    /// Isotropic RGB.
+    fn default() -> Self {
+        Self { phi: PhiRange::Isotropic, values: Values::Rgb }
+    }
+}
+
+/// Everything that shapes a file: resolution and layout. A bare [`RglResolution`] is the
+/// isotropic RGB file of that resolution.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RglOptions {
+    pub res: RglResolution,
+    pub layout: RglLayout,
+}
+
+impl From<RglResolution> for RglOptions {
+    fn from(res: RglResolution) -> Self {
+        Self { res, layout: RglLayout::default() }
+    }
+}
+
+/// The isotropic grid of a material: its retro-reflection NDF (`ndf::retro_ndf`) on `res`.
 pub fn grid_of(brdf: &dyn Brdf, res: RglResolution) -> Result<Grid, String> {
+    grid_with(brdf, res, PhiRange::Isotropic)
+}
+
+/// [`grid_of`] with the φi slices of `phi`.
+pub fn grid_with(brdf: &dyn Brdf, res: RglResolution, phi: PhiRange) -> Result<Grid, String> {
     check_resolution(res)?;
+    phi.check()?;
+    if phi.phi_i().len() * res.theta_i * res.warp * res.warp > 256 << 20 {
+        return Err(format!("RGL resolution {res:?} with {phi:?} is too large"));
+    }
     let d = ndf::retro_ndf(brdf);
-    Grid::new(&d, res).map_err(|e| format!("RGL grid {res:?}: {e}"))
+    Grid::with_phi_range(&d, res, phi).map_err(|e| format!("RGL grid {res:?}: {e}"))
 }
 
 /// Why a resolution cannot make a file.
@@ -37,305 +94,98 @@ pub fn check_resolution(res: RglResolution) -> Result<(), String> {
     Ok(())
 }
 
-/// The tensor file of `grid` with the value of each node from `value` (f, RGB, 1/sr, at the
-/// node's ωi, ωo; not called for nodes below the horizon, which store 0).
+/// The isotropic RGB tensor file of `grid`: [`tensor_with`] with [`Values::Rgb`].
 pub fn tensor_from_values(
     grid: &Grid,
     description: &str,
+    value: impl FnMut(&Node) -> [f64; 3],
+) -> TensorFile {
+    tensor_with(grid, Values::Rgb, description, value)
+}
+
+/// The tensor file of `grid` (its φi and θi slices) with the value of each node from `value`
+/// (f, RGB, 1/sr, at the node's ωi, ωo; not called for nodes below the horizon, which store
+/// 0, nor for the full φi range's last slice, a copy of the first), stored as `values`.
+/// `luminance` is the BT.709 luminance of f·cosθo·4σ/D — for spectral files also CIE Y of the
+/// uplifted spectrum (`spectral`).
+pub fn tensor_with(
+    grid: &Grid,
+    values: Values,
+    description: &str,
     mut value: impl FnMut(&Node) -> [f64; 3],
 ) -> TensorFile {
-    let (nt, w) = (grid.res.theta_i, grid.res.warp);
-    let mut rgb = vec![0f32; nt * 3 * w * w];
-    let mut lum = vec![0f32; nt * w * w];
+    let (np, nt, w) = (grid.phi_i.len(), grid.res.theta_i, grid.res.warp);
+    let block = nt * w * w;
+    let mut data = vec![0f32; np * 3 * block];
+    let mut lum = vec![0f32; np * block];
     for k in 0..nt {
         for j in 0..w {
             for i in 0..w {
-                let node = grid.node(k, i, j);
-                let scale = grid.value_scale(&node);
-                let f = if scale > 0.0 { value(&node) } else { [0.0; 3] };
-                let r = f.map(|v| (v * scale).max(0.0));
-                for (c, rc) in r.iter().enumerate() {
-                    rgb[((k * 3 + c) * w + j) * w + i] = *rc as f32;
+                for node in grid.nodes_across_phi(k, i, j) {
+                    let scale = grid.value_scale(&node);
+                    let f = if scale > 0.0 { value(&node) } else { [0.0; 3] };
+                    let r = f.map(|v| (v * scale).max(0.0));
+                    let ch = match values {
+                        Values::Rgb => r,
+                        Values::Spectral => spectral::at_knots(r),
+                    };
+                    let lk = node.l * nt + k;
+                    for (c, v) in ch.iter().enumerate() {
+                        data[((lk * 3 + c) * w + j) * w + i] = *v as f32;
+                    }
+                    lum[(lk * w + j) * w + i] = ndf::luminance(r) as f32;
                 }
-                lum[(k * w + j) * w + i] = ndf::luminance(r) as f32;
             }
         }
-        // A slice with no light at all still needs a density to build the luminance warp.
-        let slice = &mut lum[k * w * w..(k + 1) * w * w];
+    }
+    // A slice with no light at all still needs a density to build the luminance warp.
+    for slice in lum.chunks_mut(w * w) {
         if !slice.iter().any(|&v| v > 0.0) {
             slice.iter_mut().for_each(|v| *v = 1.0);
         }
     }
-    let (n, nt64, w64) = (grid.res.ndf as u64, nt as u64, w as u64);
+    if np > grid.phi_range.distinct() {
+        data.copy_within(..3 * block, (np - 1) * 3 * block);
+        lum.copy_within(..block, (np - 1) * block);
+    }
+    let (n, np64, nt64, w64) = (grid.res.ndf as u64, np as u64, nt as u64, w as u64);
     let mut t = TensorFile::default();
     t.insert("description", Field::u8(&[description.len() as u64], description.as_bytes()));
-    t.insert("phi_i", Field::f32(&[1], &[0.0]));
+    t.insert("phi_i", Field::f32(&[np64], &grid.phi_i));
     t.insert("theta_i", Field::f32(&[nt64], &grid.theta_i));
     t.insert("sigma", Field::f32(&[n, n], &grid.sigma_data));
     t.insert("ndf", Field::f32(&[n, n], &grid.ndf_data));
-    t.insert("vndf", Field::f32(&[1, nt64, w64, w64], &grid.vndf_data));
-    t.insert("luminance", Field::f32(&[1, nt64, w64, w64], &lum));
-    t.insert("rgb", Field::f32(&[1, nt64, 3, w64, w64], &rgb));
+    t.insert("vndf", Field::f32(&[np64, nt64, w64, w64], &grid.vndf_data));
+    t.insert("luminance", Field::f32(&[np64, nt64, w64, w64], &lum));
+    let shape = [np64, nt64, 3, w64, w64];
+    match values {
+        Values::Rgb => t.insert("rgb", Field::f32(&shape, &data)),
+        Values::Spectral => {
+            t.insert("wavelengths", Field::f32(&[3], &spectral::WAVELENGTHS_NM));
+            t.insert("spectra", Field::f32(&shape, &data));
+        }
+    }
     t.insert("jacobian", Field::u8(&[1], &[1]));
     t
 }
 
-/// The tensor file of a model: every node holds the model's f.
+/// The isotropic RGB tensor file of a model: every node holds the model's f.
 pub fn tensor_from_brdf(
     brdf: &dyn Brdf,
     res: RglResolution,
     description: &str,
 ) -> Result<TensorFile, String> {
-    let grid = grid_of(brdf, res)?;
-    Ok(tensor_from_values(&grid, description, |n| brdf.eval(n.wi, n.wo)))
+    tensor_of_brdf(brdf, res.into(), description)
 }
 
-/// A `.bsdf` file read back: the warps Mitsuba builds from it, and its evaluation.
-#[derive(Clone, Debug)]
-pub struct RglBsdf {
-    pub description: String,
-    pub theta_i: Vec<f32>,
-    pub phi_i: Vec<f32>,
-    pub isotropic: bool,
-    pub jacobian: bool,
-    /// Channels of `rgb` (3) or of `spectra` (the wavelengths).
-    pub channels: Vec<f32>,
-    /// Resolution of the value grid (N).
-    pub warp: usize,
-    ndf: Marginal2D,
-    sigma: Marginal2D,
-    vndf: Marginal2D,
-    spectra: Marginal2D,
-}
-
-fn bad(f: &Field, what: String) -> TensorError {
-    TensorError { offset: f.offset, what }
-}
-
-impl RglBsdf {
-    /// Checks the structure Mitsuba checks (`Measured::Measured`) and builds the warps; every
-    /// mismatch names the field, its offset and the expected shape or type.
-    pub fn from_tensor(t: &TensorFile) -> Result<Self, TensorError> {
-        let description = t.expect("description", Dtype::UInt8, 1)?;
-        let theta_i = t.expect("theta_i", Dtype::Float32, 1)?;
-        let phi_i = t.expect("phi_i", Dtype::Float32, 1)?;
-        let ndf = t.expect("ndf", Dtype::Float32, 2)?;
-        let sigma = t.expect("sigma", Dtype::Float32, 2)?;
-        let vndf = t.expect("vndf", Dtype::Float32, 4)?;
-        t.expect("luminance", Dtype::Float32, 4)?;
-        let jacobian = t.expect("jacobian", Dtype::UInt8, 1)?;
-        let spectral = t.get("wavelengths").is_some();
-        let (spectra, channels) = if spectral {
-            let wl = t.expect("wavelengths", Dtype::Float32, 1)?;
-            (t.expect("spectra", Dtype::Float32, 5)?, wl.as_f32())
-        } else {
-            (t.expect("rgb", Dtype::Float32, 5)?, vec![0.0, 1.0, 2.0])
-        };
-        let (np, nt) = (phi_i.shape[0], theta_i.shape[0]);
-        let s = &spectra.shape;
-        if vndf.shape[0] != np || vndf.shape[1] != nt {
-            return Err(bad(
-                vndf,
-                format!("vndf shape {:?}: expected [{np}, {nt}, …]", vndf.shape),
-            ));
-        }
-        if s[0] != np || s[1] != nt || s[2] != channels.len() as u64 || s[3] != s[4] {
-            return Err(bad(
-                spectra,
-                format!("values shape {s:?}: expected [{np}, {nt}, {}, N, N]", channels.len()),
-            ));
-        }
-        if vndf.shape[2] < 2 || vndf.shape[3] < 2 || s[3] < 2 || ndf.shape.iter().any(|&d| d < 2) {
-            return Err(bad(vndf, "every 2D table needs at least 2 × 2 values".into()));
-        }
-        if jacobian.shape[0] != 1 {
-            return Err(bad(
-                jacobian,
-                format!("jacobian shape {:?}: expected [1]", jacobian.shape),
-            ));
-        }
-        let phi = phi_i.as_f32();
-        let isotropic = phi.len() <= 2;
-        if !isotropic {
-            let span = phi[phi.len() - 1] - phi[0];
-            let reduction = (2.0 * std::f32::consts::PI / span).round();
-            if reduction != 1.0 {
-                return Err(bad(
-                    phi_i,
-                    format!("anisotropic file with symmetry reduction {reduction}: only full φi ranges are read"),
-                ));
-            }
-        }
-        let theta = theta_i.as_f32();
-        let u32s = |v: u64| v as u32;
-        let w = |e: warp::WarpError, f: &Field| bad(f, e.to_string());
-        let ndf_w = Marginal2D::new(
-            &ndf.as_f32(),
-            [u32s(ndf.shape[1]), u32s(ndf.shape[0])],
-            vec![],
-            false,
-            false,
-        )
-        .map_err(|e| w(e, ndf))?;
-        let sigma_w = Marginal2D::new(
-            &sigma.as_f32(),
-            [u32s(sigma.shape[1]), u32s(sigma.shape[0])],
-            vec![],
-            false,
-            false,
-        )
-        .map_err(|e| w(e, sigma))?;
-        let vndf_w = Marginal2D::new(
-            &vndf.as_f32(),
-            [u32s(vndf.shape[3]), u32s(vndf.shape[2])],
-            vec![phi.clone(), theta.clone()],
-            true,
-            true,
-        )
-        .map_err(|e| w(e, vndf))?;
-        let spectra_w = Marginal2D::new(
-            &spectra.as_f32(),
-            [u32s(s[4]), u32s(s[3])],
-            vec![phi.clone(), theta.clone(), channels.clone()],
-            false,
-            false,
-        )
-        .map_err(|e| w(e, spectra))?;
-        Ok(Self {
-            description: String::from_utf8_lossy(&description.bytes).into_owned(),
-            theta_i: theta,
-            phi_i: phi,
-            isotropic,
-            jacobian: jacobian.bytes[0] != 0,
-            channels,
-            warp: s[3] as usize,
-            ndf: ndf_w,
-            sigma: sigma_w,
-            vndf: vndf_w,
-            spectra: spectra_w,
-        })
-    }
-
-    /// Parses and checks a `.bsdf` file's bytes.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, TensorError> {
-        Self::from_tensor(&TensorFile::from_bytes(bytes)?)
-    }
-
-    /// f·cosθo per channel, exactly as Mitsuba's `Measured::eval` computes it (f32): 0 when
-    /// either direction is at or below the horizon.
-    pub fn eval_cos(&self, wi: DVec3, wo: DVec3) -> Vec<f64> {
-        let n = self.channels.len();
-        if wi.z <= 0.0 || wo.z <= 0.0 {
-            return vec![0.0; n];
-        }
-        let (wi, wo) = (wi.as_vec3(), wo.as_vec3());
-        let m = (wi + wo).normalize();
-        let elevation = |d: glam::Vec3| {
-            2.0 * (0.5 * (d.x * d.x + d.y * d.y + (d.z - 1.0) * (d.z - 1.0)).sqrt())
-                .clamp(-1.0, 1.0)
-                .asin()
-        };
-        let pi = std::f32::consts::PI;
-        let theta2u = |t: f32| (t * (2.0 / pi)).sqrt();
-        let phi2u = |p: f32| (p + pi) / (2.0 * pi);
-        let (theta_i, phi_i) = (elevation(wi), wi.y.atan2(wi.x));
-        let (theta_m, phi_m) = (elevation(m), m.y.atan2(m.x));
-        let u_wi = [theta2u(theta_i), phi2u(phi_i)];
-        let mut u_m = [theta2u(theta_m), phi2u(if self.isotropic { phi_m - phi_i } else { phi_m })];
-        u_m[1] -= u_m[1].floor();
-        let params = [phi_i, theta_i];
-        let (sample, _) = self.vndf.invert(u_m, &params);
-        let scale = if self.jacobian {
-            self.ndf.eval(u_m, &params) / (4.0 * self.sigma.eval(u_wi, &params))
-        } else {
-            1.0
-        };
-        self.channels
-            .iter()
-            .map(|&c| f64::from(self.spectra.eval(sample, &[phi_i, theta_i, c]) * scale))
-            .collect()
-    }
-
-    /// f (RGB, 1/sr) of an RGB file: [`Self::eval_cos`] / cos θo.
-    pub fn eval_rgb(&self, wi: DVec3, wo: DVec3) -> [f64; 3] {
-        let v = self.eval_cos(wi, wo);
-        if wo.z <= 0.0 || v.len() < 3 {
-            return [0.0; 3];
-        }
-        [v[0] / wo.z, v[1] / wo.z, v[2] / wo.z]
-    }
-
-    /// The direction pairs the file's value grid stands for: each θi slice (at φi = 0) and
-    /// each node of its N × N grid through the file's own VNDF warp, above the horizon.
-    pub fn node_pairs(&self) -> Vec<(DVec3, DVec3)> {
-        let w = (self.warp - 1) as f32;
-        let mut out = Vec::new();
-        for &ti in &self.theta_i {
-            let wi = DVec3::new(f64::from(ti).sin(), 0.0, f64::from(ti).cos());
-            for j in 0..self.warp {
-                for i in 0..self.warp {
-                    let (u_m, _) = self.vndf.sample([i as f32 / w, j as f32 / w], &[0.0, ti]);
-                    let m = gonio_brdf::coords::spherical_to_vec(
-                        grid::u2theta(f64::from(u_m[0])),
-                        grid::u2phi(f64::from(u_m[1])),
-                    );
-                    let wo = 2.0 * wi.dot(m) * m - wi;
-                    if wo.z > 1e-6 && wi.z > 1e-6 {
-                        out.push((wi, wo.normalize()));
-                    }
-                }
-            }
-        }
-        out
-    }
-}
-
-impl Brdf for RglBsdf {
-    fn eval(&self, wi: DVec3, wo: DVec3) -> [f64; 3] {
-        self.eval_rgb(wi, wo)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use gonio_brdf::Material;
-
-    /// Relative RMS error √(Σ(a − b)²/Σb²) of the file read back against its model, per
-    /// channel, over a grid of pairs with θ ≤ 85°.
-    fn read_back_error(m: &Material, res: RglResolution) -> [f64; 3] {
-        let t = tensor_from_brdf(m, res, "test").unwrap();
-        let b = RglBsdf::from_tensor(&t).unwrap();
-        let (mut num, mut den) = ([0.0; 3], [0.0; 3]);
-        for a in 0..12 {
-            for c in 0..12 {
-                for p in 0..12 {
-                    let wi = gonio_brdf::coords::spherical_to_vec(
-                        (3.0 + 7.0 * a as f64).to_radians(),
-                        0.3,
-                    );
-                    let wo = gonio_brdf::coords::spherical_to_vec(
-                        (3.0 + 7.0 * c as f64).to_radians(),
-                        0.3 + (15.0 * p as f64 + 1.0).to_radians(),
-                    );
-                    let (x, y) = (b.eval(wi, wo), m.eval(wi, wo));
-                    for ch in 0..3 {
-                        num[ch] += (x[ch] - y[ch]).powi(2);
-                        den[ch] += y[ch] * y[ch];
-                    }
-                }
-            }
-        }
-        [0, 1, 2].map(|c| (num[c] / den[c]).sqrt())
-    }
-
-    #[test]
-    fn files_read_back_close_to_their_material() {
-        for name in ["red-plastic", "gold", "blue-satin", "grey-card"] {
-            let m = Material::preset(name).unwrap();
-            let e = read_back_error(&m, RglResolution::default());
-            println!("{name}: {e:?}");
-            assert!(e.iter().all(|&x| x < 0.02), "{name}: {e:?}");
-        }
-    }
+/// The tensor file of a model in any layout: every node holds `brdf.eval(ωi, ωo)`, so an
+/// anisotropic model is written by the same code (with [`PhiRange::Full`]; its grid's NDF is
+/// then the retro-reflection NDF at φ = 0, a valid if not optimal parameterization).
+pub fn tensor_of_brdf(
+    brdf: &dyn Brdf,
+    opts: RglOptions,
+    description: &str,
+) -> Result<TensorFile, String> {
+    let grid = grid_with(brdf, opts.res, opts.layout.phi)?;
+    Ok(tensor_with(&grid, opts.layout.values, description, |n| brdf.eval(n.wi, n.wo)))
 }

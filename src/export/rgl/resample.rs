@@ -15,7 +15,8 @@ use gonio_brdf::rgl::Node;
 /// What went into a `.bsdf` made from a run (its sidecar's `rgl_source.fill`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct RglFill {
-    /// Nodes of the value grid (θi slices × N × N).
+    /// Nodes of the value grid whose values were computed (distinct φi slices × θi slices ×
+    /// N × N; the full φi range's last slice repeats the first).
     pub nodes: usize,
     /// Nodes whose ωo lies below the horizon (they store 0).
     pub nodes_below_horizon: usize,
