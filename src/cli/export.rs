@@ -76,7 +76,8 @@ pub struct Args {
     #[arg(long)]
     pub spectral: bool,
     /// RGL: cover the full φi range with N incidence azimuths (N + 1 φi slices from −180° to
-    /// 180°) instead of one isotropic slice; for anisotropic materials. 0 = isotropic.
+    /// 180°) instead of one isotropic slice, for anisotropic materials: N + 1 times the size
+    /// (pbrt-v4 and Mitsuba read isotropic files too). 0 = isotropic.
     #[arg(long, default_value_t = 0, value_name = "N")]
     pub rgl_azimuths: usize,
     /// RGL from a run: how near (degrees, in each of θi, θo, φd) a sample must be to a node.

@@ -213,7 +213,8 @@ fn rgl_error(out: &Path, reason: String) -> ExportError {
 fn rgl_layout_json(layout: rgl::RglLayout) -> serde_json::Value {
     let mut v = json!({"phi": layout.phi, "values": layout.values});
     if layout.values == rgl::Values::Spectral {
-        v["wavelengths_nm"] = json!(rgl::spectral::WAVELENGTHS_NM);
+        let nm = rgl::spectral::WAVELENGTHS_NM.map(|l| (f64::from(l) * 100.0).round() / 100.0);
+        v["wavelengths_nm"] = json!(nm);
         v["uplift"] = "linear: the piecewise-linear spectrum through (λB, B), (λG, G), (λR, R) \
                        at the wavelengths, constant beyond; CIE Y of it = BT.709 luminance"
             .into();
