@@ -100,12 +100,16 @@ fn mitsuba_run(job: serde_json::Value) -> serde_json::Value {
     let mut child = child.unwrap_or_else(|e| {
         panic!("python3 is needed to run {}: {e}; install python3 and `python3 -m pip install mitsuba==3.9.1`", script.display())
     });
-    {
+    // The job is written from a thread while the output is read (neither pipe can fill and
+    // stall the other), and a script that exits early (mitsuba missing) leaves a broken pipe
+    // here, not a panic that would hide its install hint.
+    let mut stdin = child.stdin.take().unwrap();
+    let writer = std::thread::spawn(move || {
         use std::io::Write;
-        let mut stdin = child.stdin.take().unwrap();
-        stdin.write_all(job.to_string().as_bytes()).unwrap();
-    }
+        let _ = stdin.write_all(job.to_string().as_bytes());
+    });
     let out = child.wait_with_output().unwrap();
+    writer.join().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         out.status.success(),
