@@ -46,6 +46,49 @@ pub struct Args {
     /// Rig config (TOML) of a simulated rig (bus.port = "sim"); the default rig when omitted.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Run the cells study instead (`[measure] cells` as a dimension, comma-separated cells
+    /// per side, e.g. 1,4,8): the measured table's error, no fit (`gonio::tradeoff::cells`).
+    #[arg(long, value_delimiter = ',')]
+    pub cells: Vec<u32>,
+    /// The cells study's materials (presets, files, or `glossy`: red-plastic at m = 0.1).
+    #[arg(long, value_delimiter = ',', default_value = "glossy,red-plastic")]
+    pub cells_materials: Vec<String>,
+    /// The cells study's strategies.
+    #[arg(long, value_delimiter = ',', default_value = "grid,adaptive")]
+    pub cells_strategies: Vec<StrategyKind>,
+    /// The cells study's target table error, percent.
+    #[arg(long, default_value_t = 1.0)]
+    pub cells_target_percent: f64,
+}
+
+/// `gonio tradeoff --cells …`: the cells study.
+fn run_cells(args: &Args) -> anyhow::Result<()> {
+    let mut study = tradeoff::cells::CellsStudy::new(&args.out);
+    if let Some(p) = &args.config {
+        study.config = RigConfig::load(p)?;
+    }
+    study.materials = args.cells_materials.clone();
+    study.strategies = args.cells_strategies.clone();
+    study.cells = args.cells.clone();
+    study.budgets = args.budgets.clone();
+    study.target_error = args.cells_target_percent / 100.0;
+    study.chart_size = args.size;
+    let mut report = |i: usize, n: usize, r: &tradeoff::cells::CellsRow| {
+        let e = r.table_error.map_or("—".into(), |e| format!("{:.3} %", 100.0 * e));
+        println!(
+            "[{i:>3}/{n}] {} {} cells {} budget {}: {} poses, {} samples, rig {:.0} s, table {e} {}",
+            r.material, r.strategy, r.cells, r.budget, r.poses, r.samples, r.rig_s, r.status
+        );
+    };
+    let outcome = tradeoff::cells::run(&study, &mut report).context("gonio tradeoff --cells")?;
+    println!();
+    print!("{}", tradeoff::cells::summary_text(&study, &outcome.rows, &outcome.reach));
+    println!();
+    println!("wrote:");
+    for p in &outcome.written {
+        println!("  {}", p.display());
+    }
+    Ok(())
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -67,6 +110,9 @@ fn parse_roughness(values: &[String]) -> anyhow::Result<Vec<f64>> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if !args.cells.is_empty() {
+        return run_cells(&args);
+    }
     let mut study = Study::new(&args.material, &args.out);
     if let Some(p) = &args.config {
         study.config = RigConfig::load(p)?;

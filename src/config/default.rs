@@ -127,6 +127,11 @@ seed = 1
 # the samples between two sentinels by their interpolated ratio (off unless given).
 # sentinel_every = 20
 # sentinel_pose = { theta_i_deg = 40.0, phi_i_deg = 0.0, theta_o_deg = 20.0, phi_o_deg = 0.0 }
+
+# [measure]
+# Every pixel a sample: the region of interest split into cells × cells cells, each a sample
+# at its own angles (the patch point it sees) with its own uncertainty (1 = one per pose).
+# cells = 8
 "#;
 
 /// The commented default config that `gonio init` writes.
@@ -203,5 +208,6 @@ pub(super) fn default_rig() -> RigConfig {
             light_drift: Default::default(),
         },
         capture: Default::default(),
+        measure: Default::default(),
     }
 }

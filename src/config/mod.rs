@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 pub use default::default_config_toml;
 pub use types::{
     AxisConfig, AxisMode, BusConfig, CameraBackend, CameraConfig, CaptureConfig, Coordinate,
-    LightConfig, RigConfig, SampleConfig, SentinelEvery, SimConfig, SimNoise,
-    DEFAULT_SENTINEL_POSE, SENTINEL_FIRST_REPEATS, SENTINEL_REPEATS,
+    LightConfig, MeasureConfig, RigConfig, SampleConfig, SentinelEvery, SimConfig, SimNoise,
+    DEFAULT_SENTINEL_POSE, MAX_CELLS, SENTINEL_FIRST_REPEATS, SENTINEL_REPEATS,
 };
 pub use validate::SERVO_BAUD_RATES;
 

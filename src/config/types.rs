@@ -30,6 +30,10 @@ pub struct RigConfig {
     /// How a capture runs beyond the plan: sentinel poses (`[capture]`, optional).
     #[serde(default, skip_serializing_if = "CaptureConfig::is_default")]
     pub capture: CaptureConfig,
+    /// How a frame becomes samples: `[measure] cells = N` (optional; default one sample per
+    /// pose).
+    #[serde(default, skip_serializing_if = "MeasureConfig::is_default")]
+    pub measure: MeasureConfig,
 }
 
 /// The serial bus the servos share.
@@ -381,6 +385,37 @@ impl CaptureConfig {
     /// True for the default (no sentinels, the default pose): not written out.
     pub fn is_default(&self) -> bool {
         *self == CaptureConfig::default()
+    }
+}
+
+/// The `[measure]` table: how a pose's frame becomes samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasureConfig {
+    /// The region of interest is split into `cells` × `cells` cells, each a sample with its own
+    /// (ωi, ωo) and uncertainty (`measure::cells`); 1 (default) = one sample per pose, the
+    /// region's value.
+    #[serde(default = "default_cells")]
+    pub cells: u32,
+}
+
+/// Most cells along a side of the region of interest (`[measure] cells`).
+pub const MAX_CELLS: u32 = 64;
+
+fn default_cells() -> u32 {
+    1
+}
+
+impl Default for MeasureConfig {
+    fn default() -> Self {
+        MeasureConfig { cells: 1 }
+    }
+}
+
+impl MeasureConfig {
+    /// True for the default (one sample per pose): not written out.
+    pub fn is_default(&self) -> bool {
+        *self == MeasureConfig::default()
     }
 }
 

@@ -154,7 +154,21 @@ pub fn validate(c: &RigConfig) -> Result<(), Invalid> {
     if let Some((field, why)) = c.sim.light_drift.problem() {
         return Err(bad(format!("sim.light_drift.{field}"), why));
     }
-    validate_capture(c)
+    validate_capture(c)?;
+    validate_measure(c)
+}
+
+/// `[measure]`: 1 ≤ cells ≤ `MAX_CELLS` (whether the region of interest has a pixel per cell
+/// is the measurement's check, `measure::cells`).
+fn validate_measure(c: &RigConfig) -> Result<(), Invalid> {
+    let n = c.measure.cells;
+    if !(1..=super::types::MAX_CELLS).contains(&n) {
+        return Err(bad(
+            "measure.cells",
+            format!("{n} must lie in [1, {}] (cells along a side)", super::types::MAX_CELLS),
+        ));
+    }
+    Ok(())
 }
 
 /// `[capture]`: a sentinel period of ≥ 1 pose or a positive number of minutes (at most a

@@ -120,8 +120,11 @@ async fn measure_white(
         ms.push(m);
     }
     let combined = combine(&ms).ok_or(EngineError::Measure(measure::MeasureError::NoFrames))?;
-    let cal = Calibration::from_white(&combined, settled.actual, [albedo; 3], [0.0; 3])
+    let mut cal = Calibration::from_white(&combined, settled.actual, [albedo; 3], [0.0; 3])
         .map_err(measure::MeasureError::from)?;
+    if let Some(cells) = measure::cells::Cells::of(rig.config())? {
+        cal.pixel_map = cells.check_map(&combined, &settled.actual);
+    }
     Ok(cal)
 }
 

@@ -285,6 +285,7 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
         },
     };
     let mut next_exposure = s.policy.initial_exposure_us;
+    let cells = crate::measure::cells::Cells::of(s.rig.config())?;
     let mut pass_budget_left = match &plan.strategy {
         StrategySpec::Adaptive(a) => (a.budget as usize).saturating_sub(plan.poses.len()),
         _ => 0,
@@ -361,7 +362,15 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
                 rig_time_s: s.rig_offset + s.rig_time(),
                 budget,
             };
-            s.store.commit_sample(&sample)?;
+            let cell_samples = match &cells {
+                Some(c) => {
+                    let angles = crate::measure::AngleModel::from_config(s.rig.config());
+                    let (i, t) = (index as u32, sample.rig_time_s);
+                    c.samples(&m, &calibration, i, pose, &settled.actual, t, &angles)?
+                }
+                None => Vec::new(),
+            };
+            s.store.commit_pose(&sample, &cell_samples)?;
             s.sentinels.note_pose();
             let pose_bus = delta(s.rig.bus().counters(), bus_before);
             note_bus_trouble(s, index, pose_bus);
@@ -387,7 +396,7 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
             break;
         }
         let planner = Planner::new(s.rig.config());
-        let samples = s.store.samples()?;
+        let samples = s.store.pose_samples()?;
         let fresh = planner.next_pass(&plan.strategy, &samples, pass_budget_left);
         if fresh.is_empty() {
             break;

@@ -1,5 +1,5 @@
-//! CSV out of a run (DESIGN §7): one header row, one row per measured pose, no comments, every
-//! float at full (round-trip) precision. Metadata goes to the sidecar JSON (`metadata`).
+//! CSV out of a run (DESIGN §7): one header row, one row per measured pose (per cell when the
+//! run has cells), no comments, every float at full (round-trip) precision. Metadata goes to the sidecar JSON (`metadata`).
 
 use crate::sample::Sample;
 
@@ -36,11 +36,34 @@ fn real(x: f64) -> String {
     format!("{x:?}")
 }
 
+/// The column after [`CSV_COLUMNS`] of a run split into cells (`[measure] cells`): the cell
+/// index, row · N + column (`measure::cells`); empty on a row that is a whole pose.
+pub const CELL_COLUMN: &str = "cell";
+
 /// The CSV of `samples` (in the given order; the store gives them by plan index).
 pub fn samples_csv(samples: &[Sample]) -> Result<Vec<u8>, ExportError> {
+    write_rows(samples.iter().map(|s| (None, s)), false)
+}
+
+/// The CSV of a run's samples with their cells (`RunStore::samples_with_cells`): one row per
+/// cell, and the [`CELL_COLUMN`] at the end, when some sample is a cell; exactly
+/// [`samples_csv`] when none is.
+pub fn rows_csv(rows: &[(Option<u32>, Sample)]) -> Result<Vec<u8>, ExportError> {
+    let cells = rows.iter().any(|(c, _)| c.is_some());
+    write_rows(rows.iter().map(|(c, s)| (*c, s)), cells)
+}
+
+fn write_rows<'a>(
+    rows: impl Iterator<Item = (Option<u32>, &'a Sample)>,
+    cells: bool,
+) -> Result<Vec<u8>, ExportError> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(CSV_COLUMNS)?;
-    for s in samples {
+    if cells {
+        w.write_record(CSV_COLUMNS.iter().chain(&[CELL_COLUMN]))?;
+    } else {
+        w.write_record(CSV_COLUMNS)?;
+    }
+    for (cell, s) in rows {
         let (n, m) = (&s.nominal, &s.measured);
         let mut row = Vec::with_capacity(CSV_COLUMNS.len());
         row.push(s.plan_index.to_string());
@@ -56,6 +79,9 @@ pub fn samples_csv(samples: &[Sample]) -> Result<Vec<u8>, ExportError> {
             row.extend(s.std_total().iter().map(|&v| real(v)));
         } else {
             row.extend(std::iter::repeat_n(String::new(), 3));
+        }
+        if cells {
+            row.push(cell.map(|c| c.to_string()).unwrap_or_default());
         }
         w.write_record(&row)?;
     }

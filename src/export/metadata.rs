@@ -4,9 +4,10 @@
 
 use serde_json::{json, Map, Value};
 
-use super::csv_out::CSV_COLUMNS;
+use super::csv_out::{CELL_COLUMN, CSV_COLUMNS};
 use super::ExportError;
 use crate::measure::budget::COMPONENTS;
+use crate::measure::cells::PIXEL_MAP;
 use crate::measure::Calibration;
 use crate::store::RunStore;
 
@@ -134,7 +135,39 @@ pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
         }),
     );
     m.insert("uncertainty_budget".into(), budget_description());
+    if store.has_cells()? {
+        m.insert(
+            "columns".into(),
+            json!(CSV_COLUMNS.iter().chain(&[CELL_COLUMN]).collect::<Vec<_>>()),
+        );
+        m["units"][CELL_COLUMN] = "1".into();
+        m.insert("cells".into(), cells_description(store, &m["config"])?);
+    }
     Ok(Value::Object(m))
+}
+
+/// What the samples of a run split into cells are (`[measure] cells`, `measure::cells`): cells
+/// per side, the pixel → patch map their angles come from, how values and errors are formed,
+/// and how many samples the poses gave.
+fn cells_description(store: &RunStore, config: &Value) -> Result<Value, ExportError> {
+    let per_side = config.pointer("/measure/cells").and_then(Value::as_u64).unwrap_or(1);
+    Ok(json!({
+        "per_side": per_side,
+        "cell": "row * per_side + column; columns along the sample's x, rows along its y",
+        "pixel_map": PIXEL_MAP,
+        "value": "the mean of the cell's merged pixel rates over K cos(theta_i') (d_l/r')^2 at \
+                  its centre's patch point; std from the region's pixel noise scaled to the \
+                  cell's signal; the patch part is the cell mean's bias against its centre \
+                  value from the cells' second differences",
+        "map_check": store
+            .calibration::<Calibration>()
+            .ok()
+            .flatten()
+            .and_then(|c| c.pixel_map)
+            .map_or_else(|| json!("not checked: the run's calibration has no map check"), |m| json!(m)),
+        "poses": store.measured_count()?,
+        "samples": store.samples()?.len(),
+    }))
 }
 
 /// Everything in the run as one JSON document: header, config, calibration, plan (document and
@@ -155,7 +188,18 @@ pub fn run_json(store: &RunStore) -> Result<Value, ExportError> {
         .collect();
     m.insert("plan_poses".into(), Value::Array(poses));
     m.insert("units".into(), units());
-    m.insert("samples".into(), json!(store.samples()?));
+    let samples: Vec<Value> = store
+        .samples_with_cells()?
+        .into_iter()
+        .map(|(cell, s)| {
+            let mut v = json!(s);
+            if let (Some(c), Some(o)) = (cell, v.as_object_mut()) {
+                o.insert(CELL_COLUMN.into(), c.into());
+            }
+            v
+        })
+        .collect();
+    m.insert("samples".into(), Value::Array(samples));
     m.insert("events".into(), json!(store.events()?));
     Ok(Value::Object(m))
 }

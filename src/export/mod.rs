@@ -73,7 +73,7 @@ pub fn sidecar_path(out: &Path) -> PathBuf {
 /// The run's CSV (every measured pose, by plan index) as bytes — what
 /// `GET /v1/runs/{id}/export?format=csv` serves.
 pub fn run_csv(store: &RunStore) -> Result<Vec<u8>, ExportError> {
-    samples_csv(&store.samples()?)
+    csv_out::rows_csv(&store.samples_with_cells()?)
 }
 
 /// The everything-JSON as pretty-printed text — what `…/export?format=json` serves.

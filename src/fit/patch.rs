@@ -37,13 +37,16 @@ pub fn run_geometry(store: &crate::store::RunStore) -> Result<Option<PatchGeomet
     let origin = format!("{} (stored config)", store.path().display());
     let config = crate::config::RigConfig::from_toml_str(&info.config_toml, &origin)
         .map_err(|e| e.to_string())?;
-    let geometry = PatchGeometry::new(
-        config.sample.size_mm,
-        config.light.distance_mm,
-        config.camera.distance_mm,
-        weight_of(crate::measure::BracketPolicy::default().patch_estimate),
-    )
-    .map_err(|e| at(&e))?;
+    // A run split into cells (`measure::cells`): each sample is the mean over its cell.
+    let cells = config.measure.cells.max(1);
+    let (edge, weight) = if cells > 1 {
+        (config.sample.size_mm / f64::from(cells), PatchWeight::Mean)
+    } else {
+        (config.sample.size_mm, weight_of(crate::measure::BracketPolicy::default().patch_estimate))
+    };
+    let geometry =
+        PatchGeometry::new(edge, config.light.distance_mm, config.camera.distance_mm, weight)
+            .map_err(|e| at(&e))?;
     let calibration = store.calibration::<crate::measure::Calibration>().map_err(|e| at(&e))?;
     Ok(Some(match calibration {
         Some(c) => geometry.with_white(c.white_pose.wi()),

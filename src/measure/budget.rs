@@ -7,6 +7,7 @@ use glam::DVec3;
 use serde::Serialize;
 
 use super::calibration::Calibration;
+use super::cells::PixelRates;
 use super::patch::PatchFit;
 use super::PoseMeasurement;
 use crate::config::{Coordinate, RigConfig};
@@ -77,6 +78,9 @@ pub struct BudgetInputs {
     pub patch: [Option<PatchFit>; 3],
     /// Region of interest, pixels (width, height).
     pub roi_px: (u32, u32),
+    /// The merged per-pixel rates and their noise model, per channel (the cells' input,
+    /// `cells::split`; empty where no merge filled them).
+    pub pixels: PixelRates,
 }
 
 /// How the angle errors reach a value: each axis's coordinate σ and the geometry that turns
@@ -240,7 +244,31 @@ pub fn of(
     f: [f64; 3],
     angles: &AngleModel,
 ) -> Budget {
-    let cos = actual.wi().z;
+    let value = Value { rate: m.signal_rate, std: m.std, inputs: &m.budget_inputs };
+    of_value(&value, calibration, actual, f, angles, actual.wi().z)
+}
+
+/// What one value was formed from (DN/s): its rate and sensor-noise error, and the budget's
+/// inputs (a pose's `PoseMeasurement`, or one cell's, `cells`).
+#[derive(Clone, Copy, Debug)]
+pub struct Value<'a> {
+    pub rate: [f64; 3],
+    pub std: [f64; 3],
+    pub inputs: &'a BudgetInputs,
+}
+
+/// [`of`] for any value whose rate became f = rate / (K · `geometry`): `geometry` is cos θi for
+/// a pose (`Calibration::brdf`), cos θi'·(d_l/r')² for a cell off the patch centre
+/// (`cells`). Every component's model as in [`of`].
+pub fn of_value(
+    m: &Value<'_>,
+    calibration: &Calibration,
+    actual: &Pose,
+    f: [f64; 3],
+    angles: &AngleModel,
+    geometry: f64,
+) -> Budget {
+    let cos = geometry;
     let conv: [f64; 3] = std::array::from_fn(|c| {
         let d = calibration.rig_constant[c] * cos;
         if d > 0.0 && d.is_finite() {
@@ -249,7 +277,7 @@ pub fn of(
             0.0
         }
     });
-    let inputs = &m.budget_inputs;
+    let inputs = m.inputs;
     let eps = calibration.scale_std_rel();
     let per = |g: &dyn Fn(usize) -> f64| Some(std::array::from_fn(|c| finite(g(c))));
     Budget {
@@ -258,7 +286,7 @@ pub fn of(
         calibration: per(&|c| eps[c] * f[c].abs()),
         angle: per(&|c| {
             let fit = inputs.patch[c].as_ref();
-            f[c].abs() * angles.relative_error(actual, m.signal_rate[c], fit, inputs.roi_px)
+            f[c].abs() * angles.relative_error(actual, m.rate[c], fit, inputs.roi_px)
         }),
         patch: per(&|c| {
             inputs.patch[c].as_ref().map_or(0.0, |fit| {
@@ -284,8 +312,13 @@ pub const PATCH_FLAG_SIGNIFICANCE: f64 = 3.0;
 /// larger than the value's noise — the model error dominates the value's error, and the budget's
 /// patch part is an estimate of it, not a bound.
 pub fn flags(m: &PoseMeasurement) -> u32 {
+    flags_of(&Value { rate: m.signal_rate, std: m.std, inputs: &m.budget_inputs })
+}
+
+/// [`flags`] of any value (a pose's or a cell's).
+pub fn flags_of(m: &Value<'_>) -> u32 {
     let dominated = (0..3).any(|c| {
-        m.budget_inputs.patch[c].is_some_and(|fit| {
+        m.inputs.patch[c].is_some_and(|fit| {
             fit.bias.abs() > PATCH_FLAG_SIGNIFICANCE * fit.bias_std && fit.bias.abs() > m.std[c]
         })
     });

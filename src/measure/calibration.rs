@@ -42,6 +42,11 @@ pub struct Calibration {
     pub frame_overhead_s: f64,
     /// Wall-clock time of the calibration, seconds since the Unix epoch.
     pub when_unix_s: f64,
+    /// The geometric check of the pixel → patch map on the white frames, taken when the rig
+    /// splits frames into cells (`[measure] cells`, `cells::Cells::check_map`); absent
+    /// otherwise and in files written before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pixel_map: Option<super::cells::MapCheck>,
 }
 
 /// Why a white measurement cannot calibrate, or a value cannot be converted.
@@ -120,6 +125,7 @@ impl Calibration {
             exposures_us: white.exposures_us.clone(),
             frame_overhead_s: white.frame_overhead_s,
             when_unix_s,
+            pixel_map: None,
         })
     }
 

@@ -4,6 +4,7 @@
 //! `bracket`; capturing is the driver in `pose`.
 
 use super::budget::BudgetInputs;
+use super::cells::ChannelPixels;
 use super::dark::DarkFrame;
 use super::datacheck::{check_linearity, pile_up};
 use super::noise::{pixel_noise_var, Welford};
@@ -200,6 +201,7 @@ pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, Mea
         out.flags |= ch.flags;
         out.inputs.dark_std[c] = ch.dark_std;
         out.inputs.patch[c] = ch.fit;
+        out.inputs.pixels.set_channel(c, ch.pixels);
         if ch.fit.is_some_and(|f| f.misfit) {
             out.flags |= flags::PATCH_MODEL;
         }
@@ -230,6 +232,8 @@ struct Channel {
     /// The dark frames' share of `std` (in it, not beside it), DN/s.
     dark_std: f64,
     fit: Option<PatchFit>,
+    /// The merged per-pixel rates and their noise model, for the cells (`cells`).
+    pixels: ChannelPixels,
 }
 
 /// `merge` for channel `c` (frames already checked to be of one size).
@@ -267,6 +271,9 @@ fn merge_channel(
     let mut net = vec![0.0f64; (w * h) as usize];
     let mut var_sum = 0.0;
     let (mut pixel_var_sum, mut dark_var_sum) = (0.0, 0.0);
+    // Per pixel, Σ_k over the frames: the signal-independent part of v (read noise of the
+    // frame and of its dark), the per-pixel dark's part, and the subtracted levels' variance.
+    let (mut floor_sum, mut pixel_dark_sum, mut level_sum) = (0.0, 0.0, 0.0);
     for &k in &used {
         let f = &frames[k];
         let per_pixel = f.dark.matches(w, h);
@@ -290,6 +297,15 @@ fn merge_channel(
         var_sum += v * weights.sum_c2 + if per_pixel { 0.0 } else { dark_var };
         dark_var_sum += dark_var;
         pixel_var_sum += v;
+        let read = f.dark.read_noise[c].powi(2);
+        if per_pixel {
+            let dark_px = read / f.dark.frames.max(1) as f64;
+            floor_sum += (read + dark_px).min(v);
+            pixel_dark_sum += dark_px.min(v);
+        } else {
+            floor_sum += read.min(v);
+            level_sum += dark_var;
+        }
     }
     let mut spread = Welford::default();
     for v in &net {
@@ -297,14 +313,24 @@ fn merge_channel(
     }
     let rates: Vec<f64> = net.iter().map(|v| v / total_s).collect();
     let fit = patch_fit(w, h, &rates, pixel_var_sum / (total_s * total_s), &weights.c_p);
+    let t2 = total_s * total_s;
+    let rate = net.iter().zip(&weights.c_p).map(|(v, c)| v * c).sum::<f64>() / total_s;
+    let pixels = ChannelPixels {
+        rate: rates,
+        var: pixel_var_sum / t2,
+        floor: floor_sum / t2,
+        dark_var: pixel_dark_sum / t2,
+        level_var: level_sum / t2,
+    };
     Ok(Channel {
-        rate: net.iter().zip(&weights.c_p).map(|(v, c)| v * c).sum::<f64>() / total_s,
+        rate,
         std: var_sum.sqrt() / total_s,
         valid: n_valid,
         spread: spread.var().sqrt(),
         flags,
         dark_std: dark_var_sum.min(var_sum).sqrt() / total_s,
         fit,
+        pixels,
     })
 }
 

@@ -1,11 +1,12 @@
-//! Radiometric measurement (DESIGN.md §5): dark frames, exposure bracketing with automatic
-//! exposure choice, HDR merge, region-of-interest mean and standard error, white-reference
-//! calibration. Pure functions on frames plus one async driver over a `Camera` and a `Light`;
+//! Radiometric measurement (DESIGN.md §5): dark frames, exposure bracketing, HDR merge,
+//! region-of-interest mean and standard error, white-reference calibration, per-cell samples
+//! (`cells`). Pure functions on frames plus one async driver over a `Camera` and a `Light`;
 //! moving the rig and storing samples belong to `rig`/`engine`/`store`.
 
 pub mod bracket;
 pub mod budget;
 pub mod calibration;
+pub mod cells;
 pub mod dark;
 pub mod datacheck;
 mod driver;
@@ -107,6 +108,8 @@ pub enum MeasureError {
     NoFrames,
     #[error("frame size changed within a bracket: expected {expected:?}, got {found:?}")]
     FrameSize { expected: (u32, u32), found: (u32, u32) },
+    #[error("[measure] cells = {cells}: {reason}")]
+    Cells { cells: u32, reason: String },
     #[error("region of interest {width}x{height} is too small to estimate noise (needs 4 pixels along a side, or 3x3)")]
     RoiTooSmall { width: u32, height: u32 },
 }

@@ -447,6 +447,7 @@ mod tests {
             exposures_us: vec![625, 2500],
             frame_overhead_s: 0.031,
             when_unix_s: 0.0,
+            pixel_map: None,
         };
         let e = planner.estimate_with(&plan.poses, &home, Some(&cal)).unwrap();
         assert_eq!(e.exposure_model.source, "calibration");

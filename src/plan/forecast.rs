@@ -309,6 +309,7 @@ mod tests {
             exposures_us: vec![2500, 10_000],
             frame_overhead_s: overhead,
             when_unix_s: 0.0,
+            pixel_map: None,
         };
         let cmd =
             ExposureForecast::from_calibration(&config, &policy, &white(sim.rig_constant, 0.031))

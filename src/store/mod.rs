@@ -1,9 +1,10 @@
-//! The run store (DESIGN §6): one SQLite file per run — config, plan, calibration, label,
-//! status, one row per measured pose, events, the sentinel series (readers get samples
-//! drift-corrected: `drift`) — WAL and synchronous=FULL, so a committed sample survives a kill.
-//! Owns the file and its schema; formats out are `export`, the loop that feeds it `engine`.
+//! The run store (DESIGN §6): one SQLite file per run — config, plan, calibration, label, status,
+//! a row per measured pose (and its cells: `cells`), events, the sentinel series (samples come
+//! drift-corrected: `drift`) — WAL, synchronous=FULL: a committed sample survives a kill. Owns
+//! the file and its schema; formats out are `export`, the loop that feeds it `engine`.
 
 mod calibration_ref;
+mod cells;
 pub mod drift;
 mod error;
 mod events;
@@ -178,12 +179,22 @@ impl RunStore {
     }
 
     /// Every measured sample, ordered by plan index, corrected for lamp drift by the run's
-    /// sentinel series (`drift::apply`; unchanged when the run has none).
+    /// sentinel series (`drift::apply`; unchanged when the run has none): the cells of a pose
+    /// split into cells (`[measure] cells`, `samples_with_cells`), else the pose's own.
     pub fn samples(&self) -> Result<Vec<Sample>, StoreError> {
+        if !self.has_cells()? {
+            return self.pose_samples();
+        }
+        Ok(self.samples_with_cells()?.into_iter().map(|(_, s)| s).collect())
+    }
+
+    /// One sample per measured pose (its region's value, cells or not), ordered by plan index,
+    /// drift-corrected as `samples`: what the planner and progress count.
+    pub fn pose_samples(&self) -> Result<Vec<Sample>, StoreError> {
         Ok(drift::apply(self.samples_raw()?, &self.sentinels()?))
     }
 
-    /// Every measured sample as measured (no drift correction), ordered by plan index.
+    /// One sample per measured pose as measured (no drift correction), ordered by plan index.
     pub fn samples_raw(&self) -> Result<Vec<Sample>, StoreError> {
         let sql = format!("SELECT {SAMPLE_COLUMNS} FROM samples ORDER BY plan_index");
         let mut stmt =

@@ -30,6 +30,19 @@ pub(super) fn sample_insert_sql() -> String {
     format!("INSERT INTO samples ({SAMPLE_COLUMNS}) VALUES ({})", marks.join(", "))
 }
 
+/// `INSERT INTO cells (SAMPLE_COLUMNS, cell) VALUES (?1, …)`: a cell's row binds
+/// `sample_params` and then its cell index.
+pub(super) fn cell_insert_sql() -> String {
+    let n = BASE_COLUMNS + BUDGET_COLUMNS + 1;
+    let marks: Vec<String> = (1..=n).map(|k| format!("?{k}")).collect();
+    format!("INSERT INTO cells ({SAMPLE_COLUMNS}, cell) VALUES ({})", marks.join(", "))
+}
+
+/// The cell index of a row selected with `SAMPLE_COLUMNS, cell`.
+pub(super) fn cell_from_row(r: &Row<'_>) -> rusqlite::Result<u32> {
+    r.get(BASE_COLUMNS + BUDGET_COLUMNS)
+}
+
 /// The 16 real-valued fields of a sample, named as their columns, in column order.
 fn sample_reals(s: &Sample) -> [(&'static str, f64); 16] {
     let (n, m) = (&s.nominal, &s.measured);

@@ -6,6 +6,7 @@
 
 pub mod budget;
 mod cell;
+pub mod cells;
 pub mod coverage;
 pub mod reach;
 pub mod report;

@@ -11,6 +11,7 @@ mod capture_bad_input;
 mod capture_crash;
 mod capture_e2e;
 mod capture_faults;
+mod cells;
 mod chart;
 mod config;
 mod daemon_api;

@@ -1,0 +1,479 @@
+//! Every pixel a sample (`[measure] cells = N`, issue 19): the region of interest split into
+//! N × N cells, each a sample at the angles of the patch point its centre sees, with its own
+//! value, sensor noise and budget (the patch model over the cell). Owns the pixel → patch map,
+//! the split and the cells' values; the merge is `hdr`'s, the directions at a patch point
+//! `gonio_brdf::patch`'s, storing `store`'s.
+
+use gonio_brdf::{PatchGeometry, PatchWeight};
+use serde::Serialize;
+
+use super::budget::{self, AngleModel, BudgetInputs, Value};
+use super::calibration::Calibration;
+use super::patch::PatchFit;
+use super::{MeasureError, PoseMeasurement};
+use crate::config::RigConfig;
+use crate::pose::Pose;
+use crate::sample::{flags, Sample};
+
+/// The pixel → patch map every cell's angles come from, as the run states it.
+pub const PIXEL_MAP: &str = "the region of interest spans the patch edge to edge, columns along \
+    the sample's x, rows along its y: pixel (x, y) of a W × H region sees the patch point \
+    ((x + ½)/W − ½, (y + ½)/H − ½) · [sample] size_mm (the simulated camera's convention); a \
+    cell's angles are those of its centre's point, from the encoder angles, [light] and \
+    [camera] distance_mm";
+
+/// One channel's merged per-pixel rates (DN/s, row-major) and their noise model: the per-pixel
+/// variance `var` of a rate, its signal-independent part `floor` (read noise of the frames
+/// and their darks), the per-pixel dark's part `dark_var` (inside `var`), and `level_var`,
+/// the variance of a subtracted dark level common to every pixel (beside `var`). (DN/s)².
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ChannelPixels {
+    pub rate: Vec<f64>,
+    pub var: f64,
+    pub floor: f64,
+    pub dark_var: f64,
+    pub level_var: f64,
+}
+
+/// The three channels' [`ChannelPixels`] of one merge.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PixelRates {
+    pub channels: [ChannelPixels; 3],
+}
+
+impl PixelRates {
+    pub(super) fn set_channel(&mut self, c: usize, pixels: ChannelPixels) {
+        self.channels[c] = pixels;
+    }
+}
+
+/// A sample of one cell: `cell` = row · N + column (row along the sample's y).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CellSample {
+    pub cell: u32,
+    pub sample: Sample,
+}
+
+/// The split of a rig's frames into cells.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cells {
+    n: u32,
+    geometry: PatchGeometry,
+}
+
+/// One cell's pixel spans and value, per channel (DN/s).
+struct CellRate {
+    /// Columns [x0, x1) and rows [y0, y1) of the region.
+    x: (u32, u32),
+    y: (u32, u32),
+    rate: [f64; 3],
+    /// Variance of `rate` from sensor noise, and the dark's part of it, (DN/s)².
+    var: [f64; 3],
+    dark_var: [f64; 3],
+}
+
+impl Cells {
+    /// The cells of `config` (`[measure] cells`); `None` for one cell (one sample per pose).
+    pub fn of(config: &RigConfig) -> Result<Option<Cells>, MeasureError> {
+        let n = config.measure.cells;
+        if n <= 1 {
+            return Ok(None);
+        }
+        let geometry = PatchGeometry::new(
+            config.sample.size_mm,
+            config.light.distance_mm,
+            config.camera.distance_mm,
+            PatchWeight::Mean,
+        )
+        .map_err(|e| MeasureError::Cells { cells: n, reason: e.to_string() })?;
+        Ok(Some(Cells { n, geometry }))
+    }
+
+    /// Cells along a side.
+    pub fn per_side(&self) -> u32 {
+        self.n
+    }
+
+    /// The samples of every cell of measurement `m`, taken at `actual` (encoder) angles and
+    /// commanded as `nominal`, in cell order. Per cell, channel c:
+    ///
+    /// - rate r = the mean of its pixels' merged rates;
+    /// - sensor noise: per-pixel variance V_cell = F + (V − F)⁺ · r / r̄ (photon noise grows with
+    ///   the signal, read noise does not; V and F the region's, r̄ its mean rate), so
+    ///   σ² = V_cell / n + var(dark level), n the cell's pixels;
+    /// - angles: ωi', ωo' of the patch point at the cell's centre (`PatchGeometry::at`, the map
+    ///   of [`PIXEL_MAP`]);
+    /// - value f = r / (K · cos θi' · (d_l/r')²) (`Calibration::brdf` with the point's
+    ///   irradiance relative to the centre's distance, E = I cos θi'/r'², DESIGN §5);
+    /// - budget (`budget::of_value`): the patch part is the cell mean's bias against its
+    ///   centre's value from the second differences of the cells' rates (`surface`: exact for
+    ///   a quadratic across three cells), where significant; the angle part uses the
+    ///   slope of the cells' rates; flags are the frame's (saturation, clipping, …) and the
+    ///   cell's own PATCH_MODEL.
+    #[allow(clippy::too_many_arguments)]
+    pub fn samples(
+        &self,
+        m: &PoseMeasurement,
+        calibration: &Calibration,
+        plan_index: u32,
+        nominal: &Pose,
+        actual: &Pose,
+        rig_time_s: f64,
+        angles: &AngleModel,
+    ) -> Result<Vec<CellSample>, MeasureError> {
+        let (w, h) = m.budget_inputs.roi_px;
+        let rates = self.rates(&m.budget_inputs)?;
+        let n = self.n as usize;
+        let frame_flags = m.flags & !flags::PATCH_MODEL;
+        let mut out = Vec::with_capacity(rates.len());
+        for (k, cell) in rates.iter().enumerate() {
+            let (i, j) = (k % n, k / n);
+            let u = f64::from(cell.x.0 + cell.x.1) / f64::from(w) - 1.0;
+            let v = f64::from(cell.y.0 + cell.y.1) / f64::from(h) - 1.0;
+            let (wi, wo, g) = self.geometry.at(actual.wi(), actual.wo(), u, v);
+            let (nwi, nwo, _) = self.geometry.at(nominal.wi(), nominal.wo(), u, v);
+            let pose = Pose::from_dirs(wi, wo);
+            let fit = self.surface(&rates, i, j);
+            let inputs = BudgetInputs {
+                dark_std: cell.dark_var.map(f64::sqrt),
+                patch: fit.map(Some),
+                roi_px: (w, h),
+                pixels: Default::default(),
+            };
+            let value = Value { rate: cell.rate, std: cell.var.map(f64::sqrt), inputs: &inputs };
+            let geometry = actual.wi().z * g;
+            let (brdf, budget, own_flags) = match calibration.brdf(value.rate, value.std, geometry)
+            {
+                Ok((f, _)) => {
+                    let b = budget::of_value(&value, calibration, &pose, f, angles, geometry);
+                    (f, b, budget::flags_of(&value))
+                }
+                Err(_) => ([0.0; 3], Default::default(), flags::UNDER_NOISE),
+            };
+            let sample = Sample {
+                plan_index,
+                nominal: Pose::from_dirs(nwi, nwo),
+                measured: pose,
+                brdf,
+                std: budget.independent(),
+                flags: frame_flags | own_flags,
+                rig_time_s,
+                budget,
+            };
+            out.push(CellSample { cell: k as u32, sample });
+        }
+        Ok(out)
+    }
+
+    /// Every cell's rate and noise from the merged pixels (cell order: row-major).
+    fn rates(&self, inputs: &BudgetInputs) -> Result<Vec<CellRate>, MeasureError> {
+        let (w, h) = inputs.roi_px;
+        let n = self.n;
+        let px = &inputs.pixels.channels;
+        let complete = px.iter().all(|p| p.rate.len() == (w as usize) * (h as usize));
+        if w < n || h < n || !complete {
+            return Err(MeasureError::Cells {
+                cells: n,
+                reason: format!("the region of interest ({w}×{h} pixels) has fewer pixels a side"),
+            });
+        }
+        let span = |k: u32, len: u32| (k * len / n, (k + 1) * len / n);
+        let mean_all: [f64; 3] =
+            std::array::from_fn(|c| px[c].rate.iter().sum::<f64>() / px[c].rate.len() as f64);
+        let mut out = Vec::with_capacity((n * n) as usize);
+        for j in 0..n {
+            for i in 0..n {
+                let (x, y) = (span(i, w), span(j, h));
+                let count = f64::from((x.1 - x.0) * (y.1 - y.0));
+                let rate: [f64; 3] = std::array::from_fn(|c| {
+                    let mut s = 0.0;
+                    for row in y.0..y.1 {
+                        let at = (row * w) as usize;
+                        s += px[c].rate[at + x.0 as usize..at + x.1 as usize].iter().sum::<f64>();
+                    }
+                    s / count
+                });
+                let var = std::array::from_fn(|c| {
+                    let p = &px[c];
+                    let shot = (p.var - p.floor).max(0.0);
+                    let scale =
+                        if mean_all[c] > 0.0 { (rate[c] / mean_all[c]).max(0.0) } else { 1.0 };
+                    (p.floor + shot * scale) / count + p.level_var
+                });
+                let dark_var = std::array::from_fn(|c| px[c].dark_var / count + px[c].level_var);
+                out.push(CellRate { x, y, rate, var, dark_var });
+            }
+        }
+        Ok(out)
+    }
+
+    /// The local surface at cell (i, j) from the cells' rates, per channel, as the budget reads
+    /// a patch fit: the slope (DN/s per region pixel; central differences, one-sided at the
+    /// edges) and the cell mean's bias against its centre value, −κ_x D_xx − κ_y D_yy with D
+    /// the second differences of the cells' rates (at the nearest cell that has both
+    /// neighbours; none with fewer than three cells a side) and κ = (p² − 1)/(24 p²) for p
+    /// pixels a side — exact for a quadratic: the mean of its p pixel centres exceeds the
+    /// centre's value by c (p² − 1)/12, and D = 2 c p² — each with its variance from the
+    /// cells' noise.
+    fn surface(&self, rates: &[CellRate], i: usize, j: usize) -> [PatchFit; 3] {
+        let n = self.n as usize;
+        let at = |i: usize, j: usize| &rates[j * n + i];
+        let centre = |r: &CellRate| {
+            (f64::from(r.x.0 + r.x.1) / 2.0 - 0.5, f64::from(r.y.0 + r.y.1) / 2.0 - 0.5)
+        };
+        std::array::from_fn(|c| {
+            // Slopes: (a, b) the neighbours along the axis, distance in region pixels.
+            let slope = |a: &CellRate, b: &CellRate, d: f64| {
+                ((b.rate[c] - a.rate[c]) / d, (a.var[c] + b.var[c]) / (d * d))
+            };
+            let (lo_i, hi_i) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            let (lo_j, hi_j) = (j.saturating_sub(1), (j + 1).min(n - 1));
+            let dx = centre(at(hi_i, j)).0 - centre(at(lo_i, j)).0;
+            let dy = centre(at(i, hi_j)).1 - centre(at(i, lo_j)).1;
+            let (sx, vx) = slope(at(lo_i, j), at(hi_i, j), dx);
+            let (sy, vy) = slope(at(i, lo_j), at(i, hi_j), dy);
+            // Σ_axes −κ D as Σ coefficient · rate over the cells it uses, κ = (p² − 1)/(24 p²)
+            // for a cell p pixels wide along the axis.
+            let kappa = |p: u32| {
+                let p = f64::from(p);
+                (p * p - 1.0) / (24.0 * p * p)
+            };
+            let me = at(i, j);
+            let (kx, ky) = (kappa(me.x.1 - me.x.0), kappa(me.y.1 - me.y.0));
+            let mut terms: Vec<(usize, f64)> = Vec::with_capacity(6);
+            if n >= 3 {
+                let (ci, cj) = (i.clamp(1, n - 2), j.clamp(1, n - 2));
+                for (k, w) in [(ci - 1, 1.0), (ci, -2.0), (ci + 1, 1.0)] {
+                    terms.push((j * n + k, -w * kx));
+                }
+                for (k, w) in [(cj - 1, 1.0), (cj, -2.0), (cj + 1, 1.0)] {
+                    terms.push((k * n + i, -w * ky));
+                }
+            }
+            let mut merged: Vec<(usize, f64)> = Vec::with_capacity(terms.len());
+            for (k, w) in terms {
+                match merged.iter_mut().find(|(m, _)| *m == k) {
+                    Some(e) => e.1 += w,
+                    None => merged.push((k, w)),
+                }
+            }
+            let bias = merged.iter().map(|&(k, w)| w * rates[k].rate[c]).sum();
+            let bias_var: f64 = merged.iter().map(|&(k, w)| w * w * rates[k].var[c]).sum();
+            PatchFit {
+                slope_px: [sx, sy],
+                slope_var: [vx, vy],
+                bias,
+                bias_std: bias_var.sqrt(),
+                misfit: false,
+            }
+        })
+    }
+}
+
+/// The geometric check of the pixel → patch map at the white pose (`Cells::check_map`): the
+/// white reference is Lambertian, so its pixels' rates follow the irradiance of the patch point
+/// each sees, g = cos θi'·(d_l/r')² — a profile the map predicts.
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct MapCheck {
+    /// The map checked ([`PIXEL_MAP`]).
+    pub map: String,
+    /// Slope of ln(rate) across the region along columns and rows, per half edge (u, v ∈
+    /// [−1, 1]): measured, and predicted from the map and the white pose's geometry.
+    pub slope_measured: [f64; 2],
+    pub slope_predicted: [f64; 2],
+    /// Each edge of the region — first and last column, first and last row — in units of
+    /// the interior, after dividing by the predicted profile: 1 where the patch reaches the
+    /// region's edge as the map says, less where the region sees past the patch.
+    pub edges: [f64; 4],
+    /// Both slopes within [`MAP_SLOPE_TOLERANCE`] of the prediction and every edge within
+    /// [`MAP_EDGE_TOLERANCE`] of 1.
+    pub agrees: bool,
+}
+
+/// Largest |measured − predicted| slope of ln(rate) per half edge, as a fraction of the
+/// predicted slope's size (at least 0.01), that still agrees with the map.
+pub const MAP_SLOPE_TOLERANCE: f64 = 0.15;
+/// Largest departure of an edge from the interior (relative) that still agrees with the map.
+pub const MAP_EDGE_TOLERANCE: f64 = 0.05;
+
+impl Cells {
+    /// Checks the pixel → patch map against the white reference measured as `white` at `actual`
+    /// angles: the white's per-pixel rates (three channels summed) against the profile the map
+    /// predicts, by the slopes of their logarithm along columns and rows and by the four edges
+    /// ([`MapCheck`]). `None` when the measurement has no per-pixel rates.
+    pub fn check_map(&self, white: &PoseMeasurement, actual: &Pose) -> Option<MapCheck> {
+        let (w, h) = white.budget_inputs.roi_px;
+        let px = &white.budget_inputs.pixels.channels;
+        let len = (w as usize) * (h as usize);
+        if w < 3 || h < 3 || px.iter().any(|p| p.rate.len() != len) {
+            return None;
+        }
+        let uv = |i: usize| {
+            let (x, y) = ((i % w as usize) as f64, (i / w as usize) as f64);
+            (2.0 * (x + 0.5) / f64::from(w) - 1.0, 2.0 * (y + 0.5) / f64::from(h) - 1.0)
+        };
+        let (wi, wo) = (actual.wi(), actual.wo());
+        let mut measured = Vec::with_capacity(len);
+        let mut predicted = Vec::with_capacity(len);
+        for i in 0..len {
+            let r: f64 = px.iter().map(|p| p.rate[i]).sum();
+            let (u, v) = uv(i);
+            measured.push(r);
+            predicted.push(self.geometry.at(wi, wo, u, v).2);
+        }
+        if measured.iter().chain(&predicted).any(|&x| !(x > 0.0 && x.is_finite())) {
+            return None;
+        }
+        let slopes = |vals: &[f64]| {
+            let ln: Vec<f64> = vals.iter().map(|v| v.ln()).collect();
+            let fit = |coord: &dyn Fn(usize) -> f64| {
+                let n = len as f64;
+                let (mx, my) = ((0..len).map(coord).sum::<f64>() / n, ln.iter().sum::<f64>() / n);
+                let sxy: f64 = (0..len).map(|i| (coord(i) - mx) * (ln[i] - my)).sum();
+                let sxx: f64 = (0..len).map(|i| (coord(i) - mx).powi(2)).sum();
+                sxy / sxx
+            };
+            [fit(&|i| uv(i).0), fit(&|i| uv(i).1)]
+        };
+        let (sm, sp) = (slopes(&measured), slopes(&predicted));
+        let q: Vec<f64> = measured.iter().zip(&predicted).map(|(m, p)| m / p).collect();
+        let (wu, hu) = (w as usize, h as usize);
+        let mean = |pred: &dyn Fn(usize, usize) -> bool| {
+            let v: Vec<f64> = (0..len).filter(|&i| pred(i % wu, i / wu)).map(|i| q[i]).collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let interior = mean(&|x, y| x > 0 && x + 1 < wu && y > 0 && y + 1 < hu);
+        let edges = [
+            mean(&|x, _| x == 0) / interior,
+            mean(&|x, _| x + 1 == wu) / interior,
+            mean(&|_, y| y == 0) / interior,
+            mean(&|_, y| y + 1 == hu) / interior,
+        ];
+        let slope_ok =
+            (0..2).all(|k| (sm[k] - sp[k]).abs() <= MAP_SLOPE_TOLERANCE * sp[k].abs().max(0.01));
+        let edges_ok = edges.iter().all(|e| (e - 1.0).abs() <= MAP_EDGE_TOLERANCE);
+        Some(MapCheck {
+            map: PIXEL_MAP.to_string(),
+            slope_measured: sm,
+            slope_predicted: sp,
+            edges,
+            agrees: slope_ok && edges_ok,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+
+    /// A measurement whose merged rates are `rate(x, y)` on a `w`×`h` region, pixel noise
+    /// variance 1 (all of it read noise).
+    fn measured(w: u32, h: u32, rate: impl Fn(f64, f64) -> f64) -> PoseMeasurement {
+        let rates: Vec<f64> = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| rate(f64::from(x), f64::from(y)))
+            .collect();
+        let ch = ChannelPixels { rate: rates, var: 1.0, floor: 1.0, dark_var: 0.0, level_var: 0.0 };
+        PoseMeasurement {
+            signal_rate: [0.0; 3],
+            std: [0.0; 3],
+            flags: 0,
+            exposures_us: vec![1000],
+            frames: 1,
+            dark_frames: 0,
+            valid_frames: [1; 3],
+            patch_spread: [0.0; 3],
+            frame_states: Vec::new(),
+            frame_overhead_s: 0.0,
+            rig_time: std::time::Duration::ZERO,
+            budget_inputs: BudgetInputs {
+                roi_px: (w, h),
+                pixels: PixelRates { channels: [ch.clone(), ch.clone(), ch] },
+                ..Default::default()
+            },
+        }
+    }
+
+    fn cells(n: u32) -> Cells {
+        let mut config = RigConfig::default_rig();
+        config.measure.cells = n;
+        Cells::of(&config).unwrap().unwrap()
+    }
+
+    #[test]
+    fn a_cell_is_the_mean_of_its_pixels_with_the_exact_slope_and_bias_of_a_quadratic() {
+        let q = |x: f64, y: f64| 100.0 + 2.0 * x - y + 0.05 * x * x + 0.03 * y * y;
+        let m = measured(32, 32, q);
+        let c = cells(8);
+        let rates = c.rates(&m.budget_inputs).unwrap();
+        assert_eq!(rates.len(), 64);
+        // Cell (2, 5): columns 8…11, rows 20…23.
+        let k = 5 * 8 + 2;
+        assert_eq!((rates[k].x, rates[k].y), ((8, 12), (20, 24)));
+        let mean: f64 =
+            (20..24).flat_map(|y| (8..12).map(move |x| q(f64::from(x), f64::from(y)))).sum::<f64>()
+                / 16.0;
+        assert!((rates[k].rate[1] - mean).abs() < 1e-9);
+        // Noise: 16 pixels of variance 1.
+        assert!((rates[k].var[0] - 1.0 / 16.0).abs() < 1e-15);
+        let fit = c.surface(&rates, 2, 5)[0];
+        // Centre (9.5, 21.5): q there minus the mean is −(0.05 + 0.03)·(4² − 1)/12 = −0.1.
+        assert!((q(9.5, 21.5) - mean - fit.bias).abs() < 1e-9, "{fit:?}");
+        assert!((fit.bias + 0.1).abs() < 1e-9);
+        // Slopes at the centre, per pixel: 2 + 0.1·9.5 and −1 + 0.06·21.5.
+        assert!((fit.slope_px[0] - 2.95).abs() < 1e-9 && (fit.slope_px[1] - 0.29).abs() < 1e-9);
+        // An edge cell borrows the second difference of its inner neighbour: still exact.
+        let edge = c.surface(&rates, 0, 7)[2];
+        let mean0: f64 =
+            (28..32).flat_map(|y| (0..4).map(move |x| q(f64::from(x), f64::from(y)))).sum::<f64>()
+                / 16.0;
+        assert!((q(1.5, 29.5) - mean0 - edge.bias).abs() < 1e-9);
+        // Too many cells for the region.
+        assert!(cells(40).rates(&m.budget_inputs).is_err());
+    }
+
+    #[test]
+    fn photon_noise_follows_the_cells_signal_read_noise_does_not() {
+        // Left half twice as bright as the right; variance 5 per pixel of which 1 is read noise.
+        let mut m = measured(32, 32, |x, _| if x < 16.0 { 200.0 } else { 100.0 });
+        for ch in &mut m.budget_inputs.pixels.channels {
+            ch.var = 5.0;
+        }
+        let rates = cells(2).rates(&m.budget_inputs).unwrap();
+        // Mean rate 150: the bright cells' shot part is 4 · 200/150, the dark ones' 4 · 100/150.
+        let per_px = |r: f64| 1.0 + 4.0 * r / 150.0;
+        assert!((rates[0].var[0] - per_px(200.0) / 256.0).abs() < 1e-12);
+        assert!((rates[1].var[0] - per_px(100.0) / 256.0).abs() < 1e-12);
+    }
+
+    /// The white's rate at pixel (x, y) of a 32×32 region over a 20 mm patch, light 500 mm away
+    /// at θ = 30° in the x–z plane: cos θ'/r'², written out (not `PatchGeometry`).
+    fn white_rate(x: f64, y: f64) -> f64 {
+        let t = 30f64.to_radians();
+        let light = DVec3::new(t.sin(), 0.0, t.cos()) * 500.0;
+        let p = DVec3::new(((x + 0.5) / 32.0 - 0.5) * 20.0, ((y + 0.5) / 32.0 - 0.5) * 20.0, 0.0);
+        let d = light - p;
+        1e6 * (d.z / d.length()) / d.length_squared()
+    }
+
+    #[test]
+    fn the_map_check_sees_a_mirrored_or_too_small_patch() {
+        let c = cells(4);
+        let pose = crate::measure::white::WHITE_POSE;
+        let good = c.check_map(&measured(32, 32, white_rate), &pose).unwrap();
+        assert!(good.agrees, "{good:?}");
+        // d ln g/du = 3 sin θ · (a/2)/d_l = 0.03 per half edge.
+        assert!((good.slope_predicted[0] - 0.03).abs() < 1e-3, "{good:?}");
+        assert!((good.slope_measured[0] / good.slope_predicted[0] - 1.0).abs() < 1e-6);
+        let mirrored = c.check_map(&measured(32, 32, |x, y| white_rate(31.0 - x, y)), &pose);
+        assert!(!mirrored.unwrap().agrees);
+        // The region sees past the patch: its outer pixels are background.
+        let small = |x: f64, y: f64| {
+            let inside = (1.0..31.0).contains(&x) && (1.0..31.0).contains(&y);
+            white_rate(x, y) * if inside { 1.0 } else { 0.02 }
+        };
+        let check = c.check_map(&measured(32, 32, small), &pose).unwrap();
+        assert!(!check.agrees && check.edges.iter().all(|e| *e < 0.1), "{check:?}");
+    }
+}

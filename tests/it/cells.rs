@@ -1,0 +1,223 @@
+//! Every pixel a sample (`[measure] cells = N`, issue 19): one small in-plane grid of
+//! red-plastic captured on the in-process simulator (noise on) with 1 and with 8 cells per
+//! side. Each cell is checked against independent truth — its angles against the patch point
+//! the simulated camera renders for its pixels (`gonio_sim::geometry::Scene::patch_point`,
+//! written out here), its value against the mounted material at those angles — and the run's
+//! store, CSV, JSON and MERL export take every cell.
+
+use std::sync::OnceLock;
+
+use glam::DVec3;
+use gonio::config::RigConfig;
+use gonio::engine::{capture, CaptureJob, JobControl};
+use gonio::plan::{GridSpec, Plan, Planner, StrategySpec};
+use gonio::sample::Sample;
+use gonio::store::RunStore;
+use gonio::tradeoff::cells::median_relative_error;
+use gonio_brdf::Material;
+
+/// The two runs, captured once for every test of this module.
+struct Runs {
+    _dir: tempfile::TempDir,
+    one: std::path::PathBuf,
+    eight: std::path::PathBuf,
+    config: RigConfig,
+    plan: Plan,
+}
+
+fn plan(config: &RigConfig) -> Plan {
+    let spec = StrategySpec::Grid(GridSpec {
+        theta_i_step_deg: 30.0,
+        theta_o_step_deg: 15.0,
+        phi_d_step_deg: 180.0,
+        in_plane: true,
+        theta_max_deg: Some(75.0),
+    });
+    Planner::new(config).plan(&spec).unwrap()
+}
+
+fn runs() -> &'static Runs {
+    static RUNS: OnceLock<Runs> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let config = RigConfig::default_rig();
+        let plan = plan(&config);
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .start_paused(true)
+            .build()
+            .unwrap();
+        let mut paths = Vec::new();
+        for cells in [1, 8] {
+            let mut c = config.clone();
+            c.measure.cells = cells;
+            let out = dir.path().join(format!("c{cells}.gonio"));
+            rt.block_on(async {
+                let mut rig = gonio::rig::Rig::open(&c).await.unwrap();
+                let job = CaptureJob {
+                    plan: plan.clone(),
+                    out: out.clone(),
+                    label: "red-plastic".into(),
+                    resume: false,
+                };
+                let (tx, _) = tokio::sync::broadcast::channel(64);
+                let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
+                assert_eq!((s.outcome.as_str(), s.done), ("completed", plan.poses.len()));
+            });
+            paths.push(out);
+        }
+        let eight = paths.pop().unwrap();
+        let one = paths.pop().unwrap();
+        Runs { _dir: dir, one, eight, config, plan }
+    })
+}
+
+/// Share of unflagged values within 3 σ_total of the truth at their angles.
+fn within_3_sigma(samples: &[Sample], truth: &Material) -> f64 {
+    gonio::accuracy::sample_error(samples, truth).within_3_sigma
+}
+
+#[test]
+fn every_cell_is_a_sample_at_its_own_angles_and_its_errors_cover_the_truth() {
+    let r = runs();
+    let (one, eight) = (RunStore::open(&r.one).unwrap(), RunStore::open(&r.eight).unwrap());
+    assert!(!one.has_cells().unwrap());
+    assert_eq!(one.samples().unwrap(), one.pose_samples().unwrap(), "one cell: one sample a pose");
+    let poses = eight.pose_samples().unwrap();
+    let cells = eight.samples_with_cells().unwrap();
+    assert_eq!(poses.len(), r.plan.poses.len());
+    assert_eq!(cells.len(), 64 * poses.len());
+
+    // Angles: pixel (x, y) of the 32 × 32 region renders the patch point
+    // ((x + ½)/32 − ½, (y + ½)/32 − ½) · 20 mm; cell (i, j) is pixels 4i…4i+3, 4j…4j+3, its
+    // centre ((i + ½)/8 − ½, (j + ½)/8 − ½) · 20 mm; the light and camera sit at 500 and 400 mm
+    // along the pose's encoder directions.
+    let (a, dl, dc) = (20.0, 500.0, 400.0);
+    for (cell, s) in &cells {
+        let k = cell.expect("every sample of this run is a cell");
+        let pose = poses.iter().find(|p| p.plan_index == s.plan_index).unwrap();
+        let (i, j) = (f64::from(k % 8), f64::from(k / 8));
+        let p = DVec3::new(((i + 0.5) / 8.0 - 0.5) * a, ((j + 0.5) / 8.0 - 0.5) * a, 0.0);
+        let wi = (pose.measured.wi() * dl - p).normalize();
+        let wo = (pose.measured.wo() * dc - p).normalize();
+        let angle = |x: DVec3, y: DVec3| (x - y).length();
+        assert!(angle(wi, s.measured.wi()) < 1e-9, "cell {k} of {}: ωi", s.plan_index);
+        assert!(angle(wo, s.measured.wo()) < 1e-9, "cell {k} of {}: ωo", s.plan_index);
+    }
+    // The cells of a pose span its patch: ±1.1° of incidence at 500 mm in the plane of the
+    // light (cell centres ±8.75 mm · cos θi / 500 mm).
+    let first: Vec<&Sample> = cells.iter().filter(|c| c.1.plan_index == 0).map(|c| &c.1).collect();
+    let spread = first.iter().map(|s| s.measured.theta_i_deg).fold(f64::NAN, f64::max)
+        - first.iter().map(|s| s.measured.theta_i_deg).fold(f64::NAN, f64::min);
+    assert!(spread > 1.0 && spread < 2.2, "θi spread over the cells: {spread}°");
+
+    // Against the simulator's truth at each sample's angles.
+    let truth = Material::preset("red-plastic").unwrap();
+    let cell_samples: Vec<Sample> = cells.into_iter().map(|c| c.1).collect();
+    let pose_samples = one.samples().unwrap();
+    let (m1, m8) = (
+        median_relative_error(&pose_samples, &truth),
+        median_relative_error(&cell_samples, &truth),
+    );
+    let (w1, w8) = (within_3_sigma(&pose_samples, &truth), within_3_sigma(&cell_samples, &truth));
+    let flagged = cell_samples.iter().filter(|s| s.flags != 0).count();
+    println!(
+        "cells = 1: {} samples, median relative error {:.4} %, within 3σ {:.2} %",
+        pose_samples.len(),
+        100.0 * m1,
+        100.0 * w1
+    );
+    println!(
+        "cells = 8: {} samples ({flagged} flagged), median relative error {:.4} %, within 3σ {:.2} %",
+        cell_samples.len(),
+        100.0 * m8,
+        100.0 * w8
+    );
+    assert!(w8 >= w1.min(0.99), "cells: {w8} within 3σ, one cell {w1}");
+    assert!(flagged * 20 < cell_samples.len(), "{flagged} of {} cells flagged", cell_samples.len());
+}
+
+#[test]
+fn a_cells_run_exports_a_row_per_cell_and_bins_every_cell() {
+    let r = runs();
+    let store = RunStore::open(&r.eight).unwrap();
+    let n = 64 * r.plan.poses.len();
+    let csv = String::from_utf8(gonio::export::run_csv(&store).unwrap()).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("plan_index,theta_i_deg") && header.ends_with(",std_total_b,cell"));
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), n);
+    assert!(rows[0].starts_with("0,") && rows[0].ends_with(",0") && rows[63].ends_with(",63"));
+    // The one-cell run's CSV has no cell column.
+    let one = RunStore::open(&r.one).unwrap();
+    let plain = String::from_utf8(gonio::export::run_csv(&one).unwrap()).unwrap();
+    assert!(plain.lines().next().unwrap().ends_with(",std_total_b"));
+
+    let dir = tempfile::tempdir().unwrap();
+    let merl = dir.path().join("t.binary");
+    let fill = gonio::export::write_merl_from_samples(&store, &merl, Default::default()).unwrap();
+    assert_eq!(fill.samples_used + fill.samples_excluded, n);
+    let fill1 = gonio::export::write_merl_from_samples(&one, &merl, Default::default()).unwrap();
+    assert!(fill.bins_with_samples > 8 * fill1.bins_with_samples, "{fill:?} vs {fill1:?}");
+
+    // The sidecar says what the cells are and that the map agreed with the white frames.
+    let meta = gonio::export::run_metadata(&store).unwrap();
+    assert_eq!(meta["cells"]["per_side"], 8);
+    assert_eq!(meta["cells"]["samples"], n);
+    assert_eq!(meta["columns"].as_array().unwrap().last().unwrap(), "cell");
+    let check = &meta["cells"]["map_check"];
+    assert_eq!(check["agrees"], true, "{check}");
+    // At the white pose (light 30° along x) the irradiance falls across the patch along x:
+    // d ln g/du = 3 sin θw · (a/2)/d_l = 0.03 per half edge, measured and predicted alike.
+    let slope = check["slope_measured"][0].as_f64().unwrap();
+    assert!((slope / 0.03 - 1.0).abs() < 0.05, "{check}");
+    let json = gonio::export::run_json(&store).unwrap();
+    assert_eq!(json["samples"].as_array().unwrap().len(), n);
+    assert_eq!(json["samples"][65]["cell"], 1);
+    assert!(r.config.measure.cells == 1, "the runs set cells per capture");
+}
+
+#[test]
+fn a_pose_and_its_cells_commit_together_or_not_at_all() {
+    let r = runs();
+    let src = RunStore::open(&r.eight).unwrap();
+    let rows = src.samples_with_cells().unwrap();
+    let pose = src.pose_samples().unwrap()[0].clone();
+    let cells: Vec<gonio::measure::cells::CellSample> = rows
+        .iter()
+        .filter(|(_, s)| s.plan_index == 0)
+        .map(|(c, s)| gonio::measure::cells::CellSample { cell: c.unwrap(), sample: s.clone() })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let info = gonio::store::RunInfo {
+        material_label: "t".into(),
+        config_toml: String::new(),
+        plan_json: "{}".into(),
+        plan_poses: vec![pose.nominal],
+    };
+    let store = RunStore::create(dir.path().join("t.gonio"), &info).unwrap();
+    store.commit_pose(&pose, &cells).unwrap();
+    assert!(matches!(
+        store.commit_pose(&pose, &cells),
+        Err(gonio::store::StoreError::DuplicateSample { plan_index: 0, .. })
+    ));
+    // A cell with a non-finite value refuses the whole pose.
+    let mut bad = cells.clone();
+    bad[5].sample.brdf[1] = f64::NAN;
+    let mut other = pose.clone();
+    other.plan_index = 1;
+    bad.iter_mut().for_each(|c| c.sample.plan_index = 1);
+    assert!(store.commit_pose(&other, &bad).is_err());
+    assert_eq!(store.measured_count().unwrap(), 1);
+    assert_eq!(store.samples().unwrap().len(), cells.len());
+}
+
+#[test]
+fn cells_outside_their_range_are_refused_naming_the_field() {
+    let text = format!("{}\n[measure]\ncells = 0\n", gonio::config::default_config_toml());
+    let e = RigConfig::from_toml_str(&text, "t.toml").unwrap_err().to_string();
+    assert!(e.contains("measure.cells"), "{e}");
+    let text = format!("{}\n[measure]\ncells = 8\n", gonio::config::default_config_toml());
+    assert_eq!(RigConfig::from_toml_str(&text, "t.toml").unwrap().measure.cells, 8);
+}
