@@ -77,7 +77,7 @@ pub struct CellsRow {
     pub rig_s: f64,
     pub wall_s: f64,
     /// RMS relative error of the measured table (MERL bins from the samples, no fit) on the
-    /// validation set; a validation pose the table has no data for counts as error 1.
+    /// validation set ([`table_error`]: a validation pose without data counts as error 1).
     pub table_error: Option<f64>,
     /// Share of validation poses the table has data for.
     pub coverage: f64,
@@ -121,8 +121,8 @@ impl Brdf for Interpolated<'_> {
 }
 
 /// The table's RMS relative error against `truth` on `poses` (`accuracy::rms_relative_error`
-/// of its interpolated lookup: a pose without data counts as relative error 1) and the share of
-/// poses it has data for.
+/// of its interpolated lookup: a pose without data counts as relative error 1 — a renderer
+/// gets nothing there) and the share of poses it has data for.
 pub fn table_error(table: &MeasuredTable, truth: &dyn Brdf, poses: &[Pose]) -> (f64, f64) {
     let covered = poses.iter().filter(|p| table.lookup_interpolated(p.wi(), p.wo()).is_some());
     let share = covered.count() as f64 / poses.len().max(1) as f64;
@@ -383,8 +383,9 @@ pub fn summary_text(study: &CellsStudy, rows: &[CellsRow], reach: &[CellsReach])
     let pct = |v: Option<f64>| v.map_or("—".to_string(), |e| format!("{:.3} %", 100.0 * e));
     let _ = writeln!(
         s,
-        "Measured table (MERL bins from the samples, neighbour radius {}, no fit) against the \
-         truth on a {}° validation set; a pose without data counts as error 1.",
+        "Measured table (MERL bins from the samples, neighbour radius {}, no fit, read \
+         interpolated) against the truth on a {}° validation set; a pose without data counts \
+         as error 1 ('covered': the share with data).",
         study.neighbour_radius, study.validation_step_deg
     );
     let _ = writeln!(
@@ -463,4 +464,35 @@ pub fn summary_text(study: &CellsStudy, rows: &[CellsRow], reach: &[CellsReach])
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rig_time_to_a_target_interpolates_log_log_between_budgets() {
+        // Error ∝ t^(−1/2): 10 % at 100 s, 5 % at 400 s; 7.07 % is reached at 200 s.
+        let pts = [(100.0, 0.1), (400.0, 0.05), (1600.0, 0.025)];
+        let t = rig_time_to(&pts, 0.1 / 2f64.sqrt()).unwrap();
+        assert!((t / 200.0 - 1.0).abs() < 1e-12, "{t}");
+        assert_eq!(rig_time_to(&pts, 0.2), Some(100.0));
+        assert_eq!(rig_time_to(&pts, 0.01), None);
+        // Four times less rig time for the same error: a gain of 4.
+        let row = |cells, rig_s, e| CellsRow {
+            material: "m".into(),
+            strategy: "grid".into(),
+            cells,
+            rig_s,
+            table_error: Some(e),
+            ..CellsRow::default()
+        };
+        let rows: Vec<CellsRow> = pts
+            .iter()
+            .map(|&(t, e)| row(1, t, e))
+            .chain(pts.iter().map(|&(t, e)| row(8, t / 4.0, e)))
+            .collect();
+        let (level, g) = gain(&rows, "m", "grid", 8, 0.03).unwrap();
+        assert!((level - 0.03).abs() < 1e-15 && (g - 4.0).abs() < 1e-9, "{level} {g}");
+    }
 }
