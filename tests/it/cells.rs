@@ -31,7 +31,7 @@ fn plan(config: &RigConfig) -> Plan {
         theta_o_step_deg: 15.0,
         phi_d_step_deg: 180.0,
         in_plane: true,
-        theta_max_deg: Some(75.0),
+        theta_max_deg: Some(75.0), phi_i_step_deg: None,
     });
     Planner::new(config).plan(&spec).unwrap()
 }
