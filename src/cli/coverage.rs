@@ -21,6 +21,10 @@ pub struct Args {
     /// A small subset: the plastic and a Lambert grey on the grid.
     #[arg(long)]
     pub quick: bool,
+    /// Only the cases whose label ("material / plan / patch") contains this text
+    /// (repeatable: any of them).
+    #[arg(long = "case", value_name = "TEXT")]
+    pub cases: Vec<String>,
     /// Skip the fits.
     #[arg(long)]
     pub no_fit: bool,
@@ -39,7 +43,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let study = CoverageStudy {
         config,
-        cases: coverage::cases(args.quick),
+        cases: coverage::select(coverage::cases(args.quick), &args.cases),
         seeds: args.seeds,
         fit: !args.no_fit,
         out: args.out.clone(),

@@ -18,9 +18,11 @@ kd is per channel. The data are compared with what the rig measured: the patch f
 distances), or point values when the run stores no config (said on the output). Samples whose \
 patch effect exceeds their noise are counted and listed in fit.json (fit.patch.flagged). When \
 χ²_red exceeds 1 + 3·√(2/dof) the model does not describe the data: the errors are inflated by \
-√χ²_red and a warning is printed. auto takes the simplest of lambert, cook-torrance, \
-cook-torrance-walter and cook-torrance-2 (two lobes sharing n, tried only when one lobe does not \
-describe the data) whose BIC is within 2 of the lowest. \
+√χ²_red and a warning is printed. A conductor (cook-torrance-conductor, classic, or \
+cook-torrance-conductor-walter) is fitted as η and k per channel and m, ks held at 1, no diffuse \
+term. auto takes the simplest of lambert, cook-torrance, cook-torrance-walter, the two \
+conductors and cook-torrance-2 (two lobes sharing n; these three tried only when one dielectric \
+lobe does not describe the data) whose BIC is within 2 of the lowest. \
 Degenerate data (too few samples, all saturated, parameters the samples do not determine) and \
 fits that do not converge are errors, not reports.")]
 pub struct Args {
@@ -28,7 +30,8 @@ pub struct Args {
     /// CSV or an RGL .bsdf (detected from the content).
     #[arg(value_name = "RUN|TABLE")]
     pub run: PathBuf,
-    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-2 or auto.
+    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-conductor,
+    /// cook-torrance-conductor-walter, cook-torrance-2 or auto.
     #[arg(long, default_value = "auto", value_name = "MODEL")]
     pub model: ModelChoice,
     /// Where to write the fit document.

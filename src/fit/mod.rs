@@ -24,8 +24,10 @@
 //!   (1 + 3·√(2/ν)) the model does not describe the data, the errors are multiplied by
 //!   √χ²_red and the report carries a warning (`report::inflation`).
 //! - `auto` fits lambert, cook-torrance, cook-torrance-walter and — when one lobe does not
-//!   describe the data (the same χ²_red rule as the inflation) — cook-torrance-2 (two lobes,
-//!   started from the one-lobe optimum), all with the same σ and forward model, and takes the
+//!   describe the data (the same χ²_red rule as the inflation) — the conductors
+//!   (`cook-torrance-conductor`, `-walter`: η + ik per channel, `conductor`) and
+//!   cook-torrance-2 (two lobes, started from the one-lobe optimum), all with the same σ and
+//!   forward model, and takes the
 //!   simplest model whose BIC is within 2 of the lowest. Classic and Walter are one family
 //!   (f_classic(ks) = f_walter(4 ks)), so they tie and the lecture's classic form is chosen;
 //!   two lobes win only by more than 2 + 2·ln(3n) in χ² (their two extra parameters), and are
@@ -34,6 +36,7 @@
 //!   to the whole run and given separately ([`fit_calibrated`]): each parameter reports a
 //!   statistical and a calibration part and their quadrature sum (`scale`).
 
+pub mod conductor;
 pub mod model;
 pub mod patch;
 pub mod problem;
@@ -199,9 +202,9 @@ pub fn fit_with(
     Ok(outcome)
 }
 
-/// Every model of [`FitModel::ALL`] (two lobes started from the one-lobe optimum, and only
-/// when one lobe does not describe the data), then the simplest whose BIC is within 2 of the
-/// lowest.
+/// Every model of [`FitModel::ALL`] (two lobes started from the one-lobe optimum; they and the
+/// conductors only when one dielectric lobe does not describe the data), then the simplest
+/// whose BIC is within 2 of the lowest.
 fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, FitError> {
     let mut fitted: Vec<Fitted> = Vec::new();
     let mut rejected = BTreeMap::new();
@@ -210,15 +213,18 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
             .iter()
             .find(|f| f.model == FitModel::CookTorrance)
             .map(|f| model::physical(f.model, f.u.as_slice()).0);
-        if m.lobes() == 2 {
+        // Two lobes and the conductors are tried only when one dielectric lobe does not
+        // describe the data.
+        if m.lobes() == 2 || m.is_conductor() {
             let Some(ct) = fitted.iter().find(|f| f.model == FitModel::CookTorrance) else {
                 rejected.insert(m.name().into(), "no one-lobe fit to start from".into());
                 continue;
             };
             let r = &ct.outcome.report;
             if r.error_inflation.is_none() {
+                let what = if m.is_conductor() { "conductor" } else { "second lobe" };
                 let why = format!(
-                    "no second lobe tried: cook-torrance describes the data (χ²_red = {:.3} \
+                    "no {what} tried: cook-torrance describes the data (χ²_red = {:.3} \
                      within 1 + {}·{:.3})",
                     r.chi2_reduced,
                     report::MISFIT_SDS,

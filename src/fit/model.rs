@@ -33,6 +33,12 @@ pub enum FitModel {
     /// one Fresnel — and two indices would hardly be determined by the data. The lobes are
     /// reported sharper first (roughness < roughness_2). The fitted material is a `sum`.
     CookTorrance2,
+    /// A conductor (`fit::conductor`): one classic Beckmann lobe with the exact conductor
+    /// Fresnel of η + ik per channel, ks held at 1, no diffuse term (7 parameters).
+    CookTorranceConductor,
+    /// The same with the Walter normalization (a physical metal, as Mitsuba's
+    /// `roughconductor`); with ks held at 1 the two are different families.
+    CookTorranceConductorWalter,
 }
 
 /// What a parameter is (its range and transform).
@@ -46,12 +52,19 @@ pub enum Kind {
 
 impl FitModel {
     /// The models `auto` chooses among, simplest first.
-    pub const ALL: [FitModel; 4] = [
+    pub const ALL: [FitModel; 6] = [
         FitModel::Lambert,
         FitModel::CookTorrance,
         FitModel::CookTorranceWalter,
+        FitModel::CookTorranceConductor,
+        FitModel::CookTorranceConductorWalter,
         FitModel::CookTorrance2,
     ];
+
+    /// One of the conductor models (`fit::conductor` owns their parameters and values).
+    pub fn is_conductor(self) -> bool {
+        matches!(self, FitModel::CookTorranceConductor | FitModel::CookTorranceConductorWalter)
+    }
 
     /// Name as on the command line and in fit.json.
     pub fn name(self) -> &'static str {
@@ -60,6 +73,8 @@ impl FitModel {
             FitModel::CookTorrance => "cook-torrance",
             FitModel::CookTorranceWalter => "cook-torrance-walter",
             FitModel::CookTorrance2 => "cook-torrance-2",
+            FitModel::CookTorranceConductor => "cook-torrance-conductor",
+            FitModel::CookTorranceConductorWalter => "cook-torrance-conductor-walter",
         }
     }
 
@@ -68,12 +83,17 @@ impl FitModel {
         match self {
             FitModel::Lambert => 0,
             FitModel::CookTorrance | FitModel::CookTorranceWalter => 1,
+            FitModel::CookTorranceConductor | FitModel::CookTorranceConductorWalter => 1,
             FitModel::CookTorrance2 => 2,
         }
     }
 
-    /// Number of fitted parameters: kd (3), (ks, m) per lobe, and n when there is a lobe.
+    /// Number of fitted parameters: kd (3), (ks, m) per lobe, and n when there is a lobe; a
+    /// conductor's η and k per channel and m.
     pub fn n_params(self) -> usize {
+        if self.is_conductor() {
+            return super::conductor::PARAM_NAMES.len();
+        }
         let l = self.lobes();
         3 + 2 * l + usize::from(l > 0)
     }
@@ -85,6 +105,9 @@ impl FitModel {
             FitModel::Lambert => &["kd_r", "kd_g", "kd_b"],
             FitModel::CookTorrance2 => {
                 &["kd_r", "kd_g", "kd_b", "ks", "roughness", "ks_2", "roughness_2", "ior"]
+            }
+            FitModel::CookTorranceConductor | FitModel::CookTorranceConductorWalter => {
+                &super::conductor::PARAM_NAMES
             }
             _ => &["kd_r", "kd_g", "kd_b", "ks", "roughness", "ior"],
         }
@@ -110,10 +133,8 @@ impl std::str::FromStr for FitModel {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         FitModel::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
-            format!(
-                "unknown model `{s}`; expected lambert, cook-torrance, cook-torrance-walter or \
-                 cook-torrance-2"
-            )
+            let names: Vec<&str> = FitModel::ALL.iter().map(|m| m.name()).collect();
+            format!("unknown model `{s}`; expected one of {}", names.join(", "))
         })
     }
 }
@@ -130,6 +151,9 @@ fn logit(p: f64) -> f64 {
 /// kd = logistic(u) ∈ (0, 1) (the `Material` range); ks = exp(u) > 0;
 /// m = M_MIN + (M_MAX − M_MIN)·logistic(u); n = IOR_MIN + (IOR_MAX − IOR_MIN)·logistic(u).
 pub fn physical(model: FitModel, u: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    if model.is_conductor() {
+        return super::conductor::physical(u);
+    }
     let mut value = Vec::with_capacity(u.len());
     let mut slope = Vec::with_capacity(u.len());
     for (i, &x) in u.iter().enumerate() {
@@ -151,6 +175,9 @@ pub fn physical(model: FitModel, u: &[f64]) -> (Vec<f64>, Vec<f64>) {
 /// ks < 1e-8): there the transform's slope vanishes, so the data no longer move them and their
 /// standard error is undefined. The fit then reports them as at a bound.
 pub fn at_bound(model: FitModel, u: &[f64]) -> Vec<bool> {
+    if model.is_conductor() {
+        return super::conductor::at_bound(u);
+    }
     let (p, _) = physical(model, u);
     p.iter()
         .enumerate()
@@ -168,8 +195,12 @@ fn inside(p: f64) -> f64 {
 }
 
 /// The parameter vector u of physical values (clamped strictly inside their ranges); for
-/// Lambert only kd is used, for two lobes both get (ks, m) (see [`unbounded_lobes`]).
+/// Lambert only kd is used, for two lobes both get (ks, m) (see [`unbounded_lobes`]); for a
+/// conductor η = n and k = 3 in every channel (a metal's order of magnitude), kd and ks unused.
 pub fn unbounded(model: FitModel, kd: [f64; 3], ks: f64, m: f64, n: f64) -> Vec<f64> {
+    if model.is_conductor() {
+        return super::conductor::unbounded([n; 3], [3.0; 3], m);
+    }
     let lobes = vec![(ks, m); model.lobes()];
     unbounded_lobes(kd, &lobes, n)
 }
@@ -198,6 +229,9 @@ pub fn order_lobes(model: FitModel, u: &mut [f64]) {
 
 /// The material of a parameter vector.
 pub fn material(model: FitModel, u: &[f64]) -> Material {
+    if model.is_conductor() {
+        return super::conductor::material(model, u);
+    }
     let (p, _) = physical(model, u);
     let kd = [p[0], p[1], p[2]];
     if model == FitModel::Lambert {

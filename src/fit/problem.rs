@@ -248,6 +248,9 @@ fn values_of(obs: &Observations, model: FitModel, p: &[f64], l: &Lobes) -> Vec<[
 
 /// Model values f per observation and channel for physical parameters `p`.
 pub fn model_values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64; 3]> {
+    if model.is_conductor() {
+        return super::conductor::values(obs, model, p);
+    }
     values_of(obs, model, p, &lobes(obs, model, p, false))
 }
 
@@ -268,6 +271,9 @@ pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64>
 /// them) and through the residual and the transforms; the lobes' derivatives in m and n by
 /// central differences (relative step 1e-6).
 pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> {
+    if model.is_conductor() {
+        return super::conductor::jacobian(obs, model, u);
+    }
     let (p, slope) = model::physical(model, u);
     let l = lobes(obs, model, &p, true);
     let values = values_of(obs, model, &p, &l);

@@ -39,7 +39,7 @@ fn kd_start(obs: &Observations, quantile: f64) -> [f64; 3] {
 }
 
 /// A start: its (roughness, ior) if any, and the parameter vector u.
-type Start = (Option<(f64, f64)>, Vec<f64>);
+pub(super) type Start = (Option<(f64, f64)>, Vec<f64>);
 
 /// Starting points in u: for one lobe, each (m, n) of [`model::STARTS`] with ks chosen so
 /// the model's specular lobe matches the brightest excess over the diffuse level. For two
@@ -48,6 +48,9 @@ type Start = (Option<(f64, f64)>, Vec<f64>);
 fn starts(obs: &Observations, m: FitModel, one: Option<&[f64]>) -> Vec<Start> {
     if m == FitModel::Lambert {
         return vec![(None, model::unbounded(m, kd_start(obs, 0.5), 0.0, 0.0, 0.0))];
+    }
+    if m.is_conductor() {
+        return super::conductor::starts(obs, m);
     }
     if let (2, Some(p)) = (m.lobes(), one) {
         let (kd, ks, r, n) = ([p[0], p[1], p[2]], p[3], p[4], p[5]);

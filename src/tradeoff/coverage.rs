@@ -12,7 +12,7 @@ use serde::Serialize;
 use super::budget::{grid_for, rusinkiewicz_for};
 use super::{paused_runtime, truth, StrategyKind, TradeoffError};
 use crate::config::{RigConfig, SimNoise};
-use crate::fit::{fit_calibrated, FitOutcome};
+use crate::fit::{fit_run, FitOutcome};
 use crate::plan::{Planner, StrategySpec};
 use crate::pose::Pose;
 use crate::sample::{flags, Sample};
@@ -114,6 +114,14 @@ pub fn cases(quick: bool) -> Vec<Case> {
     out
 }
 
+/// The cases whose label contains any of `texts` (all of them when `texts` is empty).
+pub fn select(cases: Vec<Case>, texts: &[String]) -> Vec<Case> {
+    if texts.is_empty() {
+        return cases;
+    }
+    cases.into_iter().filter(|c| texts.iter().any(|t| c.label().contains(t.as_str()))).collect()
+}
+
 /// The study to run.
 #[derive(Clone, Debug)]
 pub struct CoverageStudy {
@@ -123,7 +131,8 @@ pub struct CoverageStudy {
     pub cases: Vec<Case>,
     /// Captures per case, seeds `sim.seed`, `sim.seed + 1`, …
     pub seeds: u32,
-    /// Fit each capture (the truth's family, `truth::model_for`).
+    /// Fit each capture (the truth's family, `truth::model_for`) as `gonio fit` does
+    /// (`fit::fit_run`: calibration scale error, patch forward model).
     pub fit: bool,
     /// Where the runs and material files go.
     pub out: PathBuf,
@@ -219,8 +228,9 @@ fn std_dev(x: &[f64]) -> f64 {
     (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() as f64 - 1.0)).sqrt()
 }
 
-/// The truth's value of a fitted parameter name (`kd_r`, `ks`, `roughness`, `ior`), in the
-/// fitted family (`truth::model_for`: same normalization); `None` where it has no counterpart.
+/// The truth's value of a fitted parameter name (`kd_r`, `ks`, `roughness`, `ior`; a
+/// conductor's `eta_r`, `k_r`, …), in the fitted family (`truth::model_for`: same
+/// normalization); `None` where it has no counterpart.
 fn truth_param(truth: &Material, name: &str) -> Option<f64> {
     let kd = |kd: &[f64; 3]| match name {
         "kd_r" => Some(kd[0]),
@@ -236,7 +246,20 @@ fn truth_param(truth: &Material, name: &str) -> Option<f64> {
             "ior" => Some(c.ior),
             _ => kd(&c.kd),
         },
-        Material::Conductor(_) | Material::Sum(_) => None,
+        Material::Conductor(c) => match name {
+            "roughness" => Some(c.roughness),
+            _ => {
+                let channel = |suffix: &str| ["_r", "_g", "_b"].iter().position(|s| *s == suffix);
+                let (kind, suffix) = name.split_at(name.len().saturating_sub(2));
+                let ch = channel(suffix)?;
+                match kind {
+                    "eta" => Some(c.eta[ch]),
+                    "k" => Some(c.k[ch]),
+                    _ => None,
+                }
+            }
+        },
+        Material::Sum(_) => None,
     }
 }
 
@@ -331,14 +354,12 @@ pub fn run(
                 }
             };
             stats.add(&samples, &case.material, reported_sigma);
-            if study.fit && !matches!(case.material, Material::Conductor(_)) {
-                let scale = crate::store::RunStore::open(&path)
+            if study.fit {
+                // As `gonio fit` fits a run: the calibration's scale error and the patch
+                // forward model of the run's geometry.
+                let fitted = crate::store::RunStore::open(&path)
                     .map_err(|e| e.to_string())
-                    .and_then(|s| crate::fit::run_scale_std_rel(&s));
-                let fitted = scale.and_then(|scale| {
-                    fit_calibrated(&samples, truth::model_for(&case.material), scale)
-                        .map_err(|e| e.to_string())
-                });
+                    .and_then(|s| fit_run(&s, truth::model_for(&case.material)));
                 match fitted {
                     Ok(f) => {
                         if let Some((d, p)) = sigma_distance(&f, &case.material) {

@@ -7,15 +7,19 @@ use gonio_brdf::{Material, Normalization};
 use crate::fit::{FitModel, ModelChoice};
 
 /// The fit model of the truth's family: Lambert → lambert; dielectric Cook–Torrance → classic
-/// or Walter as the truth is normalized; a conductor → cook-torrance (the nearest the fitter
-/// has; its kd, ks and n then have no counterpart and get no error).
+/// or Walter as the truth is normalized; a conductor → cook-torrance-conductor (or its Walter
+/// form), which holds ks at 1.
 pub fn model_for(truth: &Material) -> ModelChoice {
     ModelChoice::Fixed(match truth {
         Material::Lambert(_) => FitModel::Lambert,
         Material::CookTorrance(c) if c.normalization == Normalization::Walter => {
             FitModel::CookTorranceWalter
         }
-        Material::CookTorrance(_) | Material::Conductor(_) => FitModel::CookTorrance,
+        Material::Conductor(c) if c.normalization == Normalization::Walter => {
+            FitModel::CookTorranceConductorWalter
+        }
+        Material::Conductor(_) => FitModel::CookTorranceConductor,
+        Material::CookTorrance(_) => FitModel::CookTorrance,
         Material::Sum(_) => FitModel::CookTorrance2,
     })
 }

@@ -39,7 +39,15 @@ pub(crate) fn truth_params(m: &Material) -> Vec<(&'static str, f64)> {
                 ("ior", a.ior),
             ]
         }
-        Material::Conductor(_) => unreachable!("not fitted"),
+        Material::Conductor(c) => vec![
+            ("eta_r", c.eta[0]),
+            ("eta_g", c.eta[1]),
+            ("eta_b", c.eta[2]),
+            ("k_r", c.k[0]),
+            ("k_g", c.k[1]),
+            ("k_b", c.k[2]),
+            ("roughness", c.roughness),
+        ],
     }
 }
 
