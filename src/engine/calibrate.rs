@@ -125,25 +125,55 @@ async fn measure_white(
     Ok(cal)
 }
 
-/// Independent measurements of one pose as one: per channel the inverse-variance weighted mean
-/// rate and its standard error 1/√Σ(1/σ²) (plain mean and σ/√n where an error is 0); flags
-/// of any; frames summed; the fewest valid frames; the first measurement's exposures.
+/// Repeated measurements of one pose as one: per channel the inverse-variance weighted mean
+/// rate (plain mean where an error is 0); flags of any; frames summed; the fewest valid frames;
+/// the first measurement's exposures.
+///
+/// Its standard error. Each repeat's σ_i holds its dark frames' share d_i
+/// (`budget_inputs.dark_std`). Repeats of one bracket (the same exposures) subtract the same
+/// cached darks (`DarkCache`), so that share is common to them and does not average away:
+///
+///   σ² = Σ w_i² (σ_i² − d_i²) / W² + (Σ w_i d_i / W)²,   w_i = 1/σ_i², W = Σ w_i,
+///
+/// and the combined dark share is Σ w_i d_i / W. Repeats of different brackets have darks of
+/// their own: d_i is then independent too, σ = 1/√W. (Plain mean: σ_max/√n, the dark share
+/// likewise.)
 pub fn combine(ms: &[PoseMeasurement]) -> Option<PoseMeasurement> {
     let first = ms.first()?;
     let mut out = first.clone();
+    let shared_darks = ms.iter().all(|m| m.exposures_us == first.exposures_us);
     for c in 0..3 {
         let weighted = ms.iter().all(|m| m.std[c] > 0.0 && m.std[c].is_finite());
-        let (rate, std) = if weighted {
-            let w: f64 = ms.iter().map(|m| m.std[c].powi(-2)).sum();
-            let r = ms.iter().map(|m| m.signal_rate[c] * m.std[c].powi(-2)).sum::<f64>() / w;
-            (r, w.sqrt().recip())
+        let n = ms.len() as f64;
+        let w: Vec<f64> =
+            ms.iter().map(|m| if weighted { m.std[c].powi(-2) } else { 1.0 }).collect();
+        let total: f64 = w.iter().sum();
+        let rate = ms.iter().zip(&w).map(|(m, w)| w * m.signal_rate[c]).sum::<f64>() / total;
+        let dark = |m: &PoseMeasurement| m.budget_inputs.dark_std[c].clamp(0.0, m.std[c]);
+        let (std, dark_std) = if !weighted {
+            let worst = ms.iter().map(|m| m.std[c]).fold(0.0, f64::max);
+            let d = ms.iter().map(dark).fold(0.0, f64::max);
+            if shared_darks {
+                (((worst * worst - d * d) / n + d * d).sqrt(), d)
+            } else {
+                (worst / n.sqrt(), d / n.sqrt())
+            }
+        } else if shared_darks {
+            let own: f64 = ms
+                .iter()
+                .zip(&w)
+                .map(|(m, w)| w * w * (m.std[c].powi(2) - dark(m).powi(2)))
+                .sum::<f64>()
+                / (total * total);
+            let d = ms.iter().zip(&w).map(|(m, w)| w * dark(m)).sum::<f64>() / total;
+            ((own + d * d).sqrt(), d)
         } else {
-            let n = ms.len() as f64;
-            let r = ms.iter().map(|m| m.signal_rate[c]).sum::<f64>() / n;
-            (r, ms.iter().map(|m| m.std[c]).fold(0.0, f64::max) / n.sqrt())
+            let d2 = ms.iter().zip(&w).map(|(m, w)| (w * dark(m)).powi(2)).sum::<f64>();
+            (total.sqrt().recip(), d2.sqrt() / total)
         };
         out.signal_rate[c] = rate;
         out.std[c] = std;
+        out.budget_inputs.dark_std[c] = dark_std;
         out.valid_frames[c] = ms.iter().map(|m| m.valid_frames[c]).min().unwrap_or(0);
     }
     out.flags = ms.iter().fold(0, |f, m| f | m.flags);
@@ -186,5 +216,23 @@ mod tests {
         let c = combine(&vec![m(5.0, 0.8); 8]).unwrap();
         assert!((c.std[0] - 0.8 / 8f64.sqrt()).abs() < 1e-12);
         assert!(combine(&[]).is_none());
+    }
+
+    #[test]
+    fn a_dark_shared_by_the_repeats_does_not_average_away() {
+        // Eight repeats of one bracket, σ 0.8 each of which 0.3 is the (shared) dark's:
+        // σ² = (0.8² − 0.3²)/8 + 0.3².
+        let mut one = m(5.0, 0.8);
+        one.budget_inputs.dark_std = [0.3; 3];
+        let c = combine(&vec![one.clone(); 8]).unwrap();
+        let want = ((0.64 - 0.09) / 8.0 + 0.09f64).sqrt();
+        assert!((c.std[1] - want).abs() < 1e-12, "{} vs {want}", c.std[1]);
+        assert!((c.budget_inputs.dark_std[0] - 0.3).abs() < 1e-12);
+        // Repeats of different brackets have their own darks: all of σ averages, 0.8/√2.
+        let mut other = one.clone();
+        other.exposures_us = vec![2000, 8000];
+        let c = combine(&[one, other]).unwrap();
+        assert!((c.std[2] - 0.8 / 2f64.sqrt()).abs() < 1e-12);
+        assert!((c.budget_inputs.dark_std[2] - 0.3 / 2f64.sqrt()).abs() < 1e-12);
     }
 }

@@ -53,9 +53,11 @@ pub const COMPONENTS: [Component; 6] = [
     },
     Component {
         name: "patch",
-        model: "bias of the patch estimate against the quartic surface's centre value, where \
-                significant (beyond 2σ of its own noise; then with that noise); beyond a \
-                quartic the sample is flagged PATCH_MODEL",
+        model: "bias of the patch estimate against the true centre value: the larger of the \
+                quartic surface's centre value minus the estimate, where significant (beyond \
+                2σ of its own noise), and the bias a lobe-shaped patch (a₀·exp(quadratic)) \
+                has by its own quadratic surface; beyond a quartic the sample is flagged \
+                PATCH_MODEL",
         correlated: "no",
     },
     Component {
@@ -223,14 +225,28 @@ fn turn(pose: &Pose, c: Coordinate) -> (DVec3, DVec3) {
 /// the estimate counts as the estimate's bias.
 pub const PATCH_BIAS_SIGNIFICANCE: f64 = 2.0;
 
+/// The patch part in DN/s: the larger of the quartic's bias estimate |Δ|, where significant
+/// (beyond [`PATCH_BIAS_SIGNIFICANCE`]·σ_Δ), and the lobe's predicted bias |B_lobe|
+/// (`PatchFit::lobe_bias`, from the quadratic surface alone). Δ is the general measure but as
+/// noisy as the value itself (σ_Δ ≈ 1.1 σ on a 32 × 32 patch), so a bias of 2–3 σ near a
+/// sharp lobe's peak went undetected half the time; B_lobe sees the same bias from the lobe's
+/// well-determined curvature (within ~5 % on the simulator's sharp plastics there) and is ≈ 0
+/// where the patch is flat.
+pub fn patch_part(fit: &PatchFit) -> f64 {
+    let significant = fit.bias.abs() > PATCH_BIAS_SIGNIFICANCE * fit.bias_std;
+    let quartic = if significant { fit.bias.abs() } else { 0.0 };
+    quartic.max(fit.lobe_bias.abs())
+}
+
 /// The budget of a value `f` (1/sr) measured as `m` at `actual` angles with `calibration`:
 ///
 /// - noise = √(σ² − σ_dark²) / (K cos θi), σ = `m.std` (sensor noise, the dark inside it);
 /// - dark = σ_dark / (K cos θi);
 /// - calibration = ε_c · |f|;
 /// - angle = |f| · σ_rel ([`AngleModel::relative_error`]);
-/// - patch = √(Δ² + σ_Δ²) / (K cos θi) where |Δ| > [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ, else 0
-///   (`PatchFit::bias`: the quartic's bias estimate, with its own noise);
+/// - patch = [`patch_part`] / (K cos θi): the quartic's bias estimate |Δ| where |Δ| >
+///   [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ (`PatchFit::bias`), or the lobe's predicted bias
+///   (`PatchFit::lobe_bias`) where that is larger;
 /// - drift = 0 here: the correction and its residual come later, when a reader asks the store
 ///   for the samples (`store::drift::apply`) and the run has sentinels.
 pub fn of(
@@ -260,16 +276,7 @@ pub fn of(
             let fit = inputs.patch[c].as_ref();
             f[c].abs() * angles.relative_error(actual, m.signal_rate[c], fit, inputs.roi_px)
         }),
-        patch: per(&|c| {
-            inputs.patch[c].as_ref().map_or(0.0, |fit| {
-                let significant = fit.bias.abs() > PATCH_BIAS_SIGNIFICANCE * fit.bias_std;
-                if significant {
-                    fit.bias.abs() * conv[c]
-                } else {
-                    0.0
-                }
-            })
-        }),
+        patch: per(&|c| inputs.patch[c].as_ref().map_or(0.0, |fit| patch_part(fit) * conv[c])),
         drift: Some([0.0; 3]),
     }
 }
@@ -348,6 +355,7 @@ mod tests {
             slope_var: [0.0; 2],
             bias: 0.0,
             bias_std: 0.0,
+            lobe_bias: 0.0,
             misfit: false,
         };
         assert!(model.f_slopes(&pose, rate, &fit, (32, 32))[0].abs() < 1e-6);

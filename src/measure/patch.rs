@@ -56,6 +56,11 @@ pub struct PatchFit {
     /// √(v Σ (q_p − c_p)²).
     pub bias: f64,
     pub bias_std: f64,
+    /// The estimate's bias predicted from its own quadratic surface, DN/s ([`lobe_bias`]):
+    /// what the fourth-order terms of a lobe-shaped patch (R = a₀·exp(g), g quadratic) add
+    /// to the estimate. Far less noisy than `bias` (it rests on the well-determined slopes and
+    /// curvatures), so it reveals a lobe's bias that `bias` cannot tell from its noise.
+    pub lobe_bias: f64,
     /// The quartic itself leaves more than the pixel noise: its residual variance per pixel
     /// exceeds v by more than four standard errors of a variance (4 √(2/dof)) — structure
     /// finer than the patch (a narrow peak, a kink) that no bound from the surface covers.
@@ -159,6 +164,7 @@ pub fn patch_fit(
     let d: Vec<f64> = q_p.iter().zip(c_p).map(|(q, c)| q - c).collect();
     let bias = d.iter().zip(values).map(|(d, v)| d * v).sum();
     let bias_std = (pixel_var * d.iter().map(|x| x * x).sum::<f64>()).sqrt();
+    let lobe_bias = lobe_bias(&quad, &a2, c_p);
     let a4 = quart.coefficients(values);
     let rss: f64 = quart
         .rows
@@ -169,7 +175,53 @@ pub fn patch_fit(
         .sum();
     let dof = values.len().saturating_sub(quart.k()).max(1) as f64;
     let misfit = rss / dof > pixel_var * (1.0 + 4.0 * (2.0 / dof).sqrt());
-    Some(PatchFit { slope_px, slope_var, bias, bias_std, misfit })
+    Some(PatchFit { slope_px, slope_var, bias, bias_std, lobe_bias, misfit })
+}
+
+/// The bias Σ c_p R_p − R(0) of the estimate with weights `c_p` on a lobe-shaped patch,
+/// predicted from the quadratic surface's coefficients `a2` (order of `basis(2, …)`: 1, v,
+/// v², u, uv, u²; u, v in the basis's scaled units), DN/s.
+///
+/// Model: R = a₀·exp(g), g = αu + βv + γu² + δuv + εv² (a Beckmann lobe is exp(−tan²θh/m²),
+/// and over a patch θh moves nearly linearly with u, v). To second order R/a₀ = 1 + αu + βv +
+/// (γ + α²/2)u² + (δ + αβ)uv + (ε + β²/2)v², which gives g from the fit; the even fourth-order
+/// terms of exp(g), those that bias a centre on a symmetric patch, are
+///
+///   c₄₀ = γ²/2 + α²γ/2 + α⁴/24,   c₀₄ = ε²/2 + β²ε/2 + β⁴/24,
+///   c₂₂ = (2γε + δ²)/2 + (α²ε + β²γ + 2αβδ)/2 + α²β²/4,
+///
+/// and the bias is a₀ (c₄₀ Σc_p u⁴ + c₂₂ Σc_p u²v² + c₀₄ Σc_p v⁴) (the quadratic terms are
+/// reproduced exactly by the centre estimate; for the plain mean they are its bias too, not
+/// counted here). Limits: where f is not one lobe — a diffuse base under it, a kink, the
+/// grazing rise — the prediction is low or off, and the quartic's own `bias` is the measure.
+fn lobe_bias(quad: &Surface, a2: &DVector<f64>, c_p: &[f64]) -> f64 {
+    let a0 = a2[0];
+    if !(a0 > 0.0 && a0.is_finite()) || a2.len() < 6 {
+        return 0.0;
+    }
+    let (alpha, beta) = (a2[3] / a0, a2[1] / a0);
+    let gamma = a2[5] / a0 - alpha * alpha / 2.0;
+    let delta = a2[4] / a0 - alpha * beta;
+    let eps = a2[2] / a0 - beta * beta / 2.0;
+    let c40 = gamma * gamma / 2.0 + alpha * alpha * gamma / 2.0 + alpha.powi(4) / 24.0;
+    let c04 = eps * eps / 2.0 + beta * beta * eps / 2.0 + beta.powi(4) / 24.0;
+    let c22 = (2.0 * gamma * eps + delta * delta) / 2.0
+        + (alpha * alpha * eps + beta * beta * gamma + 2.0 * alpha * beta * delta) / 2.0
+        + alpha * alpha * beta * beta / 4.0;
+    // The rows hold 1, v, v², u, uv, u²: u = row[3], v = row[1].
+    let (mut p40, mut p22, mut p04) = (0.0, 0.0, 0.0);
+    for (r, c) in quad.rows.iter().zip(c_p) {
+        let (u2, v2) = (r[3] * r[3], r[1] * r[1]);
+        p40 += c * u2 * u2;
+        p22 += c * u2 * v2;
+        p04 += c * v2 * v2;
+    }
+    let b = a0 * (c40 * p40 + c22 * p22 + c04 * p04);
+    if b.is_finite() {
+        b
+    } else {
+        0.0
+    }
 }
 
 #[cfg(test)]
@@ -238,6 +290,27 @@ mod tests {
         // Slopes at the centre: the quartic is even, so the linear terms are exact.
         assert!((fit.slope_px[0] - 2.0).abs() < 1e-9 && (fit.slope_px[1] + 1.0).abs() < 1e-9);
         assert!(!fit.misfit, "a quartic is described by a quartic");
+        // A Gaussian lobe R = exp(−κ(u² + v²)) (u, v in half-sides): its bias, from the
+        // quadratic surface alone, against the exact Σ c_p R_p − R(0).
+        let kappa = 0.1;
+        let lobe = surface(w, h, |x, y| {
+            let (u, v) = ((x - cx) / 16.0, (y - cy) / 16.0);
+            (-kappa * (u * u + v * v)).exp()
+        });
+        let exact: f64 = c.iter().zip(&lobe).map(|(c, v)| c * v).sum::<f64>() - 1.0;
+        let lf = patch_fit(w, h, &lobe, 1e-12, &c).unwrap();
+        assert!((lf.lobe_bias / exact - 1.0).abs() < 0.1, "{} vs {exact}", lf.lobe_bias);
+        // Continuum: −κ²/2 · (2·3/35 + 2·1/9) ≈ −0.197 κ².
+        assert!((exact / (-0.197 * kappa * kappa) - 1.0).abs() < 0.1, "{exact}");
+        // Off-centre (the lobe's flank: slopes as well as curvature).
+        let flank = surface(w, h, |x, y| {
+            let (u, v) = ((x - cx) / 16.0 + 0.8, (y - cy) / 16.0 - 0.3);
+            (-kappa * (u * u + v * v)).exp()
+        });
+        let r0 = (-kappa * (0.64f64 + 0.09)).exp();
+        let exact: f64 = c.iter().zip(&flank).map(|(c, v)| c * v).sum::<f64>() - r0;
+        let ff = patch_fit(w, h, &flank, 1e-12, &c).unwrap();
+        assert!((ff.lobe_bias / exact - 1.0).abs() < 0.15, "{} vs {exact}", ff.lobe_bias);
         // A peak far narrower than the patch is not.
         let peak = surface(w, h, |x, y| {
             100.0 + 50.0 * (-((x - cx).powi(2) + (y - cy).powi(2)) / 2.0).exp()

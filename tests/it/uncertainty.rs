@@ -139,3 +139,42 @@ fn reported_uncertainties_cover_the_simulators_truth() {
         assert!(r.worst_unflagged_z <= 5.0, "{}: unflagged at {:.1}σ", r.case, r.worst_unflagged_z);
     }
 }
+
+/// The white calibration's scale error ε_c covers the truth: over seeds of the simulated rig
+/// (noise on), z = (K − K_true)/σ_K with K_true = g·I/d², the closed form of the simulated
+/// sensor and light (no noise, no patch effect at the white's own pose). Its mean and spread
+/// per channel are printed; the spread must lie in 0.7…1.4 (20 seeds: the spread's own
+/// sampling error is ≈ 16 %) and the mean within ±3/√n·spread of 0.
+#[tokio::test(start_paused = true)]
+async fn the_white_calibrations_scale_error_covers_the_closed_form_rig_constant() {
+    use gonio::engine::{self, JobControl};
+    use gonio::rig::Rig;
+    let seeds = 20u64;
+    let mut z: [Vec<f64>; 3] = Default::default();
+    let mut eps = [0.0f64; 3];
+    for seed in 0..seeds {
+        let mut config = gonio::config::RigConfig::default_rig();
+        config.sim.noise = gonio::config::SimNoise::On;
+        config.sim.seed = 1000 + seed;
+        let mut rig = Rig::open(&config).await.unwrap();
+        let spec = rig.sim().unwrap().spec().clone();
+        let d_m = spec.geometry.light_distance_mm / 1000.0;
+        let k_true =
+            spec.sensor.gain * spec.light.intensity_w_sr * config.light.intensity / (d_m * d_m);
+        let mut op = engine::default_operator(&rig);
+        let (tx, _rx) = tokio::sync::broadcast::channel(64);
+        let cal = engine::calibrate(&mut rig, op.as_mut(), &JobControl::new(), &tx).await.unwrap();
+        for c in 0..3 {
+            z[c].push((cal.rig_constant[c] - k_true) / cal.rig_constant_std[c]);
+            eps[c] = cal.scale_std_rel()[c];
+        }
+    }
+    for c in 0..3 {
+        let n = z[c].len() as f64;
+        let mean = z[c].iter().sum::<f64>() / n;
+        let spread = (z[c].iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        eprintln!("channel {c}: ε {:.2e}, z mean {mean:+.2}, spread {spread:.2}", eps[c]);
+        assert!((0.7..=1.4).contains(&spread), "channel {c}: spread {spread:.2} ({:?})", z[c]);
+        assert!(mean.abs() <= 3.0 * spread / n.sqrt(), "channel {c}: mean {mean:+.2}");
+    }
+}
