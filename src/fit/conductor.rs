@@ -189,7 +189,9 @@ pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> 
     j
 }
 
-/// Starting indices η tried (a noble metal's low η, a transition metal's higher one).
+/// Starting indices η tried (a noble metal's low η, a transition metal's higher one). Known
+/// limit: at a high F0 (red gold: 0.96) a second branch of large η and k gives the same level,
+/// and the patch model's re-fits can end on it (one seed in five of the synthetic gold test).
 pub const ETA_STARTS: [f64; 2] = [0.2, 1.5];
 
 /// The roughnesses the start scan tries: log-spaced over [0.01, 0.8] (ratio ≈ 1.3).

@@ -25,7 +25,8 @@
 //!   √χ²_red and the report carries a warning (`report::inflation`).
 //! - `auto` fits lambert, cook-torrance, cook-torrance-walter and — when one lobe does not
 //!   describe the data (the same χ²_red rule as the inflation) — the conductors
-//!   (`cook-torrance-conductor`, `-walter`: η + ik per channel, `conductor`) and
+//!   (`cook-torrance-conductor`, `-walter`: η + ik per channel, `conductor`; also when no
+//!   dielectric lobe could be fitted) and
 //!   cook-torrance-2 (two lobes, started from the one-lobe optimum), all with the same σ and
 //!   forward model, and takes the
 //!   simplest model whose BIC is within 2 of the lowest. Classic and Walter are one family
@@ -215,16 +216,21 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
             .map(|f| model::physical(f.model, f.u.as_slice()).0);
         // Two lobes and the conductors are tried only when one dielectric lobe does not
         // describe the data.
-        if m.lobes() == 2 || m.is_conductor() {
-            let Some(ct) = fitted.iter().find(|f| f.model == FitModel::CookTorrance) else {
+        // (A conductor also when no dielectric lobe could be fitted at all; one not tried is
+        // not listed.)
+        let ct = fitted.iter().find(|f| f.model == FitModel::CookTorrance);
+        if m.is_conductor() && ct.is_some_and(|ct| ct.outcome.report.error_inflation.is_none()) {
+            continue;
+        }
+        if m.lobes() == 2 {
+            let Some(ct) = ct else {
                 rejected.insert(m.name().into(), "no one-lobe fit to start from".into());
                 continue;
             };
             let r = &ct.outcome.report;
             if r.error_inflation.is_none() {
-                let what = if m.is_conductor() { "conductor" } else { "second lobe" };
                 let why = format!(
-                    "no {what} tried: cook-torrance describes the data (χ²_red = {:.3} \
+                    "no second lobe tried: cook-torrance describes the data (χ²_red = {:.3} \
                      within 1 + {}·{:.3})",
                     r.chi2_reduced,
                     report::MISFIT_SDS,

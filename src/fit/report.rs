@@ -152,7 +152,7 @@ pub const MAX_STD_U: f64 = 5.0;
 /// (1, or χ²_red when the errors are inflated). Checks
 /// identifiability first: a zero column (the residuals ignore the parameter), a correlation
 /// matrix with condition number above 1e12 (parameters that trade off exactly), or an unscaled
-/// standard error above [`MAX_STD_U`].
+/// standard error above [`MAX_STD_U`]. No free parameter: an empty covariance.
 pub fn covariance(
     j: &DMatrix<f64>,
     variance_factor: f64,
@@ -160,6 +160,10 @@ pub fn covariance(
 ) -> Result<DMatrix<f64>, Unidentified> {
     let jtj = j.transpose() * j;
     let n = jtj.nrows();
+    if n == 0 {
+        // Every parameter at a bound (Lambert on a metal: kd held at 1): nothing to invert.
+        return Ok(DMatrix::zeros(0, 0));
+    }
     let d: Vec<f64> = (0..n).map(|i| jtj[(i, i)].sqrt()).collect();
     let zero: Vec<String> = (0..n)
         .filter(|&i| !(d[i] > 0.0 && d[i].is_finite()))

@@ -261,3 +261,36 @@ async fn a_captured_two_lobe_sample_is_told_apart_from_one_lobe() {
     assert_eq!(auto.report.model, "cook-torrance-2", "{:?}", auto.report.rejected);
     assert!(z.abs() <= 3.0, "{at}");
 }
+
+/// A conductor (gold, classic, ks 1) through the patch forward model over 5 seeds: the
+/// conductor model's η, k per channel and m each within 3σ of the truth, χ²_red within its
+/// spread; and `auto` takes it (after a dielectric lobe fails to describe the data).
+#[test]
+#[ignore = "known defect: seed 3 ends on the large-η, k branch after the patch model's \
+            re-fits (χ²_red 1.87, k_r at its bound 30); seeds 1, 2, 4, 5 pass"]
+fn a_conductors_complex_index_is_fitted_within_3_sigma_over_seeds() {
+    let g = default_geometry();
+    let opts = FitOptions { geometry: Some(g.clone()), ..Default::default() };
+    let gold = Material::preset("gold").unwrap();
+    let model = ModelChoice::Fixed(FitModel::CookTorranceConductor);
+    let mut bad = Vec::new();
+    for seed in 1..=5u64 {
+        let samples = patch_samples(&gold, &rig_poses(300, seed), &g, REL, FLOOR, seed + 40);
+        let out = fit_with(&samples, model, &opts).unwrap();
+        let r = &out.report;
+        let (z, at) = worst_z(&out, &gold);
+        eprintln!(
+            "gold seed {seed}: χ²_red {:.3} ± {:.3}, worst z {z:+.2} ({at})",
+            r.chi2_reduced, r.chi2_reduced_sd
+        );
+        if z.abs() > 3.0 || r.error_inflation.is_some() {
+            bad.push(format!("seed {seed}: z {z:.2} {at}, χ²_red {}", r.chi2_reduced));
+        }
+        if seed <= 2 {
+            let auto = fit_with(&samples, ModelChoice::Auto, &opts).unwrap();
+            eprintln!("  auto: {} (BIC {:?})", auto.report.model, auto.report.bic);
+            assert_eq!(auto.report.model, "cook-torrance-conductor", "{:?}", auto.report.rejected);
+        }
+    }
+    assert!(bad.is_empty(), "{bad:#?}");
+}

@@ -140,6 +140,31 @@ fn reported_uncertainties_cover_the_simulators_truth() {
     }
 }
 
+/// The sharpest case of the coverage study — a Walter-normalized Fresnel-weighted plastic of
+/// m 0.07 on a Rusinkiewicz plan, dense near the specular peak, where the patch estimate's bias
+/// is 2–3 σ and its quartic check as noisy as the value — against the same acceptance.
+#[test]
+fn a_sharp_lobe_on_a_rusinkiewicz_plan_is_covered_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases =
+        coverage::select(coverage::cases(false), &["walter-fw-m0.07 / rusinkiewicz".into()]);
+    assert_eq!(cases.len(), 1);
+    let study = CoverageStudy {
+        config: gonio::config::RigConfig::default_rig(),
+        cases,
+        seeds: 1,
+        fit: false,
+        out: dir.path().to_path_buf(),
+    };
+    let rows = coverage::run(&study, &mut |_| {}).unwrap();
+    eprintln!("{}", CoverageTable(&rows));
+    let r = &rows[0];
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert!(r.within_3_sigma >= 0.99, "{:.1} % within 3σ", 100.0 * r.within_3_sigma);
+    assert!((0.9..=1.15).contains(&r.spread), "spread {:.2}", r.spread);
+    assert!(r.worst_unflagged_z <= 5.0, "unflagged at {:.1}σ", r.worst_unflagged_z);
+}
+
 /// The white calibration's scale error ε_c covers the truth: over seeds of the simulated rig
 /// (noise on), z = (K − K_true)/σ_K with K_true = g·I/d², the closed form of the simulated
 /// sensor and light (no noise, no patch effect at the white's own pose). Its mean and spread
