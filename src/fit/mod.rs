@@ -24,8 +24,11 @@
 //!   (1 + 3·√(2/ν)) the model does not describe the data, the errors are multiplied by
 //!   √χ²_red and the report carries a warning (`report::inflation`).
 //! - `auto` fits lambert, cook-torrance, cook-torrance-walter and — when one lobe does not
-//!   describe the data (the same χ²_red rule as the inflation) — cook-torrance-2 (two lobes,
-//!   started from the one-lobe optimum), all with the same σ and forward model, and takes the
+//!   describe the data (the same χ²_red rule as the inflation) — the conductors
+//!   (`cook-torrance-conductor`, `-walter`: η + ik per channel, `conductor`; also when no
+//!   dielectric lobe could be fitted) and
+//!   cook-torrance-2 (two lobes, started from the one-lobe optimum), all with the same σ and
+//!   forward model, and takes the
 //!   simplest model whose BIC is within 2 of the lowest. Classic and Walter are one family
 //!   (f_classic(ks) = f_walter(4 ks)), so they tie and the lecture's classic form is chosen;
 //!   two lobes win only by more than 2 + 2·ln(3n) in χ² (their two extra parameters), and are
@@ -37,6 +40,7 @@
 //!   statistical and a calibration part and their quadrature sum (`scale`).
 
 pub mod aniso;
+pub mod conductor;
 pub mod model;
 pub mod patch;
 pub mod problem;
@@ -202,9 +206,9 @@ pub fn fit_with(
     Ok(outcome)
 }
 
-/// Every model of [`FitModel::ALL`] (two lobes started from the one-lobe optimum, and only
-/// when one lobe does not describe the data), then the simplest whose BIC is within 2 of the
-/// lowest.
+/// Every model of [`FitModel::ALL`] (two lobes started from the one-lobe optimum; they and the
+/// conductors only when one dielectric lobe does not describe the data), then the simplest
+/// whose BIC is within 2 of the lowest.
 fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, FitError> {
     let mut fitted: Vec<Fitted> = Vec::new();
     let mut rejected = BTreeMap::new();
@@ -213,9 +217,14 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
             .iter()
             .find(|f| f.model == FitModel::CookTorrance)
             .map(|f| model::physical(f.model, f.u.as_slice()).0);
-        // A second lobe and anisotropy are tried only where one isotropic lobe misfits (the
-        // anisotropic model also where it fails: it has starts of its own).
+        // Two lobes, anisotropy and the conductors are tried only when one dielectric lobe does
+        // not describe the data (the anisotropic model and a conductor also when no dielectric
+        // lobe could be fitted at all: they have starts of their own; one not tried is not
+        // listed).
         let ct = fitted.iter().find(|f| f.model == FitModel::CookTorrance);
+        if m.is_conductor() && ct.is_some_and(|ct| ct.outcome.report.error_inflation.is_none()) {
+            continue;
+        }
         if m.lobes() == 2 || (m == FitModel::CookTorranceAniso && ct.is_some()) {
             let Some(ct) = ct else {
                 rejected.insert(m.name().into(), "no one-lobe fit to start from".into());

@@ -251,6 +251,9 @@ pub fn model_values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64;
     if model == FitModel::CookTorranceAniso {
         return super::aniso::model_values(obs, p);
     }
+    if model.is_conductor() {
+        return super::conductor::values(obs, model, p);
+    }
     values_of(obs, model, p, &lobes(obs, model, p, false))
 }
 
@@ -276,6 +279,9 @@ pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64>
 pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> {
     if model == FitModel::CookTorranceAniso {
         return super::aniso::jacobian(obs, u);
+    }
+    if model.is_conductor() {
+        return super::conductor::jacobian(obs, model, u);
     }
     let (p, slope) = model::physical(model, u);
     let l = lobes(obs, model, &p, true);

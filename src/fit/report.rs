@@ -152,7 +152,7 @@ pub const MAX_STD_U: f64 = 5.0;
 /// (1, or χ²_red when the errors are inflated). Checks
 /// identifiability first: a zero column (the residuals ignore the parameter), a correlation
 /// matrix with condition number above 1e12 (parameters that trade off exactly), or an unscaled
-/// standard error above [`MAX_STD_U`].
+/// standard error above [`MAX_STD_U`]. No free parameter: an empty covariance.
 pub fn covariance(
     j: &DMatrix<f64>,
     variance_factor: f64,
@@ -161,8 +161,8 @@ pub fn covariance(
     let jtj = j.transpose() * j;
     let n = jtj.nrows();
     if n == 0 {
-        // Every parameter at a bound (e.g. lambert's kd → 0 on a metal): nothing to estimate.
-        return Ok(jtj);
+        // Every parameter at a bound (Lambert on a metal: kd held at 1): nothing to invert.
+        return Ok(DMatrix::zeros(0, 0));
     }
     let d: Vec<f64> = (0..n).map(|i| jtj[(i, i)].sqrt()).collect();
     let zero: Vec<String> = (0..n)

@@ -52,6 +52,9 @@ fn starts(obs: &Observations, m: FitModel, one: Option<&[f64]>) -> Vec<Start> {
     if m == FitModel::Lambert {
         return vec![(None, model::unbounded(m, kd_start(obs, 0.5), 0.0, 0.0, 0.0))];
     }
+    if m.is_conductor() {
+        return super::conductor::starts(obs, m);
+    }
     if let (2, Some(p)) = (m.lobes(), one) {
         let (kd, ks, r, n) = ([p[0], p[1], p[2]], p[3], p[4], p[5]);
         let broad = |f: f64| (r * f).min(0.9);

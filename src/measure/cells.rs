@@ -264,6 +264,9 @@ impl Cells {
                 slope_var: [vx, vy],
                 bias,
                 bias_std: bias_var.sqrt(),
+                // The neighbour estimate above is the cell's whole bias (exact for a quadratic
+                // across three cells); the whole-patch lobe prediction does not apply to a cell.
+                lobe_bias: 0.0,
                 misfit: false,
             }
         })

@@ -49,7 +49,16 @@ pub(crate) fn truth_params(m: &Material) -> Vec<(&'static str, f64)> {
             ("tangent_deg", c.tangent_deg),
             ("ior", c.ior),
         ],
-        Material::Conductor(_) | Material::ConductorAniso(_) => unreachable!("not fitted"),
+        Material::Conductor(c) => vec![
+            ("eta_r", c.eta[0]),
+            ("eta_g", c.eta[1]),
+            ("eta_b", c.eta[2]),
+            ("k_r", c.k[0]),
+            ("k_g", c.k[1]),
+            ("k_b", c.k[2]),
+            ("roughness", c.roughness),
+        ],
+        Material::ConductorAniso(_) => unreachable!("not fitted"),
     }
 }
 
