@@ -11,6 +11,9 @@ use crate::fresnel::f0_dielectric;
 use crate::microfacet::HORIZON_COS;
 use crate::models::{CookTorrance, Diffuse, FresnelKind, Normalization};
 
+mod jet;
+pub use jet::{cook_torrance_lobe_jet, fresnel_dn};
+
 /// Pairs per chunk: transposed to structure-of-arrays on the stack, then computed lane-wise.
 /// 32 measured fastest on Zen 1 (1M pairs: 8 → 19.3 ms, 16 → 18.0, 32 → 16.7, 64 → 21.2,
 /// 128 → 21.0; `benches/eval.rs`).

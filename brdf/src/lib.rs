@@ -20,6 +20,7 @@ pub mod sum;
 pub mod table;
 
 pub use fresnel::{f0_conductor, f0_dielectric, fresnel, fresnel_conductor, schlick};
+pub use kernel::{cook_torrance_lobe_jet, fresnel_dn};
 pub use material::{Material, MaterialError, TermValue};
 pub use microfacet::{beckmann, beckmann_normalized, geometry, HalfVector, HORIZON_COS};
 pub use models::{

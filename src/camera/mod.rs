@@ -129,6 +129,20 @@ impl LastFrame {
     }
 }
 
+/// A frame whose shutter has closed, reading out ([`Camera::expose`], [`Camera::read`]).
+/// Dropping it abandons the frame.
+pub struct Exposing {
+    pub exposure_us: u32,
+    state: ExposingState,
+}
+
+enum ExposingState {
+    /// Read out already (a command camera's program has exited).
+    Done(Frame),
+    /// The simulator's exposure, reading out.
+    Sim(sim::SimExposure),
+}
+
 /// A camera the measurement drives. An enum rather than a trait object because `capture` is
 /// async (async trait methods are not dyn-compatible).
 pub enum Camera {
@@ -149,15 +163,57 @@ impl Camera {
         Ok(Camera::Command(CommandCamera::new(config)?))
     }
 
+    /// Wraps the simulator's camera, with the simulator's clock: [`Camera::expose`] then
+    /// returns when the shutter closes, the readout still running.
+    pub fn sim_clocked(camera: gonio_sim::SimCamera, clock: gonio_sim::Clock) -> Self {
+        Camera::Sim(SimCameraBackend::new(camera).with_clock(clock))
+    }
+
     /// Takes one frame of the region of interest with the given exposure time (µs).
     pub async fn capture(&mut self, exposure_us: u32) -> Result<Frame, CameraError> {
         let frame = match self {
             Camera::Sim(c) => c.capture(exposure_us).await,
             Camera::Command(c) => c.capture(exposure_us).await,
         }?;
+        Ok(self.tapped(frame))
+    }
+
+    /// Starts one frame and returns once its shutter has closed: from then on the rig may
+    /// move without touching the frame, while it reads out ([`Camera::read`] waits for that).
+    ///
+    /// The simulator's camera (opened by the rig, which gives it the clock) knows when its
+    /// shutter closes. A `command` camera's program exposes, reads out and writes its file
+    /// before it exits, and gonio cannot see its shutter; so its frame counts as exposed only
+    /// when the program has exited — the readout is then over too, and nothing overlaps (a
+    /// move never starts while a program may still be exposing).
+    pub async fn expose(&mut self, exposure_us: u32) -> Result<Exposing, CameraError> {
+        let state = match self {
+            Camera::Sim(c) => c.expose(exposure_us).await?,
+            Camera::Command(c) => ExposingState::Done(c.capture(exposure_us).await?),
+        };
+        Ok(Exposing { exposure_us, state })
+    }
+
+    /// Waits for the readout of a frame [`Camera::expose`] started.
+    pub async fn read(&mut self, exposing: Exposing) -> Result<Frame, CameraError> {
+        let frame = match (exposing.state, &mut *self) {
+            (ExposingState::Done(frame), _) => frame,
+            (ExposingState::Sim(pending), Camera::Sim(c)) => c.read(pending).await?,
+            (ExposingState::Sim(pending), Camera::Command(_)) => {
+                drop(pending);
+                return Err(CameraError::BadConfig {
+                    field: "backend",
+                    reason: "a simulated exposure was read from a command camera".into(),
+                });
+            }
+        };
+        Ok(self.tapped(frame))
+    }
+
+    fn tapped(&self, frame: Frame) -> Frame {
         let max_dn = self.info().max_dn;
         self.tap().set(&frame, max_dn);
-        Ok(frame)
+        frame
     }
 
     fn tap(&self) -> &LastFrame {

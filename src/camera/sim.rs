@@ -1,9 +1,18 @@
 //! The `sim` camera backend: the simulator's camera (`gonio_sim::SimCamera`) behind the gonio
 //! `Camera`. Its frame is already the region of interest (the patch resampled), so no cropping.
 //! Owns only the adaptation (errors, sensor description, or a command camera's description of
-//! it, right or wrong); rendering is the simulator's.
+//! it, right or wrong; when the shutter closes, for readout under motion); rendering is the
+//! simulator's.
+
+use std::future::Future;
+use std::pin::Pin;
 
 use super::{check_full_scale, CameraError, CameraInfo, CommandSettings, Frame};
+
+/// A simulated exposure in flight: the simulator's `expose`, polled once (the frame is
+/// rendered then, from the joints and light at its start), finishing at the end of readout.
+pub(super) type SimExposure =
+    Pin<Box<dyn Future<Output = Result<gonio_sim::Frame, gonio_sim::SimError>> + Send>>;
 
 /// The simulator's camera as a gonio camera backend.
 pub struct SimCameraBackend {
@@ -13,11 +22,21 @@ pub struct SimCameraBackend {
     described: Option<CommandSettings>,
     /// The latest frame (`Camera::last_frame`).
     pub(super) last: super::LastFrame,
+    /// The simulator's clock, when known (`with_clock`): then `expose` returns when the
+    /// shutter closes; without it, after the readout.
+    clock: Option<gonio_sim::Clock>,
 }
 
 impl SimCameraBackend {
     pub fn new(camera: gonio_sim::SimCamera) -> Self {
-        Self { camera, described: None, last: super::LastFrame::default() }
+        Self { camera, described: None, last: super::LastFrame::default(), clock: None }
+    }
+
+    /// Knows the simulator's clock, so an exposure's shutter closing can be waited for apart
+    /// from its readout (`Camera::expose`).
+    pub fn with_clock(mut self, clock: gonio_sim::Clock) -> Self {
+        self.clock = Some(clock);
+        self
     }
 
     /// The simulated camera as the measurement sees a `command` camera configured with
@@ -33,7 +52,42 @@ impl SimCameraBackend {
 
     /// Exposes for `exposure_us` (taking exposure + readout on the rig clock).
     pub async fn capture(&mut self, exposure_us: u32) -> Result<Frame, CameraError> {
-        let image = self.camera.expose(exposure_us).await?.image;
+        let frame = self.camera.expose(exposure_us).await?;
+        self.checked(frame)
+    }
+
+    /// Starts an exposure of `exposure_us` and returns once its shutter has closed: the
+    /// simulator renders the frame when the exposure starts (joints and light then), so
+    /// nothing that happens after the shutter closed — a move — can change it. Without the
+    /// clock the frame is read out before this returns.
+    pub(super) async fn expose(
+        &mut self,
+        exposure_us: u32,
+    ) -> Result<super::ExposingState, CameraError> {
+        use super::ExposingState::{Done, Sim};
+        let Some(clock) = self.clock else {
+            return Ok(Done(self.capture(exposure_us).await?));
+        };
+        let camera = self.camera.clone();
+        let mut exposure: SimExposure = Box::pin(async move { camera.expose(exposure_us).await });
+        // The first poll starts the exposure: the simulator reads its clock, renders and
+        // sleeps until the readout ends. Its start is at or before `now` read after the poll,
+        // so the shutter has closed at `now + exposure` (never early).
+        if let std::task::Poll::Ready(r) = futures::poll!(&mut exposure) {
+            return Ok(Done(self.checked(r?)?));
+        }
+        clock.sleep_until(clock.now() + f64::from(exposure_us) * 1e-6).await;
+        Ok(Sim(exposure))
+    }
+
+    /// Waits for an exposure's readout.
+    pub(super) async fn read(&mut self, exposure: SimExposure) -> Result<Frame, CameraError> {
+        let frame = exposure.await?;
+        self.checked(frame)
+    }
+
+    fn checked(&self, frame: gonio_sim::Frame) -> Result<Frame, CameraError> {
+        let image = frame.image;
         if let Some(s) = &self.described {
             check_full_scale(&image, s.max_dn, "the simulated camera's frame")?;
         }

@@ -1,8 +1,9 @@
 //! The capture loop of one run: open or resume the run store, check the whole plan (and a
 //! stored calibration, or that the operator can act) before any motion, calibrate once per run
-//! (or take the stored calibration), then per pose move → settle → expose → value → commit,
-//! honouring pause/abort/e-stop between and during steps; adaptive plans get their later
-//! passes here. Owns the order of steps, not the steps themselves (rig, measure, store).
+//! (or take the stored calibration), then per pose move → settle → expose → value → commit
+//! (the last frame reading out under the next move: `pose`), honouring pause/abort/e-stop
+//! between and during steps; adaptive plans get their later passes here. Owns the order of
+//! steps, not the steps themselves (rig, measure, store).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -14,13 +15,16 @@ use super::report::{default_operator, EngineError, Setup, Summary};
 use super::sentinel::{self, Sentinels};
 use super::stored::{unix_now_s, StoredCalibration};
 use super::{calibrate, Command, Event, JobControl, Outcome};
+
+mod pose;
 use crate::bus::BusCounters;
-use crate::measure::{BracketPolicy, Calibration, DarkCache};
+use crate::measure::{BracketPolicy, Calibration, DarkCache, PoseMeasurement};
 use crate::operator::{Operator, Step};
 use crate::plan::{Plan, Planner, StrategySpec};
 use crate::rig::{Rig, RigError};
 use crate::sample::{flags, Sample};
 use crate::store::{RunStatus, RunStore};
+use pose::{finish_here, measure_index, Carried, Done};
 
 /// One capture job: a plan into a run file.
 #[derive(Clone, Debug)]
@@ -89,7 +93,8 @@ pub async fn capture(
 ///
 /// Before anything moves every plan pose is checked for reachability, and the calibration: a
 /// stored one against the rig's config and age limit, else whether the operator can mount the
-/// white reference. Each sample is committed to the run file before the next move starts.
+/// white reference. Each sample is committed to the run file while the rig makes the next
+/// move (its last frame reads out meanwhile), before the next pose's first frame.
 /// Abort and e-stop stop motion and leave the run resumable (`Summary.outcome` says which);
 /// errors stop motion, log the event and set the run `failed`, also resumable.
 pub async fn capture_with(
@@ -293,6 +298,8 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
         StrategySpec::Adaptive(a) => a.passes.saturating_sub(1),
         _ => 0,
     };
+    // The pose whose last frame is reading out while the rig moves to the next one.
+    let mut carry: Option<Carried> = None;
     loop {
         let poses = s.store.plan_poses()?;
         let total = poses.len();
@@ -302,86 +309,32 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
             if measured.contains(&(index as u32)) {
                 continue;
             }
+            let sentinel_due = s.sentinels.due(s.rig_offset + s.rig_time());
+            if s.control.current() != Command::Run || sentinel_due {
+                // Commit the pose reading out before pausing, stopping or the sentinel.
+                if let Some(c) = carry.take() {
+                    finish_here(s, &calibration, c, &mut next_exposure, total).await?;
+                }
+            }
             if let Some(outcome) = wait_if_paused(s).await? {
                 return Ok(outcome);
             }
-            if s.sentinels.due(s.rig_offset + s.rig_time()) {
+            if sentinel_due {
                 if let Some(outcome) = take_sentinel(s, &calibration, &mut next_exposure).await? {
                     return Ok(outcome);
                 }
             }
-            let rx = s.control.subscribe();
-            let bus_before = s.rig.bus().counters();
-            let t_move = s.rig.now_s();
-            let settled = match s.rig.move_to(pose, Some(&rx)).await {
-                Ok(x) => x,
-                Err(RigError::Stopped) => return Ok(stopped(s.control.current())),
-                Err(e) => return Err(e.into()),
-            };
-            let t_measure = s.rig.now_s();
-            s.motion_s += t_measure - t_move;
-            s.polls += u64::from(settled.polls);
-            let (camera, mut light) = s.rig.optics();
-            let m = crate::measure::measure_pose_from(
-                camera,
-                &mut light,
-                &s.policy,
-                &mut s.darks,
-                next_exposure,
-            )
-            .await?;
-            s.measure_s += s.rig.now_s() - t_measure;
-            s.exposure_s += m.exposures_us.iter().map(|&t| f64::from(t) * 1e-6).sum::<f64>();
-            s.frames += m.frames;
-            s.dark_frames += m.dark_frames;
-            next_exposure = m.next_start_us().unwrap_or(next_exposure);
-            let mut f = [0.0; 3];
-            let mut budget = crate::measure::Budget::default();
-            let mut sample_flags = m.flags;
-            match calibration.brdf_at(&m, &settled.actual) {
-                Ok((v, _)) => {
-                    f = v;
-                    let angles = crate::measure::AngleModel::from_config(s.rig.config());
-                    budget =
-                        crate::measure::budget::of(&m, &calibration, &settled.actual, f, &angles);
-                    sample_flags |= crate::measure::budget::flags(&m);
-                }
-                Err(e) => {
-                    sample_flags |= flags::UNDER_NOISE;
-                    s.log("warning", &format!("plan index {index}: {e}"), serde_json::Value::Null);
-                }
+            if let Some(outcome) =
+                measure_index(s, &calibration, &mut carry, &mut next_exposure, index, pose, total)
+                    .await?
+            {
+                return Ok(outcome);
             }
-            let sample = Sample {
-                plan_index: index as u32,
-                nominal: *pose,
-                measured: settled.actual,
-                brdf: f,
-                std: budget.independent(),
-                flags: sample_flags,
-                rig_time_s: s.rig_offset + s.rig_time(),
-                budget,
-            };
-            s.store.commit_sample(&sample)?;
-            s.sentinels.note_pose();
-            let pose_bus = delta(s.rig.bus().counters(), bus_before);
-            note_bus_trouble(s, index, pose_bus);
-            if sample_flags != 0 {
-                let message =
-                    format!("plan index {index}: {}", crate::measure::describe_flags(sample_flags));
-                s.emit(Event::Warning { message });
-            }
-            let done = s.store.measured_count()? as usize;
-            let rig_time_s = s.rig_time();
-            let eta_rig_s =
-                if done > 0 { rig_time_s / done as f64 * (total - done) as f64 } else { 0.0 };
-            s.emit(Event::Sample(sample));
-            s.emit(Event::Progress {
-                done,
-                total,
-                rig_time_s,
-                wall_time_s: s.wall_start.elapsed().as_secs_f64(),
-                eta_rig_s,
-            });
+        }
+        // The pass's last pose reads out with nothing to overlap (the next pass is planned
+        // from the committed samples).
+        if let Some(c) = carry.take() {
+            finish_here(s, &calibration, c, &mut next_exposure, total).await?;
         }
         if passes_left == 0 || pass_budget_left == 0 {
             break;
@@ -407,6 +360,68 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
         }
     }
     Ok(Outcome::Completed)
+}
+
+/// The sample of a measured pose, committed to the run file, with its events.
+fn commit(
+    s: &mut Session<'_>,
+    calibration: &Calibration,
+    next_exposure: &mut u32,
+    c: &Done,
+    m: PoseMeasurement,
+    total: usize,
+) -> Result<(), EngineError> {
+    let (index, pose, settled) = (c.index, &c.pose, &c.settled);
+    s.exposure_s += m.exposures_us.iter().map(|&t| f64::from(t) * 1e-6).sum::<f64>();
+    s.frames += m.frames;
+    s.dark_frames += m.dark_frames;
+    *next_exposure = m.next_start_us().unwrap_or(*next_exposure);
+    let mut f = [0.0; 3];
+    let mut budget = crate::measure::Budget::default();
+    let mut sample_flags = m.flags;
+    match calibration.brdf_at(&m, &settled.actual) {
+        Ok((v, _)) => {
+            f = v;
+            let angles = crate::measure::AngleModel::from_config(s.rig.config());
+            budget = crate::measure::budget::of(&m, calibration, &settled.actual, f, &angles);
+            sample_flags |= crate::measure::budget::flags(&m);
+        }
+        Err(e) => {
+            sample_flags |= flags::UNDER_NOISE;
+            s.log("warning", &format!("plan index {index}: {e}"), serde_json::Value::Null);
+        }
+    }
+    let sample = Sample {
+        plan_index: index as u32,
+        nominal: *pose,
+        measured: settled.actual,
+        brdf: f,
+        std: budget.independent(),
+        flags: sample_flags,
+        rig_time_s: s.rig_offset + s.rig_time(),
+        budget,
+    };
+    s.store.commit_sample(&sample)?;
+    s.sentinels.note_pose();
+    let pose_bus = delta(s.rig.bus().counters(), c.bus_before);
+    note_bus_trouble(s, index, pose_bus);
+    if sample_flags != 0 {
+        let message =
+            format!("plan index {index}: {}", crate::measure::describe_flags(sample_flags));
+        s.emit(Event::Warning { message });
+    }
+    let done = s.store.measured_count()? as usize;
+    let rig_time_s = s.rig_time();
+    let eta_rig_s = if done > 0 { rig_time_s / done as f64 * (total - done) as f64 } else { 0.0 };
+    s.emit(Event::Sample(sample));
+    s.emit(Event::Progress {
+        done,
+        total,
+        rig_time_s,
+        wall_time_s: s.wall_start.elapsed().as_secs_f64(),
+        eta_rig_s,
+    });
+    Ok(())
 }
 
 /// Takes a sentinel (`engine::sentinel`); `Some(outcome)` when stopped meanwhile.

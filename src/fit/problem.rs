@@ -1,8 +1,8 @@
 //! The least-squares problem: which samples take part (`Observations`, each σ from
 //! [`sample_sigma`]), the model's predicted value (the point value, or the patch forward
 //! model's nodes when the geometry is known: `fit::patch`), the weighted log-type residual,
-//! and the `levenberg_marquardt::LeastSquaresProblem` over the unbounded parameters with a
-//! semi-analytic Jacobian. Parameterization is `model`'s; statistics `report`'s.
+//! and the `levenberg_marquardt::LeastSquaresProblem` over the unbounded parameters with an
+//! analytic Jacobian. Parameterization is `model`'s; statistics `report`'s.
 
 use glam::DVec3;
 use gonio_brdf::Brdf;
@@ -207,29 +207,49 @@ fn lobe_values(obs: &Observations, model: FitModel, roughness: f64, ior: f64) ->
     }
 }
 
-/// Per lobe j: S_j at every observation, and when `derivatives`, dS_j/dm_j and dS_j/dn by
-/// central differences (relative step 1e-6).
+/// Per lobe j: S_j at every observation, and when `derivatives`, dS_j/dm_j and dS_j/dn
+/// (analytic: `gonio_brdf::cook_torrance_lobe_jet`; with the patch model the weighted sums of
+/// the nodes' derivatives, as the measured value is their weighted sum).
 struct Lobes {
     s: Vec<Vec<f64>>,
     ds_dm: Vec<Vec<f64>>,
     ds_dn: Vec<Vec<f64>>,
 }
 
+/// S, dS/dm and dS/dn of one lobe at every observation.
+fn lobe_jet(obs: &Observations, model: FitModel, roughness: f64, ior: f64) -> [Vec<f64>; 3] {
+    let lobe = model::lobe(model, roughness, ior);
+    let (wi, wo) = match &obs.patch {
+        None => (&obs.wi, &obs.wo),
+        Some(p) => (&p.wi, &p.wo),
+    };
+    let mut jet = vec![[0.0; 3]; wi.len()];
+    gonio_brdf::cook_torrance_lobe_jet(&lobe, wi, wo, &mut jet);
+    let part = |k: usize| -> Vec<f64> {
+        match &obs.patch {
+            None => jet.iter().map(|x| x[k]).collect(),
+            Some(p) => p
+                .offsets
+                .windows(2)
+                .map(|r| (r[0]..r[1]).map(|q| p.weight[q] * jet[q][k]).sum())
+                .collect(),
+        }
+    };
+    [part(0), part(1), part(2)]
+}
+
 fn lobes(obs: &Observations, model: FitModel, p: &[f64], derivatives: bool) -> Lobes {
     let n = p.get(model.ior_index()).copied().unwrap_or(1.5);
     let mut out = Lobes { s: Vec::new(), ds_dm: Vec::new(), ds_dn: Vec::new() };
-    let diff = |m: f64, n: f64, hm: f64, hn: f64| {
-        let (a, b) =
-            (lobe_values(obs, model, m + hm, n + hn), lobe_values(obs, model, m - hm, n - hn));
-        let h = 2.0 * (hm + hn);
-        a.iter().zip(&b).map(|(x, y)| (x - y) / h).collect::<Vec<f64>>()
-    };
     for j in 0..model.lobes() {
         let m = p[4 + 2 * j];
-        out.s.push(lobe_values(obs, model, m, n));
         if derivatives {
-            out.ds_dm.push(diff(m, n, 1e-6 * m, 0.0));
-            out.ds_dn.push(diff(m, n, 0.0, 1e-6 * n));
+            let [s, dm, dn] = lobe_jet(obs, model, m, n);
+            out.s.push(s);
+            out.ds_dm.push(dm);
+            out.ds_dn.push(dn);
+        } else {
+            out.s.push(lobe_values(obs, model, m, n));
         }
     }
     out
@@ -264,9 +284,9 @@ pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64>
     )
 }
 
-/// Jacobian of [`residuals`] with respect to u: analytic in kd and ks (the model is linear in
-/// them) and through the residual and the transforms; the lobes' derivatives in m and n by
-/// central differences (relative step 1e-6).
+/// Jacobian of [`residuals`] with respect to u, analytic: in kd and ks (the model is linear in
+/// them), in m and n through the lobe's own derivatives (`lobe_jet`), and through the
+/// residual and the transforms.
 pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> {
     let (p, slope) = model::physical(model, u);
     let l = lobes(obs, model, &p, true);

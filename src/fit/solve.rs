@@ -1,7 +1,7 @@
-//! One model fitted: its starting points, the multi-start Levenberg–Marquardt search, the
-//! patch forward model's passes (orders chosen at the optimum, re-fitted until they settle),
-//! and the statistics of the optimum (errors, inflation, BIC). Model choice and the
-//! calibration's part are `mod`'s; residuals `problem`'s.
+//! One model fitted: its starting points, the multi-start Levenberg–Marquardt search (ended
+//! when two starts agree), the patch forward model's passes (orders chosen at the optimum,
+//! re-fitted until they settle), and the statistics of the optimum (errors, inflation, BIC).
+//! Model choice and the calibration's part are `mod`'s; residuals `problem`'s.
 
 use std::collections::BTreeMap;
 
@@ -81,8 +81,8 @@ fn starts(obs: &Observations, m: FitModel, one: Option<&[f64]>) -> Vec<Start> {
         .collect()
 }
 
-/// Fits one model to `obs`: every start, the best converged one; with a geometry the patch
-/// passes; then its statistics. `one`: for two lobes, the one-lobe optimum to start from
+/// Fits one model to `obs`: the starts in order until two converge to the same optimum, the
+/// best converged one; with a geometry the patch passes; then its statistics. `one`: for two lobes, the one-lobe optimum to start from
 /// (physical kd, ks, m, n); fitted here when absent.
 pub fn fit_model_at(
     obs: &Observations,
@@ -116,7 +116,29 @@ pub fn fit_model_at(
     let lm = LevenbergMarquardt::new();
     let mut reports = Vec::new();
     let mut best: Option<(f64, DVector<f64>, String)> = None;
-    for (start, u0) in starts(&obs, m, one) {
+    // Optima of the converged starts so far: two that agree end the search (`same_optimum`).
+    let mut optima: Vec<(f64, DVector<f64>)> = Vec::new();
+    let mut agreed = None;
+    for (k, (start, u0)) in starts(&obs, m, one).into_iter().enumerate() {
+        if let Some((a, b)) = agreed {
+            // χ² at the start itself (not optimized from it).
+            let chi2 = problem::residuals(&obs, m, &u0).norm_squared();
+            let chi2 = if chi2.is_finite() { chi2 } else { f64::MAX };
+            reports.push(StartReport {
+                roughness0: start.map(|s| s.0),
+                ior0: start.map(|s| s.1),
+                chi2,
+                converged: false,
+                termination: format!(
+                    "skipped (χ² is the start's): starts {} and {} converged to the same \
+                     optimum",
+                    a + 1,
+                    b + 1
+                ),
+                evaluations: 1,
+            });
+            continue;
+        }
         let problem = problem::Problem { obs: &obs, model: m, u: DVector::from_vec(u0) };
         let (done, rep) = lm.minimize(problem);
         let chi2 = 2.0 * rep.objective_function;
@@ -130,6 +152,13 @@ pub fn fit_model_at(
             termination: termination.clone(),
             evaluations: rep.number_of_evaluations,
         });
+        if converged {
+            agreed = optima
+                .iter()
+                .position(|(c, u)| same_optimum(m, (*c, u), (chi2, &done.u)))
+                .map(|a| (a, k));
+            optima.push((chi2, done.u.clone()));
+        }
         if converged && best.as_ref().is_none_or(|b| chi2 < b.0) {
             best = Some((chi2, done.u, termination));
         }
@@ -180,6 +209,25 @@ pub fn fit_model_at(
     }
     Ok(Fitted { outcome, model: m, u, obs })
 }
+
+/// Two converged starts found the same optimum: χ² equal to [`SAME_CHI2_REL`] relative and
+/// every physical parameter to [`SAME_PARAM_REL`] relative (of its value, or of 1 for
+/// values below 1) — then the remaining starts are skipped. Starts that land on different
+/// local optima never agree, so a multi-modal problem still tries every start.
+fn same_optimum(m: FitModel, a: (f64, &DVector<f64>), b: (f64, &DVector<f64>)) -> bool {
+    if (a.0 - b.0).abs() > SAME_CHI2_REL * a.0.abs().max(b.0.abs()) {
+        return false;
+    }
+    let (pa, _) = model::physical(m, a.1.as_slice());
+    let (pb, _) = model::physical(m, b.1.as_slice());
+    pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() <= SAME_PARAM_REL * x.abs().max(1.0))
+}
+
+/// χ² agreement of two starts' optima that counts as one optimum (the optimizer's own
+/// tolerances are ~1e-8 relative).
+pub const SAME_CHI2_REL: f64 = 1e-7;
+/// Parameter agreement of two starts' optima that counts as one optimum.
+pub const SAME_PARAM_REL: f64 = 1e-4;
 
 /// The report of the optimum `u` (χ² `chi2`): covariance, inflation, parameters, BIC.
 fn statistics(

@@ -1,6 +1,8 @@
 //! The async measurement of one pose over a `Camera` and a `Light`: walk the bracket with the
-//! light on, take any missing dark frames with the light off, re-judge, extend if needed, merge.
-//! Also the white-reference calibration built on it. Pure logic lives in `bracket`/`hdr`.
+//! light on, take any missing dark frames with the light off, re-judge, extend if needed, merge;
+//! or stop at the shutter of the frame predicted last and finish during the next move
+//! (`measure_pose_overlapped`). Also the white-reference calibration built on it. Pure logic
+//! lives in `bracket`/`hdr`.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -13,7 +15,7 @@ use super::datacheck::check_linearity;
 use super::hdr::{judge, merge, Exposed, FrameState, Judgement, MergeSettings};
 use super::policy::BracketPolicy;
 use super::{Light, MeasureError, PoseMeasurement};
-use crate::camera::{Camera, CameraInfo, Frame};
+use crate::camera::{Camera, CameraInfo, Exposing, Frame};
 use crate::pose::Pose;
 
 async fn set_light<L: Light>(light: &mut L, on: bool) -> Result<(), MeasureError> {
@@ -46,82 +48,273 @@ pub async fn measure_pose_from<L: Light>(
     darks: &mut DarkCache,
     start_us: u32,
 ) -> Result<PoseMeasurement, MeasureError> {
-    policy.validate()?;
-    let began = Instant::now();
-    let info = camera.info();
-    let th = policy.merge_settings(info.max_dn);
-    let ladder = policy.ladder();
-    let start = BracketPolicy::rung_near(&ladder, start_us);
-    let mut search =
-        BracketSearch::new(ladder.clone(), start, policy.min_valid_frames, policy.max_frames);
-    let max_age = policy.dark_max_age_s.map(Duration::from_secs_f64);
-    let mut frames: BTreeMap<usize, Frame> = BTreeMap::new();
-    let mut darks_measured: BTreeSet<usize> = BTreeSet::new();
-    let mut dark_frames = 0;
-
-    let mut overhead = Overhead::default();
+    let mut b = Bracket::new(camera, policy, start_us)?;
     set_light(light, true).await?;
     loop {
-        while let Some(rung) = search.next_rung() {
-            let shot = Instant::now();
-            let frame = camera.capture(ladder[rung]).await?;
-            overhead.add(shot.elapsed(), ladder[rung], 1);
-            if let Some(first) = frames.values().next() {
-                if first.dimensions() != frame.dimensions() {
-                    return Err(MeasureError::FrameSize {
-                        expected: first.dimensions(),
-                        found: frame.dimensions(),
-                    });
-                }
-            }
-            let dark = darks.estimate(ladder[rung], info.dark_hint_dn, info.read_noise_dn);
-            search.record(rung, judge(&frame, &dark, &th));
-            frames.insert(rung, frame);
+        while let Some(rung) = b.search.next_rung() {
+            b.capture(camera, darks, rung).await?;
         }
-        let missing: Vec<usize> = frames
-            .keys()
-            .copied()
-            .filter(|&r| !darks_measured.contains(&r) && !darks.is_fresh(ladder[r], max_age))
-            .collect();
-        if !missing.is_empty() {
-            set_light(light, false).await?;
-            for &r in &missing {
-                let shots = Instant::now();
-                darks.measure(camera, ladder[r], policy.dark_frames).await?;
-                overhead.add(shots.elapsed(), ladder[r], policy.dark_frames.max(1));
-                dark_frames += policy.dark_frames;
-                darks_measured.insert(r);
-            }
-            set_light(light, true).await?;
-        }
-        rejudge(&mut search, &frames, darks, &ladder, &th, &info);
-        if search.next_rung().is_none() {
+        b.take_darks(camera, light, darks).await?;
+        b.rejudge(darks);
+        if b.search.next_rung().is_none() {
             break;
         }
     }
+    b.merge(darks)
+}
 
-    let mut exposed = Vec::with_capacity(frames.len());
-    for (&r, frame) in &frames {
-        // Every rung used has a dark now: measured above, or fresh in the cache.
-        let dark = darks.get(ladder[r]).ok_or(MeasureError::NoFrames)?;
-        exposed.push(Exposed { exposure_us: ladder[r], frame, dark });
+/// A pose's measurement so far, as [`measure_pose_overlapped`] leaves it.
+pub enum Stage {
+    /// Complete: nothing of it is left to do.
+    Done(PoseMeasurement),
+    /// The last frame's shutter has closed: the rig may move now, while
+    /// [`Unfinished::finish`] reads it out.
+    Reading(Unfinished),
+}
+
+/// A bracket whose last frame is exposed and still reading out (readout under motion).
+pub struct Unfinished {
+    bracket: Bracket,
+    rung: usize,
+    exposing: Exposing,
+    /// Rig time the frame took until its shutter closed.
+    exposed_in: Duration,
+}
+
+/// As [`measure_pose_from`], but the frame the bracket is predicted to end with
+/// ([`completes`]) is only exposed: this returns as soon as its shutter has closed, so the
+/// next move can start while [`Unfinished::finish`] reads it out, takes any dark frames the
+/// bracket lacks (with the light off, so while the rig moves anyway) and merges. A frame whose
+/// outcome cannot be predicted is read out here, as [`measure_pose_from`] does.
+pub async fn measure_pose_overlapped<L: Light>(
+    camera: &mut Camera,
+    light: &mut L,
+    policy: &BracketPolicy,
+    darks: &mut DarkCache,
+    start_us: u32,
+) -> Result<Stage, MeasureError> {
+    let mut b = Bracket::new(camera, policy, start_us)?;
+    set_light(light, true).await?;
+    loop {
+        while let Some(rung) = b.search.next_rung() {
+            if b.completes(rung) {
+                let shot = Instant::now();
+                let exposing = camera.expose(b.ladder[rung]).await?;
+                let exposed_in = shot.elapsed();
+                return Ok(Stage::Reading(Unfinished { bracket: b, rung, exposing, exposed_in }));
+            }
+            b.capture(camera, darks, rung).await?;
+        }
+        b.take_darks(camera, light, darks).await?;
+        b.rejudge(darks);
+        if b.search.next_rung().is_none() {
+            break;
+        }
     }
-    let merged = merge(&exposed, &th)?;
-    let exposures_us: Vec<u32> = exposed.iter().map(|e| e.exposure_us).collect();
-    Ok(PoseMeasurement {
-        signal_rate: merged.signal_rate,
-        std: merged.std,
-        flags: merged.flags,
-        frames: exposures_us.len(),
-        frame_states: exposures_us.iter().copied().zip(merged.states.iter().copied()).collect(),
-        exposures_us,
-        dark_frames,
-        valid_frames: merged.valid_frames,
-        patch_spread: merged.patch_spread,
-        frame_overhead_s: overhead.per_frame_s(),
-        rig_time: began.elapsed(),
-        budget_inputs: merged.inputs,
-    })
+    Ok(Stage::Done(b.merge(darks)?))
+}
+
+impl Unfinished {
+    /// Reads the last frame out, takes the dark frames the bracket lacks (light off, then on
+    /// again), re-judges and merges: the measurement, or `None` when the bracket turned out to
+    /// want more frames than predicted — then the pose must be measured again where it is
+    /// (the frames are dropped: the rig has moved since).
+    pub async fn finish<L: Light>(
+        self,
+        camera: &mut Camera,
+        light: &mut L,
+        darks: &mut DarkCache,
+    ) -> Result<Option<PoseMeasurement>, MeasureError> {
+        let Unfinished { bracket: mut b, rung, exposing, exposed_in } = self;
+        let shot = Instant::now();
+        let frame = camera.read(exposing).await?;
+        b.record(frame, darks, rung, exposed_in + shot.elapsed())?;
+        if b.search.next_rung().is_some() {
+            return Ok(None);
+        }
+        b.take_darks(camera, light, darks).await?;
+        b.rejudge(darks);
+        if b.search.next_rung().is_some() {
+            return Ok(None);
+        }
+        b.merge(darks).map(Some)
+    }
+}
+
+/// The exposure of a speculated frame must leave this much more headroom (or floor margin)
+/// than the ladder step needs, for the frame to be predicted valid: the brightest pixel's and
+/// the mean's noise stay well inside it (for the default sensor ~1 % at the top of the range).
+pub const PREDICTION_MARGIN: f64 = 1.1;
+
+/// One pose's bracket in progress: the search, the frames taken, the darks measured for it.
+struct Bracket {
+    began: Instant,
+    info: CameraInfo,
+    th: MergeSettings,
+    ladder: Vec<u32>,
+    search: BracketSearch,
+    judged: BTreeMap<usize, Judgement>,
+    max_age: Option<Duration>,
+    dark_frames_per_rung: usize,
+    frames: BTreeMap<usize, Frame>,
+    darks_measured: BTreeSet<usize>,
+    dark_frames: usize,
+    overhead: Overhead,
+}
+
+impl Bracket {
+    fn new(camera: &Camera, policy: &BracketPolicy, start_us: u32) -> Result<Self, MeasureError> {
+        policy.validate()?;
+        let info = camera.info();
+        let th = policy.merge_settings(info.max_dn);
+        let ladder = policy.ladder();
+        let start = BracketPolicy::rung_near(&ladder, start_us);
+        let search =
+            BracketSearch::new(ladder.clone(), start, policy.min_valid_frames, policy.max_frames);
+        Ok(Bracket {
+            began: Instant::now(),
+            info,
+            th,
+            ladder,
+            search,
+            judged: BTreeMap::new(),
+            max_age: policy.dark_max_age_s.map(Duration::from_secs_f64),
+            dark_frames_per_rung: policy.dark_frames,
+            frames: BTreeMap::new(),
+            darks_measured: BTreeSet::new(),
+            dark_frames: 0,
+            overhead: Overhead::default(),
+        })
+    }
+
+    /// Captures and records the frame at `rung`.
+    async fn capture(
+        &mut self,
+        camera: &mut Camera,
+        darks: &DarkCache,
+        rung: usize,
+    ) -> Result<(), MeasureError> {
+        let shot = Instant::now();
+        let frame = camera.capture(self.ladder[rung]).await?;
+        self.record(frame, darks, rung, shot.elapsed())
+    }
+
+    /// Judges `frame` (taken at `rung` in `took`) against the best dark known so far and
+    /// records it.
+    fn record(
+        &mut self,
+        frame: Frame,
+        darks: &DarkCache,
+        rung: usize,
+        took: Duration,
+    ) -> Result<(), MeasureError> {
+        self.overhead.add(took, self.ladder[rung], 1);
+        if let Some(first) = self.frames.values().next() {
+            if first.dimensions() != frame.dimensions() {
+                return Err(MeasureError::FrameSize {
+                    expected: first.dimensions(),
+                    found: frame.dimensions(),
+                });
+            }
+        }
+        let dark =
+            darks.estimate(self.ladder[rung], self.info.dark_hint_dn, self.info.read_noise_dn);
+        let j = judge(&frame, &dark, &self.th);
+        self.search.record(rung, j);
+        self.judged.insert(rung, j);
+        self.frames.insert(rung, frame);
+        Ok(())
+    }
+
+    /// Whether the frame at `rung` (the search's next) is predicted to complete the bracket:
+    /// every channel short of valid frames needs just one more, and the neighbouring frame
+    /// the search extends from predicts it valid with [`PREDICTION_MARGIN`] to spare — going
+    /// up, the brightest pixel stays below saturation (headroom ≥ margin × step); going down,
+    /// the mean stays above the noise floor (floor margin ≥ margin × step). The sensor is
+    /// linear, so these scale with the exposure.
+    fn completes(&self, rung: usize) -> bool {
+        let (Some((&lo, lo_j)), Some((&hi, hi_j))) =
+            (self.judged.first_key_value(), self.judged.last_key_value())
+        else {
+            return false;
+        };
+        let min_valid = self.th.min_valid_frames;
+        let counts = self.search.valid_counts();
+        let step =
+            |a: usize, b: usize| f64::from(self.ladder[a]) / f64::from(self.ladder[b].max(1));
+        (0..3).filter(|&c| counts[c] < min_valid).all(|c| {
+            let predicted_valid = if rung == hi + 1 {
+                hi_j.states[c] == FrameState::Valid
+                    && hi_j.headroom[c] >= PREDICTION_MARGIN * step(rung, hi)
+            } else if rung + 1 == lo {
+                lo_j.states[c] == FrameState::Valid
+                    && lo_j.floor_margin[c] >= PREDICTION_MARGIN * step(lo, rung)
+            } else {
+                false
+            };
+            predicted_valid && counts[c] + 1 >= min_valid
+        })
+    }
+
+    /// Dark frames, with the light off, for every rung used that has no fresh cached dark.
+    async fn take_darks<L: Light>(
+        &mut self,
+        camera: &mut Camera,
+        light: &mut L,
+        darks: &mut DarkCache,
+    ) -> Result<(), MeasureError> {
+        let missing: Vec<usize> = self
+            .frames
+            .keys()
+            .copied()
+            .filter(|&r| {
+                !self.darks_measured.contains(&r) && !darks.is_fresh(self.ladder[r], self.max_age)
+            })
+            .collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        set_light(light, false).await?;
+        for &r in &missing {
+            let shots = Instant::now();
+            let n = self.dark_frames_per_rung;
+            darks.measure(camera, self.ladder[r], n).await?;
+            self.overhead.add(shots.elapsed(), self.ladder[r], n.max(1));
+            self.dark_frames += n;
+            self.darks_measured.insert(r);
+        }
+        set_light(light, true).await
+    }
+
+    fn rejudge(&mut self, darks: &DarkCache) {
+        rejudge(&mut self.search, &self.frames, darks, &self.ladder, &self.th, &self.info);
+    }
+
+    fn merge(self, darks: &DarkCache) -> Result<PoseMeasurement, MeasureError> {
+        let ladder = &self.ladder;
+        let mut exposed = Vec::with_capacity(self.frames.len());
+        for (&r, frame) in &self.frames {
+            // Every rung used has a dark now: measured above, or fresh in the cache.
+            let dark = darks.get(ladder[r]).ok_or(MeasureError::NoFrames)?;
+            exposed.push(Exposed { exposure_us: ladder[r], frame, dark });
+        }
+        let merged = merge(&exposed, &self.th)?;
+        let exposures_us: Vec<u32> = exposed.iter().map(|e| e.exposure_us).collect();
+        Ok(PoseMeasurement {
+            signal_rate: merged.signal_rate,
+            std: merged.std,
+            flags: merged.flags,
+            frames: exposures_us.len(),
+            frame_states: exposures_us.iter().copied().zip(merged.states.iter().copied()).collect(),
+            exposures_us,
+            dark_frames: self.dark_frames,
+            valid_frames: merged.valid_frames,
+            patch_spread: merged.patch_spread,
+            frame_overhead_s: self.overhead.per_frame_s(),
+            rig_time: self.began.elapsed(),
+            budget_inputs: merged.inputs,
+        })
+    }
 }
 
 /// Judges every frame again with the best darks known (measured ones by now), then the

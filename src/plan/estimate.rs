@@ -98,6 +98,10 @@ pub struct Estimate {
     /// Switching the light off for dark frames and waiting for it to warm up again.
     #[serde(default)]
     pub light_s: f64,
+    /// Readout, darks and light switching hidden under the next move (readout under
+    /// motion); subtracted from the total.
+    #[serde(default)]
+    pub overlap_s: f64,
     /// Bus time of the moves beside the motion.
     pub bus_s: f64,
     /// The white-reference step: its move and its brackets (with their darks and light).
@@ -132,6 +136,9 @@ pub struct Measuring {
     pub dark_frames: usize,
     pub dark_s: f64,
     pub light_s: f64,
+    /// Readout, darks and light switching done while the rig moves to the next pose
+    /// (readout under motion: the engine's `measure_pose_overlapped`), so not rig time.
+    pub overlap_s: f64,
     darked: BTreeSet<u32>,
     light_on: bool,
 }
@@ -169,9 +176,36 @@ impl Measuring {
         }
     }
 
+    /// Adds one bracket as the capture loop takes it: as [`Measuring::bracket`], but what
+    /// follows the last frame's shutter — its readout, and the dark frames of exposures not
+    /// yet darked with the light off and on again — runs while the rig makes the next move,
+    /// whose first leg travels `next_travel_s` (0: no next move): that much of it is hidden.
+    pub fn bracket_overlapped(
+        &mut self,
+        exposures_us: &[u32],
+        m: &ExposureModel,
+        bus: &BusModel,
+        next_travel_s: f64,
+    ) {
+        let (dark_before, light_before) = (self.dark_s, self.light_s);
+        let switched_on = !self.light_on;
+        self.bracket(exposures_us, 1.0, m, bus);
+        if exposures_us.is_empty() {
+            return;
+        }
+        let mut after_shutter = m.frame_overhead_s + (self.dark_s - dark_before);
+        if self.light_s > light_before {
+            // The off/on pair for the darks (not the first switch-on of the run).
+            let first_on =
+                if switched_on { bus.light_on_s(m.light_warm_up_s, m.ready_poll_s) } else { 0.0 };
+            after_shutter += self.light_s - light_before - first_on;
+        }
+        self.overlap_s += after_shutter.min(next_travel_s.max(0.0));
+    }
+
     /// Rig seconds so far.
     pub fn total_s(&self) -> f64 {
-        self.exposure_s + self.readout_s + self.dark_s + self.light_s
+        self.exposure_s + self.readout_s + self.dark_s + self.light_s - self.overlap_s
     }
 }
 
@@ -208,6 +242,7 @@ impl Estimate {
         let camera_overhead_s = measuring.readout_s - calibration.readout_s;
         let dark_s = measuring.dark_s - calibration.dark_s;
         let light_s = measuring.light_s - calibration.light_s;
+        let overlap_s = measuring.overlap_s - calibration.overlap_s;
         let bring_up_s = bus_model.bring_up_s();
         let lower_bound_s = pose_moves.travel_s + pose_moves.settle_s + exposure_s;
         Estimate {
@@ -221,6 +256,7 @@ impl Estimate {
             dark_frames: measuring.dark_frames - calibration.dark_frames,
             dark_s,
             light_s,
+            overlap_s,
             bus_s,
             calibration_s,
             bring_up_s,
@@ -230,7 +266,8 @@ impl Estimate {
                 + light_s
                 + bus_s
                 + calibration_s
-                + bring_up_s,
+                + bring_up_s
+                - overlap_s,
             lower_bound_s,
             exposure_model,
             bus_model: bus_model.clone(),
@@ -292,11 +329,11 @@ impl Planner {
     ) -> Result<Estimate, PlanError> {
         let moves =
             |t: &Travel| Moves { moves: t.moves, travel_s: t.travel_s, settle_s: t.settle_s };
-        let (cal_moves, t) = match calibration {
-            Some(_) => (Moves::default(), self.travel(visits, start_ticks)?),
+        let (cal_moves, t, pose_start) = match calibration {
+            Some(_) => (Moves::default(), self.travel(visits, start_ticks)?, start_ticks.to_vec()),
             None => {
                 let cal = self.travel(&[WHITE_POSE], start_ticks)?;
-                (moves(&cal), self.travel(visits, &cal.end_ticks)?)
+                (moves(&cal), self.travel(visits, &cal.end_ticks)?, cal.end_ticks)
             }
         };
         let mut model = self.exposure.clone();
@@ -318,12 +355,20 @@ impl Planner {
                 model.dark_frames_per_exposure = f.policy.dark_frames;
                 // A stretch of brackets as the engine takes them: each starts where the one
                 // before suggests, the stretch itself afresh (engine::calibrate, engine::run).
-                let walk = |m: &mut Measuring, brdf: &dyn gonio_brdf::Brdf, stretch: &[Pose]| {
+                // The poses' brackets overlap the next move (`next_travel`, empty for the
+                // white reference's, which the engine measures in full).
+                let walk = |m: &mut Measuring,
+                            brdf: &dyn gonio_brdf::Brdf,
+                            stretch: &[Pose],
+                            next_travel: &[f64]| {
                     let mut start = f.policy.initial_exposure_us;
-                    for pose in stretch {
+                    for (k, pose) in stretch.iter().enumerate() {
                         let b = f.bracket(brdf, pose, start);
                         let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
-                        m.bracket(&exposures, 1.0, &model, &self.bus);
+                        match next_travel.get(k) {
+                            Some(&t) => m.bracket_overlapped(&exposures, &model, &self.bus, t),
+                            None => m.bracket(&exposures, 1.0, &model, &self.bus),
+                        }
                         start = crate::measure::next_start_us(&b).unwrap_or(start);
                     }
                 };
@@ -334,10 +379,11 @@ impl Planner {
                             message: e.to_string(),
                         }
                     })?;
-                    walk(&mut m, &white, &[WHITE_POSE; WHITE_REPEATS]);
+                    walk(&mut m, &white, &[WHITE_POSE; WHITE_REPEATS], &[]);
                 }
                 let calibration_m = m.clone();
-                walk(&mut m, &f.material, visits);
+                let next_travel = self.next_travel_s(visits, &pose_start)?;
+                walk(&mut m, &f.material, visits, &next_travel);
                 let frames = m.frames - calibration_m.frames;
                 model.frames_per_pose =
                     if visits.is_empty() { 0.0 } else { frames / visits.len() as f64 };
@@ -402,6 +448,35 @@ impl Planner {
             &self.bus,
             basis,
         ))
+    }
+}
+
+impl Planner {
+    /// Per visit, the travel of the first leg of the move that follows it (the last visit's
+    /// is 0: no move follows): what the engine's overlapped readout can hide under.
+    fn next_travel_s(&self, visits: &[Pose], start_ticks: &[i32]) -> Result<Vec<f64>, PlanError> {
+        let mut cur = start_ticks.to_vec();
+        let mut into = Vec::with_capacity(visits.len());
+        for (index, pose) in visits.iter().enumerate() {
+            let unreachable = |reason| PlanError::Unreachable { index, pose: *pose, reason };
+            let next = self.kinematics.to_ticks(pose, &cur).map_err(unreachable)?;
+            let route = self.kinematics.route(&self.motion, &cur, &next).map_err(unreachable)?;
+            let first = route
+                .legs
+                .first()
+                .map_or(0.0, |leg| self.motion.move_time(&cur, leg).travel.as_secs_f64());
+            into.push(first);
+            cur = next;
+        }
+        // The move into visit k + 1 follows visit k. Only the simulator's camera says when its
+        // shutter closes; a `command` camera's frame is done when its program exits
+        // (`Camera::expose`), so nothing overlaps there.
+        if into.is_empty() || self.config.camera.backend != crate::config::CameraBackend::Sim {
+            return Ok(vec![0.0; visits.len()]);
+        }
+        into.remove(0);
+        into.push(0.0);
+        Ok(into)
     }
 }
 

@@ -21,7 +21,7 @@ use crate::kinematics::{Kinematics, Unreachable};
 use crate::motion::MotionModel;
 
 pub use light::RigLight;
-pub use mover::Settled;
+pub use mover::{Moving, Settled};
 pub use stop::{AxisStop, StopReport};
 
 /// What went wrong with the rig.
@@ -162,7 +162,7 @@ impl Rig {
     ) -> Result<Rig, RigError> {
         let bus = BusClient::new(sim.connect(), bus_timing(config));
         let camera = match config.camera.backend {
-            CameraBackend::Sim => Camera::sim(sim.camera()),
+            CameraBackend::Sim => Camera::sim_clocked(sim.camera(), sim.clock()),
             CameraBackend::Command => command_camera(config)?,
         };
         Ok(Self::assemble(config, bus, camera, Some(sim), time_scale))

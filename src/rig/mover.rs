@@ -39,6 +39,34 @@ pub struct Settled {
     pub polls: u32,
 }
 
+/// A move under way ([`Rig::start_move`]): its first leg's Goal Position is sent; the rig may
+/// do other work (read a frame out, take dark frames) until [`Rig::finish_move`].
+#[derive(Debug)]
+pub struct Moving {
+    /// The leg in flight.
+    leg: Leg,
+    /// Legs still to go after it.
+    rest: std::vec::IntoIter<Vec<i32>>,
+}
+
+/// One leg sent: its targets and timing.
+#[derive(Debug)]
+struct Leg {
+    targets: Vec<i32>,
+    mv: crate::motion::MoveTime,
+    /// Rig time the Sync Write went out.
+    start: f64,
+    /// Rig time the travel is predicted to end (the Sync Write on the wire + the travel).
+    travel_end: f64,
+}
+
+impl Moving {
+    /// Rig time the first leg's travel is predicted to end.
+    pub fn travel_end_s(&self) -> f64 {
+        self.leg.travel_end
+    }
+}
+
 impl Rig {
     /// Moves to `pose` and waits until every axis is still at its goal; returns the actual
     /// pose. Unreachable poses are refused before anything is sent. While waiting, `control`
@@ -51,6 +79,22 @@ impl Rig {
         pose: &Pose,
         control: Option<&watch::Receiver<Command>>,
     ) -> Result<Settled, RigError> {
+        match self.start_move(pose).await? {
+            Some(moving) => self.finish_move(moving, control).await,
+            None => Ok(Settled {
+                actual: self.kin.to_pose(&self.ticks),
+                ticks: self.ticks.clone(),
+                estimate_s: 0.0,
+                polls: 0,
+            }),
+        }
+    }
+
+    /// Starts the move to `pose` as [`Rig::move_to`] does — every check first, then the first
+    /// leg's Sync Write — and returns at once (`None`: no leg, nothing to do). The caller
+    /// must end it with [`Rig::finish_move`] (or stop the rig); whatever it does meanwhile
+    /// must not need the rig still.
+    pub async fn start_move(&mut self, pose: &Pose) -> Result<Option<Moving>, RigError> {
         let targets = self.kin.to_ticks(pose, &self.ticks)?;
         let route = self.kin.route(&self.motion, &self.ticks, &targets)?;
         if route.legs.len() > 1 {
@@ -60,32 +104,36 @@ impl Rig {
                 "the direct move passes too close to the light: moving in legs"
             );
         }
-        let (mut polls, mut estimate_s) = (0, 0.0);
-        let mut settled = None;
-        for leg in &route.legs {
-            let s = self.move_leg(leg.clone(), control).await?;
-            polls += s.polls;
-            estimate_s += s.estimate_s;
-            settled = Some(s);
-        }
-        Ok(match settled {
-            Some(s) => Settled { polls, estimate_s, ..s },
-            None => Settled {
-                actual: self.kin.to_pose(&self.ticks),
-                ticks: self.ticks.clone(),
-                estimate_s: 0.0,
-                polls: 0,
-            },
-        })
+        let mut legs = route.legs.into_iter();
+        let Some(first) = legs.next() else {
+            return Ok(None);
+        };
+        let leg = self.send_leg(first).await?;
+        Ok(Some(Moving { leg, rest: legs }))
     }
 
-    /// One simultaneous move of every axis to `targets` (already checked): one Sync Write,
-    /// sleep through the predicted travel, poll until still, settle.
-    async fn move_leg(
+    /// Ends a move [`Rig::start_move`] began: waits through the first leg's travel (unless it
+    /// is over), polls until still, settles; then the remaining legs, each in full. `control`
+    /// as in [`Rig::move_to`].
+    pub async fn finish_move(
         &mut self,
-        targets: Vec<i32>,
+        moving: Moving,
         control: Option<&watch::Receiver<Command>>,
     ) -> Result<Settled, RigError> {
+        let Moving { leg, rest } = moving;
+        let mut settled = self.settle_leg(leg, control).await?;
+        let (mut polls, mut estimate_s) = (settled.polls, settled.estimate_s);
+        for targets in rest {
+            let leg = self.send_leg(targets).await?;
+            settled = self.settle_leg(leg, control).await?;
+            polls += settled.polls;
+            estimate_s += settled.estimate_s;
+        }
+        Ok(Settled { polls, estimate_s, ..settled })
+    }
+
+    /// One simultaneous move of every axis to `targets` (already checked): the Sync Write.
+    async fn send_leg(&mut self, targets: Vec<i32>) -> Result<Leg, RigError> {
         let mv = self.motion.move_time(&self.ticks, &targets);
         let entries: Vec<(u8, i32)> = (0..self.ids.len())
             .map(|i| (self.ids[i], self.rig_to_servo_ticks(i, targets[i])))
@@ -95,16 +143,29 @@ impl Rig {
             .await
             .map_err(|e| self.axis_error(e))?;
         self.goals = targets.clone();
-        let timeout = mv.total() * 2 + Duration::from_secs(2);
         let start = self.now_s();
         // The servos start once the Sync Write is on the wire; sleep through the travel the
         // model predicts from then, so that one poll usually finds the move over.
         let timing = self.bus.timing();
         let n = self.ids.len();
+        let on_wire =
+            timing.wire_time(SYNC_WRITE_BYTES + SYNC_WRITE_PER_AXIS * n) + timing.adapter_latency;
+        let travel_end = start + on_wire.as_secs_f64() + mv.travel.as_secs_f64();
+        Ok(Leg { targets, mv, start, travel_end })
+    }
+
+    /// The rest of a leg: sleep through the predicted travel, poll until still, settle.
+    async fn settle_leg(
+        &mut self,
+        leg: Leg,
+        control: Option<&watch::Receiver<Command>>,
+    ) -> Result<Settled, RigError> {
+        let Leg { targets, mv, start, travel_end } = leg;
+        let timeout = mv.total() * 2 + Duration::from_secs(2);
+        let timing = self.bus.timing();
+        let n = self.ids.len();
         let arrive =
             |bytes: usize| (timing.wire_time(bytes) + timing.adapter_latency).as_secs_f64();
-        let travel_end =
-            start + arrive(SYNC_WRITE_BYTES + SYNC_WRITE_PER_AXIS * n) + mv.travel.as_secs_f64();
         self.sleep_until(travel_end, control).await?;
         let ids = self.ids.clone();
         let mut polls = 0;
