@@ -83,13 +83,15 @@ fn study(config: &RigConfig) {
         "plan estimate (all of a fresh run)",
         est.total_s,
         format!(
-            "+ readout {:.1}, darks {:.1}, light {:.1}, bus {:.1}, white {:.1}, bring-up {:.2}",
+            "+ readout {:.1}, darks {:.1}, light {:.1}, bus {:.1}, white {:.1}, bring-up {:.2}, \
+             − {:.1} under the next move",
             est.camera_overhead_s,
             est.dark_s,
             est.light_s,
             est.bus_s,
             est.calibration_s,
-            est.bring_up_s
+            est.bring_up_s,
+            est.overlap_s
         ),
     );
     row(
@@ -123,7 +125,11 @@ fn study(config: &RigConfig) {
             s.dark_frames
         ),
     );
-    row("    readout, light, bus", s.measure_s - s.exposure_s, String::new());
+    row(
+        "    readout, light, bus (beside the moves)",
+        s.measure_s - s.exposure_s,
+        "the last frame of a pose reads out during the next move".into(),
+    );
     row(
         "bound with the actual exposures",
         actual_bound,

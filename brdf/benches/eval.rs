@@ -1,9 +1,12 @@
 //! Cook–Torrance evaluations per second (DESIGN.md §8): one pair at a time, and a batch of
-//! 1M direction pairs (on one thread, and on every core). The batch is written to $GONIO_BENCH_DIR (default: the temp dir) as
-//! raw little-endian f64 (`wi.f64`, `wo.f64`: N×3; `f.f64`: N×3 values) so that
-//! `benches/numpy_ct.py` times numpy on the same pairs and checks it computes the same f.
-//! Group `patch_order`: the cost of one measured value of the patch forward model at each
-//! order, and of choosing the order on a flat and on a sharp pose (`-- patch_order`).
+//! 1M direction pairs (on one thread, and on every core). The batch is written to
+//! $GONIO_BENCH_DIR (default: the temp dir) as raw little-endian f64 (`wi.f64`, `wo.f64`:
+//! N×3; `f.f64`: N×3 values) so that `benches/numpy_ct.py` times numpy on the same pairs and
+//! checks it computes the same f. The one-thread batch's CPU time is printed too (mean of 30:
+//! on a loaded machine the wall clock counts other processes' time; numpy_ct.py prints its
+//! CPU time likewise). Group `patch_order`: the cost of one measured value of the patch
+//! forward model at each order, and of choosing the order on a flat and on a sharp pose
+//! (`-- patch_order`).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::DVec3;
@@ -67,6 +70,7 @@ fn bench(c: &mut Criterion) {
             m.eval(black_box(wi[k]), black_box(wo[k]))
         })
     });
+    cpu_time_of_batch(&m, &wi, &wo, &mut out);
     g.throughput(Throughput::Elements(N as u64));
     g.sample_size(20);
     // The output buffer is reused (written, never allocated, inside the timed loop).
@@ -89,6 +93,32 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
+}
+
+/// This thread's time on a CPU so far (Linux `/proc/thread-self/schedstat`, ns): unlike the
+/// wall clock it does not count the time other processes had the core, so a loaded machine
+/// still gives the kernel's own cost (compare with numpy_ct.py's CPU time).
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// The one-thread batch's CPU time per call: the mean of 30 calls (the kernel's counter is
+/// brought up to date at context switches and ticks, so one call's reading is not exact; 30
+/// calls' total is, to a tick).
+fn cpu_time_of_batch(m: &Material, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
+    const CALLS: u32 = 30;
+    let Some(t0) = thread_cpu_ns() else {
+        eprintln!("batch_1M CPU time: /proc/thread-self/schedstat unavailable");
+        return;
+    };
+    for _ in 0..CALLS {
+        m.eval_batch(black_box(wi), black_box(wo), black_box(&mut *out));
+    }
+    if let Some(t1) = thread_cpu_ns() {
+        let per = t1.saturating_sub(t0) as f64 / f64::from(CALLS);
+        eprintln!("batch_1M CPU time, mean of {CALLS}: {:.1} ms", per * 1e-6);
+    }
 }
 
 fn patch_orders(c: &mut Criterion) {

@@ -100,14 +100,15 @@ fn select(cond: bool, a: f64, b: f64) -> f64 {
 #[inline(always)]
 fn chunk<const SCHLICK: bool, const FW: bool, const FMA: bool>(
     k: &Consts,
-    wi: &[DVec3],
-    wo: &[DVec3],
-    out: &mut [[f64; 3]],
+    wi: &[DVec3; CHUNK],
+    wo: &[DVec3; CHUNK],
+    out: &mut [[f64; 3]; CHUNK],
 ) {
-    let n = wi.len().min(wo.len()).min(out.len()).min(CHUNK);
     let z = [0.0f64; CHUNK];
     let (mut t2, mut sz2, mut l2, mut ci, mut co, mut sz) = (z, z, z, z, z, z);
-    for j in 0..n {
+    // Whole chunks only (the caller pads the last): every pass has a fixed trip count, so the
+    // interleaved loads and stores of the xyz and RGB triples vectorize too.
+    for j in 0..CHUNK {
         let (p, q) = (wi[j], wo[j]);
         let (sx, sy) = (p.x + q.x, p.y + q.y);
         sz[j] = p.z + q.z;
@@ -175,7 +176,7 @@ fn chunk<const SCHLICK: bool, const FW: bool, const FMA: bool>(
         t2[j] = spec;
         sz2[j] = diff;
     }
-    for j in 0..n {
+    for j in 0..CHUNK {
         let (spec, diff) = (t2[j], sz2[j]);
         out[j] = [0, 1, 2].map(|ch| madd::<FMA>(k.kd[ch], diff, k.ks[ch] * spec));
     }
@@ -189,11 +190,24 @@ fn all_chunks<const SCHLICK: bool, const FW: bool, const FMA: bool>(
     out: &mut [[f64; 3]],
 ) {
     let n = wi.len().min(wo.len()).min(out.len());
-    let mut start = 0;
-    while start < n {
-        let end = (start + CHUNK).min(n);
-        chunk::<SCHLICK, FW, FMA>(k, &wi[start..end], &wo[start..end], &mut out[start..end]);
-        start = end;
+    let (wi, wo, out) = (&wi[..n], &wo[..n], &mut out[..n]);
+    let mut o = out.chunks_exact_mut(CHUNK);
+    let mut a = wi.chunks_exact(CHUNK);
+    let mut b = wo.chunks_exact(CHUNK);
+    for ((o, a), b) in (&mut o).zip(&mut a).zip(&mut b) {
+        if let (Ok(o), Ok(a), Ok(b)) = (o.try_into(), a.try_into(), b.try_into()) {
+            chunk::<SCHLICK, FW, FMA>(k, a, b, o);
+        }
+    }
+    // The tail, padded with normal-incidence pairs (computed, then dropped).
+    let (o, a, b) = (o.into_remainder(), a.remainder(), b.remainder());
+    if !o.is_empty() {
+        let (mut pa, mut pb) = ([DVec3::Z; CHUNK], [DVec3::Z; CHUNK]);
+        pa[..a.len()].copy_from_slice(a);
+        pb[..b.len()].copy_from_slice(b);
+        let mut po = [[0.0; 3]; CHUNK];
+        chunk::<SCHLICK, FW, FMA>(k, &pa, &pb, &mut po);
+        o.copy_from_slice(&po[..o.len()]);
     }
 }
 

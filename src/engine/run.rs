@@ -402,7 +402,6 @@ fn commit(
         budget,
     };
     s.store.commit_sample(&sample)?;
-    s.sentinels.note_pose();
     let pose_bus = delta(s.rig.bus().counters(), c.bus_before);
     note_bus_trouble(s, index, pose_bus);
     if sample_flags != 0 {

@@ -146,6 +146,43 @@ impl Unfinished {
 /// the mean's noise stay well inside it (for the default sensor ~1 % at the top of the range).
 pub const PREDICTION_MARGIN: f64 = 1.1;
 
+/// Whether the frame at `rung` (the search's next, `judged` the frames so far by rung,
+/// `counts` their valid frames per channel) is predicted to complete the bracket: every
+/// channel short of `min_valid` valid frames needs just one more, and the neighbouring frame
+/// the search extends from predicts it valid with [`PREDICTION_MARGIN`] to spare — going up,
+/// the brightest pixel stays below saturation (headroom ≥ margin × step); going down, the
+/// mean stays above the noise floor (floor margin ≥ margin × step). The sensor is linear, so
+/// these scale with the exposure. The engine's and the plan forecast's one rule.
+pub fn completes(
+    judged: &BTreeMap<usize, Judgement>,
+    counts: [usize; 3],
+    min_valid: usize,
+    ladder: &[u32],
+    rung: usize,
+) -> bool {
+    let (Some((&lo, lo_j)), Some((&hi, hi_j))) =
+        (judged.first_key_value(), judged.last_key_value())
+    else {
+        return false;
+    };
+    if rung >= ladder.len() {
+        return false;
+    }
+    let step = |a: usize, b: usize| f64::from(ladder[a]) / f64::from(ladder[b].max(1));
+    (0..3).filter(|&c| counts[c] < min_valid).all(|c| {
+        let predicted_valid = if rung == hi + 1 {
+            hi_j.states[c] == FrameState::Valid
+                && hi_j.headroom[c] >= PREDICTION_MARGIN * step(rung, hi)
+        } else if rung + 1 == lo {
+            lo_j.states[c] == FrameState::Valid
+                && lo_j.floor_margin[c] >= PREDICTION_MARGIN * step(lo, rung)
+        } else {
+            false
+        };
+        predicted_valid && counts[c] + 1 >= min_valid
+    })
+}
+
 /// One pose's bracket in progress: the search, the frames taken, the darks measured for it.
 struct Bracket {
     began: Instant,
@@ -226,34 +263,15 @@ impl Bracket {
         Ok(())
     }
 
-    /// Whether the frame at `rung` (the search's next) is predicted to complete the bracket:
-    /// every channel short of valid frames needs just one more, and the neighbouring frame
-    /// the search extends from predicts it valid with [`PREDICTION_MARGIN`] to spare — going
-    /// up, the brightest pixel stays below saturation (headroom ≥ margin × step); going down,
-    /// the mean stays above the noise floor (floor margin ≥ margin × step). The sensor is
-    /// linear, so these scale with the exposure.
+    /// Whether the frame at `rung` is predicted to complete the bracket ([`completes`]).
     fn completes(&self, rung: usize) -> bool {
-        let (Some((&lo, lo_j)), Some((&hi, hi_j))) =
-            (self.judged.first_key_value(), self.judged.last_key_value())
-        else {
-            return false;
-        };
-        let min_valid = self.th.min_valid_frames;
-        let counts = self.search.valid_counts();
-        let step =
-            |a: usize, b: usize| f64::from(self.ladder[a]) / f64::from(self.ladder[b].max(1));
-        (0..3).filter(|&c| counts[c] < min_valid).all(|c| {
-            let predicted_valid = if rung == hi + 1 {
-                hi_j.states[c] == FrameState::Valid
-                    && hi_j.headroom[c] >= PREDICTION_MARGIN * step(rung, hi)
-            } else if rung + 1 == lo {
-                lo_j.states[c] == FrameState::Valid
-                    && lo_j.floor_margin[c] >= PREDICTION_MARGIN * step(lo, rung)
-            } else {
-                false
-            };
-            predicted_valid && counts[c] + 1 >= min_valid
-        })
+        completes(
+            &self.judged,
+            self.search.valid_counts(),
+            self.th.min_valid_frames,
+            &self.ladder,
+            rung,
+        )
     }
 
     /// Dark frames, with the light off, for every rung used that has no fresh cached dark.

@@ -25,7 +25,8 @@ pub use budget::{AngleModel, Budget, BudgetInputs};
 pub use calibration::{describe_flags, Calibration, CalibrationError};
 pub use dark::{DarkCache, DarkFrame};
 pub use driver::{
-    calibrate, measure_pose, measure_pose_from, measure_pose_overlapped, Stage, Unfinished,
+    calibrate, completes, measure_pose, measure_pose_from, measure_pose_overlapped, Stage,
+    Unfinished,
 };
 pub use hdr::{FrameState, HdrMerge, Judgement, MergeSettings};
 pub use patch::PatchEstimate;

@@ -363,11 +363,13 @@ impl Planner {
                             next_travel: &[f64]| {
                     let mut start = f.policy.initial_exposure_us;
                     for (k, pose) in stretch.iter().enumerate() {
-                        let b = f.bracket(brdf, pose, start);
+                        let (b, predicted) = f.bracket_overlap(brdf, pose, start);
                         let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
                         match next_travel.get(k) {
-                            Some(&t) => m.bracket_overlapped(&exposures, &model, &self.bus, t),
-                            None => m.bracket(&exposures, 1.0, &model, &self.bus),
+                            Some(&t) if predicted => {
+                                m.bracket_overlapped(&exposures, &model, &self.bus, t)
+                            }
+                            _ => m.bracket(&exposures, 1.0, &model, &self.bus),
                         }
                         start = crate::measure::next_start_us(&b).unwrap_or(start);
                     }

@@ -158,6 +158,12 @@ impl ExposureForecast {
     /// dark level and read noise; per channel the brightest pixel is raised by the expected
     /// maximum of the region of interest's noise (√(2 ln N) standard deviations of N pixels).
     pub fn bracket(&self, brdf: &dyn Brdf, pose: &Pose, start_us: u32) -> Bracket {
+        self.bracket_overlap(brdf, pose, start_us).0
+    }
+
+    /// As [`bracket`](Self::bracket), and whether the engine predicts its last frame
+    /// (`measure::completes`): then that frame reads out under the next move.
+    pub fn bracket_overlap(&self, brdf: &dyn Brdf, pose: &Pose, start_us: u32) -> (Bracket, bool) {
         let h = 0.5 * self.patch.size_m;
         let rates: Vec<[f64; 3]> = [-h, 0.0, h]
             .iter()
@@ -172,16 +178,26 @@ impl ExposureForecast {
         let read_noise = self.camera.read_noise_dn.unwrap_or(0.0);
         let full = f64::from(self.camera.max_dn);
         let mut states = Vec::new();
+        let mut judged = std::collections::BTreeMap::new();
+        let mut predicted = false;
         while let Some(rung) = search.next_rung() {
+            predicted = crate::measure::completes(
+                &judged,
+                search.valid_counts(),
+                p.min_valid_frames,
+                &self.ladder,
+                rung,
+            );
             let t_us = self.ladder[rung];
             let frame = self.frame(&rates, f64::from(t_us) * 1e-6, dark_dn, read_noise, full);
             let dark = DarkFrame::hint(t_us, [dark_dn; 3], [read_noise; 3]);
             let j = judge(&frame, &dark, &self.settings);
             search.record(rung, j);
+            judged.insert(rung, j);
             states.push((t_us, j.states));
         }
         states.sort_by_key(|&(t, _)| t);
-        states
+        (states, predicted)
     }
 
     /// The expected 3 × 3 frame of `rates` exposed for `t_s`, DN.

@@ -103,6 +103,9 @@ pub(super) async fn measure_index(
     )
     .await?;
     s.measure_s += s.rig.now_s() - t_measure;
+    // Counted now, not at its commit (which may come during the next move): the sentinel
+    // due before the next pose sees it.
+    s.sentinels.note_pose();
     match stage {
         Stage::Done(m) => {
             let c = Done { index, pose: *pose, settled, bus_before };
