@@ -158,11 +158,16 @@ pub fn fit_model_at(
             termination: termination.clone(),
             evaluations: rep.number_of_evaluations,
         });
-        if converged {
+        // Only an optimum that describes the data ends the search: where the model misfits
+        // (an isotropic lobe on a brushed metal) the χ² surface has several local optima and
+        // two starts agreeing on one says nothing of the others.
+        if converged && describes(chi2, 3 * obs.len(), m.n_params()) {
             agreed = optima
                 .iter()
                 .position(|(c, u)| same_optimum(m, (*c, u), (chi2, &done.u)))
                 .map(|a| (a, k));
+        }
+        if converged {
             optima.push((chi2, done.u.clone()));
         }
         if converged && best.as_ref().is_none_or(|b| chi2 < b.0) {
@@ -227,6 +232,13 @@ fn same_optimum(m: FitModel, a: (f64, &DVector<f64>), b: (f64, &DVector<f64>)) -
     let (pa, _) = model::physical(m, a.1.as_slice());
     let (pb, _) = model::physical(m, b.1.as_slice());
     pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() <= SAME_PARAM_REL * x.abs().max(1.0))
+}
+
+/// True when χ² of `residuals` residuals and `params` parameters is within the expected spread
+/// of a model that describes the data (χ²_red ≤ 1 + `MISFIT_SDS`·√(2/ν), as `report` judges).
+fn describes(chi2: f64, residuals: usize, params: usize) -> bool {
+    let dof = residuals.saturating_sub(params).max(1);
+    super::report::inflation(chi2 / dof as f64, dof).is_none()
 }
 
 /// χ² agreement of two starts' optima that counts as one optimum (the optimizer's own

@@ -63,7 +63,54 @@ impl Kinematics {
     /// Both ends must be reachable poses (they are judged exactly by `to_ticks`); the motion
     /// model is the controller's (`motion`), so the bound holds for axes that follow their
     /// profile.
+    ///
+    /// Where no route to `to` is clear, a route to the same pose with a turntable one turn
+    /// round (within its soft limits) is taken instead, the fastest of those that are clear:
+    /// a camera that would cross the light's plane on the short way comes round the other
+    /// side. The route ends at `legs.last()`, which callers take as the axes' new position.
     pub fn route(
+        &self,
+        motion: &MotionModel,
+        from: &[i32],
+        to: &[i32],
+    ) -> Result<Route, Unreachable> {
+        let err = match self.route_exact(motion, from, to) {
+            Ok(r) => return Ok(r),
+            Err(e) => e,
+        };
+        let mut best: Option<(f64, Route)> = None;
+        for alternative in self.turns_round(to) {
+            if let Ok(r) = self.route_exact(motion, from, &alternative) {
+                let t = r.move_time(motion, from).total().as_secs_f64();
+                if best.as_ref().is_none_or(|(b, _)| t < *b) {
+                    best = Some((t, r));
+                }
+            }
+        }
+        best.map(|(_, r)| r).ok_or(err)
+    }
+
+    /// `to` with one azimuth axis a whole turn round, each way, where its soft limits allow.
+    fn turns_round(&self, to: &[i32]) -> Vec<Vec<i32>> {
+        let mut out = Vec::new();
+        for (j, a) in self.axes.iter().enumerate() {
+            if !a.coordinate.is_azimuth() {
+                continue;
+            }
+            let angle = self.tick_to_angle(j, to[j]);
+            for turn in [360.0, -360.0] {
+                let t = angle + turn;
+                if t >= a.soft_min_deg - ANGLE_EPS_DEG && t <= a.soft_max_deg + ANGLE_EPS_DEG {
+                    let mut v = to.to_vec();
+                    v[j] = self.angle_to_tick(j, t.clamp(a.soft_min_deg, a.soft_max_deg));
+                    out.push(v);
+                }
+            }
+        }
+        out
+    }
+
+    fn route_exact(
         &self,
         motion: &MotionModel,
         from: &[i32],
@@ -338,6 +385,28 @@ mod tests {
             a = leg.clone();
         }
         closest
+    }
+
+    /// Found by `plan::optimized_order_is_never_longer`: from the light at the normal and the
+    /// camera at (43°, 90°) to the light at 29.5° and the camera at (21°, −19°), 11.6° apart.
+    /// Every way there on the short turn of the turntable passes the light closer than 10°
+    /// (the camera's meridian at −19° comes within 9.3° of it); round the other side it is clear.
+    #[test]
+    fn a_camera_that_would_cross_the_light_comes_round_the_other_side() {
+        let (k, m) = rig();
+        let home = k.home_ticks();
+        let a = k.to_ticks(&Pose::new(0.0, 0.0, 43.1387309915794, 90.47969935478221), &home);
+        let a = a.unwrap();
+        let b = Pose::new(29.518058396636313, 0.0, 21.121983365661187, 340.8993743788268);
+        let to = k.to_ticks(&b, &a).unwrap();
+        let route = k.route(&m, &a, &to).unwrap();
+        let sampled = sampled_closest(&k, &m, &a, &route);
+        assert!(sampled >= k.min_separation_deg() - PATH_TOLERANCE_DEG, "{route:?}: {sampled}°");
+        let end = route.legs.last().unwrap();
+        let reached = k.to_pose(end);
+        assert!(reached.wi().angle_between(b.wi()) < 1e-3, "{reached:?}");
+        assert!(reached.wo().angle_between(b.wo()) < 1e-3, "{reached:?}");
+        assert_ne!(end, &to, "the short way was blocked: the table goes a turn round");
     }
 
     #[test]

@@ -468,7 +468,7 @@ impl Planner {
                 .first()
                 .map_or(0.0, |leg| self.motion.move_time(&cur, leg).travel.as_secs_f64());
             into.push(first);
-            cur = next;
+            cur = route.legs.last().cloned().unwrap_or(next);
         }
         // The move into visit k + 1 follows visit k. Only the simulator's camera says when its
         // shutter closes; a `command` camera's frame is done when its program exits

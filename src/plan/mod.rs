@@ -410,7 +410,7 @@ impl Planner {
             }
             travel_s += m.travel.as_secs_f64();
             settle_s += m.settle.as_secs_f64();
-            cur = next;
+            cur = route.legs.last().cloned().unwrap_or(next);
         }
         Ok(Travel { moves, travel_s, settle_s, end_ticks: cur })
     }

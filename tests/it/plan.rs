@@ -35,13 +35,15 @@ fn moves_s(c: &RigConfig, poses: &[Pose], routed: bool) -> f64 {
     let mut total = 0.0;
     for p in poses {
         let next = k.to_ticks(p, &cur).expect("plan poses are reachable");
-        total += if routed {
+        if routed {
+            // A route may end with a turntable a turn round (`Kinematics::route`).
             let route = k.route(&m, &cur, &next).expect("plan moves have a clear way");
-            route.move_time(&m, &cur).total().as_secs_f64()
+            total += route.move_time(&m, &cur).total().as_secs_f64();
+            cur = route.legs.last().cloned().unwrap_or(next);
         } else {
-            m.move_time(&cur, &next).total().as_secs_f64()
-        };
-        cur = next;
+            total += m.move_time(&cur, &next).total().as_secs_f64();
+            cur = next;
+        }
     }
     total
 }
@@ -389,7 +391,8 @@ fn estimate_components_add_up() {
         + e.light_s
         + e.bus_s
         + e.calibration_s
-        + e.bring_up_s;
+        + e.bring_up_s
+        - e.overlap_s;
     assert!((e.total_s - parts).abs() < 1e-9);
     assert!((e.lower_bound_s - (e.travel_s + e.settle_s + e.exposure_s)).abs() < 1e-9);
     assert!(e.lower_bound_s <= e.total_s);
