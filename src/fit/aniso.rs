@@ -89,15 +89,7 @@ pub fn canonical(u: &mut [f64]) {
 /// The lobe S (1/sr, F included, ks = 1) at every observation, through the patch model's
 /// nodes when the observations carry them.
 fn lobe_values(obs: &Observations, p: &[f64]) -> Vec<f64> {
-    let lobe = lobe(p);
-    match &obs.patch {
-        None => {
-            let mut v = vec![[0.0; 3]; obs.len()];
-            lobe.eval_batch(&obs.wi, &obs.wo, &mut v);
-            v.iter().map(|x| x[0]).collect()
-        }
-        Some(nodes) => nodes.apply(&lobe),
-    }
+    super::problem::values_of_lobe(obs, &lobe(p))
 }
 
 /// Model values f_c = kd_c/π·γ + ks·S per observation and channel at physical `p`.

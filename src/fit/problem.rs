@@ -196,14 +196,19 @@ pub fn residual_slope(fm: f64, f: f64, sigma: f64) -> f64 {
 /// the model is f_c = kd_c/π·γ + Σ_j ks_j·S_j (every observation is above the horizon). With
 /// the patch model, S is the lobe's measured value Σ_q w_q S(node q).
 fn lobe_values(obs: &Observations, model: FitModel, roughness: f64, ior: f64) -> Vec<f64> {
-    let lobe = model::lobe(model, roughness, ior);
+    values_of_lobe(obs, &model::lobe(model, roughness, ior))
+}
+
+/// A grey lobe's value (its first channel) at every observation: the point values, or the
+/// patch model's Σ_q w_q S(node q) when the observations carry its nodes.
+pub(super) fn values_of_lobe(obs: &Observations, lobe: &dyn Brdf) -> Vec<f64> {
     match &obs.patch {
         None => {
             let mut v = vec![[0.0; 3]; obs.len()];
             lobe.eval_batch(&obs.wi, &obs.wo, &mut v);
             v.iter().map(|x| x[0]).collect()
         }
-        Some(p) => p.apply(&lobe),
+        Some(p) => p.apply(lobe),
     }
 }
 
