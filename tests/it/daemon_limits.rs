@@ -83,8 +83,17 @@ fn idle_connections_at_the_descriptor_limit_do_not_lock_out_the_estop_or_status(
         "the cap was fitted to 100 descriptors: {log}"
     );
     drop(idle);
-    // Once they are gone, everything is served again.
-    assert!(c.jobs().is_ok());
+    // Once they are gone, everything is served again — when the daemon has seen the 150 closes,
+    // which a loaded machine may take a moment to deliver (10 s: far above the need).
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let jobs = loop {
+        match c.jobs() {
+            Ok(j) => break Ok(j),
+            Err(e) if std::time::Instant::now() > deadline => break Err(e),
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    };
+    assert!(jobs.is_ok(), "not served after the idle connections closed: {jobs:?}");
 }
 
 #[test]
