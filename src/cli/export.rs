@@ -10,32 +10,10 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 
 use gonio::export::rgl::{PhiRange, RglLayout, RglOptions, RglResolution, Values};
-use gonio::export::{self, MerlBinning};
+use gonio::export::{self, Format, MerlBinning};
 use gonio::fit::{fit_run, ModelChoice};
 use gonio::store::RunStore;
 use gonio_brdf::Material;
-
-/// Output format of `gonio export`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum FormatArg {
-    /// One header row and one row per measured pose, plus a `<FILE>.json` metadata sidecar.
-    Csv,
-    /// MERL binary BRDF table (90 θh × 90 θd × 180 φd, −1 = no data), plus a sidecar.
-    Merl,
-    /// Everything in the run: header, config, calibration, plan, samples, events.
-    Json,
-    /// RGL-EPFL `.bsdf` tensor file (Mitsuba 3 `measured`; with --spectral also pbrt-v4),
-    /// isotropic RGB unless --spectral / --rgl-azimuths say otherwise, plus a sidecar.
-    Rgl,
-    /// ASTM E1392 table (radians, RGB), plus a sidecar.
-    Astm,
-    /// Mitsuba 3 XML (`roughplastic`/`roughconductor`, Beckmann) refitted to a fit (--from-fit).
-    MitsubaXml,
-    /// PAB-Opto text (Radiance pabopto2bsdf, Tekari): one file per incidence into --out DIR.
-    Pabopto,
-    /// Disney BRDF Explorer analytic `.brdf` (GLSL of the lecture's model) of a fit (--from-fit).
-    BrdfExplorer,
-}
 
 #[derive(Debug, clap::Args)]
 #[command(after_help = "\
@@ -50,7 +28,7 @@ pub struct Args {
     pub run: Option<PathBuf>,
     /// What to write.
     #[arg(long, value_enum)]
-    pub format: FormatArg,
+    pub format: Format,
     /// The output file.
     #[arg(long)]
     pub out: PathBuf,
@@ -96,30 +74,30 @@ fn material(path: &PathBuf) -> anyhow::Result<Material> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let from_fit_ok = matches!(
         args.format,
-        FormatArg::Merl
-            | FormatArg::Rgl
-            | FormatArg::Astm
-            | FormatArg::MitsubaXml
-            | FormatArg::Pabopto
-            | FormatArg::BrdfExplorer
+        Format::Merl
+            | Format::Rgl
+            | Format::Astm
+            | Format::MitsubaXml
+            | Format::PabOpto
+            | Format::BrdfExplorer
     );
     if args.from_fit.is_some() && !from_fit_ok {
         bail!("--from-fit applies to --format merl, rgl, astm, mitsuba-xml, pabopto and brdf-explorer only");
     }
-    let fit_only = matches!(args.format, FormatArg::MitsubaXml | FormatArg::BrdfExplorer);
+    let fit_only = matches!(args.format, Format::MitsubaXml | Format::BrdfExplorer);
     if fit_only && args.from_fit.is_none() {
         bail!("--format mitsuba-xml and brdf-explorer need --from-fit FIT (they describe a fitted material)");
     }
-    if args.merl_radius != 0 && (args.format != FormatArg::Merl || args.from_fit.is_some()) {
+    if args.merl_radius != 0 && (args.format != Format::Merl || args.from_fit.is_some()) {
         bail!("--merl-radius applies to --format merl from samples only");
     }
-    if args.fit.is_some() && (args.format != FormatArg::Rgl || args.from_fit.is_some()) {
+    if args.fit.is_some() && (args.format != Format::Rgl || args.from_fit.is_some()) {
         bail!("--fit applies to --format rgl from a run (use --from-fit for a file from the fit alone)");
     }
     if !(args.rgl_radius.is_finite() && args.rgl_radius > 0.0 && args.rgl_radius <= 90.0) {
         bail!("--rgl-radius {} must be in (0, 90] degrees", args.rgl_radius);
     }
-    if (args.spectral || args.rgl_azimuths != 0) && args.format != FormatArg::Rgl {
+    if (args.spectral || args.rgl_azimuths != 0) && args.format != Format::Rgl {
         bail!("--spectral and --rgl-azimuths apply to --format rgl only");
     }
     let res =
@@ -145,16 +123,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let out = &args.out;
     let side = export::sidecar_path(out);
     match (args.format, &store, &args.from_fit) {
-        (FormatArg::Csv, Some(store), _) => {
+        (Format::Csv, Some(store), _) => {
             let side = export::write_csv(store, out)?;
             let n = store.measured_count()?;
             println!("wrote {} ({n} rows) and {}", out.display(), side.display());
         }
-        (FormatArg::Json, Some(store), _) => {
+        (Format::Json, Some(store), _) => {
             export::write_json(store, out)?;
             println!("wrote {}", out.display());
         }
-        (FormatArg::Merl, store, Some(fit)) => {
+        (Format::Merl, store, Some(fit)) => {
             let m = material(fit)?;
             export::write_merl_from_material(&m, store.as_ref(), Some(fit), out)?;
             println!(
@@ -164,7 +142,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 side.display()
             );
         }
-        (FormatArg::Merl, Some(store), None) => {
+        (Format::Merl, Some(store), None) => {
             let fill = export::write_merl_from_samples(
                 store,
                 out,
@@ -180,7 +158,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 side.display()
             );
         }
-        (FormatArg::Rgl, store, Some(fit)) => {
+        (Format::Rgl, store, Some(fit)) => {
             let m = material(fit)?;
             let t0 = Instant::now();
             let r = export::write_rgl_from_material(&m, store.as_ref(), Some(fit), rgl_opts, out)?;
@@ -198,7 +176,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 side.display()
             );
         }
-        (FormatArg::Rgl, Some(store), None) => {
+        (Format::Rgl, Some(store), None) => {
             let (m, fit_file) = match &args.fit {
                 Some(f) => (material(f)?, Some(f.as_path())),
                 None => {
@@ -226,7 +204,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 side.display()
             );
         }
-        (FormatArg::Astm, _, Some(fit)) => {
+        (Format::Astm, _, Some(fit)) => {
             let m = material(fit)?;
             let n = export::write_astm_from_material(&m, Some(fit), out)?;
             println!(
@@ -235,11 +213,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 side.display()
             );
         }
-        (FormatArg::Astm, Some(store), None) => {
+        (Format::Astm, Some(store), None) => {
             let n = export::write_astm_from_run(store, out)?;
             println!("wrote {} (ASTM E1392, {n} rows) and {}", out.display(), side.display());
         }
-        (FormatArg::MitsubaXml, _, Some(fit)) => {
+        (Format::MitsubaXml, _, Some(fit)) => {
             let m = material(fit)?;
             let misfit = export::write_mitsuba_xml(&m, out)?;
             println!(
@@ -249,7 +227,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 100.0 * misfit
             );
         }
-        (FormatArg::Pabopto, store, fit) => {
+        (Format::PabOpto, store, fit) => {
             let m = fit.as_ref().map(material).transpose()?;
             let c = if args.pab_xyz {
                 export::pabopto::Colorimetry::Xyz
@@ -263,7 +241,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 out.display()
             );
         }
-        (FormatArg::BrdfExplorer, _, Some(fit)) => {
+        (Format::BrdfExplorer, _, Some(fit)) => {
             let m = material(fit)?;
             let text = export::brdf_explorer::brdf_text(&m).map_err(anyhow::Error::msg)?;
             std::fs::write(out, text).with_context(|| format!("cannot write {}", out.display()))?;
@@ -273,7 +251,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 m.model_name()
             );
         }
-        (_, None, _) | (FormatArg::MitsubaXml | FormatArg::BrdfExplorer, _, None) => {
+        (_, None, _) | (Format::MitsubaXml | Format::BrdfExplorer, _, None) => {
             bail!("this export needs a RUN file")
         }
     }

@@ -30,21 +30,27 @@ use serde_json::json;
 use crate::sample;
 use crate::store::RunStore;
 
-/// The formats `gonio export` writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// The formats `gonio export` writes (`--format`: the doc comments are its help).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
+    /// One header row and one row per measured pose, plus a `<FILE>.json` metadata sidecar.
     Csv,
+    /// MERL binary BRDF table (90 θh × 90 θd × 180 φd, −1 = no data), plus a sidecar.
     Merl,
+    /// Everything in the run: header, config, calibration, plan, samples, events.
     Json,
-    /// RGL-EPFL `.bsdf` tensor file (Mitsuba 3 `measured`, RGL's `powitacq`).
+    /// RGL-EPFL `.bsdf` tensor file (Mitsuba 3 `measured`, RGL's `powitacq`; with --spectral
+    /// also pbrt-v4), isotropic RGB unless --spectral / --rgl-azimuths say otherwise, plus a
+    /// sidecar.
     Rgl,
-    /// ASTM E1392 text table.
+    /// ASTM E1392 table (radians, RGB), plus a sidecar.
     Astm,
-    /// Mitsuba 3 XML of a fitted material (refitted to Mitsuba's model).
+    /// Mitsuba 3 XML (`roughplastic`/`roughconductor`, Beckmann) refitted to a fit (--from-fit).
     MitsubaXml,
-    /// PAB-Opto text, one file per incidence direction.
+    /// PAB-Opto text (Radiance pabopto2bsdf, Tekari): one file per incidence into --out DIR.
+    #[value(name = "pabopto")]
     PabOpto,
-    /// Disney BRDF Explorer analytic `.brdf` of a fitted material.
+    /// Disney BRDF Explorer analytic `.brdf` (GLSL of the lecture's model) of a fit (--from-fit).
     BrdfExplorer,
 }
 
