@@ -156,31 +156,36 @@ impl Kinematics {
                 }
             }
         }
-        // Failing those, by way of one out-of-the-way configuration: an arm at the normal or
-        // lifted to either side by twice the minimum, with or without a turntable a quarter
-        // turn round (a light arm sweeping over the camera parked at the normal).
+        // Failing those, by way of one out-of-the-way configuration, of the start or of the
+        // target: an arm at the normal or lifted to either side by twice the minimum, with or
+        // without a turntable a quarter turn round (a light arm sweeping over the camera parked
+        // at the normal; a camera that must rise to a pose near the light from the normal,
+        // because coming down to it would pass the light closer than it ends).
         let lift = 2.0 * self.min_separation_deg;
         let arms: Vec<usize> =
             (0..self.axes.len()).filter(|&j| !self.axes[j].coordinate.is_azimuth()).collect();
         let tables: Vec<usize> =
             (0..self.axes.len()).filter(|&j| self.axes[j].coordinate.is_azimuth()).collect();
         let mut vias = Vec::new();
-        for &j in &arms {
-            for a in [0.0, lift, -lift] {
-                let mut via = from.to_vec();
-                via[j] = self.angle_to_tick(j, a);
-                vias.push(via.clone());
-                for &z in &tables {
-                    let angle = self.tick_to_angle(z, from[z]);
-                    for turn in [90.0, -90.0] {
-                        let mut v = via.clone();
-                        v[z] = self.angle_to_tick(z, angle + turn);
-                        vias.push(v);
+        for base in [from, to] {
+            for &j in &arms {
+                for a in [0.0, lift, -lift] {
+                    let mut via = base.to_vec();
+                    via[j] = self.angle_to_tick(j, a);
+                    vias.push(via.clone());
+                    for &z in &tables {
+                        let angle = self.tick_to_angle(z, base[z]);
+                        for turn in [90.0, -90.0] {
+                            let mut v = via.clone();
+                            v[z] = self.angle_to_tick(z, angle + turn);
+                            vias.push(v);
+                        }
                     }
                 }
             }
         }
         vias.retain(|v| v.as_slice() != from && v.as_slice() != to);
+        vias.sort();
         vias.dedup();
         for via in &vias {
             for first in split_legs(from, via) {
@@ -389,10 +394,11 @@ mod tests {
 
     /// Found by `plan::optimized_order_is_never_longer`: from the light at the normal and the
     /// camera at (43°, 90°) to the light at 29.5° and the camera at (21°, −19°), 11.6° apart.
-    /// Every way there on the short turn of the turntable passes the light closer than 10°
-    /// (the camera's meridian at −19° comes within 9.3° of it); round the other side it is clear.
+    /// Every split of the move on the short turn of the turntable passes the light closer than
+    /// 10° (the camera's meridian at −19° comes within 9.3° of it); round the other side, or by
+    /// way of the target with the camera parked at the normal, it is clear.
     #[test]
-    fn a_camera_that_would_cross_the_light_comes_round_the_other_side() {
+    fn a_camera_that_would_cross_the_light_finds_a_clear_way() {
         let (k, m) = rig();
         let home = k.home_ticks();
         let a = k.to_ticks(&Pose::new(0.0, 0.0, 43.1387309915794, 90.47969935478221), &home);
@@ -406,7 +412,32 @@ mod tests {
         let reached = k.to_pose(end);
         assert!(reached.wi().angle_between(b.wi()) < 1e-3, "{reached:?}");
         assert!(reached.wo().angle_between(b.wo()) < 1e-3, "{reached:?}");
-        assert_ne!(end, &to, "the short way was blocked: the table goes a turn round");
+        let direct = Route { legs: vec![to.clone()], closest_deg: 0.0 };
+        let sampled_direct = sampled_closest(&k, &m, &a, &direct);
+        assert!(sampled_direct < k.min_separation_deg() - 0.5, "direct {sampled_direct}°");
+        assert!(route.legs.len() > 1, "{route:?}");
+    }
+
+    /// Found by `plan::optimized_order_is_never_longer` in CI: the light at 26.6° and the
+    /// camera at (16.9°, −20.1°), 10.6° apart, from the light on the far side and the turntable
+    /// above a whole turn. The camera's meridian at −20° passes within 9.1° of the light, so a
+    /// camera coming down to 16.9° along it would pass too close; it must rise to the pose from
+    /// the normal, by way of the target with the camera parked there.
+    #[test]
+    fn a_camera_just_below_the_light_rises_to_it_from_the_normal() {
+        let mut c = RigConfig::default_rig();
+        c.axes[2].profile_velocity_deg_s = 85.47120842106331;
+        let (k, m) = (Kinematics::new(&c), MotionModel::new(&c));
+        let from = vec![-1921, 2567, 4908];
+        let b = Pose::new(26.59849490857131, 0.0, 16.859386743761792, 339.9078420826353);
+        let to = k.to_ticks(&b, &from).unwrap();
+        let route = k.route(&m, &from, &to).unwrap();
+        let sampled = sampled_closest(&k, &m, &from, &route);
+        assert!(sampled >= k.min_separation_deg() - PATH_TOLERANCE_DEG, "{route:?}: {sampled}°");
+        assert!(route.closest_deg <= sampled + 1e-9, "the bound is a lower bound");
+        let reached = k.to_pose(route.legs.last().unwrap());
+        assert!(reached.wi().angle_between(b.wi()) < 1e-3, "{reached:?}");
+        assert!(reached.wo().angle_between(b.wo()) < 1e-3, "{reached:?}");
     }
 
     #[test]
@@ -447,7 +478,8 @@ mod tests {
         let (from, to) = (at(30.0, 60.0), at(30.0, 15.0));
         let route = k.route(&m, &from, &to).unwrap();
         let sampled = sampled_closest(&k, &m, &from, &route);
-        assert!(route.legs.len() == 3, "{route:?}");
+        let table = k.axis_index(Coordinate::PhiO).unwrap();
+        assert!(route.legs.iter().any(|leg| leg[table] != from[table]), "{route:?}");
         assert!(sampled >= k.min_separation_deg() - PATH_TOLERANCE_DEG, "{route:?}: {sampled}°");
     }
 
