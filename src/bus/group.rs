@@ -9,6 +9,35 @@ use super::exchange::{Fast, Group, Owed};
 use gonio_protocol::{encode, DecodeError, ErrorNumber, FastStatus, BROADCAST_ID};
 use tokio::time::Instant;
 
+/// The data of a group read: `(id, data)` in request order.
+type Replies = Result<Vec<(u8, Vec<u8>)>, BusError>;
+
+/// The four group reads of Protocol 2.0.
+#[derive(Clone, Copy, Debug)]
+enum GroupRead {
+    Sync,
+    Bulk,
+    FastSync,
+    FastBulk,
+}
+
+impl GroupRead {
+    /// The instruction's name in errors.
+    fn name(self) -> &'static str {
+        match self {
+            GroupRead::Sync => "sync read",
+            GroupRead::Bulk => "bulk read",
+            GroupRead::FastSync => "fast sync read",
+            GroupRead::FastBulk => "fast bulk read",
+        }
+    }
+}
+
+/// The entries of a Sync Read: the same `len` bytes at `addr` from each of `ids`.
+fn same_range(addr: u16, len: u16, ids: &[u8]) -> Vec<(u8, u16, u16)> {
+    ids.iter().map(|&i| (i, addr, len)).collect()
+}
+
 impl BusClient {
     /// Sync Write: `len` bytes at `addr` for each `(id, data)`. No replies.
     pub async fn sync_write<D: AsRef<[u8]>>(
@@ -46,14 +75,8 @@ impl BusClient {
     }
 
     /// Sync Read: `len` bytes at `addr` from each of `ids`; `(id, data)` in request order.
-    pub async fn sync_read(
-        &mut self,
-        addr: u16,
-        len: u16,
-        ids: &[u8],
-    ) -> Result<Vec<(u8, Vec<u8>)>, BusError> {
-        let entries: Vec<(u8, u16, u16)> = ids.iter().map(|&i| (i, addr, len)).collect();
-        self.group_read("sync read", &entries, true).await
+    pub async fn sync_read(&mut self, addr: u16, len: u16, ids: &[u8]) -> Replies {
+        self.group_read(GroupRead::Sync, &same_range(addr, len, ids)).await
     }
 
     /// Sync Read of one 4-byte signed value per device (e.g. Present Position).
@@ -67,23 +90,48 @@ impl BusClient {
     }
 
     /// Bulk Read: `(id, addr, len)` entries; `(id, data)` in request order.
-    pub async fn bulk_read(
-        &mut self,
-        entries: &[(u8, u16, u16)],
-    ) -> Result<Vec<(u8, Vec<u8>)>, BusError> {
-        self.group_read("bulk read", entries, false).await
+    pub async fn bulk_read(&mut self, entries: &[(u8, u16, u16)]) -> Replies {
+        self.group_read(GroupRead::Bulk, entries).await
     }
 
-    async fn group_read(
-        &mut self,
-        what: &'static str,
-        entries: &[(u8, u16, u16)],
-        sync: bool,
-    ) -> Result<Vec<(u8, Vec<u8>)>, BusError> {
+    /// Fast Sync Read: as [`BusClient::sync_read`] in one reply packet; falls back to Sync Read
+    /// (for this and later calls) when a device answers Instruction Error.
+    pub async fn fast_sync_read(&mut self, addr: u16, len: u16, ids: &[u8]) -> Replies {
+        self.group_read(GroupRead::FastSync, &same_range(addr, len, ids)).await
+    }
+
+    /// Fast Bulk Read: as [`BusClient::bulk_read`] in one reply packet, with the same fallback.
+    pub async fn fast_bulk_read(&mut self, entries: &[(u8, u16, u16)]) -> Replies {
+        self.group_read(GroupRead::FastBulk, entries).await
+    }
+
+    /// Every group read: the fast kinds in one packet unless a device has refused them (then,
+    /// and from then on, the plain kind), the plain kinds one reply per device.
+    async fn group_read(&mut self, kind: GroupRead, entries: &[(u8, u16, u16)]) -> Replies {
         if entries.is_empty() {
             return Ok(Vec::new());
         }
+        let what = kind.name();
+        let sync = matches!(kind, GroupRead::Sync | GroupRead::FastSync);
+        let fast = matches!(kind, GroupRead::FastSync | GroupRead::FastBulk);
         unique_ids(what, entries)?;
+        if fast && !self.fast_unsupported {
+            let n = if sync {
+                let ids: Vec<u8> = entries.iter().map(|e| e.0).collect();
+                self.encoded(what, |b| encode::fast_sync_read(b, entries[0].1, entries[0].2, &ids))?
+            } else {
+                self.encoded(what, |b| encode::fast_bulk_read(b, entries))?
+            };
+            match self.transact(what, Fast { n, entries }).await? {
+                FastOutcome::Blocks(statuses) => return self.check_all(what, statuses).await,
+                FastOutcome::Unsupported => {
+                    self.fast_unsupported = true;
+                    self.counters.fast_fallbacks += 1;
+                    self.counters.transactions -= 1; // the plain read counts itself
+                }
+            }
+        }
+        let what = if sync { GroupRead::Sync.name() } else { GroupRead::Bulk.name() };
         let got = vec![None; entries.len()];
         let statuses = self.transact(what, Group { entries, sync, got }).await?;
         self.check_all(what, statuses).await
@@ -140,11 +188,7 @@ impl BusClient {
     }
 
     /// Alerts first (most severe), then error numbers, in request order; else the data.
-    async fn check_all(
-        &mut self,
-        what: &'static str,
-        statuses: Vec<Status>,
-    ) -> Result<Vec<(u8, Vec<u8>)>, BusError> {
+    async fn check_all(&mut self, what: &'static str, statuses: Vec<Status>) -> Replies {
         if let Some(s) = statuses.iter().find(|s| s.error.alert).cloned() {
             return self.check(what, s).await.map(|_| Vec::new());
         }
@@ -152,57 +196,6 @@ impl BusClient {
             return self.check(what, s).await.map(|_| Vec::new());
         }
         Ok(statuses.into_iter().map(|s| (s.id, s.data)).collect())
-    }
-
-    /// Fast Sync Read: as [`BusClient::sync_read`] in one reply packet; falls back to Sync Read
-    /// (for this and later calls) when a device answers Instruction Error.
-    pub async fn fast_sync_read(
-        &mut self,
-        addr: u16,
-        len: u16,
-        ids: &[u8],
-    ) -> Result<Vec<(u8, Vec<u8>)>, BusError> {
-        let entries: Vec<(u8, u16, u16)> = ids.iter().map(|&i| (i, addr, len)).collect();
-        self.fast_read("fast sync read", &entries, true).await
-    }
-
-    /// Fast Bulk Read: as [`BusClient::bulk_read`] in one reply packet, with the same fallback.
-    pub async fn fast_bulk_read(
-        &mut self,
-        entries: &[(u8, u16, u16)],
-    ) -> Result<Vec<(u8, Vec<u8>)>, BusError> {
-        self.fast_read("fast bulk read", entries, false).await
-    }
-
-    async fn fast_read(
-        &mut self,
-        what: &'static str,
-        entries: &[(u8, u16, u16)],
-        sync: bool,
-    ) -> Result<Vec<(u8, Vec<u8>)>, BusError> {
-        let plain = if sync { "sync read" } else { "bulk read" };
-        if entries.is_empty() {
-            return Ok(Vec::new());
-        }
-        if self.fast_unsupported {
-            return self.group_read(plain, entries, sync).await;
-        }
-        unique_ids(what, entries)?;
-        let n = if sync {
-            let ids: Vec<u8> = entries.iter().map(|e| e.0).collect();
-            self.encoded(what, |b| encode::fast_sync_read(b, entries[0].1, entries[0].2, &ids))?
-        } else {
-            self.encoded(what, |b| encode::fast_bulk_read(b, entries))?
-        };
-        match self.transact(what, Fast { n, entries }).await? {
-            FastOutcome::Blocks(statuses) => self.check_all(what, statuses).await,
-            FastOutcome::Unsupported => {
-                self.fast_unsupported = true;
-                self.counters.fast_fallbacks += 1;
-                self.counters.transactions -= 1; // the plain read counts itself
-                self.group_read(plain, entries, sync).await
-            }
-        }
     }
 
     pub(super) async fn await_fast(

@@ -141,7 +141,38 @@ struct StudyCell {
     unplaced: Option<String>,
 }
 
-impl Layout<'_> {
+impl<'a> Layout<'a> {
+    /// An empty chart with its captions, the error (y) axis a fit error, and a dashed `target`
+    /// line where one is asked for.
+    fn new(caption: &'a str, x_desc: &'a str, target: Option<f64>) -> Layout<'a> {
+        Layout {
+            caption,
+            x_desc,
+            y_desc: "fit error: RMS relative error (%)",
+            series: Vec::new(),
+            failed: Vec::new(),
+            unplaced: Vec::new(),
+            front: Vec::new(),
+            target,
+            x_ticks_at: Vec::new(),
+        }
+    }
+
+    /// Adds a line per strategy of `rows` (`strategy` of a row), coloured by `palette` (see
+    /// [`strategy_colors`]), each row a cell by `cell`.
+    fn add_strategies<R>(
+        &mut self,
+        palette: &[&str],
+        rows: &[R],
+        strategy: impl Fn(&R) -> &str,
+        cell: impl Fn(&R) -> StudyCell,
+    ) {
+        for (name, color) in strategy_colors(palette, rows.iter().map(&strategy)) {
+            let cells = rows.iter().filter(|r| strategy(r) == name).map(&cell).collect();
+            self.add_strategy(name, color, cells);
+        }
+    }
+
     /// Adds one strategy's line: cells with a plottable error join it in x order; a failed
     /// cell with a usable x becomes a cross on the top edge, one without is listed under the
     /// chart.
@@ -335,101 +366,84 @@ fn draw(layout: Layout<'_>, path: &Path, size: (u32, u32)) -> Result<AxesMap, Ch
     })
 }
 
+/// How a study chart is drawn: its size in pixels, each strategy's colour by name (see
+/// [`strategy_colors`]; empty: first-seen order) and a target error (a fraction) drawn as a
+/// dashed line.
+#[derive(Clone, Copy, Debug)]
+pub struct ChartStyle<'a> {
+    pub size: (u32, u32),
+    pub palette: &'a [&'a str],
+    pub target: Option<f64>,
+}
+
+impl Default for ChartStyle<'_> {
+    fn default() -> Self {
+        ChartStyle { size: STUDY_CHART_SIZE, palette: &[], target: None }
+    }
+}
+
 /// `tradeoff.png`: rig time against error (log-log), one line per strategy through its budgets,
 /// each point labelled with its budget, the Pareto front drawn under them and circled.
 pub fn tradeoff_chart(rows: &[TradeoffRow], path: &Path) -> Result<AxesMap, ChartError> {
-    tradeoff_chart_sized(rows, path, STUDY_CHART_SIZE, &[], None)
+    tradeoff_chart_styled(rows, path, ChartStyle::default())
 }
 
-/// [`tradeoff_chart`] at a chosen size; `palette` fixes each strategy's colour by name (see
-/// [`strategy_colors`]), `target` (a fraction) draws the target error as a dashed line. Failed
-/// cells with a rig time are crosses on the top edge at their rig time (legend "fit failed");
-/// ones with none are listed under the chart.
-pub fn tradeoff_chart_sized(
+/// [`tradeoff_chart`] in a chosen [`ChartStyle`]. Failed cells with a rig time are crosses on
+/// the top edge at their rig time (legend "fit failed"); ones with none are listed under the
+/// chart.
+pub fn tradeoff_chart_styled(
     rows: &[TradeoffRow],
     path: &Path,
-    size: (u32, u32),
-    palette: &[&str],
-    target: Option<f64>,
+    style: ChartStyle,
 ) -> Result<AxesMap, ChartError> {
-    let colors = strategy_colors(palette, rows.iter().map(|r| r.strategy.as_str()));
-    let mut layout = Layout {
-        caption: "Rig time against fit error, per strategy",
-        x_desc: "simulated rig time (s)",
-        y_desc: "fit error: RMS relative error (%)",
-        series: Vec::new(),
-        failed: Vec::new(),
-        unplaced: Vec::new(),
-        front: pareto_front(rows)
-            .into_iter()
-            .filter_map(|i| point(rows[i].rig_s, rows[i].error))
-            .collect(),
-        target,
-        x_ticks_at: Vec::new(),
-    };
-    for (name, color) in colors {
-        let cells: Vec<StudyCell> = rows
-            .iter()
-            .filter(|r| r.strategy == name)
-            .map(|r| StudyCell {
-                x: r.rig_s,
-                error: r.error,
-                label: r.budget.to_string(),
-                unplaced: Some(format!("{} budget {}", r.strategy, r.budget)),
-            })
-            .collect();
-        layout.add_strategy(name, color, cells);
-    }
-    draw(layout, path, size)
+    let caption = "Rig time against fit error, per strategy";
+    let mut layout = Layout::new(caption, "simulated rig time (s)", style.target);
+    layout.front = pareto_front(rows)
+        .into_iter()
+        .filter_map(|i| point(rows[i].rig_s, rows[i].error))
+        .collect();
+    layout.add_strategies(
+        style.palette,
+        rows,
+        |r| &r.strategy,
+        |r| StudyCell {
+            x: r.rig_s,
+            error: r.error,
+            label: r.budget.to_string(),
+            unplaced: Some(format!("{} budget {}", r.strategy, r.budget)),
+        },
+    );
+    draw(layout, path, style.size)
 }
 
 /// The roughness chart: error against Beckmann m (log-log, m from the rows, e.g. 0.02…0.8), one
 /// line per strategy — where the specular peak gets narrower than a strategy's sampling step,
 /// its error climbs.
 pub fn roughness_chart(rows: &[RoughnessRow], path: &Path) -> Result<AxesMap, ChartError> {
-    roughness_chart_sized(rows, path, STUDY_CHART_SIZE, &[], None)
+    roughness_chart_styled(rows, path, ChartStyle::default())
 }
 
-/// [`roughness_chart`] at a chosen size, colours by `palette` and a dashed `target` line as
-/// [`tradeoff_chart_sized`]; failed cells are crosses on the top edge at their m. The x ticks
-/// are the swept m values where they do not crowd.
-pub fn roughness_chart_sized(
+/// [`roughness_chart`] in a chosen [`ChartStyle`]; failed cells are crosses on the top edge at
+/// their m. The x ticks are the swept m values where they do not crowd.
+pub fn roughness_chart_styled(
     rows: &[RoughnessRow],
     path: &Path,
-    size: (u32, u32),
-    palette: &[&str],
-    target: Option<f64>,
+    style: ChartStyle,
 ) -> Result<AxesMap, ChartError> {
-    let colors = strategy_colors(palette, rows.iter().map(|r| r.strategy.as_str()));
-    let mut ms: Vec<f64> =
+    let caption = "Fit error against roughness m, per strategy";
+    let x_desc = "Beckmann roughness m (dimensionless; narrower specular peak to the left)";
+    let mut layout = Layout::new(caption, x_desc, style.target);
+    layout.x_ticks_at =
         rows.iter().map(|r| r.roughness).filter(|m| m.is_finite() && *m > 0.0).collect();
-    ms.sort_by(f64::total_cmp);
-    ms.dedup();
-    let mut layout = Layout {
-        caption: "Fit error against roughness m, per strategy",
-        x_desc: "Beckmann roughness m (dimensionless; narrower specular peak to the left)",
-        y_desc: "fit error: RMS relative error (%)",
-        series: Vec::new(),
-        failed: Vec::new(),
-        unplaced: Vec::new(),
-        front: Vec::new(),
-        target,
-        x_ticks_at: ms,
-    };
-    for (name, color) in colors {
-        let cells: Vec<StudyCell> = rows
-            .iter()
-            .filter(|r| r.strategy == name)
-            .map(|r| StudyCell {
-                x: r.roughness,
-                error: r.error,
-                label: String::new(),
-                unplaced: None,
-            })
-            .collect();
-        layout.add_strategy(name, color, cells);
-    }
-    draw(layout, path, size)
+    layout.x_ticks_at.sort_by(f64::total_cmp);
+    layout.x_ticks_at.dedup();
+    layout.add_strategies(
+        style.palette,
+        rows,
+        |r| &r.strategy,
+        |r| StudyCell { x: r.roughness, error: r.error, label: String::new(), unplaced: None },
+    );
+    draw(layout, path, style.size)
 }
 
 #[cfg(test)]

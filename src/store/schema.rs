@@ -14,8 +14,33 @@ pub const APPLICATION_ID: i32 = 0x676F_6E69;
 /// The schema version this build writes and reads (`PRAGMA user_version`).
 pub const SCHEMA_VERSION: u32 = 2;
 
+/// The columns of one measurement (nominal and measured pose, f and its standard error per
+/// channel, flags) as SQL column definitions: a sample row and a sentinel row hold the same
+/// measurement (`store::sentinels`), so both tables are written from this one list.
+macro_rules! measurement_columns {
+    () => {
+        "theta_i_deg      REAL NOT NULL,
+    phi_i_deg        REAL NOT NULL,
+    theta_o_deg      REAL NOT NULL,
+    phi_o_deg        REAL NOT NULL,
+    theta_i_meas_deg REAL NOT NULL,
+    phi_i_meas_deg   REAL NOT NULL,
+    theta_o_meas_deg REAL NOT NULL,
+    phi_o_meas_deg   REAL NOT NULL,
+    brdf_r           REAL NOT NULL,
+    brdf_g           REAL NOT NULL,
+    brdf_b           REAL NOT NULL,
+    std_r            REAL NOT NULL,
+    std_g            REAL NOT NULL,
+    std_b            REAL NOT NULL,
+    flags            INTEGER NOT NULL CHECK (flags >= 0)"
+    };
+}
+pub(super) use measurement_columns;
+
 /// Schema version 1, created in one transaction by `RunStore::create`.
-pub(super) const SCHEMA_V1: &str = "
+pub(super) const SCHEMA_V1: &str = concat!(
+    "
 CREATE TABLE run (
     id               INTEGER PRIMARY KEY CHECK (id = 1),
     gonio_version    TEXT NOT NULL,
@@ -36,21 +61,9 @@ CREATE TABLE plan_poses (
 ) STRICT;
 CREATE TABLE samples (
     plan_index       INTEGER PRIMARY KEY CHECK (plan_index >= 0),
-    theta_i_deg      REAL NOT NULL,
-    phi_i_deg        REAL NOT NULL,
-    theta_o_deg      REAL NOT NULL,
-    phi_o_deg        REAL NOT NULL,
-    theta_i_meas_deg REAL NOT NULL,
-    phi_i_meas_deg   REAL NOT NULL,
-    theta_o_meas_deg REAL NOT NULL,
-    phi_o_meas_deg   REAL NOT NULL,
-    brdf_r           REAL NOT NULL,
-    brdf_g           REAL NOT NULL,
-    brdf_b           REAL NOT NULL,
-    std_r            REAL NOT NULL,
-    std_g            REAL NOT NULL,
-    std_b            REAL NOT NULL,
-    flags            INTEGER NOT NULL CHECK (flags >= 0),
+    ",
+    measurement_columns!(),
+    ",
     rig_time_s       REAL NOT NULL
 ) STRICT;
 CREATE TABLE events (
@@ -60,7 +73,8 @@ CREATE TABLE events (
     message   TEXT NOT NULL,
     data_json TEXT NOT NULL
 ) STRICT;
-";
+"
+);
 
 /// Tables every current run file has.
 const TABLES: [&str; 4] = ["run", "plan_poses", "samples", "events"];

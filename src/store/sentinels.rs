@@ -7,33 +7,24 @@ use rusqlite::params;
 use serde::{Deserialize, Serialize};
 
 use super::rows::check_pose;
+use super::schema::measurement_columns;
 use super::{RunStore, StoreError};
 use crate::pose::Pose;
 
 /// The side table, created with the first sentinel (`IF NOT EXISTS`).
-const SENTINELS_TABLE: &str = "
+const SENTINELS_TABLE: &str = concat!(
+    "
 CREATE TABLE IF NOT EXISTS sentinels (
     seq              INTEGER PRIMARY KEY CHECK (seq >= 0),
     session          INTEGER NOT NULL CHECK (session >= 0),
     rig_time_s       REAL NOT NULL,
     after_poses      INTEGER NOT NULL CHECK (after_poses >= 0),
-    theta_i_deg      REAL NOT NULL,
-    phi_i_deg        REAL NOT NULL,
-    theta_o_deg      REAL NOT NULL,
-    phi_o_deg        REAL NOT NULL,
-    theta_i_meas_deg REAL NOT NULL,
-    phi_i_meas_deg   REAL NOT NULL,
-    theta_o_meas_deg REAL NOT NULL,
-    phi_o_meas_deg   REAL NOT NULL,
-    brdf_r           REAL NOT NULL,
-    brdf_g           REAL NOT NULL,
-    brdf_b           REAL NOT NULL,
-    std_r            REAL NOT NULL,
-    std_g            REAL NOT NULL,
-    std_b            REAL NOT NULL,
-    flags            INTEGER NOT NULL CHECK (flags >= 0)
+    ",
+    measurement_columns!(),
+    "
 ) STRICT;
-";
+"
+);
 
 const COLUMNS: &str = "seq, session, rig_time_s, after_poses, \
     theta_i_deg, phi_i_deg, theta_o_deg, phi_o_deg, \

@@ -12,7 +12,7 @@ use gonio_brdf::{Brdf, Material, MeasuredTable};
 use super::{budget::spec_for_budget, cell::capture_run, io_err, paused_runtime};
 use super::{StrategyKind, TradeoffError};
 use crate::accuracy::{rms_relative_error, sample_error, validation_poses};
-use crate::chart::{tradeoff_chart_sized, TradeoffRow};
+use crate::chart::{tradeoff_chart_styled, ChartStyle, TradeoffRow};
 use crate::config::RigConfig;
 use crate::export::{merl_from_samples, MerlBinning};
 use crate::plan::Planner;
@@ -298,7 +298,9 @@ pub(super) fn chart(
     rows: &[CellsRow],
     path: &std::path::Path,
 ) -> Result<(), TradeoffError> {
-    tradeoff_chart_sized(&chart_rows(rows), path, study.chart_size, &[], Some(study.target_error))?;
+    let style =
+        ChartStyle { size: study.chart_size, palette: &[], target: Some(study.target_error) };
+    tradeoff_chart_styled(&chart_rows(rows), path, style)?;
     Ok(())
 }
 

@@ -22,6 +22,7 @@ pub use reach::{reach_target, roughness_crossing, Reach, RoughnessReach, Strateg
 pub use report::{aggregate, Aggregate, ROUGHNESS_HEADER, TRADEOFF_HEADER};
 pub use truth::ParamErrors;
 
+use crate::chart::ChartStyle;
 use crate::config::RigConfig;
 use crate::fit::ModelChoice;
 use crate::plan::{Plan, Planner};
@@ -412,9 +413,8 @@ pub fn run(
         .collect();
     // Colours by strategy name: the same in both charts and in every study.
     let palette = StrategyKind::ALL.map(StrategyKind::name);
-    let charts =
-        report::ChartSpec { size: study.chart_size, palette: &palette, target: Some(target) };
-    let mut written = report::write_outputs(&study.out, &tradeoff, &roughness, &summary, &charts)?;
+    let charts = ChartStyle { size: study.chart_size, palette: &palette, target: Some(target) };
+    let mut written = report::write_outputs(&study.out, &tradeoff, &roughness, &summary, charts)?;
     let failed: Vec<&StudyRow> =
         tradeoff.iter().chain(&roughness).filter(|r| r.status != CellStatus::Ok).collect();
     let text = report::SummaryText {

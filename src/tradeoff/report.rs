@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use super::reach::StrategyReach;
 use super::{StudyRow, TradeoffError};
 use crate::chart::{
-    roughness_chart_sized, tradeoff_chart_sized, ChartError, RoughnessRow, TradeoffRow,
+    roughness_chart_styled, tradeoff_chart_styled, ChartError, ChartStyle, RoughnessRow,
+    TradeoffRow,
 };
 
 /// Header of tradeoff.csv. Errors are fractions (0.05 = 5 %), blank where undefined; the
@@ -244,15 +245,6 @@ impl fmt::Display for RoughnessTable<'_> {
     }
 }
 
-/// How the study's charts are drawn: size in pixels, the colour key (strategy names, colour by
-/// position: the same strategy has the same colour in both charts and in every study), and the
-/// target error drawn as a dashed line (a fraction).
-pub struct ChartSpec<'a> {
-    pub size: (u32, u32),
-    pub palette: &'a [&'a str],
-    pub target: Option<f64>,
-}
-
 /// Draws one chart, or removes a stale one when there is nothing to draw (every cell failed
 /// before capturing): the CSV says why. `true` when the chart was written.
 fn chart_or_remove(
@@ -277,7 +269,7 @@ pub fn write_outputs(
     tradeoff: &[StudyRow],
     roughness: &[StudyRow],
     summary: &[Aggregate],
-    charts: &ChartSpec<'_>,
+    charts: ChartStyle<'_>,
 ) -> Result<Vec<PathBuf>, TradeoffError> {
     let mut written = Vec::new();
     let csv = dir.join("tradeoff.csv");
@@ -293,8 +285,7 @@ pub fn write_outputs(
         })
         .collect();
     let png = dir.join("tradeoff.png");
-    let (size, palette, target) = (charts.size, charts.palette, charts.target);
-    if chart_or_remove(&png, tradeoff_chart_sized(&rows, &png, size, palette, target))? {
+    if chart_or_remove(&png, tradeoff_chart_styled(&rows, &png, charts))? {
         written.push(png);
     }
     if !roughness.is_empty() {
@@ -308,7 +299,7 @@ pub fn write_outputs(
             })
             .collect();
         let png = dir.join("roughness.png");
-        if chart_or_remove(&png, roughness_chart_sized(&rows, &png, size, palette, target))? {
+        if chart_or_remove(&png, roughness_chart_styled(&rows, &png, charts))? {
             written.push(png);
         }
     }

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use gonio::chart::{self, AxesMap, ChartError, RoughnessRow, TradeoffRow};
+use gonio::chart::{self, AxesMap, ChartError, ChartStyle, RoughnessRow, TradeoffRow};
 use gonio::pose::Pose;
 use gonio::sample::Sample;
 use gonio_brdf::{Brdf, Material};
@@ -31,6 +31,11 @@ fn color_near(img: &image::RgbImage, at: (i32, i32), r: i32, color: [u8; 3]) -> 
                 && img.get_pixel(x as u32, y as u32).0 == color
         })
     })
+}
+
+/// A 900 × 600 chart with `palette` and `target`.
+fn style<'a>(palette: &'a [&'a str], target: Option<f64>) -> ChartStyle<'a> {
+    ChartStyle { size: (900, 600), palette, target }
 }
 
 fn rgb(c: plotters::style::RGBColor) -> [u8; 3] {
@@ -65,7 +70,7 @@ fn tradeoff_chart_is_a_png_of_the_requested_size_with_points_where_the_axes_say(
         })
         .collect();
     let path = dir.path().join("tradeoff.png");
-    let map = chart::tradeoff_chart_sized(&rows, &path, (900, 600), &[], None).unwrap();
+    let map = chart::tradeoff_chart_styled(&rows, &path, style(&[], None)).unwrap();
     let img = decode(&path);
     assert_eq!(img.dimensions(), (900, 600));
     assert!(non_white(&img) > 5_000, "chart is not blank");
@@ -193,8 +198,7 @@ fn a_strategys_colour_is_fixed_by_its_name_in_both_charts() {
     ] {
         let rows = study_rows(failed, absent);
         let path = dir.path().join(format!("{case}.png"));
-        let map =
-            chart::tradeoff_chart_sized(&rows, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+        let map = chart::tradeoff_chart_styled(&rows, &path, style(&PALETTE, Some(0.05))).unwrap();
         let img = decode(&path);
         for r in rows.iter().filter(|r| r.error.is_some()) {
             let k = PALETTE.iter().position(|p| *p == r.strategy).unwrap();
@@ -215,7 +219,7 @@ fn a_strategys_colour_is_fixed_by_its_name_in_both_charts() {
             .collect();
         let path = dir.path().join(format!("{case}-m.png"));
         let map =
-            chart::roughness_chart_sized(&rrows, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+            chart::roughness_chart_styled(&rrows, &path, style(&PALETTE, Some(0.05))).unwrap();
         let img = decode(&path);
         for r in rrows.iter().filter(|r| r.error.is_some()) {
             let k = PALETTE.iter().position(|p| *p == r.strategy).unwrap();
@@ -235,7 +239,7 @@ fn failed_cells_are_crosses_on_the_top_edge_in_their_strategys_colour() {
     rows[4].error = None; // rusinkiewicz, budget 200: failed
     let failed = rows[4].clone();
     let path = dir.path().join("tradeoff.png");
-    let map = chart::tradeoff_chart_sized(&rows, &path, (900, 600), &PALETTE, None).unwrap();
+    let map = chart::tradeoff_chart_styled(&rows, &path, style(&PALETTE, None)).unwrap();
     let img = decode(&path);
     let red = rgb(chart::series_color(1));
     let col = map.to_pixel(failed.rig_s, map.y.1).0;
@@ -251,7 +255,7 @@ fn failed_cells_are_crosses_on_the_top_edge_in_their_strategys_colour() {
     let all_failed: Vec<TradeoffRow> =
         rows.iter().cloned().map(|r| TradeoffRow { error: None, ..r }).collect();
     let map =
-        chart::tradeoff_chart_sized(&all_failed, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+        chart::tradeoff_chart_styled(&all_failed, &path, style(&PALETTE, Some(0.05))).unwrap();
     let img = decode(&path);
     for r in &all_failed {
         let k = PALETTE.iter().position(|p| *p == r.strategy).unwrap();
@@ -264,8 +268,7 @@ fn failed_cells_are_crosses_on_the_top_edge_in_their_strategys_colour() {
         RoughnessRow { strategy: "grid".into(), roughness: 0.1, error: Some(0.01) },
         RoughnessRow { strategy: "grid".into(), roughness: 0.4, error: Some(0.001) },
     ];
-    let map =
-        chart::roughness_chart_sized(&rrows, &path, (900, 600), &PALETTE, Some(0.05)).unwrap();
+    let map = chart::roughness_chart_styled(&rrows, &path, style(&PALETTE, Some(0.05))).unwrap();
     let img = decode(&path);
     let col = map.to_pixel(0.02, map.y.1).0;
     assert!(color_near(&img, (col, map.py.0 + 10), 4, rgb(chart::series_color(0))));
@@ -287,7 +290,12 @@ fn roughness_chart_renders_each_strategy() {
         })
         .collect();
     let path = dir.path().join("roughness.png");
-    let map = chart::roughness_chart_sized(&rows, &path, (800, 500), &[], None).unwrap();
+    let map = chart::roughness_chart_styled(
+        &rows,
+        &path,
+        ChartStyle { size: (800, 500), ..ChartStyle::default() },
+    )
+    .unwrap();
     let img = decode(&path);
     assert_eq!(img.dimensions(), (800, 500));
     for (k, r) in rows.iter().enumerate() {
@@ -403,7 +411,11 @@ fn bad_sizes_and_empty_data_are_errors_not_panics() {
     let path = dir.path().join("x.png");
     let rows = [TradeoffRow { strategy: "grid".into(), budget: 1, rig_s: 1.0, error: Some(0.1) }];
     assert!(matches!(
-        chart::tradeoff_chart_sized(&rows, &path, (10, 10), &[], None),
+        chart::tradeoff_chart_styled(
+            &rows,
+            &path,
+            ChartStyle { size: (10, 10), ..ChartStyle::default() }
+        ),
         Err(ChartError::Size { .. })
     ));
     assert!(matches!(chart::tradeoff_chart(&[], &path), Err(ChartError::NoData { .. })));
