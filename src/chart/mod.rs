@@ -19,10 +19,9 @@ use plotters::prelude::*;
 
 pub use axes::AxesMap;
 pub use drift::drift_chart;
-pub use polar::polar_chart;
 pub use residuals::{residuals, residuals_chart};
 pub use run_charts::{run_charts, RunCharts, RUN_CHART_SIZE};
-pub use slices::{in_plane_slices, slices_chart, InPlanePoint, Slice};
+pub use slices::{in_plane_slices, slices_chart, InPlanePoint, Slice, SliceView};
 pub use study::{
     pareto_front, roughness_chart, roughness_chart_styled, tradeoff_chart, tradeoff_chart_styled,
     ChartStyle, RoughnessRow, TradeoffRow, STUDY_CHART_SIZE,

@@ -7,24 +7,22 @@ use std::path::Path;
 use gonio_brdf::Brdf;
 use plotters::prelude::*;
 
-use super::slices::{charted_slices, fitted_curve};
+use super::slices::{fitted_curve, Slice};
 use super::{caption_style, label_style, render_png, series_color, AxesMap, ChartError};
-use crate::sample::Sample;
 
 fn polar(theta_deg: f64, r: f64) -> (f64, f64) {
     let t = theta_deg.to_radians();
     (r * t.sin(), r * t.cos())
 }
 
-/// Draws the polar plot of `samples`' in-plane slices to a `size` PNG at `path`. The normal
-/// points up, the specular side is right. Errors with `NoData` when there is no slice.
-pub fn polar_chart(
-    samples: &[Sample],
+/// Draws the polar plot of the in-plane `slices` to a `size` PNG at `path`. The normal points
+/// up, the specular side is right.
+pub(super) fn polar_chart(
+    slices: &[Slice],
     fit: Option<&dyn Brdf>,
     path: &Path,
     size: (u32, u32),
 ) -> Result<AxesMap, ChartError> {
-    let slices = charted_slices(samples, path)?;
     render_png(path, size, |root| {
         let area = root.titled("Polar plot: radius = f / max f of each slice", caption_style())?;
         // Equal scales on x and y, so circles stay circles: widen whichever span is short.

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use gonio_brdf::Brdf;
 
-use super::{drift_chart, polar_chart, residuals_chart, slices_chart, ChartError};
+use super::{drift_chart, residuals_chart, slices_chart, ChartError, SliceView};
 use crate::sample::Sample;
 use crate::store::Sentinel;
 
@@ -42,10 +42,10 @@ pub fn run_charts(
         }
         Err(e) => Err(e),
     };
-    let p = dir.join("slices.png");
-    note("slices", p.clone(), slices_chart(samples, fit, &p, RUN_CHART_SIZE))?;
-    let p = dir.join("polar.png");
-    note("polar", p.clone(), polar_chart(samples, fit, &p, RUN_CHART_SIZE))?;
+    for view in [SliceView::Log, SliceView::Polar] {
+        let p = dir.join(format!("{}.png", view.name()));
+        note(view.name(), p.clone(), slices_chart(samples, fit, &p, RUN_CHART_SIZE, view))?;
+    }
     let p = dir.join("residuals.png");
     let residuals = match fit {
         Some(m) => residuals_chart(samples, m, &p, RUN_CHART_SIZE),

@@ -127,15 +127,38 @@ pub(crate) fn fitted_curve(fit: &dyn Brdf, theta_i_deg: f64) -> Vec<(f64, f64)> 
         .collect()
 }
 
+/// How a chart of the in-plane slices shows them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SliceView {
+    /// `slices.png`: log f against signed θo, with error bars and the fit's curves.
+    Log,
+    /// `polar.png`: each slice's f / its largest f as the radius at its signed θo.
+    Polar,
+}
+
+impl SliceView {
+    /// The chart's name (its file stem and its name in the dashboard).
+    pub fn name(self) -> &'static str {
+        match self {
+            SliceView::Log => "slices",
+            SliceView::Polar => "polar",
+        }
+    }
+}
+
 /// Draws the in-plane slices of `samples` (and the `fit`'s curves) to a `size` PNG at `path`,
-/// log f against signed θo. Errors with `NoData` when no slice has two in-plane points.
+/// as `view` says. Errors with `NoData` when no slice has two in-plane points.
 pub fn slices_chart(
     samples: &[Sample],
     fit: Option<&dyn Brdf>,
     path: &Path,
     size: (u32, u32),
+    view: SliceView,
 ) -> Result<AxesMap, ChartError> {
     let slices = charted_slices(samples, path)?;
+    if view == SliceView::Polar {
+        return super::polar::polar_chart(&slices, fit, path, size);
+    }
     let curves: Vec<Vec<(f64, f64)>> = match fit {
         Some(m) => slices.iter().map(|s| fitted_curve(m, s.theta_i_deg)).collect(),
         None => Vec::new(),

@@ -9,7 +9,22 @@ use super::types::{
     RigConfig, SampleConfig, SimConfig, SimNoise, DEFAULT_CALIBRATION_MAX_AGE_H,
 };
 
-const DEFAULT_CONFIG_TOML: &str = r#"# gonio rig config — the default rig (light arm, camera arm, camera turntable, light).
+/// The limits and profile of a default azimuth axis (the camera turntable, the sample stage):
+/// any azimuth, with half a turn more each side so that a move can take the short way round.
+macro_rules! azimuth_travel {
+    () => {
+        r#"soft_min_deg = -180.0
+soft_max_deg = 540.0
+mode = "extended"
+profile_velocity_deg_s = 60.0
+profile_accel_deg_s2 = 120.0
+settle_ms = 150.0
+"#
+    };
+}
+
+const DEFAULT_CONFIG_TOML: &str = concat!(
+    r#"# gonio rig config — the default rig (light arm, camera arm, camera turntable, light).
 # Angles are degrees in the sample frame: z is the sample normal, x is azimuth 0. Every axis
 # angle is the coordinate's angle at the arm; the motor turns `ticks_per_deg * 360 / 4096`
 # times as far (3.0 for a 3:1 belt).
@@ -74,13 +89,9 @@ zero_ticks = 0
 sign = 1
 # Any azimuth is reachable; the extra half turn each side lets a move take the short way
 # round (the cable allows two turns in all).
-soft_min_deg = -180.0
-soft_max_deg = 540.0
-mode = "extended"
-profile_velocity_deg_s = 60.0
-profile_accel_deg_s2 = 120.0
-settle_ms = 150.0
-
+"#,
+    azimuth_travel!(),
+    r#"
 [light]
 id = 10                      # the light controller on the same bus
 intensity = 1.0              # fraction of full LED drive
@@ -133,10 +144,12 @@ seed = 1
 # Every pixel a sample: the region of interest split into cells × cells cells, each a sample
 # at its own angles (the patch point it sees) with its own uncertainty (1 = one per pose).
 # cells = 8
-"#;
+"#
+);
 
 /// The four-axis default's sample rotation stage, inserted before `[light]`.
-const SAMPLE_STAGE_TOML: &str = r#"[[axis]]
+const SAMPLE_STAGE_TOML: &str = concat!(
+    r#"[[axis]]
 name = "sample-stage"        # turns the sample about its normal (a sample rotation stage)
 id = 4
 coordinate = "sample_phi"
@@ -148,14 +161,11 @@ sign = 1
 # Poses are in the sample's frame; the stage turns the sample so that the light arm's plane
 # (φ = 0 on the rig) holds the pose's φi. The extra half turn each side lets a move take the
 # short way round.
-soft_min_deg = -180.0
-soft_max_deg = 540.0
-mode = "extended"
-profile_velocity_deg_s = 60.0
-profile_accel_deg_s2 = 120.0
-settle_ms = 150.0
-
-"#;
+"#,
+    azimuth_travel!(),
+    r#"
+"#
+);
 
 /// The commented default config that `gonio init` writes.
 pub fn default_config_toml() -> &'static str {

@@ -92,6 +92,15 @@ impl ExportFormat {
     }
 }
 
+/// One capture attempt as a backend runs it: the job's request, its pause/abort control and
+/// where the engine's events go.
+#[derive(Clone, Copy)]
+pub struct Attempt<'a> {
+    pub req: &'a RunRequest,
+    pub control: &'a JobControl,
+    pub events: &'a broadcast::Sender<Event>,
+}
+
 /// The instrument as the daemon drives it. Implementations own the rig (one bus, one camera).
 pub trait Backend: Send + Sync + 'static {
     /// Parses and checks a job's plan (reachability included) without moving anything.
@@ -106,12 +115,7 @@ pub trait Backend: Send + Sync + 'static {
     /// Runs one capture attempt to its end, sending engine events to `events`. `Err` is a
     /// failure before or outside the engine's own `Finished` report (e.g. the rig would not
     /// open); it is recorded as the job's failure message.
-    fn run<'a>(
-        &'a self,
-        req: &'a RunRequest,
-        control: &'a JobControl,
-        events: &'a broadcast::Sender<Event>,
-    ) -> BoxFuture<'a, Result<RunSummary, String>>;
+    fn run<'a>(&'a self, attempt: Attempt<'a>) -> BoxFuture<'a, Result<RunSummary, String>>;
 
     /// The rig's live status as JSON, or `Ok(None)` when a capture holds the rig right now.
     fn status(&self) -> BoxFuture<'_, Result<Option<Value>, String>>;

@@ -10,15 +10,15 @@ use std::time::{Duration, Instant};
 
 use futures::future::BoxFuture;
 use serde_json::{json, Value};
-use tokio::sync::{broadcast, oneshot};
+use tokio::sync::oneshot;
 
 use super::backend::{
-    Backend, ExportFormat, Outcome, PlanSource, PrepareError, Prepared, RunRequest, RunSummary,
+    Attempt, Backend, ExportFormat, Outcome, PlanSource, PrepareError, Prepared, RunSummary,
 };
 pub use super::rig_thread::SimClock;
 use super::rig_thread::{self, RigCmd, RigThread};
 use crate::config::RigConfig;
-use crate::engine::{CaptureJob, Event, JobControl, StoredCalibration};
+use crate::engine::{CaptureJob, StoredCalibration};
 use crate::operator::Operator;
 use crate::plan::{Plan, Planner, StrategySpec};
 use crate::store::RunStore;
@@ -137,12 +137,8 @@ impl Backend for EngineBackend {
         Ok(Prepared { plan, total, estimate_rig_s })
     }
 
-    fn run<'a>(
-        &'a self,
-        req: &'a RunRequest,
-        control: &'a JobControl,
-        events: &'a broadcast::Sender<Event>,
-    ) -> BoxFuture<'a, Result<RunSummary, String>> {
+    fn run<'a>(&'a self, attempt: Attempt<'a>) -> BoxFuture<'a, Result<RunSummary, String>> {
+        let Attempt { req, control, events } = attempt;
         Box::pin(async move {
             let plan: Plan = serde_json::from_value(req.plan.clone())
                 .map_err(|e| format!("the job's stored plan does not parse: {e}"))?;

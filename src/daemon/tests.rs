@@ -11,12 +11,11 @@ use std::time::Duration;
 
 use futures::future::BoxFuture;
 use serde_json::{json, Value};
-use tokio::sync::broadcast;
 
 use super::backend::*;
 use super::{JobRequest, JobState, Options};
 use crate::client::{Client, ClientError, ControlVerb};
-use crate::engine::{Command, Event, JobControl};
+use crate::engine::{Command, Event};
 
 /// Counts plan indices into an in-memory "run"; honours pause, abort and e-stop between poses.
 #[derive(Default)]
@@ -56,12 +55,8 @@ impl Backend for FakeRig {
         Ok(Prepared { total, plan, estimate_rig_s: Some(total as f64) })
     }
 
-    fn run<'a>(
-        &'a self,
-        req: &'a RunRequest,
-        control: &'a JobControl,
-        events: &'a broadcast::Sender<Event>,
-    ) -> BoxFuture<'a, Result<RunSummary, String>> {
+    fn run<'a>(&'a self, attempt: Attempt<'a>) -> BoxFuture<'a, Result<RunSummary, String>> {
+        let Attempt { req, control, events } = attempt;
         Box::pin(async move {
             let total = req.plan["poses"].as_array().map_or(0, Vec::len);
             std::fs::write(&req.out, b"fake run").map_err(|e| e.to_string())?;

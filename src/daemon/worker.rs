@@ -8,7 +8,7 @@ use std::sync::Arc;
 use serde_json::json;
 use tokio::sync::broadcast;
 
-use super::backend::{Outcome, RunRequest, RunSummary};
+use super::backend::{Attempt, Outcome, RunRequest, RunSummary};
 use super::jobs::JobState;
 use super::state::{App, Running, Ticket};
 use crate::engine::{Event, JobControl};
@@ -23,7 +23,8 @@ pub async fn run(app: Arc<App>) {
     while let Some(ticket) = app.next_job().await {
         let (tx, rx) = broadcast::channel(ENGINE_CHANNEL);
         let forwarder = tokio::spawn(forward(app.clone(), ticket.seq, rx));
-        let result = app.backend.run(&ticket.req, &ticket.control, &tx).await;
+        let attempt = Attempt { req: &ticket.req, control: &ticket.control, events: &tx };
+        let result = app.backend.run(attempt).await;
         drop(tx);
         // The forwarder ends when the channel is closed and drained.
         let _ = forwarder.await;

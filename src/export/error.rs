@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use crate::store::StoreError;
+use crate::store::{FileError, StoreError};
 
 /// An error of `export`.
 #[derive(Debug, thiserror::Error)]
@@ -12,13 +12,8 @@ pub enum ExportError {
     #[error(transparent)]
     Store(#[from] StoreError),
     /// Writing an output file failed.
-    #[error("{path}: {doing}: {source}")]
-    Io {
-        path: PathBuf,
-        doing: &'static str,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(FileError),
     /// The CSV writer failed.
     #[error("writing CSV: {0}")]
     Csv(#[from] csv::Error),
@@ -35,6 +30,6 @@ pub enum ExportError {
 
 impl ExportError {
     pub(crate) fn io(path: &std::path::Path, doing: &'static str, source: std::io::Error) -> Self {
-        ExportError::Io { path: path.to_path_buf(), doing, source }
+        ExportError::Io(FileError { path: path.to_path_buf(), doing, source })
     }
 }

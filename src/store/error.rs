@@ -52,11 +52,17 @@ pub enum StoreError {
         source: rusqlite::Error,
     },
     /// A filesystem error outside SQLite (claiming the path on create).
-    #[error("{path}: {doing}: {source}")]
-    Io {
-        path: PathBuf,
-        doing: &'static str,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] FileError),
+}
+
+/// A filesystem error at a path, with what was being done there: the run file's own (a store
+/// claiming or locking it) and any file written out of a run (`export`).
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {doing}: {source}")]
+pub struct FileError {
+    pub path: PathBuf,
+    pub doing: &'static str,
+    #[source]
+    pub source: std::io::Error,
 }

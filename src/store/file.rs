@@ -5,7 +5,7 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use super::{RunInfo, RunStore, StoreError};
+use super::{FileError, RunInfo, RunStore, StoreError};
 
 /// The suffixes SQLite adds to a database's path for its write-ahead log and shared memory.
 pub const SIDE_FILE_SUFFIXES: [&str; 2] = ["-wal", "-shm"];
@@ -27,7 +27,11 @@ pub fn remove_run_files(path: &Path) -> Result<(), StoreError> {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(source) => {
-                return Err(StoreError::Io { path: p, doing: "removing the run file", source })
+                return Err(StoreError::Io(FileError {
+                    path: p,
+                    doing: "removing the run file",
+                    source,
+                }))
             }
         }
     }
@@ -57,11 +61,11 @@ impl RunStore {
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                 Err(StoreError::AlreadyExists { path: out.to_path_buf() })
             }
-            Err(source) => Err(StoreError::Io {
+            Err(source) => Err(StoreError::Io(FileError {
                 path: out.to_path_buf(),
                 doing: "creating the run file",
                 source,
-            }),
+            })),
         }
     }
 
@@ -89,10 +93,12 @@ impl RunStore {
         if self.writer_lock.is_some() {
             return Ok(());
         }
-        let file = File::open(&self.path).map_err(|source| StoreError::Io {
-            path: self.path.clone(),
-            doing: "opening the run file to lock it",
-            source,
+        let file = File::open(&self.path).map_err(|source| {
+            StoreError::Io(FileError {
+                path: self.path.clone(),
+                doing: "opening the run file to lock it",
+                source,
+            })
         })?;
         use std::os::fd::AsRawFd;
         // SAFETY: flock(2) on a descriptor this function owns; no memory is passed.
@@ -105,7 +111,11 @@ impl RunStore {
         if source.kind() == std::io::ErrorKind::WouldBlock {
             return Err(StoreError::Locked { path: self.path.clone() });
         }
-        Err(StoreError::Io { path: self.path.clone(), doing: "locking the run file", source })
+        Err(StoreError::Io(FileError {
+            path: self.path.clone(),
+            doing: "locking the run file",
+            source,
+        }))
     }
 }
 

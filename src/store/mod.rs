@@ -20,7 +20,7 @@ use std::time::Duration;
 
 use rusqlite::{params, Connection, ErrorCode, OpenFlags, OptionalExtension};
 
-pub use error::StoreError;
+pub use error::{FileError, StoreError};
 pub use file::{remove_run_files, sqlite_files, SIDE_FILE_SUFFIXES};
 pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
 pub use sentinels::Sentinel;
@@ -64,7 +64,11 @@ impl RunStore {
             Ok(_) => {}
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => return Err(exists),
             Err(source) => {
-                return Err(StoreError::Io { path, doing: "creating the run file", source })
+                return Err(StoreError::Io(FileError {
+                    path,
+                    doing: "creating the run file",
+                    source,
+                }))
             }
         }
         match initialize(&path, info) {

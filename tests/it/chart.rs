@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use gonio::chart::{self, AxesMap, ChartError, ChartStyle, RoughnessRow, TradeoffRow};
+use gonio::chart::{self, AxesMap, ChartError, ChartStyle, RoughnessRow, SliceView, TradeoffRow};
 use gonio::pose::Pose;
 use gonio::sample::Sample;
 use gonio_brdf::{Brdf, Material};
@@ -350,7 +350,8 @@ fn slices_chart_draws_points_and_the_fitted_curve_where_the_axes_say() {
         in_plane_run().into_iter().filter(|q| q.nominal.theta_i_deg == 30.0).collect();
     let fit = Material::from_toml_str("model = \"lambert\"\nkd = [0.5, 0.5, 0.5]\n").unwrap();
     let path = dir.path().join("slices.png");
-    let map: AxesMap = chart::slices_chart(&samples, Some(&fit), &path, (700, 500)).unwrap();
+    let map: AxesMap =
+        chart::slices_chart(&samples, Some(&fit), &path, (700, 500), SliceView::Log).unwrap();
     let img = decode(&path);
     assert_eq!(img.dimensions(), (700, 500));
     assert!(!map.log_x && map.log_y);
@@ -423,7 +424,7 @@ fn bad_sizes_and_empty_data_are_errors_not_panics() {
         s(0, Pose::new(30.0, 0.0, 30.0, 90.0), 1.0),
         s(1, Pose::new(30.0, 0.0, 40.0, 90.0), 1.0),
     ];
-    let e = chart::slices_chart(&off_plane, None, &path, (600, 400)).unwrap_err();
+    let e = chart::slices_chart(&off_plane, None, &path, (600, 400), SliceView::Log).unwrap_err();
     assert!(matches!(e, ChartError::NoData { .. }) && e.to_string().contains("x.png"), "{e}");
     assert!(!path.exists());
 }

@@ -13,7 +13,7 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::Dash;
-use crate::chart::{self, ChartError, RUN_CHART_SIZE};
+use crate::chart::{self, ChartError, SliceView, RUN_CHART_SIZE};
 use crate::daemon::api::ApiError;
 use crate::daemon::jobs::check_name;
 use crate::export::{self, Format, MerlBinning};
@@ -164,10 +164,8 @@ const RGL_RADIUS_DEG: f64 = 2.0;
 fn chart_png(run: &Path, name: &str) -> Result<Result<Vec<u8>, String>, String> {
     let samples = RunStore::open(run).and_then(|s| s.samples()).map_err(|e| e.to_string())?;
     let tmp = Scratch::new("png");
-    let drawn = match name {
-        "slices" => chart::slices_chart(&samples, None, &tmp.0, RUN_CHART_SIZE),
-        _ => chart::polar_chart(&samples, None, &tmp.0, RUN_CHART_SIZE),
-    };
+    let view = if name == SliceView::Log.name() { SliceView::Log } else { SliceView::Polar };
+    let drawn = chart::slices_chart(&samples, None, &tmp.0, RUN_CHART_SIZE, view);
     match drawn {
         Ok(_) => Ok(Ok(tmp.read()?)),
         Err(ChartError::NoData { reason, .. }) => Ok(Err(reason)),
