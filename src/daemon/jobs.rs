@@ -344,6 +344,9 @@ impl JobDb {
                 calibration,
             ) = row.map_err(|e| self.err(e))?;
             let id = seq.to_string();
+            // Counts and times are never negative; a row that says so reads as 0.
+            let (done, total) = (done.max(0) as usize, total.max(0) as usize);
+            let (created_unix_s, updated_unix_s) = (c.max(0) as u64, u.max(0) as u64);
             let corrupt = |what: String| JobDbError::Corrupt {
                 path: self.path.clone(),
                 id: id.clone(),
@@ -364,15 +367,15 @@ impl JobDb {
                     name,
                     label,
                     state,
-                    done: done.max(0) as usize,
-                    total: total.max(0) as usize,
+                    done,
+                    total,
                     estimate_rig_s: est,
                     rig_time_s: rig,
                     wall_time_s: wall,
                     message,
                     attempts,
-                    created_unix_s: c.max(0) as u64,
-                    updated_unix_s: u.max(0) as u64,
+                    created_unix_s,
+                    updated_unix_s,
                     queue_position: None,
                     operator: None,
                 },
