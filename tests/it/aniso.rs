@@ -132,8 +132,13 @@ fn auto_chooses_isotropic_for_red_plastic_and_anisotropic_for_brushed_aluminium(
 /// the light at θi ∈ {25°, 45°} and φi every 45°, the camera at the mirror direction and
 /// around it (θo ± 6°, ± 12°; φo ± 10°, ± 20°) — where a brushed metal reflects.
 fn streak_plan_csv() -> String {
+    streak_plan_csv_at(&[25.0, 45.0])
+}
+
+/// [`streak_plan_csv`] with the light at each of `theta_i` (degrees).
+pub(crate) fn streak_plan_csv_at(theta_i: &[f64]) -> String {
     let mut csv = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg\n");
-    for ti in [25.0, 45.0] {
+    for &ti in theta_i {
         for pi in [0.0, 45.0, 90.0, 135.0] {
             let offsets = [(0.0, 0.0), (-12.0, 0.0), (-6.0, 0.0), (6.0, 0.0), (12.0, 0.0)]
                 .into_iter()

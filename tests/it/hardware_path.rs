@@ -37,7 +37,12 @@ const MATERIAL: &str = "red-plastic";
 /// quicker than the default's (profile velocity and acceleration; settle ⅕): a run of a few dozen
 /// poses then takes seconds of wall time, with every move still slept through and polled.
 fn hardware_config(port: &Path, socket: &Path, max_dn: u16) -> RigConfig {
-    let mut c = RigConfig::default_rig();
+    hardware_rig(RigConfig::default_rig(), port, socket, max_dn)
+}
+
+/// [`hardware_config`] of another rig (`base`: e.g. the four-axis default).
+fn hardware_rig(base: RigConfig, port: &Path, socket: &Path, max_dn: u16) -> RigConfig {
+    let mut c = base;
     c.sample.size_mm = 5.0;
     for axis in &mut c.axes {
         axis.profile_velocity_deg_s *= 5.0;
@@ -64,11 +69,16 @@ fn write_config(dir: &Path, name: &str, c: &RigConfig) -> PathBuf {
 
 /// `gonio sim` simulating the test's rig (its 5 mm patch), `red-plastic` mounted.
 fn start_sim(dir: &Path) -> SimProcess {
+    start_sim_of(dir, RigConfig::default_rig(), MATERIAL)
+}
+
+/// `gonio sim` simulating the test's version of `base` with `material` mounted.
+fn start_sim_of(dir: &Path, base: RigConfig, material: &str) -> SimProcess {
     // The simulator reads the rig's geometry from the config; its port is the pty it makes.
-    let spec = hardware_config(Path::new("unused"), Path::new("unused"), 4095);
+    let spec = hardware_rig(base, Path::new("unused"), Path::new("unused"), 4095);
     let cfg = write_config(dir, "sim.toml", &spec);
     let cfg = cfg.display().to_string();
-    SimProcess::start(&["--config", &cfg, "--material", MATERIAL, "--time-scale", TIME_SCALE])
+    SimProcess::start(&["--config", &cfg, "--material", material, "--time-scale", TIME_SCALE])
 }
 
 /// One request on the simulator's camera socket (what a person does by hand: swap what is on
@@ -111,9 +121,18 @@ fn open_tty() -> Tty {
 }
 
 /// Runs `gonio ARGS` with a terminal for stdin and plays the operator: when it asks for the
-/// white reference or the sample, mounts it through the camera socket and presses Enter.
-/// Returns (success, stdout, stderr, the steps it was asked for).
+/// white reference or the sample (`MATERIAL`), mounts it through the camera socket and presses
+/// Enter. Returns (success, stdout, stderr, the steps it was asked for).
 fn run_with_operator(args: &[&str], socket: &Path) -> (bool, String, String, Vec<String>) {
+    run_with_operator_of(args, socket, MATERIAL)
+}
+
+/// [`run_with_operator`] with `sample` as the sample the operator puts back.
+fn run_with_operator_of(
+    args: &[&str],
+    socket: &Path,
+    sample: &str,
+) -> (bool, String, String, Vec<String>) {
     let mut tty = open_tty();
     let mut child = Command::new(env!("CARGO_BIN_EXE_gonio"))
         .args(args)
@@ -132,7 +151,7 @@ fn run_with_operator(args: &[&str], socket: &Path) -> (bool, String, String, Vec
         let step = if line.contains("place the white reference") {
             Some(gonio::measure::white::WHITE_PRESET)
         } else if line.contains("put the sample back") {
-            Some(MATERIAL)
+            Some(sample)
         } else {
             None
         };
@@ -320,4 +339,76 @@ fn a_daemon_job_on_the_serial_port_waits_for_the_operator_and_completes_after_co
     assert!(within >= 0.99, "only {:.1} % within 3σ", 100.0 * within);
     assert!(median < 0.002, "median relative error {:.3} %", 100.0 * median);
     assert_eq!(wrong, 0);
+}
+
+/// Issue 18 on the hardware path: a four-axis rig (the sample rotation stage on ID 4) over the
+/// serial port with the command camera and an operator at a terminal, `brushed-aluminium`
+/// mounted, a hand-made plan whose poses turn the stage (`aniso::streak_plan_csv_at`: the light
+/// at 40°, φi every 45°, the camera at the mirror direction and around it). Truth: the
+/// preset at each usable sample's measured angles in the sample frame, judged with σ_total;
+/// then the anisotropic fit of the run against the preset's (m_x, m_y, τ).
+#[test]
+fn a_four_axis_rig_on_the_serial_port_measures_a_brushed_metal() {
+    use gonio::fit::{FitModel, ModelChoice};
+    use gonio::plan::ListSpec;
+    const METAL: &str = "brushed-aluminium";
+    let dir = tempfile::tempdir().unwrap();
+    let sim = start_sim_of(dir.path(), RigConfig::default_rig_four_axes(), METAL);
+    let config = hardware_rig(RigConfig::default_rig_four_axes(), &sim.link, &sim.socket, 4095);
+    let cfg = write_config(dir.path(), "rig.toml", &config);
+    let list = dir.path().join("streak.csv");
+    std::fs::write(&list, crate::aniso::streak_plan_csv_at(&[40.0])).unwrap();
+    let spec = StrategySpec::List(ListSpec { path: list.display().to_string(), isotropic: false });
+    let plan = Planner::new(&config).plan(&spec).unwrap();
+    assert_eq!(plan.poses.len(), 36, "every pose reachable: {:?}", plan.rejected);
+    let plan_path = dir.path().join("plan.json");
+    std::fs::write(&plan_path, plan.to_json()).unwrap();
+    let run = dir.path().join("run.gonio");
+    let (cfg_s, plan_s, run_s) =
+        (cfg.display().to_string(), plan_path.display().to_string(), run.display().to_string());
+    let (ok, out, err, steps) = run_with_operator_of(
+        &["capture", "--quiet", "--config", &cfg_s, "--plan", &plan_s, "--out", &run_s],
+        &sim.socket,
+        METAL,
+    );
+    assert!(ok, "gonio capture failed:\n{out}\n{err}");
+    assert_eq!(steps, [gonio::measure::white::WHITE_PRESET, METAL], "{err}");
+
+    let store = RunStore::open(&run).unwrap();
+    let samples = store.samples().unwrap();
+    let truth = Material::preset(METAL).unwrap();
+    let (mut rel, mut within, mut n) = (Vec::new(), 0, 0);
+    let mut stage = std::collections::BTreeSet::new();
+    for s in samples.iter().filter(|s| s.flags == 0) {
+        stage.insert(s.measured.phi_i_deg.round() as i64);
+        let f = truth.eval(s.measured.wi(), s.measured.wo());
+        let sigma = s.std_total();
+        for c in 0..3 {
+            n += 1;
+            within += usize::from((s.brdf[c] - f[c]).abs() <= 3.0 * sigma[c]);
+            if f[c] > 10.0 * sigma[c] {
+                rel.push(((s.brdf[c] - f[c]) / f[c]).abs());
+            }
+        }
+    }
+    rel.sort_by(f64::total_cmp);
+    let usable = samples.iter().filter(|s| s.flags == 0).count();
+    let (median, share) = (rel[rel.len() / 2], within as f64 / n.max(1) as f64);
+    let fit = gonio::fit::fit_run(&store, ModelChoice::Fixed(FitModel::CookTorranceAniso)).unwrap();
+    let p = &fit.report.params;
+    let (mx, my, tau) = (p["roughness_x"].value, p["roughness_y"].value, p["tangent_deg"].value);
+    eprintln!(
+        "four-axis hardware path, {METAL}: {} samples ({usable} usable), median |rel. error| \
+         {:.4} %, {:.2} % within 3σ_total; fit m = ({mx:.5}, {my:.5}) τ = {tau:.3}°",
+        samples.len(),
+        100.0 * median,
+        100.0 * share,
+    );
+    assert!(stage.len() >= 4, "φi on the sample: {stage:?}");
+    assert!(usable * 10 >= samples.len() * 9, "{usable} of {} usable", samples.len());
+    assert!(median <= 0.002, "median relative error {median}");
+    assert!(share >= 0.99, "{:.2} % within 3σ", 100.0 * share);
+    assert!((mx / 0.05 - 1.0).abs() <= 0.02, "m_x {mx}");
+    assert!((my / 0.35 - 1.0).abs() <= 0.02, "m_y {my}");
+    assert!(tau.abs() <= 1.0, "τ {tau}°");
 }
