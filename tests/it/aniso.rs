@@ -152,6 +152,44 @@ pub(crate) fn streak_plan_csv_at(theta_i: &[f64]) -> String {
     csv
 }
 
+/// The usable samples (flags 0) of an anisotropic run against `truth` at their measured angles
+/// in the sample frame.
+pub(crate) struct Judged {
+    /// Median relative error over the values well above their noise (f > 10 σ_total).
+    pub median: f64,
+    /// Share of values within 3 σ_total of the truth.
+    pub share: f64,
+    /// The values in the median.
+    pub values: usize,
+    /// The measured φi on the sample, rounded to degrees.
+    pub phi_i: std::collections::BTreeSet<i64>,
+}
+
+pub(crate) fn judge(samples: &[gonio::sample::Sample], truth: &Material) -> Judged {
+    use gonio_brdf::Brdf;
+    let (mut rel, mut within, mut n) = (Vec::new(), 0, 0);
+    let mut phi_i = std::collections::BTreeSet::new();
+    for s in samples.iter().filter(|s| s.flags == 0) {
+        phi_i.insert(s.measured.phi_i_deg.round() as i64);
+        let f = truth.eval(s.measured.wi(), s.measured.wo());
+        let sigma = s.std_total();
+        for c in 0..3 {
+            n += 1;
+            within += usize::from((s.brdf[c] - f[c]).abs() <= 3.0 * sigma[c]);
+            if f[c] > 10.0 * sigma[c] {
+                rel.push(((s.brdf[c] - f[c]) / f[c]).abs());
+            }
+        }
+    }
+    rel.sort_by(f64::total_cmp);
+    Judged {
+        median: rel.get(rel.len() / 2).copied().unwrap_or(f64::INFINITY),
+        share: within as f64 / n.max(1) as f64,
+        values: rel.len(),
+        phi_i,
+    }
+}
+
 /// Issue 18's acceptance on the simulated four-axis rig (paused clock, sensor noise on, 5 mm
 /// patch as `capture_e2e`): every usable sample of `brushed-aluminium` against the truth at its
 /// measured angles (median relative error, share within 3 σ_total), and the anisotropic fit of
@@ -161,7 +199,6 @@ async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
     use gonio::engine::{capture, CaptureJob, JobControl};
     use gonio::plan::{ListSpec, Planner, StrategySpec};
     use gonio::store::RunStore;
-    use gonio_brdf::Brdf;
 
     let dir = tempfile::tempdir().unwrap();
     let mut config = RigConfig::default_rig_four_axes();
@@ -185,24 +222,8 @@ async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
     let store = RunStore::open(&job.out).unwrap();
     let samples = store.samples().unwrap();
     let truth = Material::preset("brushed-aluminium").unwrap();
-    let (mut rel, mut within, mut n) = (Vec::new(), 0, 0);
-    let mut phi_i = std::collections::BTreeSet::new();
-    for s in samples.iter().filter(|s| s.flags == 0) {
-        phi_i.insert(s.measured.phi_i_deg.round() as i64);
-        let f = truth.eval(s.measured.wi(), s.measured.wo());
-        let sigma = s.std_total();
-        for c in 0..3 {
-            n += 1;
-            within += usize::from((s.brdf[c] - f[c]).abs() <= 3.0 * sigma[c]);
-            if f[c] > 10.0 * sigma[c] {
-                rel.push(((s.brdf[c] - f[c]) / f[c]).abs());
-            }
-        }
-    }
+    let Judged { median, share, phi_i, values } = judge(&samples, &truth);
     assert!(phi_i.len() >= 4, "φi on the sample: {phi_i:?}");
-    rel.sort_by(f64::total_cmp);
-    let median = rel[rel.len() / 2];
-    let share = within as f64 / n as f64;
     let out = gonio::fit::fit_run(&store, ModelChoice::Fixed(FitModel::CookTorranceAniso)).unwrap();
     let p = &out.report.params;
     let (mx, my, tau) = (p["roughness_x"].value, p["roughness_y"].value, p["tangent_deg"].value);
@@ -213,7 +234,7 @@ async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
         samples.len(),
         samples.iter().filter(|s| s.flags == 0).count(),
         100.0 * median,
-        rel.len(),
+        values,
         100.0 * share,
         out.report.chi2_reduced,
         summary.rig_time_s,

@@ -377,23 +377,8 @@ fn a_four_axis_rig_on_the_serial_port_measures_a_brushed_metal() {
     let store = RunStore::open(&run).unwrap();
     let samples = store.samples().unwrap();
     let truth = Material::preset(METAL).unwrap();
-    let (mut rel, mut within, mut n) = (Vec::new(), 0, 0);
-    let mut stage = std::collections::BTreeSet::new();
-    for s in samples.iter().filter(|s| s.flags == 0) {
-        stage.insert(s.measured.phi_i_deg.round() as i64);
-        let f = truth.eval(s.measured.wi(), s.measured.wo());
-        let sigma = s.std_total();
-        for c in 0..3 {
-            n += 1;
-            within += usize::from((s.brdf[c] - f[c]).abs() <= 3.0 * sigma[c]);
-            if f[c] > 10.0 * sigma[c] {
-                rel.push(((s.brdf[c] - f[c]) / f[c]).abs());
-            }
-        }
-    }
-    rel.sort_by(f64::total_cmp);
+    let crate::aniso::Judged { median, share, phi_i, .. } = crate::aniso::judge(&samples, &truth);
     let usable = samples.iter().filter(|s| s.flags == 0).count();
-    let (median, share) = (rel[rel.len() / 2], within as f64 / n.max(1) as f64);
     let fit = gonio::fit::fit_run(&store, ModelChoice::Fixed(FitModel::CookTorranceAniso)).unwrap();
     let p = &fit.report.params;
     let (mx, my, tau) = (p["roughness_x"].value, p["roughness_y"].value, p["tangent_deg"].value);
@@ -404,7 +389,7 @@ fn a_four_axis_rig_on_the_serial_port_measures_a_brushed_metal() {
         100.0 * median,
         100.0 * share,
     );
-    assert!(stage.len() >= 4, "φi on the sample: {stage:?}");
+    assert!(phi_i.len() >= 4, "φi on the sample: {phi_i:?}");
     assert!(usable * 10 >= samples.len() * 9, "{usable} of {} usable", samples.len());
     assert!(median <= 0.002, "median relative error {median}");
     assert!(share >= 0.99, "{:.2} % within 3σ", 100.0 * share);
