@@ -71,8 +71,12 @@ pub fn sim_spec(config: &RigConfig) -> Result<RigSpec, SimSpecError> {
             },
             initial_deg: 0.0_f64
                 .clamp(a.soft_min_deg.min(a.soft_max_deg), a.soft_max_deg.max(a.soft_min_deg)),
-            backlash_deg: 0.0,
+            // The drive's imperfections as the config states them for the budget: the play
+            // between encoder and arm, and the arm's own repeatability the encoder does not
+            // see (the simulated motor stops on its goal tick, which the encoder reads).
+            backlash_deg: a.backlash_deg,
             repeatability_ticks: 0.0,
+            arm_repeatability_deg: a.repeatability_deg,
             position_limits: None,
         })
         .collect();

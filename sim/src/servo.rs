@@ -47,6 +47,9 @@ pub struct Servo {
     enc_offset: f64,
     /// Direction the play was last taken up in (±1, 0 = centred).
     play_dir: f64,
+    /// Where the arm stopped about the motor on the last move (`arm_repeatability_deg`),
+    /// degrees at the arm.
+    arm_error_deg: f64,
     last_rx: f64,
     /// Torque Enable as last seen (to act on changes only).
     torque_on: bool,
@@ -80,6 +83,7 @@ impl Servo {
             traj: Trajectory::at_rest(0.0, phys),
             enc_offset: 0.0,
             play_dir: 0.0,
+            arm_error_deg: 0.0,
             last_rx: 0.0,
             torque_on: false,
             moves: 0,
@@ -144,13 +148,14 @@ impl Servo {
         self.traj = Trajectory::at_rest(t, p);
     }
 
-    /// The arm's actual angle at `t`, radians: sign · (shaft − play − zero) · 2π/4096 / gear.
+    /// The arm's actual angle at `t`, radians: sign · (shaft − play − zero) · 2π/4096 / gear,
+    /// plus the last move's arm error (`arm_repeatability_deg`).
     pub fn arm_angle(&self, t: f64) -> f64 {
         let (p, _) = self.phys(t);
         let play =
             self.play_dir * 0.5 * self.axis.backlash_deg * self.axis.gear_ratio / DEG_PER_TICK;
         let motor_deg = (p - play - self.axis.zero_ticks as f64) * DEG_PER_TICK;
-        (self.axis.sign * motor_deg / self.axis.gear_ratio).to_radians()
+        (self.axis.sign * motor_deg / self.axis.gear_ratio + self.arm_error_deg).to_radians()
     }
 
     fn check_watchdog(&mut self) {
@@ -198,6 +203,11 @@ impl Servo {
         if self.axis.repeatability_ticks > 0.0 {
             if let Ok(n) = Normal::new(0.0, self.axis.repeatability_ticks) {
                 target += n.sample(&mut self.rng);
+            }
+        }
+        if self.axis.arm_repeatability_deg > 0.0 {
+            if let Ok(n) = Normal::new(0.0, self.axis.arm_repeatability_deg) {
+                self.arm_error_deg = n.sample(&mut self.rng);
             }
         }
         let (p, v) = self.phys(self.now);

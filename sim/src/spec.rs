@@ -53,9 +53,14 @@ pub struct AxisSpec {
     /// Play between motor and arm, degrees at the arm (0 = none).
     #[serde(default)]
     pub backlash_deg: f64,
-    /// Standard deviation of where a move stops, motor ticks (0 = exact).
+    /// Standard deviation of where a move stops, motor ticks (0 = exact); the encoder, on the
+    /// motor, sees it.
     #[serde(default)]
     pub repeatability_ticks: f64,
+    /// Standard deviation of where the arm stops about the motor (belt stretch, arm flex),
+    /// degrees at the arm, drawn once per move; the encoder does not see it (0 = none).
+    #[serde(default)]
+    pub arm_repeatability_deg: f64,
     /// Min/Max Position Limit (52/48) at power-on, ticks; default 0…4095.
     #[serde(default)]
     pub position_limits: Option<(i32, i32)>,
@@ -268,6 +273,7 @@ impl RigSpec {
             initial_deg: 0.0,
             backlash_deg: 0.0,
             repeatability_ticks: 0.0,
+            arm_repeatability_deg: 0.0,
             position_limits: None,
         };
         let material = Material::preset(DEFAULT_MATERIAL)
@@ -328,8 +334,13 @@ impl RigSpec {
                     return bad(f(n), "must be finite (and ≥ 0 for backlash)");
                 }
             }
-            if !(a.repeatability_ticks.is_finite() && a.repeatability_ticks >= 0.0) {
-                return bad(f("repeatability_ticks"), "must be finite and ≥ 0");
+            for (n, v) in [
+                ("repeatability_ticks", a.repeatability_ticks),
+                ("arm_repeatability_deg", a.arm_repeatability_deg),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return bad(f(n), "must be finite and ≥ 0");
+                }
             }
             if let Some((lo, hi)) = a.position_limits {
                 if !(0..=4095).contains(&lo) || !(0..=4095).contains(&hi) || lo > hi {

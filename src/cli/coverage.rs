@@ -31,6 +31,12 @@ pub struct Args {
     /// Print the rows as JSON instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Backlash set on every axis of the simulated rig, degrees (full play; 0: none).
+    #[arg(long, default_value_t = coverage::DEFAULT_BACKLASH_DEG)]
+    pub backlash_deg: f64,
+    /// Repeatability set on every axis (1σ the encoder does not see), degrees (0: none).
+    #[arg(long, default_value_t = coverage::DEFAULT_REPEATABILITY_DEG)]
+    pub repeatability_deg: f64,
     /// Rig config (TOML) of a simulated rig (bus.port = "sim"); the default rig when omitted.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -47,6 +53,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seeds: args.seeds,
         fit: !args.no_fit,
         out: args.out.clone(),
+        backlash_deg: args.backlash_deg,
+        repeatability_deg: args.repeatability_deg,
     };
     let total = study.cases.len();
     let mut done = 0;

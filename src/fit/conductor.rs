@@ -189,9 +189,12 @@ pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> 
     j
 }
 
-/// Starting indices η tried (a noble metal's low η, a transition metal's higher one). Known
-/// limit: at a high F0 (red gold: 0.96) a second branch of large η and k gives the same level,
-/// and the patch model's re-fits can end on it (one seed in five of the synthetic gold test).
+/// Starting indices η tried (a noble metal's low η, a transition metal's higher one). At a high
+/// F0 (red gold: 0.96) the F0 contour runs out to large η and k, whose Fresnel curve lies lower
+/// towards grazing (−1.5 % at θd = 70°, −6 % at 80°), as the patch mean of a lobe lies lower
+/// than its centre value: on point values that branch can fit best, and the patch model's
+/// re-fits then stay on it, with k at its bound (one seed in five of the synthetic gold test).
+/// `solve` therefore tries the starts again under the patch model when its optimum misfits.
 pub const ETA_STARTS: [f64; 2] = [0.2, 1.5];
 
 /// The roughnesses the start scan tries: log-spaced over [0.01, 0.8] (ratio ≈ 1.3).

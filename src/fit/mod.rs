@@ -32,7 +32,9 @@
 //!   simplest model whose BIC is within 2 of the lowest. Classic and Walter are one family
 //!   (f_classic(ks) = f_walter(4 ks)), so they tie and the lecture's classic form is chosen;
 //!   two lobes win only by more than 2 + 2·ln(3n) in χ² (their two extra parameters), and are
-//!   rejected (listed) where the data do not determine a second lobe. The anisotropic
+//!   rejected (listed) where the data do not determine a second lobe. The Walter form with a
+//!   Fresnel-weighted diffuse (`cook-torrance-walter-fd`, `walter`) is tried under the same
+//!   rule: an ordinary plastic, which one Lambert-diffuse lobe describes, keeps that model. The anisotropic
 //!   cook-torrance-aniso (`aniso`: m_x, m_y and the tangent; 8 parameters) is tried under the
 //!   same rule and chosen by the same BIC, so an isotropic sample comes out isotropic.
 //! - A sample's σ is its own, independent noise; the white calibration's scale error is common
@@ -48,6 +50,7 @@ pub mod report;
 pub mod scale;
 mod solve;
 pub mod synthetic;
+pub mod walter;
 
 use std::collections::BTreeMap;
 
@@ -217,22 +220,27 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
             .iter()
             .find(|f| f.model == FitModel::CookTorrance)
             .map(|f| model::physical(f.model, f.u.as_slice()).0);
-        // Two lobes, anisotropy and the conductors are tried only when one dielectric lobe does
-        // not describe the data (the anisotropic model and a conductor also when no dielectric
+        // Two lobes, anisotropy, the Fresnel-weighted diffuse and the conductors are tried only
+        // when one dielectric lobe does not describe the data (all but two lobes also when no dielectric
         // lobe could be fitted at all: they have starts of their own; one not tried is not
         // listed).
         let ct = fitted.iter().find(|f| f.model == FitModel::CookTorrance);
         if m.is_conductor() && ct.is_some_and(|ct| ct.outcome.report.error_inflation.is_none()) {
             continue;
         }
-        if m.lobes() == 2 || (m == FitModel::CookTorranceAniso && ct.is_some()) {
+        let gated = matches!(m, FitModel::CookTorranceAniso | FitModel::CookTorranceWalterFd);
+        if m.lobes() == 2 || (gated && ct.is_some()) {
             let Some(ct) = ct else {
                 rejected.insert(m.name().into(), "no one-lobe fit to start from".into());
                 continue;
             };
             let r = &ct.outcome.report;
             if r.error_inflation.is_none() {
-                let what = if m.lobes() == 2 { "second lobe" } else { "anisotropy" };
+                let what = match m {
+                    _ if m.lobes() == 2 => "second lobe",
+                    FitModel::CookTorranceWalterFd => "Fresnel-weighted diffuse",
+                    _ => "anisotropy",
+                };
                 let why = format!(
                     "no {what} tried: cook-torrance describes the data (χ²_red = {:.3} \
                      within 1 + {}·{:.3})",

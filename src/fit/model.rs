@@ -29,6 +29,9 @@ pub enum FitModel {
     /// The same with the Walter normalization. Note f_classic(ks) = f_walter(4 ks): the two
     /// are one family, so they fit equally well and their BIC ties.
     CookTorranceWalter,
+    /// The Walter form with the lecture's Fresnel-weighted diffuse (1 − F)·kd/π
+    /// (`fit::walter`): kd per channel, one grey ks, m, n (6 parameters).
+    CookTorranceWalterFd,
     /// Two classic Cook–Torrance lobes over one diffuse term: kd per channel, (ks, m) and
     /// (ks_2, m_2), one shared n (8 parameters). One n because the lobes are two roughness
     /// scales of one interface (a coat's sharp reflection over a broad sheen): one dielectric,
@@ -63,10 +66,11 @@ pub enum Kind {
 
 impl FitModel {
     /// The models `auto` chooses among, simplest first.
-    pub const ALL: [FitModel; 7] = [
+    pub const ALL: [FitModel; 8] = [
         FitModel::Lambert,
         FitModel::CookTorrance,
         FitModel::CookTorranceWalter,
+        FitModel::CookTorranceWalterFd,
         FitModel::CookTorranceConductor,
         FitModel::CookTorranceConductorWalter,
         FitModel::CookTorrance2,
@@ -84,6 +88,7 @@ impl FitModel {
             FitModel::Lambert => "lambert",
             FitModel::CookTorrance => "cook-torrance",
             FitModel::CookTorranceWalter => "cook-torrance-walter",
+            FitModel::CookTorranceWalterFd => "cook-torrance-walter-fd",
             FitModel::CookTorrance2 => "cook-torrance-2",
             FitModel::CookTorranceAniso => "cook-torrance-aniso",
             FitModel::CookTorranceConductor => "cook-torrance-conductor",
@@ -96,6 +101,7 @@ impl FitModel {
         match self {
             FitModel::Lambert => 0,
             FitModel::CookTorrance | FitModel::CookTorranceWalter => 1,
+            FitModel::CookTorranceWalterFd => 1,
             FitModel::CookTorranceAniso => 1,
             FitModel::CookTorranceConductor | FitModel::CookTorranceConductorWalter => 1,
             FitModel::CookTorrance2 => 2,
@@ -273,6 +279,9 @@ pub fn material(model: FitModel, u: &[f64]) -> Material {
     if model.is_conductor() {
         return super::conductor::material(model, u);
     }
+    if model == FitModel::CookTorranceWalterFd {
+        return super::walter::material(u);
+    }
     let (p, _) = physical(model, u);
     let kd = [p[0], p[1], p[2]];
     if model == FitModel::Lambert {
@@ -299,7 +308,10 @@ pub fn lobe(model: FitModel, roughness: f64, ior: f64) -> CookTorrance {
         ks: [1.0; 3],
         roughness,
         ior,
-        normalization: if model == FitModel::CookTorranceWalter {
+        normalization: if matches!(
+            model,
+            FitModel::CookTorranceWalter | FitModel::CookTorranceWalterFd
+        ) {
             Normalization::Walter
         } else {
             Normalization::Classic

@@ -222,7 +222,12 @@ struct Lobes {
 }
 
 /// S, dS/dm and dS/dn of one lobe at every observation.
-fn lobe_jet(obs: &Observations, model: FitModel, roughness: f64, ior: f64) -> [Vec<f64>; 3] {
+pub(super) fn lobe_jet(
+    obs: &Observations,
+    model: FitModel,
+    roughness: f64,
+    ior: f64,
+) -> [Vec<f64>; 3] {
     let lobe = model::lobe(model, roughness, ior);
     let (wi, wo) = match &obs.patch {
         None => (&obs.wi, &obs.wo),
@@ -279,6 +284,9 @@ pub fn model_values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64;
     if model.is_conductor() {
         return super::conductor::values(obs, model, p);
     }
+    if model == FitModel::CookTorranceWalterFd {
+        return super::walter::values(obs, p);
+    }
     values_of(obs, model, p, &lobes(obs, model, p, false))
 }
 
@@ -307,6 +315,9 @@ pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> 
     }
     if model.is_conductor() {
         return super::conductor::jacobian(obs, model, u);
+    }
+    if model == FitModel::CookTorranceWalterFd {
+        return super::walter::jacobian(obs, u);
     }
     let (p, slope) = model::physical(model, u);
     let l = lobes(obs, model, &p, true);

@@ -180,28 +180,33 @@ pub fn fit_model_at(
     };
     let mut patch = None;
     if let Some(g) = geometry {
-        let mut refits = 0;
-        loop {
-            let material = model::material(m, u.as_slice());
-            let (nodes, checks) = PatchNodes::chosen(g, &obs, &material);
-            let settled = obs.patch.as_ref().is_some_and(|p| p.orders == nodes.orders);
-            if settled || refits == MAX_PATCH_REFITS {
-                patch = Some((checks, refits));
-                break;
+        let mut p = patch_passes(&lm, &obs, m, g, (chi2, u, termination))?;
+        // The multi-start ran on point values, where the patch effect can make a wrong local
+        // optimum the best (a conductor's large-η, k branch lowers the grazing values as the
+        // patch mean does). When the patch model's optimum does not describe the data, the
+        // starts are tried again under its nodes, and a better optimum found there replaces it.
+        if !describes(p.chi2, 3 * obs.len(), m.n_params()) {
+            let better = starts(&p.obs, m, one)
+                .into_iter()
+                .filter_map(|(_, u0)| {
+                    let problem =
+                        problem::Problem { obs: &p.obs, model: m, u: DVector::from_vec(u0) };
+                    let (done, rep) = lm.minimize(problem);
+                    let c = 2.0 * rep.objective_function;
+                    let t = format!("{:?}", rep.termination);
+                    (rep.termination.was_successful() && c.is_finite()).then_some((c, done.u, t))
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some(b) = better.filter(|b| b.0 < p.chi2 * (1.0 - 1e-6)) {
+                if let Ok(q) = patch_passes(&lm, &obs, m, g, b) {
+                    if q.chi2 < p.chi2 {
+                        p = q;
+                    }
+                }
             }
-            obs.patch = Some(nodes);
-            let problem = problem::Problem { obs: &obs, model: m, u: u.clone() };
-            let (done, rep) = lm.minimize(problem);
-            if !(rep.termination.was_successful() && rep.objective_function.is_finite()) {
-                return Err(FitError::NotConverged {
-                    model: m.name(),
-                    detail: format!("re-fit with the patch model: {:?}", rep.termination),
-                });
-            }
-            (chi2, u, termination) =
-                (2.0 * rep.objective_function, done.u, format!("{:?}", rep.termination));
-            refits += 1;
         }
+        (chi2, u, termination, obs) = (p.chi2, p.u, p.termination, p.obs);
+        patch = Some((p.checks, p.refits));
     }
     model::order_lobes(m, u.as_mut_slice());
     let mut outcome = statistics(&obs, m, &u, chi2, termination, reports)?;
@@ -219,6 +224,61 @@ pub fn fit_model_at(
         outcome.report.patch = Some(report);
     }
     Ok(Fitted { outcome, model: m, u, obs })
+}
+
+/// The patch forward model's passes from `start` (χ², u and termination of a fit on `obs`'s
+/// point nodes): the orders each
+/// pose needs chosen at the optimum, re-fitted until they settle (at most
+/// [`MAX_PATCH_REFITS`] times).
+struct PatchPass {
+    chi2: f64,
+    u: DVector<f64>,
+    termination: String,
+    /// The observations with the final orders' nodes.
+    obs: Observations,
+    checks: Vec<super::patch::Check>,
+    refits: usize,
+}
+
+fn patch_passes(
+    lm: &LevenbergMarquardt<f64>,
+    obs: &Observations,
+    m: FitModel,
+    g: &PatchGeometry,
+    start: (f64, DVector<f64>, String),
+) -> Result<PatchPass, FitError> {
+    let mut obs = obs.clone();
+    let (chi2, u, termination) = start;
+    let mut pass = PatchPass {
+        chi2,
+        u,
+        termination,
+        obs: Observations::default(),
+        checks: Vec::new(),
+        refits: 0,
+    };
+    loop {
+        let material = model::material(m, pass.u.as_slice());
+        let (nodes, checks) = PatchNodes::chosen(g, &obs, &material);
+        let settled = obs.patch.as_ref().is_some_and(|p| p.orders == nodes.orders);
+        if settled || pass.refits == MAX_PATCH_REFITS {
+            pass.checks = checks;
+            pass.obs = obs;
+            return Ok(pass);
+        }
+        obs.patch = Some(nodes);
+        let problem = problem::Problem { obs: &obs, model: m, u: pass.u.clone() };
+        let (done, rep) = lm.minimize(problem);
+        if !(rep.termination.was_successful() && rep.objective_function.is_finite()) {
+            return Err(FitError::NotConverged {
+                model: m.name(),
+                detail: format!("re-fit with the patch model: {:?}", rep.termination),
+            });
+        }
+        (pass.chi2, pass.u, pass.termination) =
+            (2.0 * rep.objective_function, done.u, format!("{:?}", rep.termination));
+        pass.refits += 1;
+    }
 }
 
 /// Two converged starts found the same optimum: χ² equal to [`SAME_CHI2_REL`] relative and

@@ -100,19 +100,22 @@ pub struct AngleModel {
 }
 
 impl AngleModel {
-    /// The axes' errors and the geometry of `config`. On the in-process simulator
-    /// (`bus.port = "sim"`) the encoders read the arms exactly — its servos settle on a tick
-    /// and `sim_spec` gives them no backlash or repeatability — so every axis's σ is 0 there;
-    /// on a real port each axis has `AxisConfig::angle_std_deg` (tick, repeatability,
-    /// backlash).
+    /// The axes' errors and the geometry of `config`. On a real port each axis has
+    /// `AxisConfig::angle_std_deg` (tick, repeatability, backlash). On the in-process simulator
+    /// (`bus.port = "sim"`) the motor settles on its goal tick, which the encoder reads exactly,
+    /// so the tick's part is 0; the arm's backlash and repeatability are the config's
+    /// (`sim_spec` gives the simulated drive both), σ = √(repeatability² + (backlash/2)²).
     pub fn from_config(config: &RigConfig) -> AngleModel {
-        let exact = config.bus.port == "sim";
+        let sim = config.bus.port == "sim";
+        let std_deg = |a: &crate::config::AxisConfig| {
+            if sim {
+                a.repeatability_deg.hypot(0.5 * a.backlash_deg)
+            } else {
+                a.angle_std_deg()
+            }
+        };
         AngleModel {
-            axes: config
-                .axes
-                .iter()
-                .map(|a| (a.coordinate, if exact { 0.0 } else { a.angle_std_deg().to_radians() }))
-                .collect(),
+            axes: config.axes.iter().map(|a| (a.coordinate, std_deg(a).to_radians())).collect(),
             patch_mm: config.sample.size_mm,
             light_mm: config.light.distance_mm,
             camera_mm: config.camera.distance_mm,

@@ -136,7 +136,17 @@ pub struct CoverageStudy {
     pub fit: bool,
     /// Where the runs and material files go.
     pub out: PathBuf,
+    /// Set on every axis of the simulated rig (`[[axis]] backlash_deg`, `repeatability_deg`):
+    /// the drive's play and the arm's repeatability the encoder does not see, which the
+    /// simulated servo then has and the budget's angle part carries. 0 and 0: an exact drive.
+    pub backlash_deg: f64,
+    pub repeatability_deg: f64,
 }
+
+/// The study's drive by default (`gonio coverage`): a belt-driven arm's play, 0.05°, and
+/// repeatability, 0.01° (1σ) — so the budget's angle part is exercised as on a real rig.
+pub const DEFAULT_BACKLASH_DEG: f64 = 0.05;
+pub const DEFAULT_REPEATABILITY_DEG: f64 = 0.01;
 
 /// One case's figures, over its seeds.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -300,6 +310,16 @@ pub fn run(
             message: "must be at least 1".into(),
         });
     }
+    for (what, v) in
+        [("--backlash-deg", study.backlash_deg), ("--repeatability-deg", study.repeatability_deg)]
+    {
+        if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+            return Err(TradeoffError::BadArgument {
+                what: what.into(),
+                message: format!("{v} is not an angle in 0…10°"),
+            });
+        }
+    }
     let io = |path: &std::path::Path| {
         let path = path.to_path_buf();
         move |source| TradeoffError::Io { path, source }
@@ -313,6 +333,10 @@ pub fn run(
         let mut config = study.config.clone();
         config.sim.noise = SimNoise::On;
         config.sample.size_mm = case.patch_mm;
+        for a in &mut config.axes {
+            a.backlash_deg = study.backlash_deg;
+            a.repeatability_deg = study.repeatability_deg;
+        }
         let file = mats.join(format!("{}.toml", case.material_name));
         std::fs::write(&file, case.material.to_toml_string()?).map_err(io(&file))?;
         config.sim.material = file.display().to_string();

@@ -7,14 +7,15 @@ use gonio_brdf::{Material, Normalization};
 use crate::fit::{FitModel, ModelChoice};
 
 /// The fit model of the truth's family: Lambert → lambert; dielectric Cook–Torrance → classic
-/// or Walter as the truth is normalized; a conductor → cook-torrance-conductor (or its Walter
+/// or Walter as the truth is normalized (Walter with a Fresnel-weighted diffuse → its -fd form); a conductor → cook-torrance-conductor (or its Walter
 /// form), which holds ks at 1.
 pub fn model_for(truth: &Material) -> ModelChoice {
     ModelChoice::Fixed(match truth {
         Material::Lambert(_) => FitModel::Lambert,
-        Material::CookTorrance(c) if c.normalization == Normalization::Walter => {
-            FitModel::CookTorranceWalter
-        }
+        Material::CookTorrance(c) if c.normalization == Normalization::Walter => match c.diffuse {
+            gonio_brdf::Diffuse::FresnelWeighted => FitModel::CookTorranceWalterFd,
+            gonio_brdf::Diffuse::Lambert => FitModel::CookTorranceWalter,
+        },
         Material::Conductor(c) if c.normalization == Normalization::Walter => {
             FitModel::CookTorranceConductorWalter
         }

@@ -157,6 +157,8 @@ fn auto_never_takes_two_lobes_for_one_and_takes_them_for_two() {
         let out = fit_with(&samples, ModelChoice::Auto, &opts).unwrap();
         eprintln!("one lobe, seed {seed}: {} (BIC {:?})", out.report.model, out.report.bic);
         assert_eq!(out.report.model, "cook-torrance", "seed {seed}: {:?}", out.report.rejected);
+        let fd = &out.report.rejected["cook-torrance-walter-fd"];
+        assert!(fd.contains("cook-torrance describes the data"), "seed {seed}: {fd}");
     }
     let two = Material::preset("two-lobe-plastic").unwrap();
     for seed in 1..=2u64 {
@@ -199,6 +201,59 @@ fn a_one_lobe_fit_of_two_lobes_says_so_and_its_sigmas_still_cover_the_data() {
     let (inflated, plain) = (share(inflation), share(1.0));
     eprintln!("share of the table within 3σ of the fit: {inflated:.3} inflated, {plain:.3} not");
     assert!(inflated >= 0.9 && plain < 0.5, "{inflated} {plain}");
+}
+
+/// The coverage study's sharp Walter-normalized plastic with the lecture's Fresnel-weighted
+/// diffuse (m 0.07, n 1.5, ks 1).
+fn walter_fw() -> Material {
+    let Material::CookTorrance(c) = plastic(0.07, 1.5) else { unreachable!() };
+    CookTorrance {
+        ks: [1.0; 3],
+        normalization: Normalization::Walter,
+        diffuse: Diffuse::FresnelWeighted,
+        ..c
+    }
+    .into()
+}
+
+/// A Fresnel-weighted diffuse through the patch forward model over 5 seeds: the
+/// cook-torrance-walter-fd fit has every parameter within 3σ of the truth and χ²_red within its
+/// spread, where the Lambert-diffuse Walter model misfits (its parameters tens of σ off), and
+/// `auto` takes the -fd model.
+#[test]
+fn a_fresnel_weighted_diffuse_is_fitted_within_3_sigma_and_auto_takes_it() {
+    let g = default_geometry();
+    let opts = FitOptions { geometry: Some(g.clone()), ..Default::default() };
+    let truth = walter_fw();
+    let model = ModelChoice::Fixed(FitModel::CookTorranceWalterFd);
+    let mut bad = Vec::new();
+    for seed in 1..=5u64 {
+        let samples = patch_samples(&truth, &rig_poses(300, seed), &g, REL, FLOOR, seed + 50);
+        let out = fit_with(&samples, model, &opts).unwrap();
+        let r = &out.report;
+        let (z, at) = worst_z(&out, &truth);
+        eprintln!(
+            "walter-fd seed {seed}: χ²_red {:.3} ± {:.3}, worst z {z:+.2} ({at})",
+            r.chi2_reduced, r.chi2_reduced_sd
+        );
+        if z.abs() > 3.0 || r.error_inflation.is_some() {
+            bad.push(format!("seed {seed}: z {z:.2} {at}, χ²_red {}", r.chi2_reduced));
+        }
+        if seed <= 2 {
+            let lambert = ModelChoice::Fixed(FitModel::CookTorranceWalter);
+            let before = fit_with(&samples, lambert, &opts).unwrap();
+            let (zb, atb) = worst_z(&before, &truth);
+            eprintln!(
+                "  cook-torrance-walter (Lambert diffuse): χ²_red {:.1}, worst z {zb:+.1} ({atb})",
+                before.report.chi2_reduced
+            );
+            assert!(zb.abs() > 10.0 && before.report.error_inflation.is_some(), "{atb}");
+            let auto = fit_with(&samples, ModelChoice::Auto, &opts).unwrap();
+            eprintln!("  auto: {} (BIC {:?})", auto.report.model, auto.report.bic);
+            assert_eq!(auto.report.model, "cook-torrance-walter-fd", "{:?}", auto.report.rejected);
+        }
+    }
+    assert!(bad.is_empty(), "{bad:#?}");
 }
 
 /// A capture of `material` (a preset or a file) on the default rig (20 mm patch) with the
@@ -264,10 +319,11 @@ async fn a_captured_two_lobe_sample_is_told_apart_from_one_lobe() {
 
 /// A conductor (gold, classic, ks 1) through the patch forward model over 5 seeds: the
 /// conductor model's η, k per channel and m each within 3σ of the truth, χ²_red within its
-/// spread; and `auto` takes it (after a dielectric lobe fails to describe the data).
+/// spread; and `auto` takes it (after a dielectric lobe fails to describe the data). Seed 3
+/// is the case where the point-value starts end on the large-η, k branch (F0 the same, the
+/// grazing values lowered as the patch mean lowers them): its patch-model optimum misfits
+/// (χ²_red 1.87, k_r at its bound 30), so the starts are tried again under the patch model.
 #[test]
-#[ignore = "known defect: seed 3 ends on the large-η, k branch after the patch model's \
-            re-fits (χ²_red 1.87, k_r at its bound 30); seeds 1, 2, 4, 5 pass"]
 fn a_conductors_complex_index_is_fitted_within_3_sigma_over_seeds() {
     let g = default_geometry();
     let opts = FitOptions { geometry: Some(g.clone()), ..Default::default() };

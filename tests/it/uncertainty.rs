@@ -122,6 +122,8 @@ fn reported_uncertainties_cover_the_simulators_truth() {
         seeds: 1,
         fit: false,
         out: dir.path().to_path_buf(),
+        backlash_deg: coverage::DEFAULT_BACKLASH_DEG,
+        repeatability_deg: coverage::DEFAULT_REPEATABILITY_DEG,
     };
     let rows = coverage::run(&study, &mut |_| {}).unwrap();
     eprintln!("{}", CoverageTable(&rows));
@@ -155,6 +157,8 @@ fn a_sharp_lobe_on_a_rusinkiewicz_plan_is_covered_too() {
         seeds: 1,
         fit: false,
         out: dir.path().to_path_buf(),
+        backlash_deg: coverage::DEFAULT_BACKLASH_DEG,
+        repeatability_deg: coverage::DEFAULT_REPEATABILITY_DEG,
     };
     let rows = coverage::run(&study, &mut |_| {}).unwrap();
     eprintln!("{}", CoverageTable(&rows));
