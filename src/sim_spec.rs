@@ -152,6 +152,25 @@ mod tests {
     }
 
     #[test]
+    fn the_drives_backlash_and_repeatability_reach_the_simulated_servos() {
+        let mut c = RigConfig::default_rig();
+        for (k, a) in c.axes.iter_mut().enumerate() {
+            a.backlash_deg = 0.05 * (k + 1) as f64;
+            a.repeatability_deg = 0.01 * (k + 1) as f64;
+        }
+        let spec = sim_spec(&c).unwrap();
+        for (a, s) in c.axes.iter().zip(&spec.axes) {
+            assert_eq!(
+                (s.backlash_deg, s.arm_repeatability_deg),
+                (a.backlash_deg, a.repeatability_deg)
+            );
+            assert_eq!(s.repeatability_ticks, 0.0, "the motor stops on its goal tick");
+        }
+        let exact = sim_spec(&RigConfig::default_rig()).unwrap();
+        assert!(exact.axes.iter().all(|a| a.backlash_deg == 0.0 && a.arm_repeatability_deg == 0.0));
+    }
+
+    #[test]
     fn light_drift_is_passed_to_the_simulated_light_and_off_by_default() {
         assert!(sim_spec(&RigConfig::default_rig()).unwrap().light.drift.is_off());
         let text = crate::config::default_config_toml().replace(

@@ -20,11 +20,12 @@ patch effect exceeds their noise are counted and listed in fit.json (fit.patch.f
 χ²_red exceeds 1 + 3·√(2/dof) the model does not describe the data: the errors are inflated by \
 √χ²_red and a warning is printed. A conductor (cook-torrance-conductor, classic, or \
 cook-torrance-conductor-walter) is fitted as η and k per channel and m, ks held at 1, no diffuse \
-term. auto takes the simplest of lambert, cook-torrance, cook-torrance-walter, the two \
-conductors, cook-torrance-2 (two lobes sharing n) and cook-torrance-aniso (the anisotropic \
+term. cook-torrance-walter-fd is the Walter form with the Fresnel-weighted diffuse \
+(1 − F)·kd/π. auto takes the simplest of lambert, cook-torrance, cook-torrance-walter, \
+cook-torrance-walter-fd, the two conductors, cook-torrance-2 (two lobes sharing n) and cook-torrance-aniso (the anisotropic \
 Beckmann lobe: roughness_x, roughness_y along the tangent and the bitangent, tangent_deg on the \
 sample; needs samples over φi on the sample, e.g. from a sample stage) — all but the first three \
-tried only when one dielectric lobe does not describe the data — whose BIC is within 2 of the \
+(lambert, cook-torrance, cook-torrance-walter) tried only when one dielectric lobe does not describe the data — whose BIC is within 2 of the \
 lowest. \
 Degenerate data (too few samples, all saturated, parameters the samples do not determine) and \
 fits that do not converge are errors, not reports.")]
@@ -33,8 +34,9 @@ pub struct Args {
     /// CSV or an RGL .bsdf (detected from the content).
     #[arg(value_name = "RUN|TABLE")]
     pub run: PathBuf,
-    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-conductor,
-    /// cook-torrance-conductor-walter, cook-torrance-2, cook-torrance-aniso or auto.
+    /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-walter-fd,
+    /// cook-torrance-conductor, cook-torrance-conductor-walter, cook-torrance-2,
+    /// cook-torrance-aniso or auto.
     #[arg(long, default_value = "auto", value_name = "MODEL")]
     pub model: ModelChoice,
     /// Where to write the fit document.

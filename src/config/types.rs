@@ -349,8 +349,10 @@ pub const DEFAULT_SENTINEL_POSE: Pose =
 /// reference's). Every sample between two sentinels is divided by their interpolated value,
 /// so a sentinel's noise adds to theirs about 1.7 σ_s² on average (both neighbours and the
 /// first sentinel): with one bracket (σ_s ≈ a sample's σ) the error would grow ~1.6×, with
-/// eight ~1.1×. They cost a few seconds of rig time per sentinel, on the spot (no move).
-pub const SENTINEL_REPEATS: usize = 8;
+/// eight ~1.1×, with sixteen ~1.05× — measured with eight on the drift test's three seeds
+/// 1.01×, 1.06× and 1.24× (that seed's drift-free run 20 % below the others), so sixteen.
+/// They cost a few seconds of rig time per sentinel, on the spot (no move).
+pub const SENTINEL_REPEATS: usize = 16;
 
 /// Brackets of the run's first sentinel, the reference every ratio is taken to: its noise is
 /// common to all samples (a scale error, like the calibration's), so it gets four times the

@@ -122,6 +122,7 @@ async fn sentinels_every_20_poses_bring_a_2_percent_per_hour_drift_within_1_2x_o
     // calibration's and first sentinel's common scale errors: a single pair is a coin toss
     // at the 10 % level), pooled; the uncorrected run on the first seed.
     let (mut pooled_free, mut pooled_corr, mut runs) = ((0.0, 0), (0.0, 0), Vec::new());
+    let mut per_seed = Vec::new();
     for seed in 1..=3 {
         let mut config = base.clone();
         config.sim.seed = seed;
@@ -135,6 +136,9 @@ async fn sentinels_every_20_poses_bring_a_2_percent_per_hour_drift_within_1_2x_o
             100.0 * e_corr.rms_relative,
             e_corr.rms_relative / e_free.rms_relative
         );
+        // Each seed's corrected run within 1.2× of its drift-free one (measured with 16 brackets
+        // per sentinel: 0.97×, 1.05×, 1.14×; with 8: 1.01×, 1.06×, 1.24×).
+        per_seed.push((seed, e_corr.rms_relative / e_free.rms_relative));
         for (pool, e) in [(&mut pooled_free, e_free), (&mut pooled_corr, e_corr)] {
             pool.0 += e.rms_relative.powi(2) * e.values as f64;
             pool.1 += e.values;
@@ -177,6 +181,10 @@ async fn sentinels_every_20_poses_bring_a_2_percent_per_hour_drift_within_1_2x_o
         100.0 * e_unc.within_3_sigma
     );
     assert!(rms_corr <= 1.2 * rms_free, "corrected {rms_corr} vs drift-free {rms_free}");
+    assert!(
+        per_seed.iter().all(|(_, r)| *r <= 1.2),
+        "corrected / drift-free per seed: {per_seed:?}"
+    );
     // The drift matters at this length: uncorrected, the error is well beyond 1.2×.
     assert!(
         e_unc.rms_relative > 1.5 * e_free.rms_relative,

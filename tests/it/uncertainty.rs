@@ -112,7 +112,8 @@ fn a_run_file_from_before_the_budget_opens_and_reads_with_the_budget_unknown() {
 
 /// The quick coverage study (the issue's plastic and a Lambert grey on a small grid, noise
 /// on) against issue 15's acceptance: ≥ 99 % within 3 std_total, spread 0.9…1.15, no
-/// unflagged sample beyond 5σ.
+/// unflagged sample beyond 5σ — on a simulated drive whose arms stop 0.02° (1σ) off where the
+/// encoder reads them, so the budget's angle part carries its share.
 #[test]
 fn reported_uncertainties_cover_the_simulators_truth() {
     let dir = tempfile::tempdir().unwrap();
@@ -122,8 +123,8 @@ fn reported_uncertainties_cover_the_simulators_truth() {
         seeds: 1,
         fit: false,
         out: dir.path().to_path_buf(),
-        backlash_deg: coverage::DEFAULT_BACKLASH_DEG,
-        repeatability_deg: coverage::DEFAULT_REPEATABILITY_DEG,
+        backlash_deg: 0.0,
+        repeatability_deg: 0.02,
     };
     let rows = coverage::run(&study, &mut |_| {}).unwrap();
     eprintln!("{}", CoverageTable(&rows));

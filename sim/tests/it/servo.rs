@@ -327,3 +327,27 @@ async fn repeatability_and_backlash_are_seeded_and_shaped() {
     assert_eq!(run(7).await.0, errs, "same seed, same errors");
     assert_ne!(run(8).await.0, errs, "another seed, other errors");
 }
+
+#[tokio::test(start_paused = true)]
+async fn the_arms_own_repeatability_is_unseen_by_the_encoder() {
+    let mut spec = RigSpec { noise: false, seed: 3, ..RigSpec::default_rig() };
+    spec.axes[1].arm_repeatability_deg = 0.05;
+    let (sim, mut c) = rig_with(spec);
+    setup_profile(&mut c, CAMERA_ARM, 0, 0).await;
+    let mut off = Vec::new();
+    for k in 0..80 {
+        let goal = if k % 2 == 0 { 3000i32 } else { 1500 };
+        c.write_ok(CAMERA_ARM, x::GOAL_POSITION.addr, &goal.to_le_bytes()).await;
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        let s = sim.servo(CAMERA_ARM).unwrap();
+        assert_eq!(s.present, goal, "the motor stops on its goal and the encoder reads it");
+        let enc_deg = (s.present - 1024) as f64 * 360.0 / 4096.0 / 3.0;
+        off.push(s.arm_deg - enc_deg);
+    }
+    let n = off.len() as f64;
+    let mean = off.iter().sum::<f64>() / n;
+    let sd = (off.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    // 80 draws: the sample sd is within ±25 % of σ = 0.05° at 3 of its standard errors.
+    assert!((0.0375..0.0625).contains(&sd), "arm error sd {sd}° (σ 0.05°)");
+    assert!(mean.abs() < 3.0 * 0.05 / n.sqrt(), "unbiased: mean {mean}°");
+}
