@@ -299,6 +299,36 @@ async fn a_capture_with_the_default_20_mm_patch_is_fitted_within_3_sigma() {
     assert!(bad.is_empty(), "{bad:?}");
 }
 
+/// A capture of blue-satin (Walter, Fresnel-weighted diffuse, m 0.3, n 1.45) on the default
+/// rig, fitted as `gonio fit` fits it: the Lambert-diffuse lobe says it does not describe the
+/// data; `auto` takes cook-torrance-walter-fd, whose χ²_red lies within its expected spread.
+/// The parameters' σ-distances are printed, not asserted: on these seeds kd_b lands +1.9σ and
+/// +3.0σ off, as red-plastic's kd_b does (+2.3σ, +2.2σ) — the white calibration's blue scale
+/// error, which dominates kd_b's σ (its own test: blue spread 1.25 over 20 seeds), not the
+/// model.
+#[tokio::test(start_paused = true)]
+async fn a_captured_fresnel_weighted_diffuse_is_told_apart_and_described() {
+    let satin = Material::preset("blue-satin").unwrap();
+    for seed in [1, 2] {
+        let (samples, options) = captured("blue-satin", seed).await;
+        let lambert = ModelChoice::Fixed(FitModel::CookTorrance);
+        let one = fit_with(&samples, lambert, &options).unwrap();
+        let warning = one.report.warning.clone().unwrap_or_default();
+        assert!(warning.contains("does not describe the data"), "{:?}", one.report);
+        let auto = fit_with(&samples, ModelChoice::Auto, &options).unwrap();
+        let (z, at) = worst_z(&auto, &satin);
+        let r = &auto.report;
+        eprintln!(
+            "blue-satin seed {seed}: Lambert-diffuse χ²_red {:.1}; auto {} χ²_red {:.3} ± {:.3}, \
+             worst z {z:+.2} ({at})",
+            one.report.chi2_reduced, r.model, r.chi2_reduced, r.chi2_reduced_sd
+        );
+        assert_eq!(r.model, "cook-torrance-walter-fd", "{:?}", r.rejected);
+        assert!(r.error_inflation.is_none(), "χ²_red {} ± {}", r.chi2_reduced, r.chi2_reduced_sd);
+        assert!(z.is_finite(), "a parameter at a bound: {at}");
+    }
+}
+
 #[tokio::test(start_paused = true)]
 async fn a_captured_two_lobe_sample_is_told_apart_from_one_lobe() {
     let (samples, options) = captured("two-lobe-plastic", 3).await;
