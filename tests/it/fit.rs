@@ -142,12 +142,14 @@ fn auto_picks_lambert_for_white_reference_and_cook_torrance_for_red_plastic() {
     let red = noisy_samples(&red_plastic(), &poses, 0.02, 1e-3, 9);
     let out = fit(&red, ModelChoice::Auto).unwrap();
     assert_eq!(out.report.model, "cook-torrance", "{:?}", out.report.bic);
-    // Two lobes and anisotropy are tried too; on a one-lobe isotropic truth the data do not
-    // determine a second lobe, nor an anisotropy.
+    // Two lobes, anisotropy and a Fresnel-weighted diffuse are tried too; on a one-lobe
+    // isotropic Lambert-diffuse truth the data do not determine a second lobe, an anisotropy
+    // or a Fresnel weighting.
     for (model, why) in &out.report.rejected {
         let second = model == "cook-torrance-2" && why.contains("second lobe");
         let aniso = model == "cook-torrance-aniso" && why.contains("anisotropy");
-        assert!(second || aniso, "{model}: {why}");
+        let fd = model == "cook-torrance-walter-fd" && why.contains("Fresnel-weighted diffuse");
+        assert!(second || aniso || fd, "{model}: {why}");
     }
     let bic = &out.report.bic;
     assert!(bic["lambert"] > bic["cook-torrance"] + 100.0, "{bic:?}");
