@@ -71,8 +71,12 @@ pub fn sim_spec(config: &RigConfig) -> Result<RigSpec, SimSpecError> {
             },
             initial_deg: 0.0_f64
                 .clamp(a.soft_min_deg.min(a.soft_max_deg), a.soft_max_deg.max(a.soft_min_deg)),
-            backlash_deg: 0.0,
+            // The drive's imperfections as the config states them for the budget: the play
+            // between encoder and arm, and the arm's own repeatability the encoder does not
+            // see (the simulated motor stops on its goal tick, which the encoder reads).
+            backlash_deg: a.backlash_deg,
             repeatability_ticks: 0.0,
+            arm_repeatability_deg: a.repeatability_deg,
             position_limits: None,
         })
         .collect();
@@ -145,6 +149,25 @@ mod tests {
                 .abs()
                 < 1e-9
         );
+    }
+
+    #[test]
+    fn the_drives_backlash_and_repeatability_reach_the_simulated_servos() {
+        let mut c = RigConfig::default_rig();
+        for (k, a) in c.axes.iter_mut().enumerate() {
+            a.backlash_deg = 0.05 * (k + 1) as f64;
+            a.repeatability_deg = 0.01 * (k + 1) as f64;
+        }
+        let spec = sim_spec(&c).unwrap();
+        for (a, s) in c.axes.iter().zip(&spec.axes) {
+            assert_eq!(
+                (s.backlash_deg, s.arm_repeatability_deg),
+                (a.backlash_deg, a.repeatability_deg)
+            );
+            assert_eq!(s.repeatability_ticks, 0.0, "the motor stops on its goal tick");
+        }
+        let exact = sim_spec(&RigConfig::default_rig()).unwrap();
+        assert!(exact.axes.iter().all(|a| a.backlash_deg == 0.0 && a.arm_repeatability_deg == 0.0));
     }
 
     #[test]

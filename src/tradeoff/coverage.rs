@@ -136,7 +136,21 @@ pub struct CoverageStudy {
     pub fit: bool,
     /// Where the runs and material files go.
     pub out: PathBuf,
+    /// Set on every axis of the simulated rig (`[[axis]] backlash_deg`, `repeatability_deg`):
+    /// the drive's play and the arm's repeatability the encoder does not see, which the
+    /// simulated servo then has and the budget's angle part carries. 0 and 0: an exact drive.
+    pub backlash_deg: f64,
+    pub repeatability_deg: f64,
 }
+
+/// The study's drive by default (`gonio coverage`): exact, as the acceptance figures
+/// are stated. With `--repeatability-deg 0.02` (the budget's angle part exercised) the samples
+/// stay covered (≥ 99.1 % within 3σ, spread ≤ 1.11, worst 4.1σ over 5 seeds) but the fit's
+/// σ-distance reaches 5.8 (χ²_red ≤ 1.67): the fit weights by the angle part the patch slope
+/// estimates, not by its model's own slope; a backlash (0.05°) is moreover one offset per
+/// approach direction, correlated across samples, which the budget counts as independent.
+pub const DEFAULT_BACKLASH_DEG: f64 = 0.0;
+pub const DEFAULT_REPEATABILITY_DEG: f64 = 0.0;
 
 /// One case's figures, over its seeds.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -300,6 +314,16 @@ pub fn run(
             message: "must be at least 1".into(),
         });
     }
+    for (what, v) in
+        [("--backlash-deg", study.backlash_deg), ("--repeatability-deg", study.repeatability_deg)]
+    {
+        if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+            return Err(TradeoffError::BadArgument {
+                what: what.into(),
+                message: format!("{v} is not an angle in 0…10°"),
+            });
+        }
+    }
     let io = |path: &std::path::Path| {
         let path = path.to_path_buf();
         move |source| TradeoffError::Io { path, source }
@@ -313,6 +337,10 @@ pub fn run(
         let mut config = study.config.clone();
         config.sim.noise = SimNoise::On;
         config.sample.size_mm = case.patch_mm;
+        for a in &mut config.axes {
+            a.backlash_deg = study.backlash_deg;
+            a.repeatability_deg = study.repeatability_deg;
+        }
         let file = mats.join(format!("{}.toml", case.material_name));
         std::fs::write(&file, case.material.to_toml_string()?).map_err(io(&file))?;
         config.sim.material = file.display().to_string();
