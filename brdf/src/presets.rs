@@ -9,7 +9,7 @@
 //! | `glossy-black` | cook-torrance, classic | kd = 0.02, ks = 1.0, m = 0.08, n = 1.5 |
 //! | `blue-satin` | cook-torrance, walter, fresnel-weighted diffuse | kd = (0.05, 0.10, 0.45), ks = 0.9, m = 0.3, n = 1.45 |
 //! | `gold` | conductor, classic | ks = 1, m = 0.2, n + ik = (0.14 + 3.697i, 0.43 + 2.455i, 1.38 + 1.914i) |
-//! | `brushed-aluminium` | conductor, classic, anisotropic | ks = 1, m = (0.05, 0.35) along (tangent, bitangent), tangent 0°, n + ik = (1.47 + 7.79i, 0.96 + 6.69i, 0.62 + 5.47i) |
+//! | `brushed-aluminium` | conductor, classic, anisotropic | ks = 1, m = (0.05, 0.35) along (tangent, bitangent), tangent 0°, n + ik = (1.558 + 7.712i, 1.015 + 6.627i, 0.633 + 5.454i) |
 //! | `satin-plastic` | cook-torrance, classic, anisotropic | kd = (0.30, 0.22, 0.12), ks = 0.5, m = (0.10, 0.30), tangent 0°, n = 1.5 |
 //! | `two-lobe-plastic` | sum of two cook-torrance, classic | kd = (0.30, 0.15, 0.08); lobes ks = 0.25, m = 0.08 and ks = 0.5, m = 0.35; n = 1.5 |
 //!
@@ -19,8 +19,11 @@
 //! `brushed-aluminium` is polished aluminium brushed along the tangent (the sample's x axis on
 //! the stage at 0°): the scratches run along x, so the slopes across them (along y) are wide —
 //! m_y = 0.35 — and those along them narrow, m_x = 0.05; the highlight is a streak across the
-//! brushing. Its index is aluminium's (Rakić 1995, about 650, 550 and 450 nm
-//! for R, G, B: normal-incidence reflectances ≈ 0.91). The
+//! brushing. Its index is aluminium's: A. D. Rakić, "Algorithm for the determination of
+//! intrinsic optical constants of metal films: application to aluminum", Appl. Opt. 34,
+//! 4755–4767 (1995), as tabulated by refractiveindex.info (`main/Al/Rakic`), linearly
+//! interpolated at 650, 550 and 450 nm for R, G, B (between its 619.9/652.3, 516.6/563.6 and
+//! 442.8/476.9 nm entries); normal-incidence reflectances 0.906, 0.915, 0.922. The
 //! `satin-plastic` is a dielectric with a milder anisotropy (a satin-finished moulding).
 //!
 //! Gold's complex index is Johnson & Christy (1972) at 659, 549 and 451 nm (R, G, B), giving
@@ -90,8 +93,8 @@ pub fn get(name: &str) -> Option<Material> {
             ks: [1.0; 3],
             roughness: [0.05, 0.35],
             tangent_deg: 0.0,
-            eta: [1.47, 0.96, 0.62],
-            k: [7.79, 6.69, 5.47],
+            eta: [1.558, 1.015, 0.633],
+            k: [7.712, 6.627, 5.454],
             normalization: Normalization::Classic,
             fresnel: FresnelKind::Exact,
         }

@@ -400,14 +400,38 @@ pub fn roughness_chart_sized(
     palette: &[&str],
     target: Option<f64>,
 ) -> Result<AxesMap, ChartError> {
+    let text = SweepText {
+        caption: "Fit error against roughness m, per strategy",
+        x_desc: "Beckmann roughness m (dimensionless; narrower specular peak to the left)",
+    };
+    sweep_chart_sized(rows, text, path, size, palette, target)
+}
+
+/// The words of a sweep chart: its caption and what its x axis is.
+#[derive(Clone, Copy, Debug)]
+pub struct SweepText<'a> {
+    pub caption: &'a str,
+    pub x_desc: &'a str,
+}
+
+/// [`roughness_chart_sized`] of any swept parameter (log-log): each row's `roughness` is its x
+/// value (e.g. the anisotropy m_y/m_x), `text` names the chart and that axis.
+pub fn sweep_chart_sized(
+    rows: &[RoughnessRow],
+    text: SweepText<'_>,
+    path: &Path,
+    size: (u32, u32),
+    palette: &[&str],
+    target: Option<f64>,
+) -> Result<AxesMap, ChartError> {
     let colors = strategy_colors(palette, rows.iter().map(|r| r.strategy.as_str()));
     let mut ms: Vec<f64> =
         rows.iter().map(|r| r.roughness).filter(|m| m.is_finite() && *m > 0.0).collect();
     ms.sort_by(f64::total_cmp);
     ms.dedup();
     let mut layout = Layout {
-        caption: "Fit error against roughness m, per strategy",
-        x_desc: "Beckmann roughness m (dimensionless; narrower specular peak to the left)",
+        caption: text.caption,
+        x_desc: text.x_desc,
         y_desc: "fit error: RMS relative error (%)",
         series: Vec::new(),
         failed: Vec::new(),

@@ -2,6 +2,7 @@
 //! writes a run out as CSV (+ `<FILE>.json` metadata), a MERL binary table, one JSON document
 //! with everything, an RGL `.bsdf` (Mitsuba 3; spectral: pbrt-v4) or an ASTM E1392 table —
 //! from the samples, or (MERL, RGL, ASTM) from a fitted material, with or without the run.
+//! An anisotropic run's MERL table needs `--isotropic-average`; its RGL file comes from a fit.
 //! Thin: arguments in, `export` does the work.
 
 use std::path::PathBuf;
@@ -10,7 +11,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 
 use gonio::export::rgl::{PhiRange, RglLayout, RglOptions, RglResolution, Values};
-use gonio::export::{self, Format, MerlBinning};
+use gonio::export::{self, AnisotropicRun, Format, MerlBinning};
 use gonio::fit::{fit_run, ModelChoice};
 use gonio::store::RunStore;
 use gonio_brdf::Material;
@@ -43,6 +44,11 @@ pub struct Args {
     /// of a measured bin takes the nearest measured bins' mean; 0 = only measured bins.
     #[arg(long, default_value_t = 0, value_name = "BINS")]
     pub merl_radius: u32,
+    /// MERL from samples of an anisotropic run (the light at more than one azimuth of the
+    /// sample: a turned sample stage, a four-axis plan): bin it anyway, each bin the mean over
+    /// φh (the sample's rotation), and say so in the sidecar; without it such a run is refused.
+    #[arg(long)]
+    pub isotropic_average: bool,
     /// RGL: θi slices.
     #[arg(long, default_value_t = RglResolution::default().theta_i, value_name = "N")]
     pub rgl_theta_i: usize,
@@ -90,6 +96,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if args.merl_radius != 0 && (args.format != Format::Merl || args.from_fit.is_some()) {
         bail!("--merl-radius applies to --format merl from samples only");
+    }
+    if args.isotropic_average && (args.format != Format::Merl || args.from_fit.is_some()) {
+        bail!("--isotropic-average applies to --format merl from samples only");
     }
     if args.fit.is_some() && (args.format != Format::Rgl || args.from_fit.is_some()) {
         bail!("--fit applies to --format rgl from a run (use --from-fit for a file from the fit alone)");
@@ -143,11 +152,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         (Format::Merl, Some(store), None) => {
-            let fill = export::write_merl_from_samples(
-                store,
-                out,
-                MerlBinning { radius: args.merl_radius },
-            )?;
+            let anisotropic = if args.isotropic_average {
+                AnisotropicRun::IsotropicAverage
+            } else {
+                AnisotropicRun::Refuse
+            };
+            let binning = MerlBinning { radius: args.merl_radius };
+            let written = export::write_merl_from_run(store, out, binning, anisotropic)?;
+            let fill = written.fill;
+            match &written.isotropic_average {
+                Some(a) => println!("{}", a.statement()),
+                None if args.isotropic_average => println!(
+                    "the run is isotropic (the light at one azimuth of the sample): \
+                     --isotropic-average had nothing to average, the table is as without it"
+                ),
+                None => {}
+            }
             println!(
                 "wrote {} (MERL from {} samples: {} bins measured, {} from neighbours, the rest \
                  -1) and {}",
@@ -177,6 +197,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         (Format::Rgl, Some(store), None) => {
+            // Refused before the fit below is spent on it.
+            export::rgl::check_isotropic_run(&export::run_azimuths(store)?)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("{}: the RGL file from the run", out.display()))?;
             let (m, fit_file) = match &args.fit {
                 Some(f) => (material(f)?, Some(f.as_path())),
                 None => {

@@ -1,5 +1,6 @@
 //! `gonio tradeoff`: the speed-against-accuracy study on the in-process simulator — rig time
-//! against fit error per strategy and budget, and the error-against-roughness failure sweep.
+//! against fit error per strategy and budget, and the error-against-roughness failure sweep;
+//! `--cells` and `--anisotropy` run the cells study and the anisotropy sweep instead.
 //! Thin: parses arguments, prints progress and the tables; the study is `gonio::tradeoff`.
 
 use std::path::PathBuf;
@@ -59,6 +60,51 @@ pub struct Args {
     /// The cells study's target table error, percent.
     #[arg(long, default_value_t = 1.0)]
     pub cells_target_percent: f64,
+    /// Run the anisotropy sweep instead (comma-separated m_y/m_x, e.g. 1,2,4,8): a three-axis
+    /// isotropic capture + fit against a four-axis capture + anisotropic fit
+    /// (`gonio::tradeoff::aniso`); the error target is --target-percent.
+    #[arg(long, value_delimiter = ',')]
+    pub anisotropy: Vec<f64>,
+    /// The anisotropy sweep's truth family (a preset or file; its roughness is replaced).
+    #[arg(long, default_value = "satin-plastic")]
+    pub anisotropy_material: String,
+    /// The anisotropy sweep's fixed m_x.
+    #[arg(long, default_value_t = 0.08)]
+    pub anisotropy_mx: f64,
+    /// The anisotropy sweep's budgets in poses (comma-separated), each capture's.
+    #[arg(long, value_delimiter = ',', default_value = "300")]
+    pub anisotropy_budgets: Vec<u32>,
+    /// The anisotropy sweep's strategy: rusinkiewicz or grid.
+    #[arg(long, default_value = "rusinkiewicz")]
+    pub anisotropy_strategy: StrategyKind,
+}
+
+/// `gonio tradeoff --anisotropy …`: the anisotropy sweep.
+fn run_anisotropy(args: &Args) -> anyhow::Result<()> {
+    let mut study = tradeoff::aniso::AnisoStudy::new(&args.out);
+    if let Some(p) = &args.config {
+        study.config = RigConfig::load(p)?;
+    }
+    study.material = args.anisotropy_material.clone();
+    study.m_x = args.anisotropy_mx;
+    study.ratios = args.anisotropy.clone();
+    study.budgets = args.anisotropy_budgets.clone();
+    study.strategy = args.anisotropy_strategy;
+    study.target_error = args.target_percent / 100.0;
+    study.chart_size = args.size;
+    let mut report = |i: usize, n: usize, r: &tradeoff::aniso::AnisoRow| {
+        println!("[{i:>3}/{n}] m_y/m_x {} {}", r.ratio, ProgressLine(&r.row));
+    };
+    let outcome =
+        tradeoff::aniso::run(&study, &mut report).context("gonio tradeoff --anisotropy")?;
+    println!();
+    print!("{}", tradeoff::aniso::report::SummaryText { study: &study, outcome: &outcome });
+    println!();
+    println!("wrote:");
+    for p in &outcome.written {
+        println!("  {}", p.display());
+    }
+    Ok(())
 }
 
 /// `gonio tradeoff --cells …`: the cells study.
@@ -112,6 +158,9 @@ fn parse_roughness(values: &[String]) -> anyhow::Result<Vec<f64>> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     if !args.cells.is_empty() {
         return run_cells(&args);
+    }
+    if !args.anisotropy.is_empty() {
+        return run_anisotropy(&args);
     }
     let mut study = Study::new(&args.material, &args.out);
     if let Some(p) = &args.config {

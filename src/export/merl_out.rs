@@ -1,13 +1,24 @@
 //! MERL tables out of a run (DESIGN §7): from the measured samples — each binned by its
 //! MEASURED angles into MERL's (θh, θd, φd) bins, φd folded by reciprocity, bins averaged — or
-//! from a fitted material. The table type, its binning and the file format are `gonio_brdf`'s;
-//! this module owns only which samples go where and the "near enough" rule.
+//! from a fitted material. An anisotropic run (`isotropy`'s rule) is refused unless its
+//! isotropic average is asked for, and then the sidecar says what was averaged. The table
+//! type, its binning and the file format are `gonio_brdf`'s; this module owns only which
+//! samples go where, the "near enough" rule and the account of an isotropic average.
 
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use gonio_brdf::coords::to_half_diff;
 use gonio_brdf::table::{BINS, PHI_D_BINS, THETA_D_BINS, THETA_H_BINS};
 use gonio_brdf::{Material, MeasuredTable};
 use serde::Serialize;
+use serde_json::json;
 
+use super::isotropy::{self, folded_phi_i_deg, Azimuths};
+use super::ExportError;
+use super::{format_sidecar, pretty, sidecar_path, write_file, write_table};
 use crate::sample::{flags, Sample};
+use crate::store::RunStore;
 
 /// How far a sample reaches in the table.
 ///
@@ -122,4 +133,183 @@ pub fn merl_from_samples(samples: &[Sample], binning: MerlBinning) -> (MeasuredT
 /// (`MeasuredTable::filled_from`).
 pub fn merl_from_material(material: &Material) -> MeasuredTable {
     MeasuredTable::filled_from(material)
+}
+
+/// What a MERL export from samples does with an anisotropic run (`isotropy`'s rule).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum AnisotropicRun {
+    /// Refuse it with the reason and the ways out (the default, and the daemon's download).
+    #[default]
+    Refuse,
+    /// Bin it anyway, averaging over φh, and say so (`gonio export --isotropic-average`).
+    IsotropicAverage,
+}
+
+/// Smallest, median and largest of a count over bins, and the mean.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct PerBin {
+    pub min: usize,
+    pub median: usize,
+    pub max: usize,
+    pub mean: f64,
+}
+
+impl PerBin {
+    fn of(mut v: Vec<usize>) -> PerBin {
+        if v.is_empty() {
+            return PerBin::default();
+        }
+        v.sort_unstable();
+        let mean = v.iter().sum::<usize>() as f64 / v.len() as f64;
+        PerBin { min: v[0], median: v[v.len() / 2], max: v[v.len() - 1], mean }
+    }
+}
+
+/// What the isotropic average of a run averaged (the sidecar's
+/// `merl_source.isotropic_average`). MERL keeps (θh, θd, φd); the fourth Rusinkiewicz
+/// coordinate, φh — the half vector's azimuth on the sample, which turns with the sample — is
+/// what a bin's mean runs over.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct IsotropicAverage {
+    /// What was averaged, in words.
+    pub averaged_over: &'static str,
+    /// The run's azimuths under the rule (why it is anisotropic).
+    pub azimuths: Azimuths,
+    /// Bins holding samples of their own.
+    pub bins: usize,
+    /// Samples per such bin.
+    pub samples_per_bin: PerBin,
+    /// Sample orientations per bin: distinct folded φi (whole degrees) among its samples.
+    pub orientations_per_bin: PerBin,
+    /// Bins whose mean mixes samples of more than one orientation of the sample.
+    pub bins_mixing_orientations: usize,
+    /// The largest spread of φh (folded by a half turn) within one bin, degrees.
+    pub max_phi_h_spread_deg: f64,
+}
+
+impl IsotropicAverage {
+    /// One sentence for the terminal.
+    pub fn statement(&self) -> String {
+        let s = &self.samples_per_bin;
+        format!(
+            "isotropic average: each of {} bins holds the mean over φh (the half vector's \
+             azimuth on the sample, i.e. the sample's rotation) of {}–{} samples (median {}, \
+             mean {:.2}); {} bins mix samples of up to {} orientations of the sample \
+             (folded φi), φh spread up to {:.1}° in one bin",
+            self.bins,
+            s.min,
+            s.max,
+            s.median,
+            s.mean,
+            self.bins_mixing_orientations,
+            self.orientations_per_bin.max,
+            self.max_phi_h_spread_deg
+        )
+    }
+}
+
+/// The smallest arc (degrees) of a circle of `period` degrees holding every value.
+fn circular_span(values: &mut [f64], period: f64) -> f64 {
+    if values.len() < 2 {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let wrap = values[0] + period - values[values.len() - 1];
+    let widest_gap = values.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max);
+    period - widest_gap
+}
+
+/// What binning `samples` as [`merl_from_samples`] does averages over φh: per bin (own
+/// samples only, the bins neighbours borrow from are these), its samples, orientations and
+/// φh spread.
+pub fn isotropic_average(samples: &[Sample], azimuths: Azimuths) -> IsotropicAverage {
+    let mut bins: BTreeMap<usize, (usize, Vec<i64>, Vec<f64>)> = BTreeMap::new();
+    for s in samples.iter().filter(|s| s.flags & flags::OCCLUDED == 0) {
+        let (wi, wo) = (s.measured.wi(), s.measured.wo());
+        let (Some(idx), Some(hd)) = (MeasuredTable::bin_index_of(wi, wo), to_half_diff(wi, wo))
+        else {
+            continue;
+        };
+        let b = bins.entry(idx).or_default();
+        b.0 += 1;
+        b.1.push(folded_phi_i_deg(s.measured.phi_i_deg).round() as i64);
+        b.2.push(hd.phi_h.to_degrees().rem_euclid(180.0));
+    }
+    let mut orientations = Vec::with_capacity(bins.len());
+    let mut spread = 0.0_f64;
+    for (_, (_, phis, phi_h)) in bins.iter_mut() {
+        phis.sort_unstable();
+        phis.dedup();
+        orientations.push(phis.len());
+        spread = spread.max(circular_span(phi_h, 180.0));
+    }
+    IsotropicAverage {
+        averaged_over: "phi_h: the half vector's azimuth in the sample frame (the sample's \
+                        rotation); each bin is the mean of its samples whatever their phi_h, \
+                        as MERL's (theta_h, theta_d, phi_d) keeps no phi_h",
+        azimuths,
+        bins: bins.len(),
+        samples_per_bin: PerBin::of(bins.values().map(|b| b.0).collect()),
+        bins_mixing_orientations: orientations.iter().filter(|&&n| n > 1).count(),
+        orientations_per_bin: PerBin::of(orientations),
+        max_phi_h_spread_deg: spread,
+    }
+}
+
+/// What [`write_merl_from_run`] wrote.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MerlWritten {
+    pub fill: MerlFill,
+    /// Set when the run is anisotropic and its isotropic average was asked for.
+    pub isotropic_average: Option<IsotropicAverage>,
+}
+
+/// How to get an anisotropic run out whole, for the refusal.
+const MERL_WAYS_OUT: &str = "to bin it anyway, averaged over φh (the sample's rotation), give \
+    `gonio export --format merl --isotropic-average`; to keep the orientation, export CSV or \
+    JSON (φi in the sample frame) or fit it (`gonio fit RUN --model cook-torrance-aniso`) and \
+    write the fit's full-φi RGL file (`gonio export --format rgl --from-fit FIT --rgl-azimuths \
+    N`)";
+
+/// Writes the MERL table of the run's measured samples to `out` (see [`MerlBinning`] for which
+/// bins get data) and a sidecar `<out>.json` saying so. An anisotropic run (`isotropy`'s rule)
+/// is refused (`ExportError::Format`, naming the reason and the ways out) unless `anisotropic`
+/// asks for its isotropic average, which the sidecar then accounts for.
+pub fn write_merl_from_run(
+    store: &RunStore,
+    out: &Path,
+    binning: MerlBinning,
+    anisotropic: AnisotropicRun,
+) -> Result<MerlWritten, ExportError> {
+    let samples = store.samples()?;
+    if samples.is_empty() {
+        return Err(ExportError::Empty {
+            path: store.path().to_path_buf(),
+            reason: "the run has no measured samples to put in a MERL table".into(),
+        });
+    }
+    let azimuths = isotropy::azimuths(&samples, &store.plan_poses()?);
+    let average = match (azimuths.refusal("a MERL table", MERL_WAYS_OUT), anisotropic) {
+        (None, _) => None,
+        (Some(reason), AnisotropicRun::Refuse) => {
+            return Err(ExportError::Format { path: out.to_path_buf(), format: "MERL", reason })
+        }
+        (Some(_), AnisotropicRun::IsotropicAverage) => Some(isotropic_average(&samples, azimuths)),
+    };
+    let (table, fill) = merl_from_samples(&samples, binning);
+    write_table(&table, out)?;
+    let mut source = json!({
+        "from": "samples",
+        "binning": "each sample by its measured angles; phi_d folded into [0, 180) by reciprocity; \
+                    bins averaged per channel",
+        "neighbour_radius_bins": binning.radius,
+        "fill": fill,
+    });
+    if let Some(a) = &average {
+        source["isotropic_average"] = json!(a);
+        source["isotropic_average"]["statement"] = a.statement().into();
+    }
+    let meta = format_sidecar(Some(store), "gonio-merl-metadata/1", "merl_source", source)?;
+    write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
+    Ok(MerlWritten { fill, isotropic_average: average })
 }

@@ -1,5 +1,6 @@
 //! The JSON documents out of a run: the CSV's sidecar metadata (rig config, material label,
-//! calibration and which one it was, plan summary, units, gonio version) and the everything-export (`--format json`).
+//! calibration and which one it was, plan summary, the run's sample azimuths, units, gonio
+//! version) and the everything-export (`--format json`).
 //! Owns their layout; the values come from `store`.
 
 use serde_json::{json, Map, Value};
@@ -83,6 +84,9 @@ fn header_fields(store: &RunStore) -> Result<Map<String, Value>, ExportError> {
     m.insert("complete".into(), incomplete.is_none().into());
     m.insert("incomplete".into(), incomplete.map_or(Value::Null, Value::from));
     m.insert("material_label".into(), h.material_label.into());
+    // Whether the light came from more than one azimuth of the sample (`isotropy`'s rule):
+    // what an isotropic table (MERL, the RGL resampler) refuses.
+    m.insert("sample_azimuths".into(), json!(super::isotropy::run_azimuths(store)?));
     m.insert("config".into(), config_value(&h.config_toml));
     m.insert("config_toml".into(), h.config_toml.into());
     // The calibration's relative scale error per channel (`Calibration::scale_std_rel`), the
@@ -119,7 +123,9 @@ pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
     m.insert(
         "conventions".into(),
         json!({
-            "frame": "z = sample normal, x = azimuth 0; theta from z, phi from x",
+            "frame": "z = sample normal, x = azimuth 0, both the sample's own: phi_i_deg and \
+                      phi_o_deg are azimuths on the sample, a sample stage's rotation taken out; \
+                      theta from z, phi from x",
             "nominal": "theta_*_deg, phi_*_deg: commanded pose",
             "measured": "*_meas_deg: encoder-read pose after settling; brdf belongs to these",
             "brdf": "f per RGB channel, linear, 1/sr; std is its standard error independent \

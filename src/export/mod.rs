@@ -9,6 +9,7 @@ pub mod astm;
 pub mod brdf_explorer;
 mod csv_out;
 mod error;
+pub mod isotropy;
 mod merl_out;
 mod metadata;
 pub mod mitsuba_xml;
@@ -20,7 +21,11 @@ use std::path::{Path, PathBuf};
 
 pub use csv_out::{samples_csv, CSV_COLUMNS};
 pub use error::ExportError;
-pub use merl_out::{merl_from_material, merl_from_samples, MerlBinning, MerlFill};
+pub use isotropy::{azimuths, run_azimuths, Azimuths};
+pub use merl_out::{
+    isotropic_average, merl_from_material, merl_from_samples, write_merl_from_run, AnisotropicRun,
+    IsotropicAverage, MerlBinning, MerlFill, MerlWritten, PerBin,
+};
 pub use metadata::{run_json, run_metadata, RUN_JSON_FORMAT, SIDECAR_FORMAT};
 pub use table_in::{detect, read_table, Data, Table, TableFormat, TableInError, TABLE_REL_STD};
 
@@ -112,33 +117,14 @@ pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
 }
 
 /// Writes the MERL table of the run's measured samples to `out` (see [`MerlBinning`] for which
-/// bins get data) and a sidecar `<out>.json` saying so; returns what went in.
+/// bins get data) and a sidecar `<out>.json` saying so; returns what went in. An anisotropic
+/// run is refused ([`write_merl_from_run`] with [`AnisotropicRun::Refuse`]).
 pub fn write_merl_from_samples(
     store: &RunStore,
     out: &Path,
     binning: MerlBinning,
 ) -> Result<MerlFill, ExportError> {
-    let samples = store.samples()?;
-    if samples.is_empty() {
-        return Err(ExportError::Empty {
-            path: store.path().to_path_buf(),
-            reason: "the run has no measured samples to put in a MERL table".into(),
-        });
-    }
-    let (table, fill) = merl_from_samples(&samples, binning);
-    write_table(&table, out)?;
-    let mut meta = run_metadata(store)?;
-    meta["format"] = "gonio-merl-metadata/1".into();
-    meta["merl_source"] = json!({
-        "from": "samples",
-        "binning": "each sample by its measured angles; phi_d folded into [0, 180) by reciprocity; \
-                    bins averaged per channel",
-        "neighbour_radius_bins": binning.radius,
-        "fill": fill,
-    });
-    strip_csv_fields(&mut meta);
-    write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
-    Ok(fill)
+    write_merl_from_run(store, out, binning, AnisotropicRun::Refuse).map(|w| w.fill)
 }
 
 /// Writes the MERL table of a fitted `material` (every bin from the model) to `out` and a
@@ -265,7 +251,7 @@ pub fn write_rgl_from_material(
 
 /// Writes the `.bsdf` of a run: the grid of its `fit`, each node from the nearest measured
 /// sample within `radius_deg` (carried to the node by the fit), the gaps from the fit, all
-/// counted in the sidecar.
+/// counted in the sidecar. An anisotropic run is refused (`rgl::check_isotropic_run`).
 pub fn write_rgl_from_run(
     store: &RunStore,
     fit: &Material,
@@ -282,6 +268,8 @@ pub fn write_rgl_from_run(
             reason: "the run has no measured samples to put in an RGL file".into(),
         });
     }
+    let azimuths = isotropy::azimuths(&samples, &store.plan_poses()?);
+    rgl::check_isotropic_run(&azimuths).map_err(|r| rgl_error(out, r))?;
     let grid = rgl::grid_with(fit, res, layout.phi).map_err(|r| rgl_error(out, r))?;
     let mut resampler = rgl::Resampler::new(&samples, fit, radius_deg);
     let description = format!(

@@ -4,6 +4,7 @@
 //! Owns the study's sequencing and its files (CSV, charts, summary.txt); planning, capture, fitting, error
 //! metrics and drawing are `plan`, `engine`, `fit`, `accuracy` and `chart`'s.
 
+pub mod aniso;
 pub mod budget;
 mod cell;
 pub mod cells;

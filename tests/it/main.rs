@@ -5,6 +5,7 @@ mod daemon_support;
 mod sim_process;
 
 mod aniso;
+mod aniso_export;
 mod bus_client;
 mod calibration;
 mod camera_command;
@@ -43,4 +44,5 @@ mod safety_separation;
 mod sdk_conformance;
 mod store;
 mod tradeoff;
+mod tradeoff_aniso;
 mod uncertainty;

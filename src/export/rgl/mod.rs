@@ -23,9 +23,27 @@ use gonio_brdf::rgl::ndf;
 use gonio_brdf::Brdf;
 
 pub use gonio_brdf::rgl::{Grid, Node, PhiRange, RglResolution};
+
+use super::isotropy::Azimuths;
 pub use reader::RglBsdf;
 pub use resample::{Resampler, RglFill};
 pub use tensor::{Dtype, Field, TensorError, TensorFile};
+
+/// How an anisotropic run gets into a `.bsdf`, for the refusal of [`check_isotropic_run`].
+const ANISOTROPIC_WAYS_OUT: &str = "the run resampler matches samples by (θi, θo, φd); for the \
+    full-φi file fit the run (`gonio fit RUN --model cook-torrance-aniso`) and write the fit \
+    (`gonio export --format rgl --from-fit FIT --rgl-azimuths N`), or export CSV or JSON (φi \
+    in the sample frame)";
+
+/// Refuses a run the resampler cannot hold: the resampler ([`Resampler`]) matches nodes to
+/// samples by (θi, θo, φd), one orientation of the sample, so an anisotropic run
+/// (`export::isotropy`'s rule) would put samples of every orientation on every φi slice.
+pub fn check_isotropic_run(azimuths: &Azimuths) -> Result<(), String> {
+    match azimuths.refusal("the RGL run resampler", ANISOTROPIC_WAYS_OUT) {
+        Some(reason) => Err(reason),
+        None => Ok(()),
+    }
+}
 
 /// The channels a file stores its values in.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
