@@ -57,14 +57,15 @@ pub struct AnisoStudy {
 }
 
 impl AnisoStudy {
-    /// The sweep: satin-plastic's colours with m_x = 0.08, m_y/m_x = 1, 2, 4, 8, one
-    /// budget of 300 poses, Rusinkiewicz plans, 5 % target.
+    /// The sweep: satin-plastic's colours with m_x = 0.08, m_y/m_x from 1 to 8 (dense
+    /// near 1, where the isotropic capture fails), one budget of 300 poses, Rusinkiewicz
+    /// plans, 5 % target.
     pub fn new(out: impl Into<PathBuf>) -> AnisoStudy {
         AnisoStudy {
             config: RigConfig::default_rig(),
             material: "satin-plastic".into(),
             m_x: 0.08,
-            ratios: vec![1.0, 2.0, 4.0, 8.0],
+            ratios: vec![1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0],
             budgets: vec![300],
             strategy: StrategyKind::Rusinkiewicz,
             validation_step_deg: 5.0,

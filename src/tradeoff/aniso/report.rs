@@ -1,6 +1,7 @@
 //! The anisotropy sweep's outputs: anisotropy.csv (one row per capture), the two charts
 //! (error against m_y/m_x per capture, drawn by `chart`; rig time against error), the table
 //! the CLI prints, anisotropy.txt, and where an error crosses the target (interpolated).
+//! The rig-time chart shows the sweep's ends (smallest and largest m_y/m_x) only.
 //! Running the sweep is `aniso`'s.
 
 use std::fmt;
@@ -46,7 +47,9 @@ pub fn points(rows: &[AnisoRow], capture: Capture, budget: u32) -> Vec<(f64, Opt
 pub enum RatioCrossing {
     /// Within the target up to `below` (error `e_below`), above it at `above` (`e_above`;
     /// `None`: the fit failed there); `ratio` is the crossing interpolated linearly in
-    /// (ln ratio, ln error), `None` when the fit failed at `above` (then it lies between).
+    /// (ratio, error) — near m_y/m_x = 1 the error rises from the noise floor about linearly
+    /// in m_y/m_x − 1, which a log-log line through the floor would not follow —, `None` when
+    /// the fit failed at `above` (then it lies between).
     Crosses {
         ratio: Option<f64>,
         below: f64,
@@ -81,11 +84,10 @@ pub fn ratio_crossing(points: &[(f64, Option<f64>)], target: f64) -> RatioCrossi
     // ok: within(e0) holds, so e0 is set
     let e0 = e0.unwrap_or(target);
     let ratio = e1.map(|e1| {
-        if e1 <= e0 || e0 <= 0.0 {
+        if e1 <= e0 {
             return r1;
         }
-        let t = (target.ln() - e0.ln()) / (e1.ln() - e0.ln());
-        (r0.ln() + t * (r1.ln() - r0.ln())).exp()
+        r0 + (target - e0) / (e1 - e0) * (r1 - r0)
     });
     RatioCrossing::Crosses { ratio, below: r0, e_below: e0, above: r1, e_above: e1 }
 }
@@ -228,7 +230,8 @@ impl fmt::Display for SummaryText<'_> {
 }
 
 /// Writes anisotropy.csv, anisotropy.png (error against m_y/m_x), anisotropy_rig_time.png
-/// (rig time against error) and anisotropy.txt into the study's directory.
+/// (rig time against error through the budgets, at the smallest and largest m_y/m_x) and
+/// anisotropy.txt into the study's directory.
 pub fn write_outputs(
     study: &AnisoStudy,
     outcome: &AnisoOutcome,
@@ -263,9 +266,12 @@ pub fn write_outputs(
     let chart = dir.join("anisotropy.png");
     let target = Some(study.target_error);
     sweep_chart_sized(&sweep, text, &chart, study.chart_size, &palette, target)?;
+    let (lo, hi) =
+        study.ratios.iter().fold((f64::MAX, f64::MIN), |(a, b), &r| (a.min(r), b.max(r)));
     let timed: Vec<TradeoffRow> = outcome
         .rows
         .iter()
+        .filter(|r| r.ratio == lo || r.ratio == hi)
         .map(|r| TradeoffRow {
             strategy: format!("{}, m_y/m_x = {}", r.capture.name(), r.ratio),
             budget: r.row.budget,
@@ -286,15 +292,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_crossing_is_interpolated_in_log_log_and_named_when_there_is_none() {
-        // 1 % at 1, 25 % at 4: ln-ln line through them meets 5 % at 4^(ln 5 / ln 25) = 2.
+    fn the_crossing_is_interpolated_linearly_and_named_when_there_is_none() {
+        // 1 % at 1, 25 % at 4: the line through them meets 5 % at 1 + 3 · 4/24 = 1.5.
         let p = [(1.0, Some(0.01)), (4.0, Some(0.25)), (8.0, Some(0.6))];
         let RatioCrossing::Crosses { ratio: Some(r), below, above, .. } = ratio_crossing(&p, 0.05)
         else {
             panic!("{:?}", ratio_crossing(&p, 0.05))
         };
-        assert!((r - 2.0).abs() < 1e-12 && below == 1.0 && above == 4.0, "{r}");
-        assert!(ratio_crossing(&p, 0.05).to_string().contains("≈ 2.00"));
+        assert!((r - 1.5).abs() < 1e-12 && below == 1.0 && above == 4.0, "{r}");
+        assert!(ratio_crossing(&p, 0.05).to_string().contains("≈ 1.50"));
         assert_eq!(ratio_crossing(&p, 0.7), RatioCrossing::Holds { up_to: 8.0 });
         let a = ratio_crossing(&p, 0.005);
         assert_eq!(a, RatioCrossing::Already { at: 1.0, error: Some(0.01) });
