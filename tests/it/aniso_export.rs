@@ -2,8 +2,9 @@
 //! of `brushed-aluminium` on the simulated rig (the stage turns the sample) is refused as MERL
 //! (library, CLI) with the reason and the ways out, and binned with `--isotropic-average`, whose
 //! account (samples and orientations per bin) is checked against a count made here; the RGL run
-//! resampler refuses it too; its CSV and JSON carry φi in the sample frame — the truth at the
-//! CSV's angles is the CSV's value — and a three-axis run of the same rig is not refused.
+//! resampler refuses it too, and so does the daemon's download (422 with the reason); its CSV
+//! and JSON carry φi in the sample frame — the truth at the CSV's angles is the CSV's value —
+//! and a three-axis run of the same rig is not refused.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -283,4 +284,30 @@ fn csv_and_json_carry_phi_i_in_the_sample_frame() {
         assert_eq!(js["nominal"]["phi_i_deg"].as_f64().unwrap(), s.nominal.phi_i_deg);
     }
     assert_eq!(v["sample_azimuths"]["anisotropic"], true);
+}
+
+#[test]
+fn the_dashboard_download_refuses_the_merl_table_of_a_four_axis_run_with_the_reason() {
+    use crate::daemon_support::{browser::Browser, Daemon};
+    let (four, _) = runs();
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let d = Daemon::start(&state, &["--virtual-clock"]);
+    // The run as a finished job of this daemon leaves it: a file in its runs directory.
+    let runs_dir = state.join("runs");
+    std::fs::create_dir_all(&runs_dir).unwrap();
+    for ext in ["", "-wal", "-shm"] {
+        let from = PathBuf::from(format!("{}{ext}", four.display()));
+        if from.exists() {
+            std::fs::copy(&from, runs_dir.join(format!("turned.gonio{ext}"))).unwrap();
+        }
+    }
+    let b = Browser::login(&d.url, &d.printed_login_url());
+    let (s, body) = b.request("GET", "/v1/runs/turned/download/merl", None);
+    let text = String::from_utf8_lossy(&body);
+    assert_eq!(s, 422, "{text}");
+    assert!(text.contains("anisotropic") && text.contains("--isotropic-average"), "{text}");
+    let (s, body) = b.request("GET", "/v1/runs/turned/download/csv", None);
+    assert_eq!(s, 200, "{}", String::from_utf8_lossy(&body));
+    assert_eq!(String::from_utf8_lossy(&body).lines().count(), 1 + 16);
 }
