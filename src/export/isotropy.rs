@@ -5,13 +5,16 @@
 //!
 //! # The rule
 //! A table of isotropic coordinates keeps only the light's azimuth *relative* to the camera's:
-//! it holds one orientation of the sample. A run is **anisotropic** when its samples (measured
-//! angles) or its plan's poses put the light at more than one sample-frame azimuth: some pose
-//! with θi ≥ [`MIN_THETA_I_DEG`] has φi, folded by a half turn into (−90°, 90°] (every model
-//! gonio renders and fits is unchanged by a half turn about the normal, and the light arm's far
-//! side is φi = 180°), more than [`AZIMUTH_TOLERANCE_DEG`] from 0°. That is what a sample stage
-//! (or a light azimuth axis) turned away from 0° does, and what a four-axis plan asks for; a
-//! three-axis rig, or a four-axis rig running an isotropic plan, keeps φi at 0° or 180°.
+//! it holds one orientation of the sample. A run is **anisotropic** when its poses put the
+//! light at more than one sample-frame azimuth: some measured pose (one sample per pose,
+//! `RunStore::pose_samples`) or plan pose with θi ≥ [`MIN_THETA_I_DEG`] has φi, folded by a half
+//! turn into (−90°, 90°] (every model gonio renders and fits is unchanged by a half turn about
+//! the normal, and the light arm's far side is φi = 180°), more than [`AZIMUTH_TOLERANCE_DEG`]
+//! from 0°. That is what a sample stage (or a light azimuth axis) turned away from 0° does, and
+//! what a four-axis plan asks for; a three-axis rig, or a four-axis rig running an isotropic
+//! plan, keeps φi at 0° or 180°. Poses, not cells: a cell's sample (`[measure] cells`) sees the
+//! light from its own point of the patch, a few degrees off the pose's azimuth, with the sample
+//! unturned.
 
 use serde::Serialize;
 
@@ -29,10 +32,11 @@ pub const MIN_THETA_I_DEG: f64 = 1.0;
 pub const AZIMUTH_TOLERANCE_DEG: f64 = 1.0;
 
 /// The rule of the module doc in one sentence, written into sidecars.
-pub const RULE: &str = "anisotropic when some measured sample or plan pose with theta_i >= 1 deg \
-    has phi_i (sample frame, folded by a half turn into (-90, 90] deg) more than 1 deg from 0: \
-    the light came from more than one azimuth of the sample (a sample stage or a light azimuth \
-    turned), which a table of (theta_h, theta_d, phi_d) cannot hold";
+pub const RULE: &str = "anisotropic when some measured pose (one sample per pose, at the patch \
+    centre) or plan pose with theta_i >= 1 deg has phi_i (sample frame, folded by a half turn \
+    into (-90, 90] deg) more than 1 deg from 0: the light came from more than one azimuth of the \
+    sample (a sample stage or a light azimuth turned), which a table of (theta_h, theta_d, \
+    phi_d) cannot hold";
 
 /// φi folded by a half turn into (−90°, 90°].
 pub fn folded_phi_i_deg(phi_i_deg: f64) -> f64 {
@@ -56,21 +60,21 @@ fn azimuth_of(pose: &Pose) -> Option<f64> {
 pub struct Azimuths {
     /// The verdict of the rule ([`RULE`]).
     pub anisotropic: bool,
-    /// Measured samples (θi ≥ 1°) whose folded φi is off the plane φi = 0.
+    /// Measured poses (θi ≥ 1°) whose folded φi is off the plane φi = 0.
     pub samples_off_plane: usize,
-    /// Of how many measured samples with θi ≥ 1°.
+    /// Of how many measured poses with θi ≥ 1°.
     pub samples_with_azimuth: usize,
-    /// Plan poses (nominal) off the plane φi = 0.
+    /// Plan poses off the plane φi = 0.
     pub plan_poses_off_plane: usize,
-    /// The distinct folded φi of the samples, rounded to whole degrees, ascending.
+    /// The distinct folded φi of the measured poses, whole degrees, ascending.
     pub sample_phi_i_deg: Vec<i64>,
     pub rule: &'static str,
 }
 
-/// The azimuths of `samples` (measured angles) and `plan` (nominal poses) under the rule.
-pub fn azimuths(samples: &[Sample], plan: &[Pose]) -> Azimuths {
+/// The azimuths of `poses` (measured samples, one per pose) and `plan` under the rule.
+pub fn azimuths(poses: &[Sample], plan: &[Pose]) -> Azimuths {
     let off = |a: f64| a.abs() > AZIMUTH_TOLERANCE_DEG;
-    let measured: Vec<f64> = samples.iter().filter_map(|s| azimuth_of(&s.measured)).collect();
+    let measured: Vec<f64> = poses.iter().filter_map(|s| azimuth_of(&s.measured)).collect();
     let mut distinct: Vec<i64> = measured.iter().map(|a| a.round() as i64).collect();
     distinct.sort_unstable();
     distinct.dedup();
@@ -86,9 +90,9 @@ pub fn azimuths(samples: &[Sample], plan: &[Pose]) -> Azimuths {
     }
 }
 
-/// The azimuths of a run: its samples (measured) and its plan's poses (nominal).
+/// The azimuths of a run: its measured poses (`pose_samples`) and its plan's poses.
 pub fn run_azimuths(store: &RunStore) -> Result<Azimuths, ExportError> {
-    Ok(azimuths(&store.samples()?, &store.plan_poses()?))
+    Ok(azimuths(&store.pose_samples()?, &store.plan_poses()?))
 }
 
 impl Azimuths {
@@ -105,8 +109,8 @@ impl Azimuths {
         };
         let seen = if self.samples_off_plane > 0 {
             format!(
-                "{} of its {} samples have the light at a sample-frame azimuth other than \
-                 φi = 0°/180° (folded φi: {})",
+                "{} of its {} measured poses have the light at a sample-frame azimuth other \
+                 than φi = 0°/180° (folded φi: {})",
                 self.samples_off_plane,
                 self.samples_with_azimuth,
                 list(&self.sample_phi_i_deg)
@@ -155,13 +159,14 @@ mod tests {
         assert_eq!(a.refusal("a MERL table", "x"), None);
         // θi = 0: any φi is the same direction.
         assert!(!azimuths(&[at(0.0, 77.0), at(0.5, 40.0)], &[]).anisotropic);
+
         let turned = [at(30.0, 0.0), at(30.0, 45.0), at(30.0, 225.0), at(30.0, 1.5)];
         let a = azimuths(&turned, &[]);
         assert!(a.anisotropic);
         assert_eq!((a.samples_off_plane, a.samples_with_azimuth), (3, 4));
         assert_eq!(a.sample_phi_i_deg, vec![0, 2, 45]);
         let why = a.refusal("a MERL table", "give --isotropic-average").unwrap();
-        assert!(why.contains("3 of its 4 samples") && why.contains("45°"), "{why}");
+        assert!(why.contains("3 of its 4 measured poses") && why.contains("45°"), "{why}");
         assert!(why.ends_with("give --isotropic-average"), "{why}");
         // The plan alone (nothing measured off the plane yet) decides too.
         let plan = [Pose::new(30.0, 90.0, 30.0, 270.0)];

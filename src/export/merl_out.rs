@@ -179,7 +179,8 @@ pub struct IsotropicAverage {
     pub bins: usize,
     /// Samples per such bin.
     pub samples_per_bin: PerBin,
-    /// Sample orientations per bin: distinct folded φi (whole degrees) among its samples.
+    /// Sample orientations per bin: distinct folded φi (whole degrees) of its samples' plan
+    /// poses (a cell's own azimuth is not a turn of the sample).
     pub orientations_per_bin: PerBin,
     /// Bins whose mean mixes samples of more than one orientation of the sample.
     pub bins_mixing_orientations: usize,
@@ -220,9 +221,13 @@ fn circular_span(values: &mut [f64], period: f64) -> f64 {
 }
 
 /// What binning `samples` as [`merl_from_samples`] does averages over φh: per bin (own
-/// samples only, the bins neighbours borrow from are these), its samples, orientations and
-/// φh spread.
-pub fn isotropic_average(samples: &[Sample], azimuths: Azimuths) -> IsotropicAverage {
+/// samples only, the bins neighbours borrow from are these), its samples, orientations (the
+/// folded φi of each sample's pose in `plan`, by plan index) and φh spread.
+pub fn isotropic_average(
+    samples: &[Sample],
+    plan: &[crate::pose::Pose],
+    azimuths: Azimuths,
+) -> IsotropicAverage {
     let mut bins: BTreeMap<usize, (usize, Vec<i64>, Vec<f64>)> = BTreeMap::new();
     for s in samples.iter().filter(|s| s.flags & flags::OCCLUDED == 0) {
         let (wi, wo) = (s.measured.wi(), s.measured.wo());
@@ -232,7 +237,8 @@ pub fn isotropic_average(samples: &[Sample], azimuths: Azimuths) -> IsotropicAve
         };
         let b = bins.entry(idx).or_default();
         b.0 += 1;
-        b.1.push(folded_phi_i_deg(s.measured.phi_i_deg).round() as i64);
+        let pose = plan.get(s.plan_index as usize).unwrap_or(&s.nominal);
+        b.1.push(folded_phi_i_deg(pose.phi_i_deg).round() as i64);
         b.2.push(hd.phi_h.to_degrees().rem_euclid(180.0));
     }
     let mut orientations = Vec::with_capacity(bins.len());
@@ -288,13 +294,16 @@ pub fn write_merl_from_run(
             reason: "the run has no measured samples to put in a MERL table".into(),
         });
     }
-    let azimuths = isotropy::azimuths(&samples, &store.plan_poses()?);
+    let plan = store.plan_poses()?;
+    let azimuths = isotropy::azimuths(&store.pose_samples()?, &plan);
     let average = match (azimuths.refusal("a MERL table", MERL_WAYS_OUT), anisotropic) {
         (None, _) => None,
         (Some(reason), AnisotropicRun::Refuse) => {
             return Err(ExportError::Format { path: out.to_path_buf(), format: "MERL", reason })
         }
-        (Some(_), AnisotropicRun::IsotropicAverage) => Some(isotropic_average(&samples, azimuths)),
+        (Some(_), AnisotropicRun::IsotropicAverage) => {
+            Some(isotropic_average(&samples, &plan, azimuths))
+        }
     };
     let (table, fill) = merl_from_samples(&samples, binning);
     write_table(&table, out)?;

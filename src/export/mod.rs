@@ -268,8 +268,7 @@ pub fn write_rgl_from_run(
             reason: "the run has no measured samples to put in an RGL file".into(),
         });
     }
-    let azimuths = isotropy::azimuths(&samples, &store.plan_poses()?);
-    rgl::check_isotropic_run(&azimuths).map_err(|r| rgl_error(out, r))?;
+    rgl::check_isotropic_run(&run_azimuths(store)?).map_err(|r| rgl_error(out, r))?;
     let grid = rgl::grid_with(fit, res, layout.phi).map_err(|r| rgl_error(out, r))?;
     let mut resampler = rgl::Resampler::new(&samples, fit, radius_deg);
     let description = format!(

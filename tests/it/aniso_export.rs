@@ -91,9 +91,13 @@ fn a_merl_export_of_a_four_axis_run_is_refused_with_the_reason_and_the_ways_out(
     let out = dir.path().join("four.binary");
     let e = export::write_merl_from_samples(&store, &out, MerlBinning::default()).unwrap_err();
     let ExportError::Format { format: "MERL", reason, .. } = &e else { panic!("{e:?}") };
-    for needed in
-        ["anisotropic", "12 of its 16 samples", "45°", "--isotropic-average", "--rgl-azimuths"]
-    {
+    for needed in [
+        "anisotropic",
+        "12 of its 16 measured poses",
+        "45°",
+        "--isotropic-average",
+        "--rgl-azimuths",
+    ] {
         assert!(reason.contains(needed), "{needed:?} missing from: {reason}");
     }
     assert!(!out.exists(), "nothing written");
