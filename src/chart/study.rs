@@ -430,9 +430,29 @@ pub fn roughness_chart_styled(
     path: &Path,
     style: ChartStyle,
 ) -> Result<AxesMap, ChartError> {
-    let caption = "Fit error against roughness m, per strategy";
-    let x_desc = "Beckmann roughness m (dimensionless; narrower specular peak to the left)";
-    let mut layout = Layout::new(caption, x_desc, style.target);
+    let text = SweepText {
+        caption: "Fit error against roughness m, per strategy",
+        x_desc: "Beckmann roughness m (dimensionless; narrower specular peak to the left)",
+    };
+    sweep_chart_styled(rows, text, path, style)
+}
+
+/// The words of a sweep chart: its caption and what its x axis is.
+#[derive(Clone, Copy, Debug)]
+pub struct SweepText<'a> {
+    pub caption: &'a str,
+    pub x_desc: &'a str,
+}
+
+/// [`roughness_chart_styled`] of any swept parameter (log-log): each row's `roughness` is its
+/// x value (e.g. the anisotropy m_y/m_x), `text` names the chart and that axis.
+pub fn sweep_chart_styled(
+    rows: &[RoughnessRow],
+    text: SweepText<'_>,
+    path: &Path,
+    style: ChartStyle,
+) -> Result<AxesMap, ChartError> {
+    let mut layout = Layout::new(text.caption, text.x_desc, style.target);
     layout.x_ticks_at =
         rows.iter().map(|r| r.roughness).filter(|m| m.is_finite() && *m > 0.0).collect();
     layout.x_ticks_at.sort_by(f64::total_cmp);
