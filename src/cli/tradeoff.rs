@@ -76,8 +76,17 @@ fn run_cells(args: &Args) -> anyhow::Result<()> {
     let mut report = |i: usize, n: usize, r: &tradeoff::cells::CellsRow| {
         let e = r.table_error.map_or("—".into(), |e| format!("{:.3} %", 100.0 * e));
         println!(
-            "[{i:>3}/{n}] {} {} cells {} budget {}: {} poses, {} samples, rig {:.0} s, table {e} {}",
-            r.material, r.strategy, r.cells, r.budget, r.poses, r.samples, r.rig_s, r.status
+            "[{i:>3}/{n}] {} {} cells {} budget {}: {} poses, {} samples, rig {:.0} s, table {e} \
+             ({:.1} % covered) {}",
+            r.material,
+            r.strategy,
+            r.cells,
+            r.budget,
+            r.poses,
+            r.samples,
+            r.rig_s,
+            100.0 * r.score.coverage(),
+            r.status
         );
     };
     let outcome = tradeoff::cells::run(&study, &mut report).context("gonio tradeoff --cells")?;

@@ -1,23 +1,26 @@
 //! The cells study (issue 19, `gonio tradeoff --cells 1,4,8`): per material, strategy, cells per
 //! side and budget, capture on the in-process simulator, fill a MERL table from the samples (no
-//! fit) and measure that table against the truth on the validation set; then the rig time each
-//! (strategy, cells) needs to reach the target error. Owns that sequence and its files; capture
-//! is `cell::capture_run`'s, binning `export::merl_out`'s, drawing `chart`'s.
+//! fit) and score that table against the truth on the validation set (`metric`: the rule, holes
+//! read from the nearest filled bin); then the rig time each (strategy, cells) needs to reach
+//! the target error and the gain of N cells over one. Owns that sequence; capture is
+//! `cell::capture_run`'s, binning `export::merl_out`'s, the files `report`'s.
+
+mod metric;
+mod report;
 
 use std::path::PathBuf;
 
-use glam::DVec3;
-use gonio_brdf::{Brdf, Material, MeasuredTable};
+use gonio_brdf::Material;
 
 use super::{budget::spec_for_budget, cell::capture_run, io_err, paused_runtime};
 use super::{StrategyKind, TradeoffError};
-use crate::accuracy::{rms_relative_error, sample_error, validation_poses};
-use crate::chart::{tradeoff_chart_sized, TradeoffRow};
+use crate::accuracy::sample_error;
 use crate::config::RigConfig;
 use crate::export::{merl_from_samples, MerlBinning};
 use crate::plan::Planner;
-use crate::pose::Pose;
-use crate::sample::Sample;
+
+pub use metric::{median_relative_error, table_score, validation_set, NearestBins, TableScore};
+pub use report::summary_text;
 
 /// The study to run; [`CellsStudy::new`] gives the issue's defaults.
 #[derive(Clone, Debug)]
@@ -31,11 +34,12 @@ pub struct CellsStudy {
     pub cells: Vec<u32>,
     /// Budgets in poses.
     pub budgets: Vec<u32>,
-    /// Step of the validation set (θi, θo, φd), degrees.
-    pub validation_step_deg: f64,
+    /// Poses of the validation set ([`validation_set`]).
+    pub validation_poses: usize,
     /// The table error whose rig time is reported (1 % = 0.01).
     pub target_error: f64,
-    /// Bins a table's empty bin may borrow from (`MerlBinning::radius`).
+    /// Bins a table's empty bin borrows from when it is built (`MerlBinning::radius`); 0: the
+    /// table holds only what was measured, and the reader fills its holes (`metric`).
     pub neighbour_radius: u32,
     pub out: PathBuf,
     pub chart_size: (u32, u32),
@@ -51,14 +55,18 @@ impl CellsStudy {
             strategies: vec![StrategyKind::Grid, StrategyKind::Adaptive],
             cells: vec![1, 4, 8],
             budgets: vec![100, 200, 500, 1000, 2000],
-            validation_step_deg: 5.0,
+            validation_poses: VALIDATION_POSES,
             target_error: 0.01,
-            neighbour_radius: 2,
+            neighbour_radius: 0,
             out: out.into(),
             chart_size: crate::chart::STUDY_CHART_SIZE,
         }
     }
 }
+
+/// Poses of the default validation set: about as many as the 5° lattice of the fit study has
+/// within the default rig's reach (9,170).
+pub const VALIDATION_POSES: usize = 8192;
 
 /// The study's glossy plastic: red-plastic's colours at Beckmann m = 0.1 (written to
 /// `materials/glossy.toml` in the study's directory).
@@ -77,10 +85,12 @@ pub struct CellsRow {
     pub rig_s: f64,
     pub wall_s: f64,
     /// RMS relative error of the measured table (MERL bins from the samples, no fit) on the
-    /// validation set ([`table_error`]: a validation pose without data counts as error 1).
+    /// validation set, a hole counting 1 ([`TableScore::error`]).
     pub table_error: Option<f64>,
-    /// Share of validation poses the table has data for.
-    pub coverage: f64,
+    /// The whole score: coverage, the error on covered poses, holes read from the nearest bin.
+    pub score: TableScore,
+    /// MERL bins holding samples of their own.
+    pub bins: usize,
     /// Unflagged samples against the truth at their angles: median relative error and the
     /// share within 3 σ_total.
     pub median_error: f64,
@@ -108,44 +118,6 @@ pub struct CellsOutcome {
     pub rows: Vec<CellsRow>,
     pub reach: Vec<CellsReach>,
     pub written: Vec<PathBuf>,
-}
-
-/// A measured table as a BRDF: trilinear between bin centres where the table has data
-/// (`MeasuredTable::lookup_interpolated`), 0 where it has none.
-struct Interpolated<'a>(&'a MeasuredTable);
-
-impl Brdf for Interpolated<'_> {
-    fn eval(&self, wi: DVec3, wo: DVec3) -> [f64; 3] {
-        self.0.lookup_interpolated(wi, wo).unwrap_or([0.0; 3])
-    }
-}
-
-/// The table's RMS relative error against `truth` on `poses` (`accuracy::rms_relative_error`
-/// of its interpolated lookup: a pose without data counts as relative error 1 — a renderer
-/// gets nothing there) and the share of poses it has data for.
-pub fn table_error(table: &MeasuredTable, truth: &dyn Brdf, poses: &[Pose]) -> (f64, f64) {
-    let covered = poses.iter().filter(|p| table.lookup_interpolated(p.wi(), p.wo()).is_some());
-    let share = covered.count() as f64 / poses.len().max(1) as f64;
-    (rms_relative_error(&Interpolated(table), truth, poses), share)
-}
-
-/// Median relative error |f − truth|/truth of the unflagged samples (per channel, pooled) at
-/// their measured angles; NaN without any.
-pub fn median_relative_error(samples: &[Sample], truth: &dyn Brdf) -> f64 {
-    let mut e: Vec<f64> = Vec::new();
-    for s in samples.iter().filter(|s| s.flags == 0) {
-        let t = truth.eval(s.measured.wi(), s.measured.wo());
-        for (v, t) in s.brdf.iter().zip(t) {
-            if t > 0.0 {
-                e.push(((v - t) / t).abs());
-            }
-        }
-    }
-    if e.is_empty() {
-        return f64::NAN;
-    }
-    e.sort_by(f64::total_cmp);
-    e[e.len() / 2]
 }
 
 /// Rig time at which `points` (rig s, error), in budget order, first reach `target`:
@@ -198,7 +170,7 @@ pub fn run(
         }
     }
     let planner = Planner::new(&study.config);
-    let validation = validation_poses(study.config.max_theta_deg, study.validation_step_deg);
+    let validation = validation_set(&planner, study.validation_poses);
     let rt = paused_runtime()?;
     let total = truths.len() * study.strategies.len() * study.cells.len() * study.budgets.len();
     let mut rows = Vec::with_capacity(total);
@@ -229,13 +201,15 @@ pub fn run(
                                 Err(e) => row.status = format!("capture failed: {e}"),
                                 Ok((summary, samples)) => {
                                     let binning = MerlBinning { radius: study.neighbour_radius };
-                                    let (table, _) = merl_from_samples(&samples, binning);
-                                    let (e, cov) = table_error(&table, truth, &validation);
+                                    let (table, fill) = merl_from_samples(&samples, binning);
+                                    let score = table_score(&table, truth, &validation);
                                     row.poses = summary.done;
                                     row.samples = samples.len();
                                     row.rig_s = summary.rig_time_s;
-                                    row.table_error = e.is_finite().then_some(e);
-                                    row.coverage = cov;
+                                    row.table_error =
+                                        score.error.is_finite().then_some(score.error);
+                                    row.score = score;
+                                    row.bins = fill.bins_with_samples;
                                     row.median_error = median_relative_error(&samples, truth);
                                     row.within_3_sigma =
                                         sample_error(&samples, truth).within_3_sigma;
@@ -252,7 +226,7 @@ pub fn run(
         }
     }
     let reach = reach_of(study, &rows);
-    let written = write(study, &rows, &reach)?;
+    let written = report::write(study, &rows, &reach)?;
     Ok(CellsOutcome { rows, reach, written })
 }
 
@@ -280,28 +254,6 @@ fn reach_of(study: &CellsStudy, rows: &[CellsRow]) -> Vec<CellsReach> {
     out
 }
 
-/// The chart's rows: one series per (material, strategy, cells).
-pub(super) fn chart_rows(rows: &[CellsRow]) -> Vec<TradeoffRow> {
-    rows.iter()
-        .map(|r| TradeoffRow {
-            strategy: format!("{} {} ×{}", r.material, r.strategy, r.cells),
-            budget: r.budget,
-            rig_s: r.rig_s,
-            error: r.table_error,
-        })
-        .collect()
-}
-
-/// Draws the chart (rig time against table error) to `path`.
-pub(super) fn chart(
-    study: &CellsStudy,
-    rows: &[CellsRow],
-    path: &std::path::Path,
-) -> Result<(), TradeoffError> {
-    tradeoff_chart_sized(&chart_rows(rows), path, study.chart_size, &[], Some(study.target_error))?;
-    Ok(())
-}
-
 /// The gain of `n` cells over one for (material, strategy): rig time at one cell over rig time
 /// at `n` for the same table error — at the target when both reach it, else at the smallest
 /// error both reach (the larger of their best errors). (error level, gain).
@@ -322,148 +274,6 @@ pub fn gain(
     let best = |p: &[(f64, f64)]| p.iter().map(|x| x.1).min_by(f64::total_cmp);
     let level = best(&one)?.max(best(&many)?).max(target);
     Some((level, rig_time_to(&one, level)? / rig_time_to(&many, level)?))
-}
-
-/// cells.csv, cells.png and cells.txt in the study's directory.
-fn write(
-    study: &CellsStudy,
-    rows: &[CellsRow],
-    reach: &[CellsReach],
-) -> Result<Vec<PathBuf>, TradeoffError> {
-    let csv_path = study.out.join("cells.csv");
-    let csv_err = |source| TradeoffError::Csv { path: csv_path.clone(), source };
-    let mut w = csv::Writer::from_path(&csv_path).map_err(csv_err)?;
-    w.write_record([
-        "material",
-        "strategy",
-        "cells",
-        "budget",
-        "poses",
-        "samples",
-        "rig_s",
-        "wall_s",
-        "table_rms_error",
-        "table_coverage",
-        "sample_median_rel_error",
-        "sample_within_3sigma",
-        "status",
-    ])
-    .map_err(csv_err)?;
-    for r in rows {
-        let opt = |v: Option<f64>| v.map(|x| format!("{x:?}")).unwrap_or_default();
-        w.write_record([
-            r.material.clone(),
-            r.strategy.clone(),
-            r.cells.to_string(),
-            r.budget.to_string(),
-            r.poses.to_string(),
-            r.samples.to_string(),
-            format!("{:?}", r.rig_s),
-            format!("{:?}", r.wall_s),
-            opt(r.table_error),
-            format!("{:?}", r.coverage),
-            format!("{:?}", r.median_error),
-            format!("{:?}", r.within_3_sigma),
-            r.status.clone(),
-        ])
-        .map_err(csv_err)?;
-    }
-    w.flush().map_err(|e| TradeoffError::Io { path: csv_path.clone(), source: e })?;
-    let png = study.out.join("cells.png");
-    chart(study, rows, &png)?;
-    let txt = study.out.join("cells.txt");
-    std::fs::write(&txt, summary_text(study, rows, reach)).map_err(io_err(&txt))?;
-    Ok(vec![csv_path, png, txt])
-}
-
-/// The study's table and reach as text (cells.txt, and what the CLI prints).
-pub fn summary_text(study: &CellsStudy, rows: &[CellsRow], reach: &[CellsReach]) -> String {
-    use std::fmt::Write;
-    let mut s = String::new();
-    let pct = |v: Option<f64>| v.map_or("—".to_string(), |e| format!("{:.3} %", 100.0 * e));
-    let _ = writeln!(
-        s,
-        "Measured table (MERL bins from the samples, neighbour radius {}, no fit, read \
-         interpolated) against the truth on a {}° validation set; a pose without data counts \
-         as error 1 ('covered': the share with data).",
-        study.neighbour_radius, study.validation_step_deg
-    );
-    let _ = writeln!(
-        s,
-        "{:<12} {:<9} {:>5} {:>6} {:>6} {:>8} {:>10} {:>11} {:>8} {:>10} {:>8}",
-        "material",
-        "strategy",
-        "cells",
-        "budget",
-        "poses",
-        "samples",
-        "rig s",
-        "table err",
-        "covered",
-        "median err",
-        "in 3σ"
-    );
-    for r in rows {
-        let _ = writeln!(
-            s,
-            "{:<12} {:<9} {:>5} {:>6} {:>6} {:>8} {:>10.1} {:>11} {:>7.2}% {:>9.4}% {:>7.2}%  {}",
-            r.material,
-            r.strategy,
-            r.cells,
-            r.budget,
-            r.poses,
-            r.samples,
-            r.rig_s,
-            pct(r.table_error),
-            100.0 * r.coverage,
-            100.0 * r.median_error,
-            100.0 * r.within_3_sigma,
-            if r.status == "ok" { "" } else { r.status.as_str() }
-        );
-    }
-    let _ = writeln!(s);
-    let _ = writeln!(s, "Rig time to reach {} table error:", pct(Some(study.target_error)));
-    for r in reach {
-        let t = r.rig_s.map_or("not reached".to_string(), |t| format!("{t:.0} s"));
-        let _ = writeln!(
-            s,
-            "  {:<12} {:<9} ×{:<2} {:>12}   (best {})",
-            r.material,
-            r.strategy,
-            r.cells,
-            t,
-            pct(r.best_error)
-        );
-    }
-    let _ = writeln!(s);
-    let _ = writeln!(s, "Gain in rig time over one cell at equal table error:");
-    for name in &study.materials {
-        for kind in &study.strategies {
-            for &n in study.cells.iter().filter(|&&n| n > 1) {
-                match gain(rows, name, kind.name(), n, study.target_error) {
-                    Some((level, g)) => {
-                        let _ = writeln!(
-                            s,
-                            "  {:<12} {:<9} ×{:<2} {:>6.2}× at {}",
-                            name,
-                            kind.name(),
-                            n,
-                            g,
-                            pct(Some(level))
-                        );
-                    }
-                    None => {
-                        let _ = writeln!(
-                            s,
-                            "  {name:<12} {:<9} ×{n:<2}      — (no common error)",
-                            kind.name()
-                        );
-                    }
-                }
-            }
-        }
-    }
-    s
 }
 
 #[cfg(test)]
