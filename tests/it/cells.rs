@@ -135,6 +135,9 @@ fn every_cell_is_a_sample_at_its_own_angles_and_its_errors_cover_the_truth() {
         100.0 * w8
     );
     assert!(w8 >= w1.min(0.99), "cells: {w8} within 3σ, one cell {w1}");
+    // A cell has 1/64 of the pose's pixels, so its noise is up to 8× the pose's: the cells'
+    // median error may be larger than one cell's, but by no more than that (a bias would be).
+    assert!(m8 < 8.0 * m1, "median relative error: cells {m8}, one cell {m1}");
     assert!(flagged * 20 < cell_samples.len(), "{flagged} of {} cells flagged", cell_samples.len());
 }
 

@@ -210,3 +210,54 @@ fn a_study_needs_the_simulated_rig_and_sane_arguments() {
     // Nothing was captured for a refused study.
     assert!(!dir.path().join("tradeoff.csv").exists());
 }
+
+/// The cells study (`gonio tradeoff --cells`), small: red-plastic on two grids with 1 and 4
+/// cells per side. The same plan with 4 cells costs the same rig time and fills more MERL bins,
+/// so its table covers more of the validation set and its error (a hole counts 1) is lower;
+/// the score's parts agree with each other and with the files.
+#[test]
+fn the_cells_study_scores_each_table_and_more_cells_cover_more() {
+    use gonio::tradeoff::cells::{self, CellsStudy};
+    let dir = tempfile::tempdir().unwrap();
+    let mut study = CellsStudy::new(dir.path());
+    study.materials = vec!["red-plastic".into()];
+    study.strategies = vec![StrategyKind::Grid];
+    study.cells = vec![1, 4];
+    study.budgets = vec![30, 100];
+    study.validation_poses = 1500;
+    study.chart_size = (640, 480);
+    let outcome = cells::run(&study, &mut |_, _, _| {}).unwrap();
+    assert_eq!(outcome.rows.len(), 4);
+    for pair in outcome.rows.chunks(2) {
+        let (one, four) = (&pair[0], &pair[1]);
+        assert_eq!((one.cells, four.cells, one.budget), (1, 4, four.budget));
+        assert_eq!((one.status.as_str(), four.status.as_str()), ("ok", "ok"));
+        assert_eq!((one.poses, four.samples), (four.poses, 16 * four.poses));
+        assert!((four.rig_s / one.rig_s - 1.0).abs() < 1e-9, "{one:?} {four:?}");
+        assert!(four.bins > 4 * one.bins, "{one:?} {four:?}");
+        assert!(four.score.covered > one.score.covered, "{one:?} {four:?}");
+        assert!(four.table_error < one.table_error, "{one:?} {four:?}");
+        for r in pair {
+            // A hole counts 1 in each channel: e² = c·e_c² + (1 − c), c the coverage.
+            let s = r.score;
+            assert_eq!(s.poses, 1500);
+            let c = s.coverage();
+            let covered = if s.covered == 0 { 0.0 } else { c * s.covered_error.powi(2) };
+            let want = (covered + (1.0 - c)).sqrt();
+            assert!((s.error - want).abs() < 1e-9, "{r:?}");
+            assert_eq!(r.table_error, Some(s.error));
+            // The samples cover their truth as the cells test asks.
+            assert!(r.within_3_sigma >= 0.99, "{r:?}");
+        }
+    }
+    let (header, rows) = read_csv(&dir.path().join("cells.csv"));
+    assert_eq!(header[..4], ["material", "strategy", "cells", "budget"]);
+    assert_eq!(rows.len(), 4);
+    for (row, r) in rows.iter().zip(&outcome.rows) {
+        assert_eq!(num(row, "table_rms_error"), r.score.error);
+        assert_eq!(num(row, "covered_poses"), r.score.covered as f64);
+    }
+    assert_eq!(png_size(&dir.path().join("cells.png")), (640, 480));
+    let text = std::fs::read_to_string(dir.path().join("cells.txt")).unwrap();
+    assert!(text.contains("counted as 1") && text.contains("×4"), "{text}");
+}
