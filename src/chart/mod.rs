@@ -24,8 +24,8 @@ pub use residuals::{residuals, residuals_chart};
 pub use run_charts::{run_charts, RunCharts, RUN_CHART_SIZE};
 pub use slices::{in_plane_slices, slices_chart, InPlanePoint, Slice};
 pub use study::{
-    pareto_front, roughness_chart, roughness_chart_sized, tradeoff_chart, tradeoff_chart_sized,
-    RoughnessRow, TradeoffRow, STUDY_CHART_SIZE,
+    pareto_front, roughness_chart, roughness_chart_sized, tradeoff_chart, tradeoff_chart_labelled,
+    tradeoff_chart_sized, RoughnessRow, TradeoffRow, STUDY_CHART_SIZE,
 };
 
 /// Font family name every chart uses (registered from the embedded DejaVu Sans).

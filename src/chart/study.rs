@@ -352,11 +352,24 @@ pub fn tradeoff_chart_sized(
     palette: &[&str],
     target: Option<f64>,
 ) -> Result<AxesMap, ChartError> {
+    let labels = ("Rig time against fit error, per strategy", "fit error: RMS relative error (%)");
+    tradeoff_chart_labelled(rows, path, size, palette, target, labels)
+}
+
+/// [`tradeoff_chart_sized`] of another error than the fit's: `labels` = (caption, y axis).
+pub fn tradeoff_chart_labelled(
+    rows: &[TradeoffRow],
+    path: &Path,
+    size: (u32, u32),
+    palette: &[&str],
+    target: Option<f64>,
+    labels: (&str, &str),
+) -> Result<AxesMap, ChartError> {
     let colors = strategy_colors(palette, rows.iter().map(|r| r.strategy.as_str()));
     let mut layout = Layout {
-        caption: "Rig time against fit error, per strategy",
+        caption: labels.0,
         x_desc: "simulated rig time (s)",
-        y_desc: "fit error: RMS relative error (%)",
+        y_desc: labels.1,
         series: Vec::new(),
         failed: Vec::new(),
         unplaced: Vec::new(),

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use super::{gain, CellsReach, CellsRow, CellsStudy};
-use crate::chart::{tradeoff_chart_sized, TradeoffRow};
+use crate::chart::{tradeoff_chart_labelled, TradeoffRow};
 use crate::tradeoff::{io_err, TradeoffError};
 
 /// The chart's rows: one series per (material, strategy, cells).
@@ -27,7 +27,12 @@ pub(super) fn chart(
     rows: &[CellsRow],
     path: &std::path::Path,
 ) -> Result<(), TradeoffError> {
-    tradeoff_chart_sized(&chart_rows(rows), path, study.chart_size, &[], Some(study.target_error))?;
+    let labels = (
+        "Rig time against the measured table's error, per material, strategy and cells",
+        "table error: RMS relative error, a hole counting 100 % (%)",
+    );
+    let target = Some(study.target_error);
+    tradeoff_chart_labelled(&chart_rows(rows), path, study.chart_size, &[], target, labels)?;
     Ok(())
 }
 
