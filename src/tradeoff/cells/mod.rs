@@ -1,8 +1,8 @@
 //! The cells study (issue 19, `gonio tradeoff --cells 1,4,8`): per material, strategy, cells per
 //! side and budget, capture on the in-process simulator, fill a MERL table from the samples (no
-//! fit) and score that table against the truth on the validation set (`metric`: the rule, holes
-//! read from the nearest filled bin); then the rig time each (strategy, cells) needs to reach
-//! the target error and the gain of N cells over one. Owns that sequence; capture is
+//! fit) and score that table against the truth on the validation set (`metric`: the rule, a
+//! hole counting 1); then the rig time each (strategy, cells) needs to reach the target error
+//! and the gain of N cells over one at equal table error. Owns that sequence; capture is
 //! `cell::capture_run`'s, binning `export::merl_out`'s, the files `report`'s.
 
 mod metric;
@@ -54,7 +54,7 @@ impl CellsStudy {
             materials: vec![GLOSSY.into(), "red-plastic".into()],
             strategies: vec![StrategyKind::Grid, StrategyKind::Adaptive],
             cells: vec![1, 4, 8],
-            budgets: vec![100, 200, 500, 1000, 2000],
+            budgets: vec![100, 300, 1000, 3000],
             validation_poses: VALIDATION_POSES,
             target_error: 0.01,
             neighbour_radius: 0,
