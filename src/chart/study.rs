@@ -396,8 +396,19 @@ pub fn tradeoff_chart_styled(
     path: &Path,
     style: ChartStyle,
 ) -> Result<AxesMap, ChartError> {
-    let caption = "Rig time against fit error, per strategy";
-    let mut layout = Layout::new(caption, "simulated rig time (s)", style.target);
+    let labels = ("Rig time against fit error, per strategy", "fit error: RMS relative error (%)");
+    tradeoff_chart_labelled(rows, path, style, labels)
+}
+
+/// [`tradeoff_chart_styled`] of another error than the fit's: `labels` = (caption, y axis).
+pub fn tradeoff_chart_labelled(
+    rows: &[TradeoffRow],
+    path: &Path,
+    style: ChartStyle,
+    labels: (&str, &str),
+) -> Result<AxesMap, ChartError> {
+    let mut layout = Layout::new(labels.0, "simulated rig time (s)", style.target);
+    layout.y_desc = labels.1;
     layout.front = pareto_front(rows)
         .into_iter()
         .filter_map(|i| point(rows[i].rig_s, rows[i].error))
