@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 
 use tokio::time::{Duration, Instant};
 
-use super::noise::pixel_noise_var;
+use super::noise::pixel_noise_var_of;
 use super::MeasureError;
 use crate::camera::{Camera, Frame};
 
@@ -67,8 +67,11 @@ impl DarkFrame {
         for c in 0..3 {
             level[c] = pixels.iter().skip(c).step_by(3).sum::<f64>() / npix;
             let mut var = 0.0;
+            let mut values = Vec::with_capacity(npix as usize);
             for f in frames {
-                let v = pixel_noise_var(width, height, 1, |x, y| f64::from(f.get_pixel(x, y).0[c]))
+                values.clear();
+                values.extend(f.as_raw().iter().skip(c).step_by(3).map(|&v| f64::from(v)));
+                let v = pixel_noise_var_of(width, height, 1, &values)
                     .ok_or(MeasureError::RoiTooSmall { width, height })?;
                 var += v / n;
             }
@@ -112,6 +115,20 @@ impl DarkFrame {
     /// Dark value of one pixel and channel (DN); call only when `matches`.
     pub fn pixel(&self, x: u32, y: u32, c: usize) -> f64 {
         self.pixels[(y as usize * self.width as usize + x as usize) * 3 + c]
+    }
+
+    /// Channel `c` of `frame` minus this dark, S − D per pixel, row-major, into `out` (cleared
+    /// first): the per-pixel dark when it `matches` the frame's size, else the level.
+    pub fn net_into(&self, frame: &Frame, c: usize, out: &mut Vec<f64>) {
+        out.clear();
+        let signal = frame.as_raw().iter().skip(c).step_by(3).map(|&s| f64::from(s));
+        if self.matches(frame.width(), frame.height()) {
+            let dark = self.pixels.iter().skip(c).step_by(3);
+            out.extend(signal.zip(dark).map(|(s, d)| s - d));
+        } else {
+            let level = self.level[c];
+            out.extend(signal.map(|s| s - level));
+        }
     }
 }
 

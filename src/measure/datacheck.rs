@@ -5,7 +5,7 @@
 
 use super::dark::DarkFrame;
 use super::hdr::{exposure_s, Exposed, FrameState};
-use super::noise::pixel_noise_var;
+use super::noise::pixel_noise_var_of;
 use crate::camera::Frame;
 
 /// Fewest pixels a pile-up must hold (and at least 1/128 of the region of interest).
@@ -114,16 +114,11 @@ pub fn check_linearity(
 fn rate_of(f: &Exposed<'_>, c: usize, bin: u32, k: usize) -> Option<Rate> {
     let (w, h) = f.frame.dimensions();
     let per_pixel = f.dark.matches(w, h);
-    let dark_at = |x: u32, y: u32| if per_pixel { f.dark.pixel(x, y, c) } else { f.dark.level[c] };
-    let net = |x: u32, y: u32| f64::from(f.frame.get_pixel(x, y).0[c]) - dark_at(x, y);
+    let mut net = Vec::with_capacity((w as usize) * (h as usize));
+    f.dark.net_into(f.frame, c, &mut net);
     let n = f64::from(w) * f64::from(h);
-    let mut sum = 0.0;
-    for y in 0..h {
-        for x in 0..w {
-            sum += net(x, y);
-        }
-    }
-    let v = pixel_noise_var(w, h, bin, net)?;
+    let sum: f64 = net.iter().sum();
+    let v = pixel_noise_var_of(w, h, bin, &net)?;
     let t = exposure_s(f.exposure_us);
     let level_var = if per_pixel { 0.0 } else { f.dark.level_var[c] };
     Some(Rate { k, rate: sum / n / t, var: (v / n + level_var) / (t * t) })

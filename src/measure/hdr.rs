@@ -7,7 +7,7 @@ use super::budget::BudgetInputs;
 use super::cells::ChannelPixels;
 use super::dark::DarkFrame;
 use super::datacheck::{check_linearity, pile_up};
-use super::noise::{pixel_noise_var, Welford};
+use super::noise::{pixel_noise_var_of, sample_var};
 use super::patch::{patch_fit, weights, PatchEstimate, PatchFit};
 use super::MeasureError;
 use crate::camera::Frame;
@@ -274,19 +274,16 @@ fn merge_channel(
     // Per pixel, Σ_k over the frames: the signal-independent part of v (read noise of the
     // frame and of its dark), the per-pixel dark's part, and the subtracted levels' variance.
     let (mut floor_sum, mut pixel_dark_sum, mut level_sum) = (0.0, 0.0, 0.0);
+    let mut values = Vec::with_capacity(net.len());
     for &k in &used {
         let f = &frames[k];
         let per_pixel = f.dark.matches(w, h);
-        let dark_at =
-            |x: u32, y: u32| if per_pixel { f.dark.pixel(x, y, c) } else { f.dark.level[c] };
-        for (i, p) in f.frame.pixels().enumerate() {
-            let (x, y) = (i as u32 % w, i as u32 / w);
-            net[i] += f64::from(p.0[c]) - dark_at(x, y);
+        f.dark.net_into(f.frame, c, &mut values);
+        for (acc, v) in net.iter_mut().zip(&values) {
+            *acc += v;
         }
-        let v = pixel_noise_var(w, h, th.noise_bin_px, |x, y| {
-            f64::from(f.frame.get_pixel(x, y).0[c]) - dark_at(x, y)
-        })
-        .ok_or(MeasureError::RoiTooSmall { width: w, height: h })?;
+        let v = pixel_noise_var_of(w, h, th.noise_bin_px, &values)
+            .ok_or(MeasureError::RoiTooSmall { width: w, height: h })?;
         // The dark as subtracted: per pixel, its noise (read noise²/frames) is inside v (the
         // second differences of S − D see it); as a level, its variance is added.
         let dark_var = if per_pixel {
@@ -307,11 +304,8 @@ fn merge_channel(
             level_sum += dark_var;
         }
     }
-    let mut spread = Welford::default();
-    for v in &net {
-        spread.push(v / total_s);
-    }
     let rates: Vec<f64> = net.iter().map(|v| v / total_s).collect();
+    let spread = sample_var(&rates).sqrt();
     let fit = patch_fit(w, h, &rates, pixel_var_sum / (total_s * total_s), &weights.c_p);
     let t2 = total_s * total_s;
     let rate = net.iter().zip(&weights.c_p).map(|(v, c)| v * c).sum::<f64>() / total_s;
@@ -326,7 +320,7 @@ fn merge_channel(
         rate,
         std: var_sum.sqrt() / total_s,
         valid: n_valid,
-        spread: spread.var().sqrt(),
+        spread,
         flags,
         dark_std: dark_var_sum.min(var_sum).sqrt() / total_s,
         fit,

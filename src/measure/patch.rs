@@ -1,7 +1,11 @@
 //! From per-pixel rates to one value for the patch: a weight map c_p (Σ c_p = 1) so that the
 //! value is Σ c_p R_p — the plain region-of-interest mean, or the patch-centre value of a
 //! least-squares quadratic surface — and the surface fits that judge that estimate's model
-//! error for the uncertainty budget (`PatchFit`). Owns the weights and fits; merging is `hdr`.
+//! error for the uncertainty budget (`PatchFit`). Owns the weights and fits (each ROI shape's
+//! least-squares set-up built once per process: `Surface::of`); merging is `hdr`.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -35,8 +39,8 @@ pub fn weights(estimate: PatchEstimate, width: u32, height: u32) -> Vec<f64> {
         return mean;
     }
     // The quadratic's terms the ROI's shape supports (a power k needs k + 1 pixels along it).
-    match Surface::new(2, width, height) {
-        Some(s) => s.centre_weights(),
+    match Surface::of(2, width, height) {
+        Some(s) => s.centre.clone(),
         None => mean,
     }
 }
@@ -86,14 +90,41 @@ fn basis(order: u32, width: u32, height: u32) -> impl Fn(u32, u32) -> Vec<f64> {
     }
 }
 
-/// Least-squares surface of `order` on a `width`×`height` ROI: the design rows and the
-/// Cholesky factor of their Gram matrix (`None`: singular).
+/// Least-squares surface of `order` on a `width`×`height` ROI: the design rows, the Cholesky
+/// factor of their Gram matrix (`None`: singular) and the weights of its centre value. They
+/// depend on the shape alone, so [`Surface::of`] builds each once.
 struct Surface {
-    rows: Vec<Vec<f64>>,
+    /// The design rows (basis values per pixel), row-major, `k` per pixel.
+    rows: Vec<f64>,
+    k: usize,
     chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    /// Weights c_p of the centre value (coefficient 0), row-major.
+    centre: Vec<f64>,
 }
 
+/// Shapes kept by [`Surface::of`] at most (a run has one or two; the cache is cleared past it).
+const SURFACES_KEPT: usize = 16;
+
 impl Surface {
+    /// The surface of `order` on a `width`×`height` ROI, built on first use and shared after
+    /// (every frame of a run has the same shape: the set-up is the same numbers each time).
+    fn of(order: u32, width: u32, height: u32) -> Option<Arc<Surface>> {
+        type Cache = Mutex<HashMap<(u32, u32, u32), Option<Arc<Surface>>>>;
+        static CACHE: OnceLock<Cache> = OnceLock::new();
+        let key = (order, width, height);
+        let cache = CACHE.get_or_init(Cache::default);
+        // A panic while holding the lock leaves whole entries behind; keep using them.
+        if let Some(s) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+            return s.clone();
+        }
+        let built = Surface::new(order, width, height).map(Arc::new);
+        let mut map = cache.lock().unwrap_or_else(|e| e.into_inner());
+        if map.len() >= SURFACES_KEPT {
+            map.clear();
+        }
+        map.entry(key).or_insert(built).clone()
+    }
+
     fn new(order: u32, width: u32, height: u32) -> Option<Surface> {
         let b = basis(order, width, height);
         let rows: Vec<Vec<f64>> = (0..height)
@@ -106,17 +137,28 @@ impl Surface {
             let phi = DVector::from_column_slice(r);
             gram += &phi * phi.transpose();
         }
-        Some(Surface { rows, chol: gram.cholesky()? })
+        let chol = gram.cholesky()?;
+        let mut e0 = DVector::<f64>::zeros(k);
+        e0[0] = 1.0;
+        let g0 = chol.solve(&e0);
+        let centre =
+            rows.iter().map(|r| r.iter().zip(g0.iter()).map(|(a, b)| a * b).sum()).collect();
+        Some(Surface { rows: rows.concat(), k, chol, centre })
     }
 
     fn k(&self) -> usize {
-        self.rows[0].len() // ok: `new` refuses an empty ROI
+        self.k
+    }
+
+    /// The design rows, one slice of `k` basis values per pixel.
+    fn rows(&self) -> std::slice::ChunksExact<'_, f64> {
+        self.rows.chunks_exact(self.k)
     }
 
     /// Coefficients of the fit to `values` (row-major like the rows).
     fn coefficients(&self, values: &[f64]) -> DVector<f64> {
         let mut rhs = DVector::<f64>::zeros(self.k());
-        for (r, v) in self.rows.iter().zip(values) {
+        for (r, v) in self.rows().zip(values) {
             for (acc, b) in rhs.iter_mut().zip(r) {
                 *acc += b * v;
             }
@@ -129,14 +171,6 @@ impl Surface {
         let mut e = DVector::<f64>::zeros(self.k());
         e[i] = 1.0;
         self.chol.solve(&e)[i]
-    }
-
-    /// Weights c_p of the centre value (coefficient 0).
-    fn centre_weights(&self) -> Vec<f64> {
-        let mut e0 = DVector::<f64>::zeros(self.k());
-        e0[0] = 1.0;
-        let g0 = self.chol.solve(&e0);
-        self.rows.iter().map(|r| r.iter().zip(g0.iter()).map(|(a, b)| a * b).sum()).collect()
     }
 }
 
@@ -153,22 +187,20 @@ pub fn patch_fit(
     if width < 5 || height < 5 || values.len() != c_p.len() {
         return None;
     }
-    let quad = Surface::new(2, width, height)?;
-    let quart = Surface::new(4, width, height)?;
+    let quad = Surface::of(2, width, height)?;
+    let quart = Surface::of(4, width, height)?;
     let scale = f64::from(width.max(height)) / 2.0;
     // Basis order of `basis(2, …)`: 1, v, v², u, uv, u²: the u slope is index 3, v's index 1.
     let a2 = quad.coefficients(values);
     let slope_px = [a2[3] / scale, a2[1] / scale];
     let slope_var = [quad.coef_var(3), quad.coef_var(1)].map(|g| g * pixel_var / (scale * scale));
-    let q_p = quart.centre_weights();
-    let d: Vec<f64> = q_p.iter().zip(c_p).map(|(q, c)| q - c).collect();
+    let d: Vec<f64> = quart.centre.iter().zip(c_p).map(|(q, c)| q - c).collect();
     let bias = d.iter().zip(values).map(|(d, v)| d * v).sum();
     let bias_std = (pixel_var * d.iter().map(|x| x * x).sum::<f64>()).sqrt();
     let lobe_bias = lobe_bias(&quad, &a2, c_p);
     let a4 = quart.coefficients(values);
     let rss: f64 = quart
-        .rows
-        .iter()
+        .rows()
         .zip(values)
         .map(|(r, v)| v - r.iter().zip(a4.iter()).map(|(b, a)| b * a).sum::<f64>())
         .map(|e| e * e)
@@ -210,7 +242,7 @@ fn lobe_bias(quad: &Surface, a2: &DVector<f64>, c_p: &[f64]) -> f64 {
         + alpha * alpha * beta * beta / 4.0;
     // The rows hold 1, v, v², u, uv, u²: u = row[3], v = row[1].
     let (mut p40, mut p22, mut p04) = (0.0, 0.0, 0.0);
-    for (r, c) in quad.rows.iter().zip(c_p) {
+    for (r, c) in quad.rows().zip(c_p) {
         let (u2, v2) = (r[3] * r[3], r[1] * r[1]);
         p40 += c * u2 * u2;
         p22 += c * u2 * v2;
@@ -254,6 +286,29 @@ mod tests {
         let c = weights(PatchEstimate::Centre, 32, 32);
         let cost = c.iter().map(|x| x * x).sum::<f64>() * 1024.0;
         assert!((cost / 3.5 - 1.0).abs() < 0.05, "{cost}");
+    }
+
+    /// The shared set-up is the shape's own: more shapes than the cache keeps, in two rounds,
+    /// each time the same numbers as a surface built afresh.
+    #[test]
+    fn shared_surfaces_are_their_shapes_own() {
+        let shapes: Vec<(u32, u32)> =
+            (0..SURFACES_KEPT as u32 + 4).map(|i| (5 + i, 7 + 2 * i)).collect();
+        for _round in 0..2 {
+            for &(w, h) in &shapes {
+                for order in [2, 4] {
+                    let shared = Surface::of(order, w, h).unwrap();
+                    let fresh = Surface::new(order, w, h).unwrap();
+                    assert_eq!((shared.rows.clone(), shared.k), (fresh.rows.clone(), fresh.k));
+                    assert_eq!(shared.centre, fresh.centre, "{order} {w}x{h}");
+                }
+                assert_eq!(
+                    weights(PatchEstimate::Centre, w, h),
+                    Surface::new(2, w, h).unwrap().centre
+                );
+            }
+        }
+        assert!(Surface::of(2, 0, 0).is_none());
     }
 
     #[test]
