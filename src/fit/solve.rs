@@ -1,6 +1,7 @@
 //! One model fitted: its starting points, the multi-start Levenberg–Marquardt search (ended
-//! when two starts agree), the patch forward model's passes (orders chosen at the optimum,
-//! re-fitted until they settle), and the statistics of the optimum (errors, inflation, BIC).
+//! at the first optimum that describes the data), the patch forward model's passes (orders
+//! chosen at the optimum, re-fitted until they settle), and the statistics of the optimum
+//! (errors, inflation, BIC).
 //! Model choice and the calibration's part are `mod`'s; residuals `problem`'s.
 
 use std::collections::BTreeMap;
@@ -87,8 +88,8 @@ fn starts(obs: &Observations, m: FitModel, one: Option<&[f64]>) -> Vec<Start> {
         .collect()
 }
 
-/// Fits one model to `obs`: the starts in order until two converge to the same optimum, the
-/// best converged one; with a geometry the patch passes; then its statistics. `one`: for two lobes, the one-lobe optimum to start from
+/// Fits one model to `obs`: the starts in order until one converges to an optimum that
+/// describes the data (`describes`; else every start), the best converged one; with a geometry the patch passes; then its statistics. `one`: for two lobes, the one-lobe optimum to start from
 /// (physical kd, ks, m, n); fitted here when absent.
 pub fn fit_model_at(
     obs: &Observations,
@@ -122,11 +123,10 @@ pub fn fit_model_at(
     let lm = LevenbergMarquardt::new();
     let mut reports = Vec::new();
     let mut best: Option<(f64, DVector<f64>, String)> = None;
-    // Optima of the converged starts so far: two that agree end the search (`same_optimum`).
-    let mut optima: Vec<(f64, DVector<f64>)> = Vec::new();
-    let mut agreed = None;
+    // The start whose optimum describes the data, which ends the search.
+    let mut ended: Option<usize> = None;
     for (k, (start, u0)) in starts(&obs, m, one).into_iter().enumerate() {
-        if let Some((a, b)) = agreed {
+        if let Some(first) = ended {
             // χ² at the start itself (not optimized from it).
             let chi2 = problem::residuals(&obs, m, &u0).norm_squared();
             let chi2 = if chi2.is_finite() { chi2 } else { f64::MAX };
@@ -136,10 +136,9 @@ pub fn fit_model_at(
                 chi2,
                 converged: false,
                 termination: format!(
-                    "skipped (χ² is the start's): starts {} and {} converged to the same \
-                     optimum",
-                    a + 1,
-                    b + 1
+                    "skipped (χ² is the start's): start {} converged to an optimum that \
+                     describes the data",
+                    first + 1
                 ),
                 evaluations: 1,
             });
@@ -158,17 +157,12 @@ pub fn fit_model_at(
             termination: termination.clone(),
             evaluations: rep.number_of_evaluations,
         });
-        // Only an optimum that describes the data ends the search: where the model misfits
-        // (an isotropic lobe on a brushed metal) the χ² surface has several local optima and
-        // two starts agreeing on one says nothing of the others.
+        // Only an optimum that describes the data ends the search: its χ² is within the spread
+        // the noise leaves, so no other optimum can do better beyond that spread. Where the
+        // model misfits (an isotropic lobe on a brushed metal) the χ² surface has several
+        // local optima, and one start says nothing of the others: every start is tried.
         if converged && describes(chi2, 3 * obs.len(), m.n_params()) {
-            agreed = optima
-                .iter()
-                .position(|(c, u)| same_optimum(m, (*c, u), (chi2, &done.u)))
-                .map(|a| (a, k));
-        }
-        if converged {
-            optima.push((chi2, done.u.clone()));
+            ended = Some(k);
         }
         if converged && best.as_ref().is_none_or(|b| chi2 < b.0) {
             best = Some((chi2, done.u, termination));
@@ -221,31 +215,12 @@ pub fn fit_model_at(
     Ok(Fitted { outcome, model: m, u, obs })
 }
 
-/// Two converged starts found the same optimum: χ² equal to [`SAME_CHI2_REL`] relative and
-/// every physical parameter to [`SAME_PARAM_REL`] relative (of its value, or of 1 for
-/// values below 1) — then the remaining starts are skipped. Starts that land on different
-/// local optima never agree, so a multi-modal problem still tries every start.
-fn same_optimum(m: FitModel, a: (f64, &DVector<f64>), b: (f64, &DVector<f64>)) -> bool {
-    if (a.0 - b.0).abs() > SAME_CHI2_REL * a.0.abs().max(b.0.abs()) {
-        return false;
-    }
-    let (pa, _) = model::physical(m, a.1.as_slice());
-    let (pb, _) = model::physical(m, b.1.as_slice());
-    pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() <= SAME_PARAM_REL * x.abs().max(1.0))
-}
-
 /// True when χ² of `residuals` residuals and `params` parameters is within the expected spread
 /// of a model that describes the data (χ²_red ≤ 1 + `MISFIT_SDS`·√(2/ν), as `report` judges).
 fn describes(chi2: f64, residuals: usize, params: usize) -> bool {
     let dof = residuals.saturating_sub(params).max(1);
     super::report::inflation(chi2 / dof as f64, dof).is_none()
 }
-
-/// χ² agreement of two starts' optima that counts as one optimum (the optimizer's own
-/// tolerances are ~1e-8 relative).
-pub const SAME_CHI2_REL: f64 = 1e-7;
-/// Parameter agreement of two starts' optima that counts as one optimum.
-pub const SAME_PARAM_REL: f64 = 1e-4;
 
 /// The report of the optimum `u` (χ² `chi2`): covariance, inflation, parameters, BIC.
 fn statistics(

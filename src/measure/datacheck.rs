@@ -5,7 +5,7 @@
 
 use super::dark::DarkFrame;
 use super::hdr::{exposure_s, Exposed, FrameState};
-use super::noise::pixel_noise_var_of;
+use super::noise::{pixel_noise_var_of, sum};
 use crate::camera::Frame;
 
 /// Fewest pixels a pile-up must hold (and at least 1/128 of the region of interest).
@@ -117,11 +117,11 @@ fn rate_of(f: &Exposed<'_>, c: usize, bin: u32, k: usize) -> Option<Rate> {
     let mut net = Vec::with_capacity((w as usize) * (h as usize));
     f.dark.net_into(f.frame, c, &mut net);
     let n = f64::from(w) * f64::from(h);
-    let sum: f64 = net.iter().sum();
+    let total = sum(net.iter().copied());
     let v = pixel_noise_var_of(w, h, bin, &net)?;
     let t = exposure_s(f.exposure_us);
     let level_var = if per_pixel { 0.0 } else { f.dark.level_var[c] };
-    Some(Rate { k, rate: sum / n / t, var: (v / n + level_var) / (t * t) })
+    Some(Rate { k, rate: total / n / t, var: (v / n + level_var) / (t * t) })
 }
 
 #[cfg(test)]

@@ -103,8 +103,8 @@ impl Pooled {
         if group.is_empty() {
             return;
         }
-        let mean = group.iter().sum::<f64>() / group.len() as f64;
-        self.m2 += group.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+        let mean = sum(group.iter().copied()) / group.len() as f64;
+        self.m2 += sum(group.iter().map(|v| (v - mean) * (v - mean)));
         self.n += group.len();
         self.groups += 1;
     }
@@ -122,8 +122,19 @@ pub(crate) fn sample_var(values: &[f64]) -> f64 {
     if n < 2 {
         return 0.0;
     }
-    let mean = values.iter().sum::<f64>() / n as f64;
-    values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64
+    let mean = sum(values.iter().copied()) / n as f64;
+    sum(values.iter().map(|v| (v - mean) * (v - mean))) / (n - 1) as f64
+}
+
+/// Σ of the values in eight interleaved partial sums (independent chains the CPU overlaps
+/// and vectorizes; a single running sum waits on each addition). Rounding differs from the
+/// sequential sum's by a few ulp of the total.
+pub(crate) fn sum(values: impl Iterator<Item = f64>) -> f64 {
+    let mut acc = [0.0f64; 8];
+    for (i, v) in values.enumerate() {
+        acc[i % 8] += v;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
 }
 
 #[cfg(test)]

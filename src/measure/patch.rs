@@ -102,6 +102,9 @@ struct Surface {
     centre: Vec<f64>,
 }
 
+/// Terms of the largest surface, the quartic: (4 + 1)(4 + 2)/2.
+const MAX_TERMS: usize = 15;
+
 /// Shapes kept by [`Surface::of`] at most (a run has one or two; the cache is cleared past it).
 const SURFACES_KEPT: usize = 16;
 
@@ -132,6 +135,9 @@ impl Surface {
             .map(|(x, y)| b(x, y))
             .collect();
         let k = rows.first()?.len();
+        if k > MAX_TERMS {
+            return None;
+        }
         let mut gram = DMatrix::<f64>::zeros(k, k);
         for r in &rows {
             let phi = DVector::from_column_slice(r);
@@ -157,13 +163,16 @@ impl Surface {
 
     /// Coefficients of the fit to `values` (row-major like the rows).
     fn coefficients(&self, values: &[f64]) -> DVector<f64> {
-        let mut rhs = DVector::<f64>::zeros(self.k());
+        // Φᵀv, each term summed over the pixels in order, in a fixed-size array (the terms'
+        // sums are independent: they run side by side).
+        let mut rhs = [0.0f64; MAX_TERMS];
+        let rhs = &mut rhs[..self.k()];
         for (r, v) in self.rows().zip(values) {
             for (acc, b) in rhs.iter_mut().zip(r) {
                 *acc += b * v;
             }
         }
-        self.chol.solve(&rhs)
+        self.chol.solve(&DVector::from_column_slice(rhs))
     }
 
     /// (G⁻¹)ᵢᵢ: the variance of coefficient i per unit pixel variance.
