@@ -23,7 +23,7 @@ pub mod serve;
 pub mod servo;
 pub mod spec;
 
-pub use camera::{Frame, SimCamera};
+pub use camera::{Exposure, ExposureRecord, Frame, SimCamera};
 pub use clock::Clock;
 pub use error::SimError;
 pub use faults::{FaultParseError, FaultSpec, Overload, SimStats};

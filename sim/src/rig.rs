@@ -109,6 +109,8 @@ pub(crate) struct Shared {
     pub state: Mutex<RigState>,
     pub shutdown: tokio::sync::watch::Sender<bool>,
     pub runtime: tokio::runtime::Handle,
+    /// The camera's sensor timeline and ground truth (`camera`).
+    pub camera: crate::camera::SharedTimeline,
 }
 
 impl Shared {
@@ -233,6 +235,7 @@ impl SimRig {
             state: Mutex::new(state),
             shutdown,
             runtime,
+            camera: Default::default(),
         };
         Ok(SimRig { shared: Arc::new(shared) })
     }

@@ -32,8 +32,13 @@ pub struct SensorInfo {
     pub electrons_per_dn: f64,
     /// g: DN per (W·m⁻²·sr⁻¹) per second.
     pub gain: f64,
-    /// Readout time added to every exposure, s.
+    /// Readout time of a frame after its shutter closes, s.
     pub readout_s: f64,
+    /// The next frame may expose while the previous one reads out (closing no earlier than
+    /// that readout ends): a bracket costs its exposures and one readout where each exposure
+    /// is at least the readout (`SensorSpec::overlapped_exposure`).
+    #[serde(default)]
+    pub overlapped_exposure: bool,
     /// Shot and read noise on.
     pub noise: bool,
 }
@@ -51,6 +56,7 @@ impl SensorInfo {
             electrons_per_dn: spec.electrons_per_dn,
             gain: spec.gain,
             readout_s: spec.readout_ms * 1e-3,
+            overlapped_exposure: spec.overlapped_exposure,
             noise,
         }
     }

@@ -144,6 +144,13 @@ impl Servo {
         self.traj = Trajectory::at_rest(t, p);
     }
 
+    /// Whether the shaft is on a move (a trajectory in progress) at some instant of [t0, t1]:
+    /// ground truth for the camera (the latest trajectory; an earlier one ended before it began).
+    pub(crate) fn moving_during(&self, t0: f64, t1: f64) -> bool {
+        let (start, end) = self.traj.span();
+        start < end && start < t1 && end > t0
+    }
+
     /// The arm's actual angle at `t`, radians: sign · (shaft − play − zero) · 2π/4096 / gear.
     pub fn arm_angle(&self, t: f64) -> f64 {
         let (p, _) = self.phys(t);

@@ -203,8 +203,12 @@ pub struct SensorSpec {
     pub read_noise_e: f64,
     /// Dark offset (black level), DN.
     pub dark_offset_dn: f64,
-    /// Readout time added to every exposure on the clock, ms.
+    /// Readout time of a frame after its shutter closes, ms.
     pub readout_ms: f64,
+    /// Overlapped exposure (a global shutter with a frame store, as machine-vision cameras
+    /// have): a frame may expose while the previous one reads out, closing no earlier than that
+    /// readout ends. Off: a frame starts only once the previous one is read out.
+    pub overlapped_exposure: bool,
 }
 
 impl Default for SensorSpec {
@@ -217,6 +221,7 @@ impl Default for SensorSpec {
             read_noise_e: 3.0,
             dark_offset_dn: 64.0,
             readout_ms: 20.0,
+            overlapped_exposure: true,
         }
     }
 }

@@ -124,6 +124,10 @@ impl CommandSettings {
             dark_hint_dn: self.dark_hint_dn,
             read_noise_dn: self.read_noise_dn,
             frame_overhead_s: 0.0,
+            // One program run per frame: it exposes, reads out and writes its file before it
+            // exits, and gonio sees neither its shutter nor can start the next frame sooner.
+            shutter_known: false,
+            overlapped_exposure: false,
         }
     }
 

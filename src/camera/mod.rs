@@ -54,6 +54,13 @@ pub struct CameraInfo {
     /// Rig time a frame takes beyond its exposure (readout), seconds, if known — for time
     /// estimates; 0 when unknown.
     pub frame_overhead_s: f64,
+    /// The camera says when a frame's shutter has closed, before its readout is over
+    /// ([`Camera::expose`]): the rig may move while the frame reads out.
+    pub shutter_known: bool,
+    /// Overlapped exposure: a frame started ([`Camera::start`]) while the previous one reads out
+    /// exposes meanwhile, closing no earlier than that readout ends — frames started back to
+    /// back cost their exposures, each at least one readout, and one readout.
+    pub overlapped_exposure: bool,
 }
 
 /// Everything that can go wrong taking a frame.
@@ -129,8 +136,8 @@ impl LastFrame {
     }
 }
 
-/// A frame whose shutter has closed, reading out ([`Camera::expose`], [`Camera::read`]).
-/// Dropping it abandons the frame.
+/// A frame started ([`Camera::start`]): exposing, or its shutter closed and reading out
+/// ([`Camera::read`]). Dropping it abandons the frame (the camera still finishes it).
 pub struct Exposing {
     pub exposure_us: u32,
     state: ExposingState,
@@ -139,8 +146,17 @@ pub struct Exposing {
 enum ExposingState {
     /// Read out already (a command camera's program has exited).
     Done(Frame),
-    /// The simulator's exposure, reading out.
-    Sim(sim::SimExposure),
+    /// The simulator's exposure.
+    Sim(gonio_sim::Exposure),
+}
+
+impl Exposing {
+    /// Waits until the frame's shutter has closed (at once for a frame already read out).
+    pub async fn closed(&self) {
+        if let ExposingState::Sim(e) = &self.state {
+            e.closed().await;
+        }
+    }
 }
 
 /// A camera the measurement drives. An enum rather than a trait object because `capture` is
@@ -187,11 +203,45 @@ impl Camera {
     /// when the program has exited — the readout is then over too, and nothing overlaps (a
     /// move never starts while a program may still be exposing).
     pub async fn expose(&mut self, exposure_us: u32) -> Result<Exposing, CameraError> {
+        let exposing = self.start(exposure_us).await?;
+        exposing.closed().await;
+        Ok(exposing)
+    }
+
+    /// Starts one frame and returns as soon as the camera has it queued: a camera with
+    /// overlapped exposure ([`CameraInfo::overlapped_exposure`]) exposes it while the frame
+    /// before reads out, so frames started back to back, then read ([`Camera::read`]), cost
+    /// their exposures and one readout. Any other camera takes the whole frame here.
+    pub async fn start(&mut self, exposure_us: u32) -> Result<Exposing, CameraError> {
         let state = match self {
-            Camera::Sim(c) => c.expose(exposure_us).await?,
+            Camera::Sim(c) => c.start(exposure_us).await?,
             Camera::Command(c) => ExposingState::Done(c.capture(exposure_us).await?),
         };
         Ok(Exposing { exposure_us, state })
+    }
+
+    /// `n` frames of one exposure (dark frames): started back to back, then read, on a camera
+    /// with overlapped exposure; one after the other on any other.
+    pub async fn capture_n(
+        &mut self,
+        exposure_us: u32,
+        n: usize,
+    ) -> Result<Vec<Frame>, CameraError> {
+        let mut frames = Vec::with_capacity(n);
+        if !self.info().overlapped_exposure {
+            for _ in 0..n {
+                frames.push(self.capture(exposure_us).await?);
+            }
+            return Ok(frames);
+        }
+        let mut started = Vec::with_capacity(n);
+        for _ in 0..n {
+            started.push(self.start(exposure_us).await?);
+        }
+        for e in started {
+            frames.push(self.read(e).await?);
+        }
+        Ok(frames)
     }
 
     /// Waits for the readout of a frame [`Camera::expose`] started.

@@ -4,15 +4,7 @@
 //! it, right or wrong; when the shutter closes, for readout under motion); rendering is the
 //! simulator's.
 
-use std::future::Future;
-use std::pin::Pin;
-
 use super::{check_full_scale, CameraError, CameraInfo, CommandSettings, Frame};
-
-/// A simulated exposure in flight: the simulator's `expose`, polled once (the frame is
-/// rendered then, from the joints and light at its start), finishing at the end of readout.
-pub(super) type SimExposure =
-    Pin<Box<dyn Future<Output = Result<gonio_sim::Frame, gonio_sim::SimError>> + Send>>;
 
 /// The simulator's camera as a gonio camera backend.
 pub struct SimCameraBackend {
@@ -22,8 +14,8 @@ pub struct SimCameraBackend {
     described: Option<CommandSettings>,
     /// The latest frame (`Camera::last_frame`).
     pub(super) last: super::LastFrame,
-    /// The simulator's clock, when known (`with_clock`): then `expose` returns when the
-    /// shutter closes; without it, after the readout.
+    /// The simulator's clock, when known (`with_clock`): then a frame is only started by
+    /// `start` (its shutter and readout on the simulator's timeline); without it, taken whole.
     clock: Option<gonio_sim::Clock>,
 }
 
@@ -56,33 +48,27 @@ impl SimCameraBackend {
         self.checked(frame)
     }
 
-    /// Starts an exposure of `exposure_us` and returns once its shutter has closed: the
+    /// Starts an exposure of `exposure_us` on the simulator's timeline and returns at once: the
     /// simulator renders the frame when the exposure starts (joints and light then), so
     /// nothing that happens after the shutter closed — a move — can change it. Without the
-    /// clock the frame is read out before this returns.
-    pub(super) async fn expose(
+    /// clock, or described as a command camera, the frame is taken whole before this returns.
+    pub(super) async fn start(
         &mut self,
         exposure_us: u32,
     ) -> Result<super::ExposingState, CameraError> {
         use super::ExposingState::{Done, Sim};
-        let Some(clock) = self.clock else {
+        if self.clock.is_none() || self.described.is_some() {
             return Ok(Done(self.capture(exposure_us).await?));
-        };
-        let camera = self.camera.clone();
-        let mut exposure: SimExposure = Box::pin(async move { camera.expose(exposure_us).await });
-        // The first poll starts the exposure: the simulator reads its clock, renders and
-        // sleeps until the readout ends. Its start is at or before `now` read after the poll,
-        // so the shutter has closed at `now + exposure` (never early).
-        if let std::task::Poll::Ready(r) = futures::poll!(&mut exposure) {
-            return Ok(Done(self.checked(r?)?));
         }
-        clock.sleep_until(clock.now() + f64::from(exposure_us) * 1e-6).await;
-        Ok(Sim(exposure))
+        Ok(Sim(self.camera.start(exposure_us)?))
     }
 
     /// Waits for an exposure's readout.
-    pub(super) async fn read(&mut self, exposure: SimExposure) -> Result<Frame, CameraError> {
-        let frame = exposure.await?;
+    pub(super) async fn read(
+        &mut self,
+        exposure: gonio_sim::Exposure,
+    ) -> Result<Frame, CameraError> {
+        let frame = exposure.read().await?;
         self.checked(frame)
     }
 
@@ -97,13 +83,19 @@ impl SimCameraBackend {
     /// The sensor as the measurement sees it (`info_of`, or the settings of `described_by`).
     pub fn info(&self) -> CameraInfo {
         match &self.described {
-            None => info_of(&self.camera.sensor()),
+            None if self.clock.is_some() => info_of(&self.camera.sensor()),
+            None => CameraInfo {
+                shutter_known: false,
+                overlapped_exposure: false,
+                ..info_of(&self.camera.sensor())
+            },
             Some(s) => s.info("sim (described as a command camera)".into()),
         }
     }
 }
 
-/// A simulated sensor as the measurement sees it. Pixels clip at the full well (plus the dark
+/// A simulated sensor as the measurement sees it, on the rig's clock (its shutter known, its
+/// exposures overlapped when the sensor can). Pixels clip at the full well (plus the dark
 /// offset) when that is below the ADC's full scale, so that is the `max_dn` saturation
 /// thresholds are taken from.
 pub fn info_of(s: &gonio_sim::SensorInfo) -> CameraInfo {
@@ -119,5 +111,7 @@ pub fn info_of(s: &gonio_sim::SensorInfo) -> CameraInfo {
         dark_hint_dn: Some(s.dark_offset_dn),
         read_noise_dn: Some(s.read_noise_dn),
         frame_overhead_s: s.readout_s,
+        shutter_known: true,
+        overlapped_exposure: s.overlapped_exposure,
     }
 }

@@ -63,6 +63,8 @@ struct Session<'a> {
     polls: u64,
     /// The region of interest's split into cells (`[measure] cells`), when more than one.
     cells: Option<crate::measure::cells::Cells>,
+    /// The exposures of the pose committed last: the next bracket's guess (`pose`).
+    guess: Vec<u32>,
 }
 
 impl Session<'_> {
@@ -147,6 +149,7 @@ pub async fn capture_with(
         dark_frames: 0,
         polls: 0,
         cells,
+        guess: Vec::new(),
     };
     s.done_before = s.store.measured_count()? as usize;
     s.store.set_status(RunStatus::Running)?;
@@ -380,6 +383,7 @@ fn commit(
     s.frames += m.frames;
     s.dark_frames += m.dark_frames;
     *next_exposure = m.next_start_us().unwrap_or(*next_exposure);
+    s.guess.clone_from(&m.exposures_us);
     let mut f = [0.0; 3];
     let mut budget = crate::measure::Budget::default();
     let mut sample_flags = m.flags;

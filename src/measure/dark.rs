@@ -190,10 +190,8 @@ impl DarkCache {
         exposure_us: u32,
         frames: usize,
     ) -> Result<&DarkFrame, MeasureError> {
-        let mut shots = Vec::with_capacity(frames);
-        for _ in 0..frames.max(1) {
-            shots.push(camera.capture(exposure_us).await?);
-        }
+        // Back to back where the camera overlaps exposures (a dark needs no decision between).
+        let shots = camera.capture_n(exposure_us, frames.max(1)).await?;
         let dark = DarkFrame::from_frames(exposure_us, &shots, Instant::now())?;
         self.frames.insert(exposure_us, dark);
         Ok(&self.frames[&exposure_us]) // ok: inserted just above

@@ -1,10 +1,11 @@
 //! The async measurement of one pose over a `Camera` and a `Light`: walk the bracket with the
 //! light on, take any missing dark frames with the light off, re-judge, extend if needed, merge;
 //! or stop at the shutter of the frame predicted last and finish during the next move
-//! (`measure_pose_overlapped`). Also the white-reference calibration built on it. Pure logic
-//! lives in `bracket`/`hdr`.
+//! (`measure_pose_overlapped`, frames started back to back where the camera overlaps
+//! exposures). Also the white-reference calibration built on it. Pure logic lives in
+//! `bracket`/`pipeline`/`hdr`.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use tokio::time::{Duration, Instant};
 
@@ -13,6 +14,7 @@ use super::calibration::Calibration;
 use super::dark::DarkCache;
 use super::datacheck::check_linearity;
 use super::hdr::{judge, merge, Exposed, FrameState, Judgement, MergeSettings};
+use super::pipeline::{Next, Walk};
 use super::policy::BracketPolicy;
 use super::{Light, MeasureError, PoseMeasurement};
 use crate::camera::{Camera, CameraInfo, Exposing, Frame};
@@ -48,15 +50,18 @@ pub async fn measure_pose_from<L: Light>(
     darks: &mut DarkCache,
     start_us: u32,
 ) -> Result<PoseMeasurement, MeasureError> {
-    let mut b = Bracket::new(camera, policy, start_us)?;
+    let mut b = Bracket::new(camera, policy, start_us, &[], false)?;
     set_light(light, true).await?;
     loop {
-        while let Some(rung) = b.search.next_rung() {
-            b.capture(camera, darks, rung).await?;
+        // A walk without overlap reads every frame; were one left, it is read here.
+        if let Some((rung, exposing)) = b.walk(camera, darks).await? {
+            let frame = camera.read(exposing).await?;
+            b.record(frame, darks, rung)?;
+            continue;
         }
         b.take_darks(camera, light, darks).await?;
         b.rejudge(darks);
-        if b.search.next_rung().is_none() {
+        if b.walk.settle() {
             break;
         }
     }
@@ -77,37 +82,32 @@ pub struct Unfinished {
     bracket: Bracket,
     rung: usize,
     exposing: Exposing,
-    /// Rig time the frame took until its shutter closed.
-    exposed_in: Duration,
 }
 
-/// As [`measure_pose_from`], but the frame the bracket is predicted to end with
-/// ([`completes`]) is only exposed: this returns as soon as its shutter has closed, so the
-/// next move can start while [`Unfinished::finish`] reads it out, takes any dark frames the
-/// bracket lacks (with the light off, so while the rig moves anyway) and merges. A frame whose
-/// outcome cannot be predicted is read out here, as [`measure_pose_from`] does.
+/// As [`measure_pose_from`], with the camera's timing put to use. On a camera with overlapped
+/// exposure the frames of `guess` (the previous pose's exposures, µs) are started together
+/// with the first, before any is read (`pipeline::Walk`; the search still takes only the
+/// frames it asks for). And the frame that completes the bracket whatever it shows, within
+/// what the frames read predict, is only exposed: this returns as soon as its shutter has
+/// closed, so the next move can start while [`Unfinished::finish`] reads it out, takes any dark
+/// frames the bracket lacks (with the light off, so while the rig moves anyway) and merges.
 pub async fn measure_pose_overlapped<L: Light>(
     camera: &mut Camera,
     light: &mut L,
     policy: &BracketPolicy,
     darks: &mut DarkCache,
     start_us: u32,
+    guess: &[u32],
 ) -> Result<Stage, MeasureError> {
-    let mut b = Bracket::new(camera, policy, start_us)?;
+    let mut b = Bracket::new(camera, policy, start_us, guess, true)?;
     set_light(light, true).await?;
     loop {
-        while let Some(rung) = b.search.next_rung() {
-            if b.completes(rung) {
-                let shot = Instant::now();
-                let exposing = camera.expose(b.ladder[rung]).await?;
-                let exposed_in = shot.elapsed();
-                return Ok(Stage::Reading(Unfinished { bracket: b, rung, exposing, exposed_in }));
-            }
-            b.capture(camera, darks, rung).await?;
+        if let Some((rung, exposing)) = b.walk(camera, darks).await? {
+            return Ok(Stage::Reading(Unfinished { bracket: b, rung, exposing }));
         }
         b.take_darks(camera, light, darks).await?;
         b.rejudge(darks);
-        if b.search.next_rung().is_none() {
+        if b.walk.settle() {
             break;
         }
     }
@@ -125,82 +125,49 @@ impl Unfinished {
         light: &mut L,
         darks: &mut DarkCache,
     ) -> Result<Option<PoseMeasurement>, MeasureError> {
-        let Unfinished { bracket: mut b, rung, exposing, exposed_in } = self;
-        let shot = Instant::now();
+        let Unfinished { bracket: mut b, rung, exposing } = self;
         let frame = camera.read(exposing).await?;
-        b.record(frame, darks, rung, exposed_in + shot.elapsed())?;
-        if b.search.next_rung().is_some() {
+        b.record(frame, darks, rung)?;
+        if !b.walk.settle() {
             return Ok(None);
         }
         b.take_darks(camera, light, darks).await?;
         b.rejudge(darks);
-        if b.search.next_rung().is_some() {
+        if !b.walk.settle() {
             return Ok(None);
         }
         b.merge(darks).map(Some)
     }
 }
 
-/// The exposure of a speculated frame must leave this much more headroom (or floor margin)
-/// than the ladder step needs, for the frame to be predicted valid: the brightest pixel's and
-/// the mean's noise stay well inside it (for the default sensor ~1 % at the top of the range).
-pub const PREDICTION_MARGIN: f64 = 1.1;
-
-/// Whether the frame at `rung` (the search's next, `judged` the frames so far by rung,
-/// `counts` their valid frames per channel) is predicted to complete the bracket: every
-/// channel short of `min_valid` valid frames needs just one more, and the neighbouring frame
-/// the search extends from predicts it valid with [`PREDICTION_MARGIN`] to spare — going up,
-/// the brightest pixel stays below saturation (headroom ≥ margin × step); going down, the
-/// mean stays above the noise floor (floor margin ≥ margin × step). The sensor is linear, so
-/// these scale with the exposure. The engine's and the plan forecast's one rule.
-pub fn completes(
-    judged: &BTreeMap<usize, Judgement>,
-    counts: [usize; 3],
-    min_valid: usize,
-    ladder: &[u32],
-    rung: usize,
-) -> bool {
-    let (Some((&lo, lo_j)), Some((&hi, hi_j))) =
-        (judged.first_key_value(), judged.last_key_value())
-    else {
-        return false;
-    };
-    if rung >= ladder.len() {
-        return false;
-    }
-    let step = |a: usize, b: usize| f64::from(ladder[a]) / f64::from(ladder[b].max(1));
-    (0..3).filter(|&c| counts[c] < min_valid).all(|c| {
-        let predicted_valid = if rung == hi + 1 {
-            hi_j.states[c] == FrameState::Valid
-                && hi_j.headroom[c] >= PREDICTION_MARGIN * step(rung, hi)
-        } else if rung + 1 == lo {
-            lo_j.states[c] == FrameState::Valid
-                && lo_j.floor_margin[c] >= PREDICTION_MARGIN * step(lo, rung)
-        } else {
-            false
-        };
-        predicted_valid && counts[c] + 1 >= min_valid
-    })
-}
-
-/// One pose's bracket in progress: the search, the frames taken, the darks measured for it.
+/// One pose's bracket in progress: the walk of the search, every frame read (those the search
+/// took and spares it did not ask for), the darks measured for it.
 struct Bracket {
     began: Instant,
     info: CameraInfo,
     th: MergeSettings,
     ladder: Vec<u32>,
-    search: BracketSearch,
-    judged: BTreeMap<usize, Judgement>,
+    walk: Walk,
     max_age: Option<Duration>,
     dark_frames_per_rung: usize,
     frames: BTreeMap<usize, Frame>,
     darks_measured: BTreeSet<usize>,
     dark_frames: usize,
     overhead: Overhead,
+    /// When the camera was last busy for this bracket: a frame started or read (overhead).
+    mark: Instant,
 }
 
 impl Bracket {
-    fn new(camera: &Camera, policy: &BracketPolicy, start_us: u32) -> Result<Self, MeasureError> {
+    /// `guess` is used on a camera with overlapped exposure; `overlap`: the last frame may be
+    /// left reading out.
+    fn new(
+        camera: &Camera,
+        policy: &BracketPolicy,
+        start_us: u32,
+        guess: &[u32],
+        overlap: bool,
+    ) -> Result<Self, MeasureError> {
         policy.validate()?;
         let info = camera.info();
         let th = policy.merge_settings(info.max_dn);
@@ -208,44 +175,61 @@ impl Bracket {
         let start = BracketPolicy::rung_near(&ladder, start_us);
         let search =
             BracketSearch::new(ladder.clone(), start, policy.min_valid_frames, policy.max_frames);
+        let walk = Walk::new(ladder.clone(), search, guess, info.overlapped_exposure, overlap);
         Ok(Bracket {
             began: Instant::now(),
             info,
             th,
             ladder,
-            search,
-            judged: BTreeMap::new(),
+            walk,
             max_age: policy.dark_max_age_s.map(Duration::from_secs_f64),
             dark_frames_per_rung: policy.dark_frames,
             frames: BTreeMap::new(),
             darks_measured: BTreeSet::new(),
             dark_frames: 0,
             overhead: Overhead::default(),
+            mark: Instant::now(),
         })
     }
 
-    /// Captures and records the frame at `rung`.
-    async fn capture(
+    /// Starts and reads frames as the walk says until the search wants nothing more (`None`),
+    /// or until the last frame in flight may read out while the rig moves: then its shutter
+    /// has closed and it is returned unread.
+    async fn walk(
         &mut self,
         camera: &mut Camera,
         darks: &DarkCache,
-        rung: usize,
-    ) -> Result<(), MeasureError> {
-        let shot = Instant::now();
-        let frame = camera.capture(self.ladder[rung]).await?;
-        self.record(frame, darks, rung, shot.elapsed())
+    ) -> Result<Option<(usize, Exposing)>, MeasureError> {
+        let mut in_flight: VecDeque<Exposing> = VecDeque::new();
+        loop {
+            match self.walk.step() {
+                Next::Start(rungs) => {
+                    if in_flight.is_empty() {
+                        self.mark = Instant::now();
+                    }
+                    for r in rungs {
+                        in_flight.push_back(camera.start(self.ladder[r]).await?);
+                    }
+                }
+                Next::Read(r) => {
+                    let e = in_flight.pop_front().ok_or(MeasureError::NoFrames)?;
+                    let frame = camera.read(e).await?;
+                    self.record(frame, darks, r)?;
+                }
+                Next::Last(r) => {
+                    let e = in_flight.pop_front().ok_or(MeasureError::NoFrames)?;
+                    e.closed().await;
+                    return Ok(Some((r, e)));
+                }
+                Next::Done => return Ok(None),
+            }
+        }
     }
 
-    /// Judges `frame` (taken at `rung` in `took`) against the best dark known so far and
-    /// records it.
-    fn record(
-        &mut self,
-        frame: Frame,
-        darks: &DarkCache,
-        rung: usize,
-        took: Duration,
-    ) -> Result<(), MeasureError> {
-        self.overhead.add(took, self.ladder[rung], 1);
+    /// Judges `frame` (of `rung`, read now) against the best dark known so far and records it.
+    fn record(&mut self, frame: Frame, darks: &DarkCache, rung: usize) -> Result<(), MeasureError> {
+        self.overhead.add(self.mark.elapsed(), self.ladder[rung], 1);
+        self.mark = Instant::now();
         if let Some(first) = self.frames.values().next() {
             if first.dimensions() != frame.dimensions() {
                 return Err(MeasureError::FrameSize {
@@ -257,21 +241,14 @@ impl Bracket {
         let dark =
             darks.estimate(self.ladder[rung], self.info.dark_hint_dn, self.info.read_noise_dn);
         let j = judge(&frame, &dark, &self.th);
-        self.search.record(rung, j);
-        self.judged.insert(rung, j);
+        self.walk.record(rung, j);
         self.frames.insert(rung, frame);
         Ok(())
     }
 
-    /// Whether the frame at `rung` is predicted to complete the bracket ([`completes`]).
-    fn completes(&self, rung: usize) -> bool {
-        completes(
-            &self.judged,
-            self.search.valid_counts(),
-            self.th.min_valid_frames,
-            &self.ladder,
-            rung,
-        )
+    /// The frames the search took, by rung.
+    fn taken(&self) -> BTreeMap<usize, &Frame> {
+        self.walk.taken().filter_map(|r| self.frames.get(&r).map(|f| (r, f))).collect()
     }
 
     /// Dark frames, with the light off, for every rung used that has no fresh cached dark.
@@ -282,9 +259,8 @@ impl Bracket {
         darks: &mut DarkCache,
     ) -> Result<(), MeasureError> {
         let missing: Vec<usize> = self
-            .frames
-            .keys()
-            .copied()
+            .walk
+            .taken()
             .filter(|&r| {
                 !self.darks_measured.contains(&r) && !darks.is_fresh(self.ladder[r], self.max_age)
             })
@@ -305,13 +281,18 @@ impl Bracket {
     }
 
     fn rejudge(&mut self, darks: &DarkCache) {
-        rejudge(&mut self.search, &self.frames, darks, &self.ladder, &self.th, &self.info);
+        let taken = self.taken();
+        let judged = rejudge(&taken, darks, &self.ladder, &self.th, &self.info);
+        for (r, j) in judged {
+            self.walk.rejudge(r, j);
+        }
     }
 
     fn merge(self, darks: &DarkCache) -> Result<PoseMeasurement, MeasureError> {
         let ladder = &self.ladder;
-        let mut exposed = Vec::with_capacity(self.frames.len());
-        for (&r, frame) in &self.frames {
+        let taken = self.taken();
+        let mut exposed = Vec::with_capacity(taken.len());
+        for (&r, frame) in &taken {
             // Every rung used has a dark now: measured above, or fresh in the cache.
             let dark = darks.get(ladder[r]).ok_or(MeasureError::NoFrames)?;
             exposed.push(Exposed { exposure_us: ladder[r], frame, dark });
@@ -336,16 +317,15 @@ impl Bracket {
 }
 
 /// Judges every frame again with the best darks known (measured ones by now), then the
-/// bracket's linearity (`datacheck::check_linearity`): a frame it demotes is recorded as
-/// nonlinear with no headroom in that channel, so the search looks below it instead.
+/// bracket's linearity (`datacheck::check_linearity`): a frame it demotes is judged nonlinear
+/// with no headroom in that channel, so the search looks below it instead. By rung.
 fn rejudge(
-    search: &mut BracketSearch,
-    frames: &BTreeMap<usize, Frame>,
+    frames: &BTreeMap<usize, &Frame>,
     darks: &DarkCache,
     ladder: &[u32],
     th: &MergeSettings,
     info: &CameraInfo,
-) {
+) -> Vec<(usize, Judgement)> {
     let known: Vec<_> = frames
         .keys()
         .map(|&r| darks.estimate(ladder[r], info.dark_hint_dn, info.read_noise_dn))
@@ -358,15 +338,15 @@ fn rejudge(
     let mut judged: Vec<Judgement> = exposed.iter().map(|e| judge(e.frame, e.dark, th)).collect();
     let mut states: Vec<[FrameState; 3]> = judged.iter().map(|j| j.states).collect();
     check_linearity(&exposed, &mut states, th.noise_bin_px);
-    for ((&r, j), s) in frames.keys().zip(&mut judged).zip(&states) {
+    for (j, s) in judged.iter_mut().zip(&states) {
         for (c, state) in s.iter().enumerate() {
             if *state == FrameState::Nonlinear {
                 j.states[c] = FrameState::Nonlinear;
                 j.headroom[c] = j.headroom[c].min(1.0);
             }
         }
-        search.record(r, *j);
     }
+    frames.keys().copied().zip(judged).collect()
 }
 
 /// Rig time the camera took beyond the exposures, over every frame of a measurement.

@@ -1,7 +1,8 @@
 //! Radiometric measurement (DESIGN.md §5): dark frames, exposure bracketing, HDR merge,
 //! region-of-interest mean and standard error, white-reference calibration, per-cell samples
-//! (`cells`). Pure functions on frames plus one async driver over a `Camera` and a `Light`;
-//! moving the rig and storing samples belong to `rig`/`engine`/`store`.
+//! (`cells`), the order of a bracket's frames on the camera (`pipeline`). Pure functions on
+//! frames plus one async driver over a `Camera` and a `Light`; moving the rig and storing
+//! samples belong to `rig`/`engine`/`store`.
 
 pub mod bracket;
 pub mod budget;
@@ -13,6 +14,7 @@ mod driver;
 pub mod hdr;
 pub mod noise;
 pub mod patch;
+pub mod pipeline;
 pub mod policy;
 pub mod white;
 
@@ -26,8 +28,7 @@ pub use budget::{AngleModel, Budget, BudgetInputs};
 pub use calibration::{describe_flags, Calibration, CalibrationError};
 pub use dark::{DarkCache, DarkFrame};
 pub use driver::{
-    calibrate, completes, measure_pose, measure_pose_from, measure_pose_overlapped, Stage,
-    Unfinished,
+    calibrate, measure_pose, measure_pose_from, measure_pose_overlapped, Stage, Unfinished,
 };
 pub use hdr::{FrameState, HdrMerge, Judgement, MergeSettings};
 pub use patch::PatchEstimate;

@@ -15,8 +15,9 @@ mod bus;
 mod sentinel;
 pub use bus::{BusModel, BusTransaction};
 
-use super::forecast::ExposureForecast;
+use super::forecast::{ExposureForecast, Walked};
 use super::{PlanError, Planner, Travel};
+use crate::measure::pipeline::FrameClock;
 use crate::measure::white::{WHITE_POSE, WHITE_PRESET, WHITE_REPEATS};
 use crate::measure::{BracketPolicy, Calibration};
 use crate::pose::Pose;
@@ -44,6 +45,10 @@ pub struct ExposureModel {
     /// Period of the light's Ready polling, seconds.
     #[serde(default)]
     pub ready_poll_s: f64,
+    /// The camera overlaps exposures (`camera::CameraInfo::overlapped_exposure`): a dark set
+    /// is started back to back, and a bracket's guessed frames with its first.
+    #[serde(default)]
+    pub overlapped_exposure: bool,
 }
 
 fn assumed() -> String {
@@ -61,6 +66,7 @@ impl Default for ExposureModel {
             dark_frames_per_exposure: crate::measure::BracketPolicy::default().dark_frames,
             light_warm_up_s: warm_up_default_s(),
             ready_poll_s: crate::config::LightConfig::READY_POLL.as_secs_f64(),
+            overlapped_exposure: false,
         }
     }
 }
@@ -99,7 +105,8 @@ pub struct Estimate {
     #[serde(default)]
     pub light_s: f64,
     /// Readout, darks and light switching hidden under the next move (readout under
-    /// motion); subtracted from the total.
+    /// motion), and readout hidden under the next frame's exposure (overlapped exposure; net
+    /// of frames started on a guess and dropped); subtracted from the total.
     #[serde(default)]
     pub overlap_s: f64,
     /// Bus time of the moves beside the motion.
@@ -170,30 +177,33 @@ impl Measuring {
             for t in fresh {
                 let n = m.dark_frames_per_exposure;
                 self.dark_frames += n;
-                self.dark_s += n as f64 * (f64::from(t) * 1e-6 + m.frame_overhead_s);
+                self.dark_s += dark_set_s(t, n, m);
                 self.darked.insert(t);
             }
         }
     }
 
-    /// Adds one bracket as the capture loop takes it: as [`Measuring::bracket`], but what
-    /// follows the last frame's shutter — its readout, and the dark frames of exposures not
-    /// yet darked with the light off and on again — runs while the rig makes the next move,
-    /// whose first leg travels `next_travel_s` (0: no next move): that much of it is hidden.
-    pub fn bracket_overlapped(
-        &mut self,
-        exposures_us: &[u32],
-        m: &ExposureModel,
-        bus: &BusModel,
-        next_travel_s: f64,
-    ) {
+    /// Adds one bracket as the capture loop walks it (`ExposureForecast::walk`): its frames as
+    /// [`Measuring::bracket`] counts them, less the readouts hidden under the next frame's
+    /// exposure and plus the frames dropped (net, in `overlap_s`); and when its last frame reads
+    /// out under the next move — whose first leg travels `next_travel_s` (0: no next move) —
+    /// what follows its shutter, its readout and the dark frames of exposures not yet darked
+    /// with the light off and on again, hidden as far as the move lasts.
+    pub fn walked(&mut self, w: &Walked, m: &ExposureModel, bus: &BusModel, next_travel_s: f64) {
+        let exposures: Vec<u32> = w.bracket.iter().map(|x| x.0).collect();
         let (dark_before, light_before) = (self.dark_s, self.light_s);
         let switched_on = !self.light_on;
-        self.bracket(exposures_us, 1.0, m, bus);
-        if exposures_us.is_empty() {
+        self.bracket(&exposures, 1.0, m, bus);
+        if exposures.is_empty() {
             return;
         }
-        let mut after_shutter = m.frame_overhead_s + (self.dark_s - dark_before);
+        let counted: f64 =
+            exposures.iter().map(|&t| f64::from(t) * 1e-6 + m.frame_overhead_s).sum::<f64>();
+        self.overlap_s += counted - (w.camera_s + w.after_s);
+        if !w.last {
+            return;
+        }
+        let mut after_shutter = w.after_s + (self.dark_s - dark_before);
         if self.light_s > light_before {
             // The off/on pair for the darks (not the first switch-on of the run).
             let first_on =
@@ -207,6 +217,17 @@ impl Measuring {
     pub fn total_s(&self) -> f64 {
         self.exposure_s + self.readout_s + self.dark_s + self.light_s - self.overlap_s
     }
+}
+
+/// Rig time of `n` dark frames of `exposure_us`: one after the other, or started back to back
+/// on a camera that overlaps exposures (`pipeline::FrameClock`, as `camera::Camera::capture_n`).
+fn dark_set_s(exposure_us: u32, n: usize, m: &ExposureModel) -> f64 {
+    let mut clock = FrameClock::new(m.frame_overhead_s, m.overlapped_exposure);
+    let mut ready = 0.0;
+    for _ in 0..n {
+        ready = clock.start(f64::from(exposure_us) * 1e-6).1;
+    }
+    ready
 }
 
 /// The moves of a stretch of the run.
@@ -357,20 +378,33 @@ impl Planner {
                 // before suggests, the stretch itself afresh (engine::calibrate, engine::run).
                 // The poses' brackets overlap the next move (`next_travel`, empty for the
                 // white reference's, which the engine measures in full).
+                model.overlapped_exposure = f.camera.overlapped_exposure;
+                // A stretch of brackets as the engine takes them: each starts where the one
+                // before suggests, the stretch itself afresh (engine::calibrate, engine::run).
+                // The poses' brackets are walked as the capture loop walks them, the previous
+                // pose's exposures guessed (`next_travel`: what the next move hides; empty for
+                // the white reference's, which the engine measures in full, frame by frame).
                 let walk = |m: &mut Measuring,
                             brdf: &dyn gonio_brdf::Brdf,
                             stretch: &[Pose],
                             next_travel: &[f64]| {
                     let mut start = f.policy.initial_exposure_us;
+                    let mut guess: Vec<u32> = Vec::new();
                     for (k, pose) in stretch.iter().enumerate() {
-                        let (b, predicted) = f.bracket_overlap(brdf, pose, start);
-                        let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
-                        match next_travel.get(k) {
-                            Some(&t) if predicted => {
-                                m.bracket_overlapped(&exposures, &model, &self.bus, t)
+                        let b = match next_travel.get(k) {
+                            Some(&t) => {
+                                let w = f.walk(brdf, pose, start, &guess);
+                                m.walked(&w, &model, &self.bus, t);
+                                w.bracket
                             }
-                            _ => m.bracket(&exposures, 1.0, &model, &self.bus),
-                        }
+                            None => {
+                                let b = f.bracket(brdf, pose, start);
+                                let exposures: Vec<u32> = b.iter().map(|x| x.0).collect();
+                                m.bracket(&exposures, 1.0, &model, &self.bus);
+                                b
+                            }
+                        };
+                        guess = b.iter().map(|x| x.0).collect();
                         start = crate::measure::next_start_us(&b).unwrap_or(start);
                     }
                 };
@@ -384,7 +418,8 @@ impl Planner {
                     walk(&mut m, &white, &[WHITE_POSE; WHITE_REPEATS], &[]);
                 }
                 let calibration_m = m.clone();
-                let next_travel = self.next_travel_s(visits, &pose_start)?;
+                let next_travel =
+                    self.next_travel_s(visits, &pose_start, f.camera.shutter_known)?;
                 walk(&mut m, &f.material, visits, &next_travel);
                 let frames = m.frames - calibration_m.frames;
                 model.frames_per_pose =
@@ -456,7 +491,12 @@ impl Planner {
 impl Planner {
     /// Per visit, the travel of the first leg of the move that follows it (the last visit's
     /// is 0: no move follows): what the engine's overlapped readout can hide under.
-    fn next_travel_s(&self, visits: &[Pose], start_ticks: &[i32]) -> Result<Vec<f64>, PlanError> {
+    fn next_travel_s(
+        &self,
+        visits: &[Pose],
+        start_ticks: &[i32],
+        shutter_known: bool,
+    ) -> Result<Vec<f64>, PlanError> {
         let mut cur = start_ticks.to_vec();
         let mut into = Vec::with_capacity(visits.len());
         for (index, pose) in visits.iter().enumerate() {
@@ -470,10 +510,10 @@ impl Planner {
             into.push(first);
             cur = route.legs.last().cloned().unwrap_or(next);
         }
-        // The move into visit k + 1 follows visit k. Only the simulator's camera says when its
-        // shutter closes; a `command` camera's frame is done when its program exits
-        // (`Camera::expose`), so nothing overlaps there.
-        if into.is_empty() || self.config.camera.backend != crate::config::CameraBackend::Sim {
+        // The move into visit k + 1 follows visit k. Only a camera that says when its shutter
+        // closes (the simulator's) reads out under it; a `command` camera's frame is done when
+        // its program exits (`Camera::expose`), so nothing overlaps there.
+        if into.is_empty() || !shutter_known {
             return Ok(vec![0.0; visits.len()]);
         }
         into.remove(0);

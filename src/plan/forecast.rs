@@ -12,13 +12,31 @@ use gonio_brdf::{Brdf, Material};
 use crate::camera::{CameraInfo, Frame};
 use crate::config::{CameraBackend, RigConfig};
 use crate::measure::hdr::judge;
+use crate::measure::pipeline::{FrameClock, Next, Walk};
 use crate::measure::{
     BracketPolicy, BracketSearch, Calibration, DarkFrame, FrameState, MergeSettings,
 };
 use crate::pose::Pose;
+use std::collections::{BTreeMap, VecDeque};
 
 /// One forecast bracket: each lit frame's exposure (µs) and per-channel state, ascending.
 pub type Bracket = Vec<(u32, [FrameState; 3])>;
+
+/// A bracket as the capture loop walks it ([`ExposureForecast::walk`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Walked {
+    /// The frames the search takes.
+    pub bracket: Bracket,
+    /// Frames started on a guess and not asked for, exposures µs (dropped, their time spent).
+    pub spare_us: Vec<u32>,
+    /// Its last frame reads out while the rig moves on (`pipeline::Next::Last`).
+    pub last: bool,
+    /// Seconds from the first frame's start until the rig may move: the last shutter closed
+    /// (`last`), or the last frame read out.
+    pub camera_s: f64,
+    /// Seconds after that until the last frame is read out (`last`; else 0).
+    pub after_s: f64,
+}
 
 /// What the planner knows of the camera and the sample for forecasting brackets.
 #[derive(Clone, Debug)]
@@ -158,12 +176,14 @@ impl ExposureForecast {
     /// dark level and read noise; per channel the brightest pixel is raised by the expected
     /// maximum of the region of interest's noise (√(2 ln N) standard deviations of N pixels).
     pub fn bracket(&self, brdf: &dyn Brdf, pose: &Pose, start_us: u32) -> Bracket {
-        self.bracket_overlap(brdf, pose, start_us).0
+        self.walk(brdf, pose, start_us, &[]).bracket
     }
 
-    /// As [`bracket`](Self::bracket), and whether the engine predicts its last frame
-    /// (`measure::completes`): then that frame reads out under the next move.
-    pub fn bracket_overlap(&self, brdf: &dyn Brdf, pose: &Pose, start_us: u32) -> (Bracket, bool) {
+    /// The bracket as the engine's capture loop walks it (`measure_pose_overlapped`, the
+    /// walk of `measure::pipeline`), starting at the rung nearest `start_us`, with `guess` (the
+    /// previous pose's exposures) started with the first frame where the camera overlaps
+    /// exposures; and the camera's time for it (`pipeline::FrameClock`).
+    pub fn walk(&self, brdf: &dyn Brdf, pose: &Pose, start_us: u32, guess: &[u32]) -> Walked {
         let h = 0.5 * self.patch.size_m;
         let rates: Vec<[f64; 3]> = [-h, 0.0, h]
             .iter()
@@ -172,32 +192,53 @@ impl ExposureForecast {
             .collect();
         let p = &self.policy;
         let start = BracketPolicy::rung_near(&self.ladder, start_us);
-        let mut search =
+        let search =
             BracketSearch::new(self.ladder.clone(), start, p.min_valid_frames, p.max_frames);
+        let overlapped = self.camera.overlapped_exposure;
+        let mut walk = Walk::new(self.ladder.clone(), search, guess, overlapped, true);
+        let mut clock = FrameClock::new(self.camera.frame_overhead_s, overlapped);
         let dark_dn = self.camera.dark_hint_dn.unwrap_or(0.0);
         let read_noise = self.camera.read_noise_dn.unwrap_or(0.0);
         let full = f64::from(self.camera.max_dn);
-        let mut states = Vec::new();
-        let mut judged = std::collections::BTreeMap::new();
-        let mut predicted = false;
-        while let Some(rung) = search.next_rung() {
-            predicted = crate::measure::completes(
-                &judged,
-                search.valid_counts(),
-                p.min_valid_frames,
-                &self.ladder,
-                rung,
-            );
+        let mut judged = BTreeMap::new();
+        let mut judge_at = |rung: usize| {
             let t_us = self.ladder[rung];
             let frame = self.frame(&rates, f64::from(t_us) * 1e-6, dark_dn, read_noise, full);
             let dark = DarkFrame::hint(t_us, [dark_dn; 3], [read_noise; 3]);
             let j = judge(&frame, &dark, &self.settings);
-            search.record(rung, j);
             judged.insert(rung, j);
-            states.push((t_us, j.states));
-        }
-        states.sort_by_key(|&(t, _)| t);
-        (states, predicted)
+            j
+        };
+        let mut in_flight = VecDeque::new();
+        let mut started = Vec::new();
+        let (last, after_s) = loop {
+            match walk.step() {
+                Next::Start(rungs) => {
+                    for r in rungs {
+                        in_flight.push_back(clock.start(f64::from(self.ladder[r]) * 1e-6));
+                        started.push(r);
+                    }
+                }
+                Next::Read(r) => {
+                    let (_, ready) = in_flight.pop_front().unwrap_or_default();
+                    clock.wait_until(ready);
+                    walk.record(r, judge_at(r));
+                }
+                Next::Last(r) => {
+                    let (closed, ready) = in_flight.pop_front().unwrap_or_default();
+                    clock.wait_until(closed);
+                    walk.record(r, judge_at(r));
+                    walk.settle();
+                    break (true, ready - closed);
+                }
+                Next::Done => break (false, 0.0),
+            }
+        };
+        let taken: Vec<usize> = walk.taken().collect();
+        let bracket = taken.iter().map(|&r| (self.ladder[r], judged[&r].states)).collect();
+        let spare_us =
+            started.iter().filter(|r| !taken.contains(r)).map(|&r| self.ladder[r]).collect();
+        Walked { bracket, spare_us, last, camera_s: clock.now_s, after_s }
     }
 
     /// The expected 3 × 3 frame of `rates` exposed for `t_s`, DN.
@@ -255,6 +296,8 @@ mod tests {
             dark_hint_dn: Some(100.0),
             read_noise_dn: Some(2.0),
             frame_overhead_s: 0.02,
+            shutter_known: true,
+            overlapped_exposure: false,
         };
         let kd = 0.5;
         let k = rate_at_normal / (kd / std::f64::consts::PI);

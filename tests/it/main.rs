@@ -36,6 +36,7 @@ mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;
 mod plan_four_axes;
+mod readout;
 mod safety_bounds;
 mod safety_errors;
 mod safety_resume;

@@ -1,7 +1,9 @@
 //! Readout under motion, per plan pose: the move there starts as soon as the previous pose's
 //! last frame has closed its shutter, and that frame reads out (its darks taken, the sample
 //! committed) while the rig moves; a bracket that turns out to want more frames is measured
-//! again. Owns the order of these steps; the steps are the rig's, `measure`'s and `commit`'s.
+//! again. The bracket guesses the previous pose's exposures (started back to back on a camera
+//! that overlaps exposures). Owns the order of these steps; the steps are the rig's,
+//! `measure`'s and `commit`'s.
 
 use tokio::sync::watch;
 
@@ -100,6 +102,7 @@ pub(super) async fn measure_index(
         &s.policy,
         &mut s.darks,
         *next_exposure,
+        &s.guess,
     )
     .await?;
     s.measure_s += s.rig.now_s() - t_measure;
