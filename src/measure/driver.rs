@@ -175,7 +175,12 @@ impl Bracket {
         let start = BracketPolicy::rung_near(&ladder, start_us);
         let search =
             BracketSearch::new(ladder.clone(), start, policy.min_valid_frames, policy.max_frames);
-        let walk = Walk::new(ladder.clone(), search, guess, info.overlapped_exposure, overlap);
+        let guess = if info.overlapped_exposure {
+            crate::measure::pipeline::worth_guessing(guess, info.frame_overhead_s)
+        } else {
+            Vec::new()
+        };
+        let walk = Walk::new(ladder.clone(), search, &guess, overlap);
         Ok(Bracket {
             began: Instant::now(),
             info,

@@ -50,21 +50,11 @@ pub struct Walk {
 
 impl Walk {
     /// A walk of `search` over `ladder`. `guess`: exposures (µs) the bracket is expected to
-    /// take (the previous pose's), started together with the first frame when `batch` (the
-    /// camera overlaps exposures) and they include it. `overlap`: the last frame may read out
-    /// while the rig moves on.
-    pub fn new(
-        ladder: Vec<u32>,
-        search: BracketSearch,
-        guess: &[u32],
-        batch: bool,
-        overlap: bool,
-    ) -> Self {
-        let guess = if batch {
-            guess.iter().filter_map(|t| ladder.iter().position(|l| l == t)).collect()
-        } else {
-            BTreeSet::new()
-        };
+    /// take (on a camera that overlaps exposures; [`worth_guessing`]), started together with
+    /// the first frame when they include it. `overlap`: the last frame may read out while the
+    /// rig moves on.
+    pub fn new(ladder: Vec<u32>, search: BracketSearch, guess: &[u32], overlap: bool) -> Self {
+        let guess = guess.iter().filter_map(|t| ladder.iter().position(|l| l == t)).collect();
         Walk {
             ladder,
             search,
@@ -130,9 +120,9 @@ impl Walk {
         self.search.next_rung().is_none()
     }
 
-    /// Whether the bracket completes with the frames read and `last` (in flight) whatever
-    /// `last` shows in each channel within what its read neighbours predict: the search,
-    /// given every such outcome and the frames at hand, wants nothing more.
+    /// Whether the bracket completes with the frames read and `last` (in flight) as its read
+    /// neighbours predict it, within the margin: the search, given that and the frames at
+    /// hand, wants nothing more.
     fn completes_with(&self, last: usize) -> bool {
         let (mut search, mut taken, mut spare) =
             (self.search.clone(), self.taken.clone(), self.spare.clone());
@@ -147,12 +137,24 @@ impl Walk {
         let Some(outcomes) = outcomes(&read, &self.ladder, last) else {
             return false;
         };
+        // The search compares a valid frame's headroom with the step above and its floor
+        // margin with the step below: the bracket must complete for the predicted values
+        // anywhere within the margin, not only for the values themselves.
+        let m = PREDICTION_MARGIN;
+        let within = [(1.0, 1.0), (m, 1.0), (1.0 / m, 1.0), (1.0, m), (1.0, 1.0 / m)];
         outcomes.into_iter().all(|j| {
-            let (mut s, mut t, mut sp) = (search.clone(), taken.clone(), spare.clone());
-            s.record(last, j);
-            t.insert(last, j);
-            advance(&mut s, &mut t, &mut sp);
-            s.next_rung().is_none()
+            within.iter().all(|&(h, f)| {
+                let j = Judgement {
+                    headroom: j.headroom.map(|x| x * h),
+                    floor_margin: j.floor_margin.map(|x| x * f),
+                    ..j
+                };
+                let (mut s, mut t, mut sp) = (search.clone(), taken.clone(), spare.clone());
+                s.record(last, j);
+                t.insert(last, j);
+                advance(&mut s, &mut t, &mut sp);
+                s.next_rung().is_none()
+            })
         })
     }
 }
@@ -258,6 +260,15 @@ fn outcomes(
     Some(all)
 }
 
+/// The guessed exposures (µs) worth starting before the first frame is read, on a camera of
+/// `readout_s` per frame: a right guess saves at most one readout, a wrong one costs its
+/// exposure, so with the previous pose's bracket right about nine times in ten (the forecast
+/// on a fine grid) a frame is worth guessing up to nine readouts long.
+pub fn worth_guessing(guess: &[u32], readout_s: f64) -> Vec<u32> {
+    let most_us = 9.0 * readout_s * 1e6;
+    guess.iter().copied().filter(|&t| f64::from(t) <= most_us).collect()
+}
+
 /// A camera's frame timing as the controller models it (the plan's forecast): one exposure at
 /// a time; with overlapped exposure a frame exposes while the previous one reads out and
 /// closes no earlier than that readout ends, without it it starts once the previous one is
@@ -312,7 +323,8 @@ mod tests {
     /// and whether it ended on a `Last`.
     fn run(scene: &[Judgement], start: usize, guess: &[u32], batch: bool) -> (Vec<usize>, bool) {
         let l = ladder(scene.len());
-        let mut w = Walk::new(l.clone(), BracketSearch::new(l, start, 2, 8), guess, batch, true);
+        let guess = if batch { guess } else { &[] };
+        let mut w = Walk::new(l.clone(), BracketSearch::new(l, start, 2, 8), guess, true);
         let mut started = Vec::new();
         loop {
             match w.step() {

@@ -195,7 +195,12 @@ impl ExposureForecast {
         let search =
             BracketSearch::new(self.ladder.clone(), start, p.min_valid_frames, p.max_frames);
         let overlapped = self.camera.overlapped_exposure;
-        let mut walk = Walk::new(self.ladder.clone(), search, guess, overlapped, true);
+        let guess = if overlapped {
+            crate::measure::pipeline::worth_guessing(guess, self.camera.frame_overhead_s)
+        } else {
+            Vec::new()
+        };
+        let mut walk = Walk::new(self.ladder.clone(), search, &guess, true);
         let mut clock = FrameClock::new(self.camera.frame_overhead_s, overlapped);
         let dark_dn = self.camera.dark_hint_dn.unwrap_or(0.0);
         let read_noise = self.camera.read_noise_dn.unwrap_or(0.0);
