@@ -130,7 +130,10 @@ async fn overlapped_exposure_saves_readouts_and_measures_the_same_samples() {
         "within 3σ: {:.3} overlapped, {:.3} not; spread {:.2}, {:.2}",
         ca.within_3_sigma, cb.within_3_sigma, ca.spread, cb.spread
     );
-    assert!(ca.within_3_sigma >= 0.99 && cb.within_3_sigma >= 0.99);
+    // Both cover the truth alike (390 values each: one value more or less outside 3σ is
+    // 0.26 %); their noise realizations differ, frames guessed and dropped drawing seeds too.
+    assert!(ca.within_3_sigma >= 0.98 && cb.within_3_sigma >= 0.98);
+    assert!((ca.within_3_sigma - cb.within_3_sigma).abs() <= 0.011);
     assert!((ca.spread - cb.spread).abs() < 0.25, "{} vs {}", ca.spread, cb.spread);
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.plan_index, y.plan_index);
