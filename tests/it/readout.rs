@@ -137,7 +137,10 @@ async fn overlapped_exposure_saves_readouts_and_measures_the_same_samples() {
     assert!((ca.spread - cb.spread).abs() < 0.25, "{} vs {}", ca.spread, cb.spread);
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.plan_index, y.plan_index);
-        assert_eq!(x.flags, y.flags, "plan index {}", x.plan_index);
+        // What the bracket found (not the noise-driven checks: patch model, linearity).
+        use gonio::sample::flags::{CLIPPED, FEW_FRAMES, OCCLUDED, SATURATED, UNDER_NOISE};
+        let bracket = FEW_FRAMES | SATURATED | UNDER_NOISE | OCCLUDED | CLIPPED;
+        assert_eq!(x.flags & bracket, y.flags & bracket, "plan index {}", x.plan_index);
         let (sx, sy) = (x.std_total(), y.std_total());
         for c in 0..3 {
             let sigma = (sx[c] * sx[c] + sy[c] * sy[c]).sqrt();
