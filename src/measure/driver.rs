@@ -278,7 +278,11 @@ impl Bracket {
             let shots = Instant::now();
             let n = self.dark_frames_per_rung;
             darks.measure(camera, self.ladder[r], n).await?;
-            self.overhead.add(shots.elapsed(), self.ladder[r], n.max(1));
+            // Started back to back, a set shows one readout, not one per frame: the per-frame
+            // overhead (a calibration's, the estimate's readout) is the lit frames' then.
+            if !self.info.overlapped_exposure {
+                self.overhead.add(shots.elapsed(), self.ladder[r], n.max(1));
+            }
             self.dark_frames += n;
             self.darks_measured.insert(r);
         }
