@@ -208,8 +208,12 @@ pub struct SensorSpec {
     pub read_noise_e: f64,
     /// Dark offset (black level), DN.
     pub dark_offset_dn: f64,
-    /// Readout time added to every exposure on the clock, ms.
+    /// Readout time of a frame after its shutter closes, ms.
     pub readout_ms: f64,
+    /// Overlapped exposure (a global shutter with a frame store, as machine-vision cameras
+    /// have): a frame may expose while the previous one reads out, closing no earlier than that
+    /// readout ends. Off: a frame starts only once the previous one is read out.
+    pub overlapped_exposure: bool,
 }
 
 impl Default for SensorSpec {
@@ -222,6 +226,11 @@ impl Default for SensorSpec {
             read_noise_e: 3.0,
             dark_offset_dn: 64.0,
             readout_ms: 20.0,
+            // Off by default for now: on, it changes the noise realization of every run (frames
+            // guessed and dropped draw from the camera's seed), which statistical tests pinned
+            // to today's realizations notice; `tests/it/readout.rs` and the capture figures
+            // turn it on.
+            overlapped_exposure: false,
         }
     }
 }
