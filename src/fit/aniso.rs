@@ -15,7 +15,7 @@ use gonio_brdf::{AnisoCookTorrance, Brdf, Diffuse, FresnelKind, Material, Normal
 use nalgebra::{DMatrix, DVector};
 
 use super::model::{self, FitModel, Kind};
-use super::problem::{residual, residual_slope, Observations};
+use super::problem::{residual_slope, Observations};
 use super::solve::Start;
 
 /// kd (3), ks, m_x, m_y, τ, n.
@@ -109,14 +109,7 @@ fn values_of(obs: &Observations, p: &[f64], s: &[f64]) -> Vec<[f64; 3]> {
 /// The residual vector (3 per observation) of `u`.
 pub fn residuals(obs: &Observations, u: &[f64]) -> DVector<f64> {
     let (p, _) = model::physical(FitModel::CookTorranceAniso, u);
-    let values = model_values(obs, &p);
-    DVector::from_iterator(
-        3 * obs.len(),
-        values
-            .iter()
-            .zip(obs.f.iter().zip(&obs.sigma))
-            .flat_map(|(fm, (f, s))| [0, 1, 2].map(|c| residual(fm[c], f[c], s[c]))),
-    )
+    super::problem::residual_vector(obs, &model_values(obs, &p))
 }
 
 /// Jacobian of [`residuals`] in u: analytic in kd and ks; the lobe's derivatives in m_x, m_y,

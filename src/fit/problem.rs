@@ -296,7 +296,11 @@ pub fn residuals(obs: &Observations, model: FitModel, u: &[f64]) -> DVector<f64>
         return super::aniso::residuals(obs, u);
     }
     let (p, _) = model::physical(model, u);
-    let values = model_values(obs, model, &p);
+    residual_vector(obs, &model_values(obs, model, &p))
+}
+
+/// The residual vector (3 per observation, channel by channel) of the model `values` at `obs`.
+pub(super) fn residual_vector(obs: &Observations, values: &[[f64; 3]]) -> DVector<f64> {
     DVector::from_iterator(
         3 * obs.len(),
         values
