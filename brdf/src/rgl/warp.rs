@@ -187,6 +187,13 @@ impl Marginal2D {
         self.param_values.len()
     }
 
+    /// A patch's four corner densities, blended over the slices: (x, y) = (0, 0), (1, 0),
+    /// (0, 1), (1, 1) from the data index `off` of its lower corner.
+    fn corners(&self, off: u32, wt: &[f32]) -> [f32; 4] {
+        let (n_data, d) = (self.w * self.h, self.dims());
+        [0, 1, self.w, self.w + 1].map(|o| self.lookup(&self.data, o, off, n_data, wt, d))
+    }
+
     /// The density at `pos` (bilinear; the slice blend by `param`).
     pub fn eval(&self, pos: [f32; 2], param: &[f32]) -> f32 {
         let (slice, w) = self.weights(param);
@@ -197,13 +204,7 @@ impl Marginal2D {
         let oy = (p[1] as u32).min(self.h - 2);
         p[0] -= ox as f32;
         p[1] -= oy as f32;
-        let size = self.w * self.h;
-        let index = ox + oy * self.w + slice * size;
-        let d = self.dims();
-        let v00 = self.lookup(&self.data, 0, index, size, &w, d);
-        let v10 = self.lookup(&self.data, 1, index, size, &w, d);
-        let v01 = self.lookup(&self.data, self.w, index, size, &w, d);
-        let v11 = self.lookup(&self.data, self.w + 1, index, size, &w, d);
+        let [v00, v10, v01, v11] = self.corners(ox + oy * self.w + slice * self.w * self.h, &w);
         lerp(lerp(v00, v10, p[0]), lerp(v01, v11, p[0]), p[1])
     }
 
@@ -267,10 +268,7 @@ impl Marginal2D {
             s[0] -= fetch_conditional(col - 1);
         }
         let off = slice * n_data + row * w + col;
-        let v00 = self.lookup(&self.data, 0, off, n_data, &wt, d);
-        let v10 = self.lookup(&self.data, 1, off, n_data, &wt, d);
-        let v01 = self.lookup(&self.data, w, off, n_data, &wt, d);
-        let v11 = self.lookup(&self.data, w + 1, off, n_data, &wt, d);
+        let [v00, v10, v01, v11] = self.corners(off, &wt);
         let c0 = lerp(v00, v01, s[1]);
         let c1 = lerp(v10, v11, s[1]);
         s[0] = Self::sample_segment(s[0], self.inv_patch[0], c0, c1);
@@ -294,10 +292,7 @@ impl Marginal2D {
         s[0] -= px as f32;
         s[1] -= py as f32;
         let off = slice * n_data + py * w + px;
-        let v00 = self.lookup(&self.data, 0, off, n_data, &wt, d);
-        let v10 = self.lookup(&self.data, 1, off, n_data, &wt, d);
-        let v01 = self.lookup(&self.data, w, off, n_data, &wt, d);
-        let v11 = self.lookup(&self.data, w + 1, off, n_data, &wt, d);
+        let [v00, v10, v01, v11] = self.corners(off, &wt);
         let c0 = lerp(v00, v01, s[1]);
         let c1 = lerp(v10, v11, s[1]);
         let pdf = lerp(c0, c1, s[0]);
