@@ -212,15 +212,9 @@ fn all_chunks<const SCHLICK: bool, const FW: bool, const FMA: bool>(
 }
 
 #[inline(always)]
-fn dispatch<const FMA: bool>(
-    k: &Consts,
-    schlick: bool,
-    fw: bool,
-    wi: &[DVec3],
-    wo: &[DVec3],
-    out: &mut [[f64; 3]],
-) {
-    match (schlick, fw) {
+fn dispatch<const FMA: bool>(p: &Prepared, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
+    let k = &p.k;
+    match (p.schlick, p.fw) {
         (false, false) => all_chunks::<false, false, FMA>(k, wi, wo, out),
         (false, true) => all_chunks::<false, true, FMA>(k, wi, wo, out),
         (true, false) => all_chunks::<true, false, FMA>(k, wi, wo, out),
@@ -234,15 +228,8 @@ fn dispatch<const FMA: bool>(
 /// The CPU must support AVX2 (checked by the caller with `is_x86_feature_detected!`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn dispatch_avx2(
-    k: &Consts,
-    schlick: bool,
-    fw: bool,
-    wi: &[DVec3],
-    wo: &[DVec3],
-    out: &mut [[f64; 3]],
-) {
-    dispatch::<false>(k, schlick, fw, wi, wo, out)
+unsafe fn dispatch_avx2(p: &Prepared, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
+    dispatch::<false>(p, wi, wo, out)
 }
 
 /// The kernel compiled for AVX2 and FMA (`madd` is one `vfmadd` instruction).
@@ -251,15 +238,8 @@ unsafe fn dispatch_avx2(
 /// The CPU must support AVX2 and FMA (checked by the caller with `is_x86_feature_detected!`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn dispatch_avx2_fma(
-    k: &Consts,
-    schlick: bool,
-    fw: bool,
-    wi: &[DVec3],
-    wo: &[DVec3],
-    out: &mut [[f64; 3]],
-) {
-    dispatch::<true>(k, schlick, fw, wi, wo, out)
+unsafe fn dispatch_avx2_fma(p: &Prepared, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
+    dispatch::<true>(p, wi, wo, out)
 }
 
 /// A material's constants and variant, ready to run on any slice of pairs (from any thread).
@@ -292,22 +272,21 @@ impl Prepared {
     /// The best kernel this CPU runs. The choice depends on the CPU only (the detection is
     /// cached by std), so every thread of one process computes the same bits.
     fn run(&self, wi: &[DVec3], wo: &[DVec3], out: &mut [[f64; 3]]) {
-        let (k, schlick, fw) = (&self.k, self.schlick, self.fw);
         #[cfg(target_arch = "x86_64")]
         {
             use std::arch::is_x86_feature_detected as has;
             if has!("avx2") && has!("fma") {
                 // SAFETY: AVX2 and FMA are present (checked on the line above).
-                unsafe { dispatch_avx2_fma(k, schlick, fw, wi, wo, out) };
+                unsafe { dispatch_avx2_fma(self, wi, wo, out) };
                 return;
             }
             if has!("avx2") {
                 // SAFETY: AVX2 is present (checked on the line above).
-                unsafe { dispatch_avx2(k, schlick, fw, wi, wo, out) };
+                unsafe { dispatch_avx2(self, wi, wo, out) };
                 return;
             }
         }
-        dispatch::<false>(k, schlick, fw, wi, wo, out)
+        dispatch::<false>(self, wi, wo, out)
     }
 }
 
