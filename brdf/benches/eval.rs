@@ -6,7 +6,8 @@
 //! on a loaded machine the wall clock counts other processes' time; numpy_ct.py prints its
 //! CPU time likewise). Group `patch_order`: the cost of one measured value of the patch
 //! forward model at each order, and of choosing the order on a flat and on a sharp pose
-//! (`-- patch_order`).
+//! (`-- patch_order`). `batch_1M_memory_floor` streams the same pairs through with almost no
+//! arithmetic: the floor under any kernel on this machine.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::DVec3;
@@ -71,6 +72,16 @@ fn bench(c: &mut Criterion) {
         })
     });
     cpu_time_of_batch(&m, &wi, &wo, &mut out);
+    g.throughput(Throughput::Elements(N as u64));
+    // The memory floor: the same reads and writes with almost no arithmetic (what no kernel on
+    // these 120 MB can beat), to show how far the batch is from it.
+    g.bench_function("batch_1M_memory_floor", |bch| {
+        bch.iter(|| {
+            for ((o, a), b) in out.iter_mut().zip(black_box(&wi)).zip(black_box(&wo)) {
+                *o = [a.x + b.x, a.y + b.y, a.z * b.z];
+            }
+        })
+    });
     g.throughput(Throughput::Elements(N as u64));
     g.sample_size(20);
     // The output buffer is reused (written, never allocated, inside the timed loop).
