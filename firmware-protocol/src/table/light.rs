@@ -27,27 +27,21 @@
 use super::{row as f, Access::*, Area::*, ControlTable, Field, Unit};
 use crate::status::ErrorNumber;
 
+pub use super::common::{
+    BAUD_RATE, FIRMWARE_VERSION, HARDWARE_ERROR_STATUS, MODEL_NUMBER, REGISTERED_INSTRUCTION,
+    RETURN_DELAY_TIME, STATUS_RETURN_LEVEL,
+};
+
 /// The light controller's model number.
 pub const MODEL: u16 = 0x6A10;
 
-pub const MODEL_NUMBER: Field = f("Model Number", 0, 2, R, Eeprom, 0, 0, 65535, Unit::None);
-pub const FIRMWARE_VERSION: Field = f("Firmware Version", 6, 1, R, Eeprom, 0, 0, 255, Unit::None);
 pub const ID: Field = f("ID", 7, 1, RW, Eeprom, 10, 0, 252, Unit::None);
-pub const BAUD_RATE: Field = f("Baud Rate", 8, 1, RW, Eeprom, 1, 0, 7, Unit::None);
-pub const RETURN_DELAY_TIME: Field =
-    f("Return Delay Time", 9, 1, RW, Eeprom, 250, 0, 254, Unit::Us2);
 pub const WARM_UP_TIME: Field = f("Warm-up Time", 24, 2, RW, Eeprom, 50, 0, 10_000, Unit::Ms);
 pub const TEMPERATURE_LIMIT: Field =
     f("Temperature Limit", 31, 1, RW, Eeprom, 70, 0, 100, Unit::Celsius);
 pub const SHUTDOWN: Field = f("Shutdown", 63, 1, RW, Eeprom, 0x04, 0, 255, Unit::Bits);
 pub const LED_ON: Field = f("LED On", 64, 1, RW, Ram, 0, 0, 1, Unit::None);
 pub const INTENSITY: Field = f("Intensity", 66, 2, RW, Ram, 1000, 0, 1000, Unit::PerMille);
-pub const STATUS_RETURN_LEVEL: Field =
-    f("Status Return Level", 68, 1, RW, Ram, 2, 0, 2, Unit::None);
-pub const REGISTERED_INSTRUCTION: Field =
-    f("Registered Instruction", 69, 1, R, Ram, 0, 0, 1, Unit::None);
-pub const HARDWARE_ERROR_STATUS: Field =
-    f("Hardware Error Status", 70, 1, R, Ram, 0, 0, 255, Unit::Bits);
 pub const READY: Field = f("Ready", 72, 1, R, Ram, 0, 0, 1, Unit::None);
 pub const PRESENT_INTENSITY: Field =
     f("Present Intensity", 74, 2, R, Ram, 0, 0, 1000, Unit::PerMille);

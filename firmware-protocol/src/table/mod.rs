@@ -2,6 +2,7 @@
 //! size, access, EEPROM/RAM area, default, range and unit; the known models; baud-rate codes.
 //! Owns the layout; the values live in `device::Memory`, their meaning in the device models.
 
+mod common;
 pub mod light;
 pub mod x_series;
 

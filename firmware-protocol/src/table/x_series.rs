@@ -5,12 +5,12 @@
 use super::{row as f, written_value, Access::*, Area::*, ControlTable, Field, Unit};
 use crate::status::ErrorNumber;
 
-pub const MODEL_NUMBER: Field = f("Model Number", 0, 2, R, Eeprom, 0, 0, 65535, Unit::None);
-pub const FIRMWARE_VERSION: Field = f("Firmware Version", 6, 1, R, Eeprom, 0, 0, 255, Unit::None);
+pub use super::common::{
+    BAUD_RATE, FIRMWARE_VERSION, HARDWARE_ERROR_STATUS, MODEL_NUMBER, REGISTERED_INSTRUCTION,
+    RETURN_DELAY_TIME, STATUS_RETURN_LEVEL,
+};
+
 pub const ID: Field = f("ID", 7, 1, RW, Eeprom, 1, 0, 252, Unit::None);
-pub const BAUD_RATE: Field = f("Baud Rate", 8, 1, RW, Eeprom, 1, 0, 7, Unit::None);
-pub const RETURN_DELAY_TIME: Field =
-    f("Return Delay Time", 9, 1, RW, Eeprom, 250, 0, 254, Unit::Us2);
 pub const DRIVE_MODE: Field = f("Drive Mode", 10, 1, RW, Eeprom, 0, 0, 13, Unit::Bits);
 pub const OPERATING_MODE: Field = f("Operating Mode", 11, 1, RW, Eeprom, 3, 0, 16, Unit::None);
 pub const HOMING_OFFSET: Field =
@@ -28,12 +28,6 @@ pub const MIN_POSITION_LIMIT: Field =
 pub const SHUTDOWN: Field = f("Shutdown", 63, 1, RW, Eeprom, 0x34, 0, 255, Unit::Bits);
 pub const TORQUE_ENABLE: Field = f("Torque Enable", 64, 1, RW, Ram, 0, 0, 1, Unit::None);
 pub const LED: Field = f("LED", 65, 1, RW, Ram, 0, 0, 1, Unit::None);
-pub const STATUS_RETURN_LEVEL: Field =
-    f("Status Return Level", 68, 1, RW, Ram, 2, 0, 2, Unit::None);
-pub const REGISTERED_INSTRUCTION: Field =
-    f("Registered Instruction", 69, 1, R, Ram, 0, 0, 1, Unit::None);
-pub const HARDWARE_ERROR_STATUS: Field =
-    f("Hardware Error Status", 70, 1, R, Ram, 0, 0, 255, Unit::Bits);
 pub const POSITION_P_GAIN: Field = f("Position P Gain", 84, 2, RW, Ram, 800, 0, 16383, Unit::None);
 pub const BUS_WATCHDOG: Field = f("Bus Watchdog", 98, 1, RW, Ram, 0, 0, 127, Unit::Ms20);
 pub const PROFILE_ACCELERATION: Field =
