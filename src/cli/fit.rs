@@ -20,11 +20,14 @@ patch effect exceeds their noise are counted and listed in fit.json (fit.patch.f
 χ²_red exceeds 1 + 3·√(2/dof) the model does not describe the data: the errors are inflated by \
 √χ²_red and a warning is printed. A conductor (cook-torrance-conductor, classic, or \
 cook-torrance-conductor-walter) is fitted as η and k per channel and m, ks held at 1, no diffuse \
-term. cook-torrance-walter-fd is the Walter form with the Fresnel-weighted diffuse \
+term; a brushed metal (cook-torrance-conductor-aniso) with roughness_x, roughness_y and \
+tangent_deg in place of m. cook-torrance-walter-fd is the Walter form with the Fresnel-weighted diffuse \
 (1 − F)·kd/π. auto takes the simplest of lambert, cook-torrance, cook-torrance-walter, \
-cook-torrance-walter-fd, the two conductors, cook-torrance-2 (two lobes sharing n) and cook-torrance-aniso (the anisotropic \
-Beckmann lobe: roughness_x, roughness_y along the tangent and the bitangent, tangent_deg on the \
-sample; needs samples over φi on the sample, e.g. from a sample stage) — all but the first three \
+cook-torrance-walter-fd, the two conductors, cook-torrance-2 (two lobes sharing n), \
+cook-torrance-aniso (the anisotropic Beckmann lobe: roughness_x, roughness_y along the tangent \
+and the bitangent, tangent_deg on the sample; needs samples over φi on the sample, e.g. from a \
+sample stage) and cook-torrance-conductor-aniso (tried only when no isotropic conductor \
+describes the data) — all but the first three \
 (lambert, cook-torrance, cook-torrance-walter) tried only when one dielectric lobe does not describe the data — whose BIC is within 2 of the \
 lowest. \
 Degenerate data (too few samples, all saturated, parameters the samples do not determine) and \
@@ -36,7 +39,7 @@ pub struct Args {
     pub run: PathBuf,
     /// lambert, cook-torrance, cook-torrance-walter, cook-torrance-walter-fd,
     /// cook-torrance-conductor, cook-torrance-conductor-walter, cook-torrance-2,
-    /// cook-torrance-aniso or auto.
+    /// cook-torrance-aniso, cook-torrance-conductor-aniso or auto.
     #[arg(long, default_value = "auto", value_name = "MODEL")]
     pub model: ModelChoice,
     /// Where to write the fit document.

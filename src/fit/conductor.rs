@@ -1,8 +1,9 @@
-//! The conductor fit models (`cook-torrance-conductor`, classic normalization, and
-//! `cook-torrance-conductor-walter`): one Beckmann lobe with the exact conductor Fresnel of a
-//! complex index η + ik per channel, ks held at 1, no diffuse term. Owns their parameters
-//! (bounds by transformation), starts, model values and Jacobian; the optimizer and the
-//! statistics are `solve`'s and `report`'s, the residual `problem`'s.
+//! The conductor fit models (`cook-torrance-conductor`, classic normalization,
+//! `cook-torrance-conductor-walter`, and `cook-torrance-conductor-aniso`, classic with the
+//! anisotropic Beckmann D): one lobe with the exact conductor Fresnel of a complex index η + ik
+//! per channel, ks held at 1, no diffuse term. Owns their parameters (bounds by
+//! transformation), starts, model values and Jacobian; the optimizer and the statistics are
+//! `solve`'s and `report`'s, the residual `problem`'s.
 //!
 //! What the data identify, and so what is fitted (7 parameters: η_r, η_g, η_b, k_r, k_g, k_b,
 //! m). A metal's reflectance is its Fresnel term: f_c = F_c(ωo·h; η_c, k_c) · S(m), with S the
@@ -13,9 +14,14 @@
 //! the level fixes F0_c, and the rise towards grazing (θd up to ~80° on the default rig) splits
 //! it into η_c and k_c; their errors are correlated along the F0 contour and the report's σ
 //! carry that. A metal whose lobe is not a single Beckmann lobe of one of the two
-//! normalizations is not described (χ²_red says so).
+//! normalizations is not described (χ²_red says so). A brushed metal's lobe is anisotropic:
+//! the anisotropic model fits (m_x, m_y) along the tangent and the bitangent and the tangent's
+//! azimuth τ in place of m (9 parameters; the observations are in the sample frame, as for
+//! `fit::aniso`), and reports m_x ≤ m_y with τ in (−90°, 90°].
 
-use gonio_brdf::{Brdf, Conductor, FresnelKind, Material, Normalization};
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use gonio_brdf::{AnisoConductor, Brdf, Conductor, FresnelKind, Material, Normalization};
 use nalgebra::DMatrix;
 
 use super::model::{FitModel, M_MAX, M_MIN};
@@ -33,8 +39,23 @@ pub const K_MAX: f64 = 30.0;
 /// Parameter names, in the order of the parameter vector.
 pub const PARAM_NAMES: [&str; 7] = ["eta_r", "eta_g", "eta_b", "k_r", "k_g", "k_b", "roughness"];
 
-/// Index of m in the parameter vector.
+/// The anisotropic model's parameter names: m_x, m_y and τ (degrees) in place of m.
+pub const ANISO_PARAM_NAMES: [&str; 9] =
+    ["eta_r", "eta_g", "eta_b", "k_r", "k_g", "k_b", "roughness_x", "roughness_y", "tangent_deg"];
+
+/// Index of m (the anisotropic model's m_x; m_y follows) in the parameter vector.
 const M: usize = 6;
+/// Index of the anisotropic model's τ (u in radians, the physical value in degrees).
+const TANGENT: usize = 8;
+
+/// The parameter names of a conductor model.
+pub fn param_names(model: FitModel) -> &'static [&'static str] {
+    if model == FitModel::CookTorranceConductorAniso {
+        &ANISO_PARAM_NAMES
+    } else {
+        &PARAM_NAMES
+    }
+}
 
 /// The normalization of a conductor model.
 pub fn normalization(model: FitModel) -> Normalization {
@@ -66,14 +87,15 @@ fn log_bounded_inv(x: f64, lo: f64, hi: f64) -> f64 {
     logit(s)
 }
 
-/// Physical values (η ×3, k ×3, m) of u and their derivatives d(value)/du.
+/// Physical values (η ×3, k ×3, m; or m_x, m_y, τ) of u and their derivatives d(value)/du.
 pub fn physical(u: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let mut value = Vec::with_capacity(7);
-    let mut slope = Vec::with_capacity(7);
+    let mut value = Vec::with_capacity(u.len());
+    let mut slope = Vec::with_capacity(u.len());
     for (i, &x) in u.iter().enumerate() {
         let (v, d) = match i {
             0..=2 => log_bounded(x, ETA_MIN, ETA_MAX),
             3..=5 => log_bounded(x, K_MIN, K_MAX),
+            TANGENT => (x.to_degrees(), 1f64.to_degrees()),
             _ => {
                 let s = logistic(x);
                 (M_MIN + (M_MAX - M_MIN) * s, (M_MAX - M_MIN) * s * (1.0 - s))
@@ -93,6 +115,29 @@ pub fn unbounded(eta: [f64; 3], k: [f64; 3], m: f64) -> Vec<f64> {
     u
 }
 
+/// u of the anisotropic model's physical values: η, k, [m_x, m_y], τ in degrees.
+pub fn unbounded_aniso(eta: [f64; 3], k: [f64; 3], m: [f64; 2], tangent_deg: f64) -> Vec<f64> {
+    let mut u = unbounded(eta, k, m[0]);
+    u.extend(unbounded(eta, k, m[1]).get(M).copied());
+    u.push(tangent_deg.to_radians());
+    u
+}
+
+/// The anisotropic model's canonical form of an optimum: the model is the same under
+/// (m_x, m_y, τ) → (m_y, m_x, τ + 90°) and τ → τ + 180°, so it is reported with m_x ≤ m_y and
+/// τ in (−90°, 90°] (as `fit::aniso::canonical`).
+pub fn canonical(u: &mut [f64]) {
+    if u.len() <= TANGENT {
+        return;
+    }
+    if u[M] > u[M + 1] {
+        u.swap(M, M + 1);
+        u[TANGENT] += FRAC_PI_2;
+    }
+    let t = (u[TANGENT] + FRAC_PI_2).rem_euclid(PI) - FRAC_PI_2;
+    u[TANGENT] = if t <= -FRAC_PI_2 { t + PI } else { t };
+}
+
 /// Which parameters sit on a bound (within a relative 1e-6 of an end of their range).
 pub fn at_bound(u: &[f64]) -> Vec<bool> {
     let (p, _) = physical(u);
@@ -102,6 +147,7 @@ pub fn at_bound(u: &[f64]) -> Vec<bool> {
         .map(|(i, &v)| match i {
             0..=2 => near(v, ETA_MIN, ETA_MAX),
             3..=5 => near(v, K_MIN, K_MAX),
+            TANGENT => false,
             _ => !(M_MIN + 1e-6..=M_MAX - 1e-6).contains(&v),
         })
         .collect()
@@ -119,15 +165,41 @@ pub fn conductor(model: FitModel, p: &[f64]) -> Conductor {
     }
 }
 
+/// The anisotropic conductor of physical parameters `p` (η ×3, k ×3, m_x, m_y, τ).
+pub fn conductor_aniso(p: &[f64]) -> AnisoConductor {
+    AnisoConductor {
+        ks: [1.0; 3],
+        roughness: [p[M], p[M + 1]],
+        tangent_deg: p[TANGENT],
+        eta: [p[0], p[1], p[2]],
+        k: [p[3], p[4], p[5]],
+        normalization: Normalization::Classic,
+        fresnel: FresnelKind::Exact,
+    }
+}
+
+/// The BRDF of a conductor model at physical parameters `p`.
+fn brdf_of(model: FitModel, p: &[f64]) -> Box<dyn Brdf> {
+    if model == FitModel::CookTorranceConductorAniso {
+        Box::new(conductor_aniso(p))
+    } else {
+        Box::new(conductor(model, p))
+    }
+}
+
 /// The material of a parameter vector u.
 pub fn material(model: FitModel, u: &[f64]) -> Material {
-    conductor(model, &physical(u).0).into()
+    let p = physical(u).0;
+    if model == FitModel::CookTorranceConductorAniso {
+        return conductor_aniso(&p).into();
+    }
+    conductor(model, &p).into()
 }
 
 /// The model's measured value at every observation and channel for physical parameters `p`:
 /// f_c at the measured angles, or Σ_q w_q f_c(node q) through the patch forward model's nodes.
 pub fn values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64; 3]> {
-    let brdf = conductor(model, p);
+    let brdf = brdf_of(model, p);
     match &obs.patch {
         None => {
             let mut v = vec![[0.0; 3]; obs.len()];
@@ -154,36 +226,51 @@ pub fn values(obs: &Observations, model: FitModel, p: &[f64]) -> Vec<[f64; 3]> {
     }
 }
 
-/// Jacobian of the residuals with respect to u. Channel c's value depends on η_c, k_c and m
-/// only, so the three channels' η (then k) are stepped together: two evaluations per kind,
-/// central differences with relative step 1e-6, through the residual's slope and the
-/// transforms.
+/// The central-difference step of physical parameter `i` at `p`: relative 1e-6, and for τ
+/// (degrees) the step of 1e-6 rad.
+fn step(p: &[f64], i: usize) -> f64 {
+    if i == TANGENT {
+        1e-6f64.to_degrees()
+    } else {
+        1e-6 * p[i]
+    }
+}
+
+/// The model's values with parameters stepped up and down.
+type Stepped = (Vec<[f64; 3]>, Vec<[f64; 3]>);
+
+/// Jacobian of the residuals with respect to u. Channel c's value depends on η_c, k_c and the
+/// lobe's shape only, so the three channels' η (then k) are stepped together: two evaluations
+/// per kind and per shape parameter (m; or m_x, m_y, τ), central differences
+/// ([`step`]), through the residual's slope and the transforms.
 pub fn jacobian(obs: &Observations, model: FitModel, u: &[f64]) -> DMatrix<f64> {
     let (p, slope) = physical(u);
     let base = values(obs, model, &p);
-    let stepped = |idx: &[usize]| {
+    let stepped = |idx: &[usize]| -> Stepped {
         let (mut a, mut b) = (p.clone(), p.clone());
         for &i in idx {
-            a[i] *= 1.0 + 1e-6;
-            b[i] *= 1.0 - 1e-6;
+            a[i] += step(&p, i);
+            b[i] -= step(&p, i);
         }
         let (va, vb) = (values(obs, model, &a), values(obs, model, &b));
         (va, vb)
     };
     let (eta_a, eta_b) = stepped(&[0, 1, 2]);
     let (k_a, k_b) = stepped(&[3, 4, 5]);
-    let (m_a, m_b) = stepped(&[M]);
-    let mut j = DMatrix::zeros(3 * obs.len(), 7);
+    let shape: Vec<(usize, Stepped)> = (M..p.len()).map(|k| (k, stepped(&[k]))).collect();
+    let mut j = DMatrix::zeros(3 * obs.len(), p.len());
     for i in 0..obs.len() {
         for c in 0..3 {
             let row = 3 * i + c;
             let g = residual_slope(base[i][c], obs.f[i][c], obs.sigma[i][c]);
             let d = |a: &[[f64; 3]], b: &[[f64; 3]], k: usize| {
-                (a[i][c] - b[i][c]) / (2e-6 * p[k]) * slope[k]
+                (a[i][c] - b[i][c]) / (2.0 * step(&p, k)) * slope[k]
             };
             j[(row, c)] = g * d(&eta_a, &eta_b, c);
             j[(row, 3 + c)] = g * d(&k_a, &k_b, 3 + c);
-            j[(row, M)] = g * d(&m_a, &m_b, M);
+            for (k, (a, b)) in &shape {
+                j[(row, *k)] = g * d(a, b, *k);
+            }
         }
     }
     j
@@ -229,6 +316,9 @@ fn scan(obs: &Observations, model: FitModel, m: f64) -> ([f64; 3], f64) {
 /// least squares at each m), each with η of [`ETA_STARTS`] and k per channel from F0 at that
 /// η: k² = (F0 (η+1)² − (η−1)²)/(1 − F0), F0 clamped into [0.02, 0.98].
 pub fn starts(obs: &Observations, model: FitModel) -> Vec<super::solve::Start> {
+    if model == FitModel::CookTorranceConductorAniso {
+        return starts_aniso(obs);
+    }
     let mut scanned: Vec<(f64, [f64; 3], f64)> = m_grid()
         .map(|m| {
             let (f0, chi2) = scan(obs, model, m);
@@ -246,6 +336,30 @@ pub fn starts(obs: &Observations, model: FitModel) -> Vec<super::solve::Start> {
                 k2.max(1e-4).sqrt()
             });
             out.push((Some((m0, eta0)), unbounded([eta0; 3], k, m0)));
+        }
+    }
+    out
+}
+
+/// Ratios m_y/m_x of the anisotropic starts (the geometric mean kept) and their tangents,
+/// degrees: every 45° (with m_x ≤ m_y that covers all orientations), as `fit::aniso`'s.
+const START_RATIOS: [f64; 2] = [3.0, 8.0];
+const START_TANGENTS: [f64; 4] = [0.0, 45.0, 90.0, 135.0];
+
+/// The anisotropic model's starts: each isotropic start of the classic model ([`starts`]: the
+/// scan's roughness as the geometric mean √(m_x m_y), its η and k) at each ratio of
+/// [`START_RATIOS`] and each tangent of [`START_TANGENTS`].
+fn starts_aniso(obs: &Observations) -> Vec<super::solve::Start> {
+    let mut out = Vec::new();
+    for (start, u) in starts(obs, FitModel::CookTorranceConductor) {
+        let p = physical(&u).0;
+        let (eta, k, m) = ([p[0], p[1], p[2]], [p[3], p[4], p[5]], p[M]);
+        for r in START_RATIOS {
+            let mx = (m / r.sqrt()).clamp(2.0 * M_MIN, 0.5);
+            let my = (m * r.sqrt()).clamp(2.0 * M_MIN, 0.95);
+            for t in START_TANGENTS {
+                out.push((start.map(|(_, eta0)| (mx, eta0)), unbounded_aniso(eta, k, [mx, my], t)));
+            }
         }
     }
     out

@@ -228,6 +228,17 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
         if m.is_conductor() && ct.is_some_and(|ct| ct.outcome.report.error_inflation.is_none()) {
             continue;
         }
+        // A brushed metal's model only when no isotropic conductor describes the data.
+        if m == FitModel::CookTorranceConductorAniso {
+            let iso = fitted
+                .iter()
+                .find(|f| f.model.is_conductor() && f.outcome.report.error_inflation.is_none());
+            if let Some(iso) = iso {
+                let why = format!("no anisotropy tried: {} describes the data", iso.model.name());
+                rejected.insert(m.name().into(), why);
+                continue;
+            }
+        }
         let gated = matches!(m, FitModel::CookTorranceAniso | FitModel::CookTorranceWalterFd);
         if m.lobes() == 2 || (gated && ct.is_some()) {
             let Some(ct) = ct else {

@@ -48,6 +48,10 @@ pub enum FitModel {
     /// The same with the Walter normalization (a physical metal, as Mitsuba's
     /// `roughconductor`); with ks held at 1 the two are different families.
     CookTorranceConductorWalter,
+    /// A brushed metal (`fit::conductor`): the classic conductor with the anisotropic Beckmann
+    /// D — η + ik per channel, (m_x, m_y) along the tangent and the bitangent and the tangent's
+    /// azimuth τ (9 parameters).
+    CookTorranceConductorAniso,
 }
 
 /// What a parameter is (its range and transform).
@@ -66,7 +70,7 @@ pub enum Kind {
 
 impl FitModel {
     /// The models `auto` chooses among, simplest first.
-    pub const ALL: [FitModel; 8] = [
+    pub const ALL: [FitModel; 9] = [
         FitModel::Lambert,
         FitModel::CookTorrance,
         FitModel::CookTorranceWalter,
@@ -75,11 +79,17 @@ impl FitModel {
         FitModel::CookTorranceConductorWalter,
         FitModel::CookTorrance2,
         FitModel::CookTorranceAniso,
+        FitModel::CookTorranceConductorAniso,
     ];
 
     /// One of the conductor models (`fit::conductor` owns their parameters and values).
     pub fn is_conductor(self) -> bool {
-        matches!(self, FitModel::CookTorranceConductor | FitModel::CookTorranceConductorWalter)
+        matches!(
+            self,
+            FitModel::CookTorranceConductor
+                | FitModel::CookTorranceConductorWalter
+                | FitModel::CookTorranceConductorAniso
+        )
     }
 
     /// Name as on the command line and in fit.json.
@@ -93,6 +103,7 @@ impl FitModel {
             FitModel::CookTorranceAniso => "cook-torrance-aniso",
             FitModel::CookTorranceConductor => "cook-torrance-conductor",
             FitModel::CookTorranceConductorWalter => "cook-torrance-conductor-walter",
+            FitModel::CookTorranceConductorAniso => "cook-torrance-conductor-aniso",
         }
     }
 
@@ -104,6 +115,7 @@ impl FitModel {
             FitModel::CookTorranceWalterFd => 1,
             FitModel::CookTorranceAniso => 1,
             FitModel::CookTorranceConductor | FitModel::CookTorranceConductorWalter => 1,
+            FitModel::CookTorranceConductorAniso => 1,
             FitModel::CookTorrance2 => 2,
         }
     }
@@ -115,7 +127,7 @@ impl FitModel {
             return super::aniso::N_PARAMS;
         }
         if self.is_conductor() {
-            return super::conductor::PARAM_NAMES.len();
+            return super::conductor::param_names(self).len();
         }
         let l = self.lobes();
         3 + 2 * l + usize::from(l > 0)
@@ -130,9 +142,9 @@ impl FitModel {
             FitModel::CookTorrance2 => {
                 &["kd_r", "kd_g", "kd_b", "ks", "roughness", "ks_2", "roughness_2", "ior"]
             }
-            FitModel::CookTorranceConductor | FitModel::CookTorranceConductorWalter => {
-                &super::conductor::PARAM_NAMES
-            }
+            FitModel::CookTorranceConductor
+            | FitModel::CookTorranceConductorWalter
+            | FitModel::CookTorranceConductorAniso => super::conductor::param_names(self),
             _ => &["kd_r", "kd_g", "kd_b", "ks", "roughness", "ior"],
         }
     }
@@ -238,6 +250,9 @@ pub fn unbounded(model: FitModel, kd: [f64; 3], ks: f64, m: f64, n: f64) -> Vec<
     if model == FitModel::CookTorranceAniso {
         return super::aniso::unbounded(kd, ks, [m, m], 0.0, n);
     }
+    if model == FitModel::CookTorranceConductorAniso {
+        return super::conductor::unbounded_aniso([n; 3], [3.0; 3], [m, m], 0.0);
+    }
     if model.is_conductor() {
         return super::conductor::unbounded([n; 3], [3.0; 3], m);
     }
@@ -259,11 +274,14 @@ pub fn unbounded_lobes(kd: [f64; 3], lobes: &[(f64, f64)], n: f64) -> Vec<f64> {
 }
 
 /// Puts the lobes of a two-lobe u in order of roughness (sharper first): the model is the same
-/// under the swap, the report's names are not. (The anisotropic model's canonical form:
-/// `aniso::canonical`.)
+/// under the swap, the report's names are not. (The anisotropic models' canonical forms:
+/// `aniso::canonical`, `conductor::canonical`.)
 pub fn order_lobes(model: FitModel, u: &mut [f64]) {
     if model == FitModel::CookTorranceAniso {
         return super::aniso::canonical(u);
+    }
+    if model == FitModel::CookTorranceConductorAniso {
+        return super::conductor::canonical(u);
     }
     if model.lobes() == 2 && u[6] < u[4] {
         u.swap(3, 5);

@@ -395,6 +395,9 @@ mod tests {
             if model == FitModel::CookTorranceAniso {
                 (u[5], u[6]) = (u[5] + 0.5, 0.3); // m_x ≠ m_y (else τ does nothing), τ ≈ 17°
             }
+            if model == FitModel::CookTorranceConductorAniso {
+                (u[7], u[8]) = (u[7] + 0.5, 0.3); // as above
+            }
             let j = jacobian(obs, model, &u);
             for k in 0..u.len() {
                 let h = 1e-6 * (1.0 + u[k].abs());

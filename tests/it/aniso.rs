@@ -113,12 +113,13 @@ fn auto_chooses_isotropic_for_red_plastic_and_anisotropic_for_brushed_aluminium(
         let out =
             fit(&noisy_samples(&brushed, &poses, 0.02, 1e-3, seed), ModelChoice::Auto).unwrap();
         assert_eq!(
-            out.report.model, "cook-torrance-aniso",
+            out.report.model, "cook-torrance-conductor-aniso",
             "seed {seed}: {:?} {:?}",
             out.report.bic, out.report.rejected
         );
-        // The preset's lobe, m = (0.05, 0.35) brushed along x, within 2 % / 1° (the fit
-        // model's Fresnel is the dielectric one with n up to 10: flat as a metal's).
+        // The metal's own model (the dielectric `cook-torrance-aniso` misfits its Fresnel
+        // curve), and the preset's lobe, m = (0.05, 0.35) brushed along x, within 2 % / 1°.
+        assert!(out.report.error_inflation.is_none(), "seed {seed}: {}", out.report.chi2_reduced);
         let p = &out.report.params;
         let (mx, my, tau) =
             (p["roughness_x"].value, p["roughness_y"].value, p["tangent_deg"].value);
@@ -239,8 +240,47 @@ async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
         out.report.chi2_reduced,
         summary.rig_time_s,
     );
+    // The metal's own model: the conductor Fresnel of η + ik with the anisotropic lobe
+    // describes the data, where the dielectric lobe above cannot (its Fresnel curve is not a
+    // metal's), and auto takes it.
+    let metal =
+        gonio::fit::fit_run(&store, ModelChoice::Fixed(FitModel::CookTorranceConductorAniso))
+            .unwrap();
+    let q = &metal.report.params;
+    let Material::ConductorAniso(t) = &truth else { panic!("{truth:?}") };
+    eprintln!(
+        "cook-torrance-conductor-aniso: χ²_red {:.3}, m = ({:.5}, {:.5}) τ = {:.3}°, \
+         η = ({:.3}, {:.3}, {:.3}), k = ({:.3}, {:.3}, {:.3})",
+        metal.report.chi2_reduced,
+        q["roughness_x"].value,
+        q["roughness_y"].value,
+        q["tangent_deg"].value,
+        q["eta_r"].value,
+        q["eta_g"].value,
+        q["eta_b"].value,
+        q["k_r"].value,
+        q["k_g"].value,
+        q["k_b"].value,
+    );
+    assert!(metal.report.error_inflation.is_none(), "χ²_red {}", metal.report.chi2_reduced);
+    assert!(out.report.error_inflation.is_some(), "the dielectric lobe misfits a metal");
+    for (name, want) in [
+        ("roughness_x", t.roughness[0]),
+        ("roughness_y", t.roughness[1]),
+        ("tangent_deg", t.tangent_deg),
+        ("eta_r", t.eta[0]),
+        ("eta_g", t.eta[1]),
+        ("eta_b", t.eta[2]),
+        ("k_r", t.k[0]),
+        ("k_g", t.k[1]),
+        ("k_b", t.k[2]),
+    ] {
+        let (v, sd) = (q[name].value, q[name].std.unwrap_or(f64::NAN));
+        let z = (v - want) / sd;
+        assert!(z.abs() <= 4.0, "{name}: {v} ± {sd} against {want} ({z:.1}σ)");
+    }
     let auto = gonio::fit::fit_run(&store, ModelChoice::Auto).unwrap();
-    assert_eq!(auto.report.model, "cook-torrance-aniso", "{:?}", auto.report.bic);
+    assert_eq!(auto.report.model, "cook-torrance-conductor-aniso", "{:?}", auto.report.bic);
     assert!(median <= 0.002, "median relative error {median}");
     assert!(share >= 0.99, "{:.2} % within 3σ", 100.0 * share);
     assert!((mx / 0.05 - 1.0).abs() <= 0.02, "m_x {mx}");
