@@ -48,7 +48,11 @@ fn bench(c: &mut Criterion) {
     let geometry =
         PatchGeometry::new(20.0, 500.0, 400.0, PatchWeight::Centre).unwrap().with_white(white);
     let measured = patch_samples(&truth, &rig_poses(2000, 1), &geometry, 0.003, 2e-4, 2);
-    let options = FitOptions { scale_std_rel: Some([2e-4; 3]), geometry: Some(geometry) };
+    let options = FitOptions {
+        scale_std_rel: Some([2e-4; 3]),
+        geometry: Some(geometry),
+        ..Default::default()
+    };
     let m = ModelChoice::Fixed(FitModel::CookTorrance);
     let out = fit_with(&measured, m, &options).unwrap();
     eprintln!("patch model orders: {:?}", out.report.patch.as_ref().map(|p| &p.orders));

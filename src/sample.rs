@@ -80,12 +80,17 @@ pub struct Budget {
     pub angle: Option<[f64; 3]>,
     pub patch: Option<[f64; 3]>,
     pub drift: Option<[f64; 3]>,
+    /// The axes' backlash: one offset per axis and approach direction, common to the samples
+    /// approached alike — correlated like the calibration, so outside `independent` (unknown
+    /// in runs written before it was kept apart, whose `angle` holds it).
+    #[serde(default)]
+    pub backlash: Option<[f64; 3]>,
 }
 
 impl Budget {
     /// The components in order of `measure::budget::COMPONENTS`.
-    pub fn components(&self) -> [Option<[f64; 3]>; 6] {
-        [self.noise, self.dark, self.calibration, self.angle, self.patch, self.drift]
+    pub fn components(&self) -> [Option<[f64; 3]>; 7] {
+        [self.noise, self.dark, self.calibration, self.angle, self.patch, self.drift, self.backlash]
     }
 
     /// True when the budget was measured (a run file from before it has none).
@@ -93,8 +98,8 @@ impl Budget {
         self.noise.is_some()
     }
 
-    /// Everything but the calibration, in quadrature: the part independent from sample to
-    /// sample (a sample's `std`). Unknown components count 0.
+    /// Everything but the calibration and the backlash, in quadrature: the part independent
+    /// from sample to sample (a sample's `std`). Unknown components count 0.
     pub fn independent(&self) -> [f64; 3] {
         quadrature(&[self.noise, self.dark, self.angle, self.patch, self.drift])
     }

@@ -120,8 +120,10 @@ async fn measure_white(
         ms.push(m);
     }
     let combined = combine(&ms).ok_or(EngineError::Measure(measure::MeasureError::NoFrames))?;
+    let angles = measure::AngleModel::from_config(rig.config());
     let mut cal = Calibration::from_white(&combined, settled.actual, [albedo; 3], [0.0; 3])
-        .map_err(measure::MeasureError::from)?;
+        .map_err(measure::MeasureError::from)?
+        .with_white_angle_std(angles.theta_i_total_std().to_degrees());
     if let Some(cells) = measure::cells::Cells::of(rig.config())? {
         cal.pixel_map = cells.check_map(&combined, &settled.actual);
     }

@@ -106,7 +106,7 @@ fn budget_description() -> Value {
     json!({
         "components": COMPONENTS,
         "std": "independent part: noise, dark, angle, patch, drift in quadrature",
-        "std_total": "all components in quadrature (std and calibration)",
+        "std_total": "all components in quadrature (std, calibration and backlash)",
         "units": "1/sr, per channel",
     })
 }

@@ -41,6 +41,7 @@
 //!   to the whole run and given separately ([`fit_calibrated`]): each parameter reports a
 //!   statistical and a calibration part and their quadrature sum (`scale`).
 
+pub mod angles;
 pub mod aniso;
 pub mod conductor;
 pub mod model;
@@ -138,6 +139,9 @@ pub struct FitOptions {
     /// The run's patch geometry ([`run_geometry`]): the data are compared with the patch
     /// forward model; `None`: with point values.
     pub geometry: Option<PatchGeometry>,
+    /// The rig's angle errors ([`angles::run_angles`]): carried through the fitted model's own
+    /// slope, the shared ones as offsets with their priors; `None`: the samples' σ as stored.
+    pub angles: Option<angles::AngleErrors>,
 }
 
 /// Fits `samples` (their measured angles and values) with the chosen model, on point values.
@@ -164,7 +168,7 @@ pub fn fit_calibrated(
     choice: ModelChoice,
     scale_std_rel: Option<[f64; 3]>,
 ) -> Result<FitOutcome, FitError> {
-    fit_with(samples, choice, &FitOptions { scale_std_rel, geometry: None })
+    fit_with(samples, choice, &FitOptions { scale_std_rel, ..Default::default() })
 }
 
 /// A run's samples fitted as `gonio fit` fits them: the calibration's scale error carried
@@ -173,8 +177,11 @@ pub fn fit_calibrated(
 pub fn fit_run(store: &crate::store::RunStore, choice: ModelChoice) -> Result<FitOutcome, String> {
     let at = |e: &dyn std::fmt::Display| format!("{}: {e}", store.path().display());
     let samples = store.samples().map_err(|e| at(&e))?;
-    let options =
-        FitOptions { scale_std_rel: run_scale_std_rel(store)?, geometry: run_geometry(store)? };
+    let options = FitOptions {
+        scale_std_rel: run_scale_std_rel(store)?,
+        geometry: run_geometry(store)?,
+        angles: angles::run_angles(store)?,
+    };
     fit_with(&samples, choice, &options).map_err(|e| at(&e))
 }
 
@@ -188,7 +195,8 @@ pub fn fit_with(
     if samples.is_empty() {
         return Err(FitError::NoSamples);
     }
-    let obs = Observations::from_samples(samples);
+    let mut obs = Observations::from_samples(samples);
+    obs.angles = options.angles.as_ref().and_then(|a| a.terms(samples, &obs.source));
     if obs.is_empty() {
         return Err(FitError::AllExcluded { offered: obs.offered, excluded: obs.excluded });
     }

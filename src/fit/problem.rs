@@ -10,6 +10,7 @@ use levenberg_marquardt::LeastSquaresProblem;
 use nalgebra::{storage::Owned, DMatrix, DVector, Dyn};
 use serde::{Deserialize, Serialize};
 
+use super::angles::{AngleTerms, Offsets};
 use super::model::{self, FitModel};
 use super::patch::PatchNodes;
 use crate::sample::{flags, Sample};
@@ -60,6 +61,11 @@ pub struct Observations {
     pub plan_index: Vec<u32>,
     /// The patch forward model's nodes per observation; `None`: point values.
     pub patch: Option<PatchNodes>,
+    /// The sample each observation was drawn from (index into `from_samples`' input).
+    pub source: Vec<usize>,
+    /// The axes' errors to carry through the model (`fit::angles`); `None`: the samples' own
+    /// σ is all there is.
+    pub angles: Option<AngleTerms>,
 }
 
 impl Observations {
@@ -69,7 +75,7 @@ impl Observations {
     /// (their σ and measured angles already say what they are).
     pub fn from_samples(samples: &[Sample]) -> Self {
         let mut o = Observations { offered: samples.len(), ..Default::default() };
-        for s in samples {
+        for (k, s) in samples.iter().enumerate() {
             if s.flags & flags::SATURATED != 0 {
                 o.excluded.saturated += 1;
                 continue;
@@ -98,6 +104,7 @@ impl Observations {
             o.f.push(s.brdf);
             o.sigma.push(sigma);
             o.plan_index.push(s.plan_index);
+            o.source.push(k);
         }
         o
     }
@@ -189,6 +196,17 @@ pub fn residual_slope(fm: f64, f: f64, sigma: f64) -> f64 {
         (y / a).sqrt() * (1.0 + 0.5 * (a / y).ln()) / sigma
     } else {
         1.0 / sigma
+    }
+}
+
+/// d r / d f of [`residual`] (analytic): how the residual moves with the measured value.
+#[inline]
+pub fn residual_data_slope(fm: f64, f: f64, sigma: f64) -> f64 {
+    if f > LOG_SNR * sigma {
+        let (a, y) = (model_offset(fm, sigma), f + sigma);
+        -(a / y).sqrt() * (1.0 - 0.5 * (a / y).ln()) / sigma
+    } else {
+        -1.0 / sigma
     }
 }
 
@@ -377,6 +395,122 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         let j = jacobian(self.obs, self.model, self.u.as_slice());
+        j.iter().all(|v| v.is_finite()).then_some(j)
+    }
+}
+
+/// A model fitted together with the shared angle offsets (`fit::angles`): parameters x = (u, z),
+/// z the offsets in units of their prior σ. The data of observation i are read as
+/// f_i − Σ_j A_ij z_j (what the rig would have measured at the read angles), and each z_j has
+/// the prior residual z_j (a standard normal).
+pub struct OffsetProblem<'a> {
+    /// The observations with the shifted data (their σ the offsets' `sigma`).
+    pub obs: Observations,
+    data: Vec<[f64; 3]>,
+    offsets: &'a Offsets,
+    model: FitModel,
+    x: DVector<f64>,
+}
+
+impl<'a> OffsetProblem<'a> {
+    /// From `obs` (its measured values; σ replaced by `offsets.sigma`) and model parameters
+    /// `u`, all offsets 0.
+    pub fn new(
+        obs: &Observations,
+        offsets: &'a Offsets,
+        model: FitModel,
+        u: &DVector<f64>,
+    ) -> Self {
+        let mut obs = obs.clone();
+        obs.sigma.clone_from(&offsets.sigma);
+        let data = obs.f.clone();
+        let x = DVector::from_iterator(
+            u.len() + offsets.len(),
+            u.iter().copied().chain(std::iter::repeat_n(0.0, offsets.len())),
+        );
+        OffsetProblem { obs, data, offsets, model, x }
+    }
+
+    /// [`new`](Self::new) at model parameters `u` and offsets `z`.
+    pub fn at(
+        obs: &Observations,
+        offsets: &'a Offsets,
+        model: FitModel,
+        u: &DVector<f64>,
+        z: &[f64],
+    ) -> Self {
+        let mut p = Self::new(obs, offsets, model, u);
+        p.x.as_mut_slice()[u.len()..].copy_from_slice(z);
+        p.apply();
+        p
+    }
+
+    /// The model parameters u and the offsets z.
+    pub fn split(&self) -> (DVector<f64>, Vec<f64>) {
+        let k = self.x.len() - self.offsets.len();
+        (self.x.rows(0, k).into_owned(), self.x.as_slice()[k..].to_vec())
+    }
+
+    fn apply(&mut self) {
+        let k = self.x.len() - self.offsets.len();
+        let z = &self.x.as_slice()[k..];
+        for (i, f) in self.obs.f.iter_mut().enumerate() {
+            let s = self.offsets.shift(i, z);
+            *f = std::array::from_fn(|c| self.data[i][c] - s[c]);
+        }
+    }
+
+    /// Jacobian in (u, z) at the current parameters.
+    pub fn full_jacobian(&self) -> DMatrix<f64> {
+        let (u, z) = self.split();
+        let (k, g, n) = (u.len(), z.len(), self.obs.len());
+        let ju = jacobian(&self.obs, self.model, u.as_slice());
+        let mut j = DMatrix::zeros(3 * n + g, k + g);
+        j.view_mut((0, 0), (3 * n, k)).copy_from(&ju);
+        let values = if g > 0 {
+            model_values(&self.obs, self.model, &model::physical(self.model, u.as_slice()).0)
+        } else {
+            Vec::new()
+        };
+        for (i, entries) in self.offsets.entries.iter().enumerate() {
+            for (col, a) in entries {
+                for c in 0..3 {
+                    let d =
+                        residual_data_slope(values[i][c], self.obs.f[i][c], self.obs.sigma[i][c]);
+                    j[(3 * i + c, k + col)] -= d * a[c];
+                }
+            }
+        }
+        for col in 0..g {
+            j[(3 * n + col, k + col)] = 1.0;
+        }
+        j
+    }
+}
+
+impl LeastSquaresProblem<f64, Dyn, Dyn> for OffsetProblem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.x.copy_from(x);
+        self.apply();
+    }
+
+    fn params(&self) -> DVector<f64> {
+        self.x.clone()
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        let (u, z) = self.split();
+        let r = residuals(&self.obs, self.model, u.as_slice());
+        let r = DVector::from_iterator(r.len() + z.len(), r.iter().copied().chain(z));
+        r.iter().all(|v| v.is_finite()).then_some(r)
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        let j = self.full_jacobian();
         j.iter().all(|v| v.is_finite()).then_some(j)
     }
 }

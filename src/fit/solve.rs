@@ -203,7 +203,28 @@ pub fn fit_model_at(
         patch = Some((p.checks, p.refits));
     }
     model::order_lobes(m, u.as_mut_slice());
-    let mut outcome = statistics(&obs, m, &u, chi2, termination, reports)?;
+    // The angle errors through this model's own slope, the shared ones as offsets with their
+    // priors (`angles`): re-fitted once from the optimum.
+    let mut angle_jacobian = None;
+    if let Some(terms) = obs.angles.as_ref() {
+        let offsets = terms.offsets(&model::material(m, u.as_slice()), &obs.sigma);
+        let problem = problem::OffsetProblem::new(&obs, &offsets, m, &u);
+        let (done, rep) = lm.minimize(problem);
+        if !(rep.termination.was_successful() && rep.objective_function.is_finite()) {
+            return Err(FitError::NotConverged {
+                model: m.name(),
+                detail: format!("re-fit with the angle offsets: {:?}", rep.termination),
+            });
+        }
+        let (u2, z) = done.split();
+        (chi2, u, termination) =
+            (2.0 * rep.objective_function, u2, format!("{:?}", rep.termination));
+        model::order_lobes(m, u.as_mut_slice());
+        let at = problem::OffsetProblem::at(&obs, &offsets, m, &u, &z);
+        angle_jacobian = Some((at.full_jacobian(), offsets.names.clone()));
+        obs = at.obs;
+    }
+    let mut outcome = statistics(&obs, m, &u, chi2, termination, reports, angle_jacobian)?;
     if let (Some(g), Some((checks, refits))) = (geometry, patch) {
         let mut report = PatchReport::new(g, &obs, &checks);
         report.refits = refits;
@@ -281,7 +302,9 @@ fn describes(chi2: f64, residuals: usize, params: usize) -> bool {
     super::report::inflation(chi2 / dof as f64, dof).is_none()
 }
 
-/// The report of the optimum `u` (χ² `chi2`): covariance, inflation, parameters, BIC.
+/// The report of the optimum `u` (χ² `chi2`): covariance, inflation, parameters, BIC. With
+/// `angles` (the Jacobian in (u, z) of a fit with angle offsets z, and the offsets' names) the
+/// parameters' covariance is their block of the joint one: the offsets marginalized.
 fn statistics(
     obs: &Observations,
     m: FitModel,
@@ -289,6 +312,7 @@ fn statistics(
     chi2: f64,
     termination: String,
     starts: Vec<StartReport>,
+    angles: Option<(nalgebra::DMatrix<f64>, Vec<String>)>,
 ) -> Result<FitOutcome, FitError> {
     let k = m.n_params();
     let n_res = 3 * obs.len();
@@ -297,8 +321,15 @@ fn statistics(
     let inflation = report::inflation(chi2_red, dof);
     let bound = model::at_bound(m, u.as_slice());
     let free: Vec<usize> = (0..k).filter(|&i| !bound[i]).collect();
-    let names: Vec<&str> = free.iter().map(|&i| m.param_names()[i]).collect();
-    let j = problem::jacobian(obs, m, u.as_slice()).select_columns(&free);
+    let mut names: Vec<&str> = free.iter().map(|&i| m.param_names()[i]).collect();
+    let j = match &angles {
+        None => problem::jacobian(obs, m, u.as_slice()).select_columns(&free),
+        Some((full, offsets)) => {
+            names.extend(offsets.iter().map(String::as_str));
+            let columns: Vec<usize> = free.iter().copied().chain(k..k + offsets.len()).collect();
+            full.select_columns(&columns)
+        }
+    };
     let variance_factor = inflation.map_or(1.0, |f| f * f);
     let cov = report::covariance(&j, variance_factor, &names).map_err(|e| {
         let specular = e.params.iter().any(|p| p != "kd_r" && p != "kd_g" && p != "kd_b");

@@ -26,7 +26,7 @@ pub struct Component {
 }
 
 /// The components, in the order of [`Budget::components`].
-pub const COMPONENTS: [Component; 6] = [
+pub const COMPONENTS: [Component; 7] = [
     Component {
         name: "noise",
         model: "photon and read noise of the merged frames, from each frame's own second \
@@ -48,9 +48,10 @@ pub const COMPONENTS: [Component; 6] = [
     },
     Component {
         name: "angle",
-        model: "encoder tick (σ = tick/√12), [[axis]] repeatability_deg and backlash_deg/2 \
-                per axis, through |∇ ln(f cos θi)| estimated from the patch's own slope",
-        correlated: "no",
+        model: "encoder tick (σ = tick/√12) and [[axis]] repeatability_deg per axis, through \
+                |∇ ln(f cos θi)| estimated from the patch's own slope",
+        correlated: "partly: an axis's error is drawn on each of its moves, so samples in a \
+                     row with that axis unmoved share it",
     },
     Component {
         name: "patch",
@@ -68,6 +69,14 @@ pub const COMPONENTS: [Component; 6] = [
                 two sentinels); 0 in a run without sentinels, whose drift is uncorrected",
         correlated: "partly: samples between the same two sentinels, and the first \
                      sentinel's noise across the run",
+    },
+    Component {
+        name: "backlash",
+        model: "[[axis]] backlash_deg/2 per axis (the coordinate sits half the play behind the \
+                reading in the direction of the last move), through |∇ ln(f cos θi)| as the \
+                angle part",
+        correlated: "yes: one offset per axis and approach direction, common to every sample \
+                     approached that way",
     },
 ];
 
@@ -89,9 +98,12 @@ pub struct BudgetInputs {
 /// the patch's pixel slopes into a derivative per radian.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AngleModel {
-    /// Per axis: its coordinate and the σ of the coordinate about the reading, radians
-    /// (`AxisConfig::angle_std_deg`).
+    /// Per axis: its coordinate and the σ of the coordinate about the reading that each move
+    /// draws anew (tick and repeatability, [`AxisErrors::random_deg`]), radians.
     pub axes: Vec<(Coordinate, f64)>,
+    /// Per axis (in `axes` order): half its backlash, radians ([`AxisErrors::backlash_half_deg`]:
+    /// one offset per approach direction, the budget's correlated `backlash` part).
+    pub backlash: Vec<f64>,
     /// Patch side (the region of interest spans it, columns along the sample's x), light and
     /// camera distance from the patch centre, mm.
     pub patch_mm: f64,
@@ -100,32 +112,43 @@ pub struct AngleModel {
 }
 
 impl AngleModel {
-    /// The axes' errors and the geometry of `config`. On a real port each axis has
-    /// `AxisConfig::angle_std_deg` (tick, repeatability, backlash). On the in-process simulator
-    /// (`bus.port = "sim"`) the motor settles on its goal tick, which the encoder reads exactly,
-    /// so the tick's part is 0; the arm's backlash and repeatability are the config's
-    /// (`sim_spec` gives the simulated drive both), σ = √(repeatability² + (backlash/2)²).
+    /// The axes' errors and the geometry of `config` ([`axis_errors_deg`]). On a real port
+    /// each axis has its tick (σ = tick/√12) and repeatability, and its backlash apart. On the
+    /// in-process simulator (`bus.port = "sim"`) the motor settles on its goal tick, which the
+    /// encoder reads exactly, so the tick's part is 0; the arm's backlash and repeatability are
+    /// the config's (`sim_spec` gives the simulated drive both).
     pub fn from_config(config: &RigConfig) -> AngleModel {
-        let sim = config.bus.port == "sim";
-        let std_deg = |a: &crate::config::AxisConfig| {
-            if sim {
-                a.repeatability_deg.hypot(0.5 * a.backlash_deg)
-            } else {
-                a.angle_std_deg()
-            }
-        };
+        let errors = axis_errors_deg(config);
         AngleModel {
-            axes: config.axes.iter().map(|a| (a.coordinate, std_deg(a).to_radians())).collect(),
+            axes: errors.iter().map(|e| (e.coordinate, e.random_deg.to_radians())).collect(),
+            backlash: errors.iter().map(|e| e.backlash_half_deg.to_radians()).collect(),
             patch_mm: config.sample.size_mm,
             light_mm: config.light.distance_mm,
             camera_mm: config.camera.distance_mm,
         }
     }
 
-    /// σ of the light arm's θi about its reading, radians (0 when no axis sets θi).
+    /// σ of the light arm's θi about its reading, radians (0 when no axis sets θi): the part
+    /// each move draws (`axes`).
     pub fn theta_i_std(&self) -> f64 {
-        let v: f64 =
-            self.axes.iter().filter(|(c, _)| *c == Coordinate::ThetaI).map(|(_, s)| s * s).sum();
+        let sigmas: Vec<f64> = self.axes.iter().map(|a| a.1).collect();
+        self.theta_i_of(&sigmas)
+    }
+
+    /// σ of the light arm's θi about its reading with its backlash, radians: what a single
+    /// pose's θi is off by (e.g. the white reference's, `Calibration::with_white_angle_std`).
+    pub fn theta_i_total_std(&self) -> f64 {
+        self.theta_i_std().hypot(self.theta_i_of(&self.backlash))
+    }
+
+    fn theta_i_of(&self, sigmas: &[f64]) -> f64 {
+        let v: f64 = self
+            .axes
+            .iter()
+            .zip(sigmas)
+            .filter(|((c, _), _)| *c == Coordinate::ThetaI)
+            .map(|(_, s)| s * s)
+            .sum();
         v.sqrt()
     }
 
@@ -144,11 +167,40 @@ impl AngleModel {
         fit: Option<&PatchFit>,
         roi_px: (u32, u32),
     ) -> f64 {
+        let sigmas: Vec<f64> = self.axes.iter().map(|a| a.1).collect();
+        self.relative_error_of(&sigmas, pose, rate, fit, roi_px)
+    }
+
+    /// [`relative_error`](Self::relative_error) of the axes' backlash (`backlash`, σ = b/2):
+    /// the same propagation, a different σ.
+    pub fn backlash_relative_error(
+        &self,
+        pose: &Pose,
+        rate: f64,
+        fit: Option<&PatchFit>,
+        roi_px: (u32, u32),
+    ) -> f64 {
+        let sigmas: Vec<f64> =
+            (0..self.axes.len()).map(|k| self.backlash.get(k).copied().unwrap_or(0.0)).collect();
+        if sigmas.iter().all(|s| *s == 0.0) {
+            return 0.0;
+        }
+        self.relative_error_of(&sigmas, pose, rate, fit, roi_px)
+    }
+
+    fn relative_error_of(
+        &self,
+        sigmas: &[f64],
+        pose: &Pose,
+        rate: f64,
+        fit: Option<&PatchFit>,
+        roi_px: (u32, u32),
+    ) -> f64 {
         let tan = pose.theta_i_deg.to_radians().tan().abs();
-        let cos_part = tan * self.theta_i_std();
+        let cos_part = tan * self.theta_i_of(sigmas);
         let f_part = fit.map_or(0.0, |fit| {
             let slopes = self.f_slopes(pose, rate, fit, roi_px);
-            self.axes.iter().zip(slopes).map(|((_, s), d)| (d * s).powi(2)).sum::<f64>().sqrt()
+            sigmas.iter().zip(slopes).map(|(s, d)| (d * s).powi(2)).sum::<f64>().sqrt()
         });
         cos_part.hypot(f_part)
     }
@@ -207,25 +259,57 @@ impl AngleModel {
 /// pose's own direction formulas, so every sign convention is the pose's).
 fn turn(pose: &Pose, c: Coordinate) -> (DVec3, DVec3) {
     let h: f64 = 1e-4; // degrees
-    let diff = |plus: Pose, minus: Pose| {
-        let k = 1.0 / (2.0 * h).to_radians();
-        ((plus.wi() - minus.wi()) * k, (plus.wo() - minus.wo()) * k)
-    };
-    let at = |d: f64| -> Pose {
-        let mut p = *pose;
-        match c {
-            Coordinate::ThetaI => p.theta_i_deg += d,
-            Coordinate::PhiI => p.phi_i_deg += d,
-            Coordinate::ThetaO => p.theta_o_deg += d,
-            Coordinate::PhiO => p.phi_o_deg += d,
-            Coordinate::SamplePhi => {
-                p.phi_i_deg -= d;
-                p.phi_o_deg -= d;
-            }
+    let (plus, minus) = (shifted(pose, c, h), shifted(pose, c, -h));
+    let k = 1.0 / (2.0 * h).to_radians();
+    ((plus.wi() - minus.wi()) * k, (plus.wo() - minus.wo()) * k)
+}
+
+/// `pose` with coordinate `c` moved by `d_deg` degrees (a sample turntable turns both azimuths
+/// the other way).
+pub fn shifted(pose: &Pose, c: Coordinate, d_deg: f64) -> Pose {
+    let mut p = *pose;
+    match c {
+        Coordinate::ThetaI => p.theta_i_deg += d_deg,
+        Coordinate::PhiI => p.phi_i_deg += d_deg,
+        Coordinate::ThetaO => p.theta_o_deg += d_deg,
+        Coordinate::PhiO => p.phi_o_deg += d_deg,
+        Coordinate::SamplePhi => {
+            p.phi_i_deg -= d_deg;
+            p.phi_o_deg -= d_deg;
         }
-        p
-    };
-    diff(at(h), at(-h))
+    }
+    p
+}
+
+/// One axis's error about its reading, degrees, split by how it repeats.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisErrors {
+    pub coordinate: Coordinate,
+    /// Drawn anew on every move of the axis and kept while it stays: the encoder tick
+    /// (uniform, σ = tick/√12; 0 on the in-process simulator, whose motor settles on the tick
+    /// the encoder reads) and `repeatability_deg`, in quadrature.
+    pub random_deg: f64,
+    /// Half the backlash, `backlash_deg`/2: the coordinate sits this far behind the reading in
+    /// the direction of the last move, one offset per approach direction (σ of the ±b/2
+    /// two-point spread).
+    pub backlash_half_deg: f64,
+}
+
+/// Each axis's [`AxisErrors`] as `config` states them (one place for the budget and the fit).
+pub fn axis_errors_deg(config: &RigConfig) -> Vec<AxisErrors> {
+    let sim = config.bus.port == "sim";
+    config
+        .axes
+        .iter()
+        .map(|a| {
+            let tick = if sim { 0.0 } else { 1.0 / (a.ticks_per_deg * 12f64.sqrt()) };
+            AxisErrors {
+                coordinate: a.coordinate,
+                random_deg: tick.hypot(a.repeatability_deg),
+                backlash_half_deg: 0.5 * a.backlash_deg,
+            }
+        })
+        .collect()
 }
 
 /// Significance (in its own standard deviations) beyond which the quartic's difference from
@@ -255,7 +339,9 @@ pub fn patch_part(fit: &PatchFit) -> f64 {
 ///   [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ (`PatchFit::bias`), or the lobe's predicted bias
 ///   (`PatchFit::lobe_bias`) where that is larger;
 /// - drift = 0 here: the correction and its residual come later, when a reader asks the store
-///   for the samples (`store::drift::apply`) and the run has sentinels.
+///   for the samples (`store::drift::apply`) and the run has sentinels;
+/// - backlash = |f| · σ_rel of the axes' half play ([`AngleModel::backlash_relative_error`]),
+///   apart from `angle` because it is common to the samples approached alike.
 pub fn of(
     m: &PoseMeasurement,
     calibration: &Calibration,
@@ -309,6 +395,10 @@ pub fn of_value(
         }),
         patch: per(&|c| inputs.patch[c].as_ref().map_or(0.0, |fit| patch_part(fit) * conv[c])),
         drift: Some([0.0; 3]),
+        backlash: per(&|c| {
+            let fit = inputs.patch[c].as_ref();
+            f[c].abs() * angles.backlash_relative_error(actual, m.rate[c], fit, inputs.roi_px)
+        }),
     }
 }
 
@@ -360,9 +450,14 @@ mod tests {
             angle: Some([4.0; 3]),
             patch: Some([0.0; 3]),
             drift: Some([0.0; 3]),
+            backlash: Some([0.0; 3]),
         };
         assert_eq!(b.independent(), [5.0; 3]);
         assert_eq!(b.total(), [13.0; 3]);
+        // The backlash, common to samples approached alike, stays out of the independent part.
+        let b = Budget { backlash: Some([84.0; 3]), ..b };
+        assert_eq!(b.independent(), [5.0; 3]);
+        assert_eq!(b.total(), [85.0; 3]);
         assert!(!Budget::default().is_known());
         assert_eq!(COMPONENTS.len(), b.components().len());
     }
@@ -375,6 +470,7 @@ mod tests {
         let pose = Pose::new(60.0, 0.0, 0.0, 0.0);
         let model = AngleModel {
             axes: vec![(Coordinate::ThetaI, 1e-4)],
+            backlash: vec![0.0],
             patch_mm: 20.0,
             light_mm: 500.0,
             camera_mm: 1e9,

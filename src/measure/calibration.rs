@@ -24,7 +24,8 @@ use crate::sample::flags;
 pub struct Calibration {
     /// K per channel, DN·sr/s.
     pub rig_constant: [f64; 3],
-    /// Standard error of K per channel (from the white frames' noise and the albedo's error).
+    /// Standard error of K per channel (from the white frames' noise and the albedo's error, and
+    /// the white pose's angle error where it is known: `with_white_angle_std`).
     pub rig_constant_std: [f64; 3],
     /// The white reference's measured signal rate rw, DN/s, and its standard error.
     pub white_signal_rate: [f64; 3],
@@ -127,6 +128,26 @@ impl Calibration {
             when_unix_s,
             pixel_map: None,
         })
+    }
+
+    /// The calibration with the white pose's angle error counted: θw is known to σθ
+    /// (`theta_std_deg`, the light arm's error about its reading), and K = rw / ((ρw/π) cos θw)
+    /// moves by δK/K = tan θw · δθ, so per channel
+    ///
+    ///   σK/K = √((σrw/rw)² + (σρ/ρ)² + (tan θw · σθ)²),
+    ///
+    /// σθ in radians — one more part of the scale error common to the whole run
+    /// ([`scale_std_rel`](Self::scale_std_rel)). Negative or non-finite σθ counts 0.
+    pub fn with_white_angle_std(mut self, theta_std_deg: f64) -> Self {
+        let s = if theta_std_deg.is_finite() && theta_std_deg > 0.0 { theta_std_deg } else { 0.0 };
+        let tan = self.white_pose.theta_i_deg.to_radians().tan();
+        for c in 0..3 {
+            let noise = self.white_signal_std[c] / self.white_signal_rate[c];
+            let albedo = self.albedo_std[c] / self.albedo[c];
+            let angle = tan * s.to_radians();
+            self.rig_constant_std[c] = self.rig_constant[c] * noise.hypot(albedo).hypot(angle);
+        }
+        self
     }
 
     /// f = r / (K cos θi) per channel (1/sr), and the standard error of the pose's own noise
@@ -279,6 +300,29 @@ mod tests {
         for e in cal.scale_std_rel() {
             assert!((e / 5e-3 - 1.0).abs() < 1e-9, "{e}");
         }
+    }
+
+    #[test]
+    fn the_white_poses_angle_error_enters_the_scale_error_through_tan_theta_w() {
+        // White noise 0.3 %, θw = 30° known to 0.2°: tan 30° · 0.2° = 2.015e-3, in quadrature.
+        let r = 1000.0;
+        let cal = Calibration::from_white(
+            &white([r; 3], [3.0; 3], 0),
+            Pose::new(30.0, 0.0, 0.0, 0.0),
+            [0.9; 3],
+            [0.0; 3],
+        )
+        .unwrap();
+        let angle = 30f64.to_radians().tan() * 0.2f64.to_radians();
+        let with = cal.clone().with_white_angle_std(0.2);
+        for c in 0..3 {
+            let want = 3e-3f64.hypot(angle);
+            assert!((with.scale_std_rel()[c] / want - 1.0).abs() < 1e-9, "{:?}", with);
+        }
+        // Counted once, however often it is applied; 0 (or nonsense) leaves the white's alone.
+        assert_eq!(with.clone().with_white_angle_std(0.2), with);
+        assert_eq!(cal.clone().with_white_angle_std(f64::NAN), cal);
+        assert_eq!(with.rig_constant, cal.rig_constant);
     }
 
     #[test]

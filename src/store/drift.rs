@@ -166,7 +166,8 @@ pub fn apply(mut samples: Vec<Sample>, series: &[Sentinel]) -> Vec<Sample> {
         divide(&mut s.brdf);
         divide(&mut s.std);
         let b = &mut s.budget;
-        for part in [&mut b.noise, &mut b.dark, &mut b.calibration, &mut b.angle, &mut b.patch] {
+        let parts = [&mut b.noise, &mut b.dark, &mut b.calibration, &mut b.angle, &mut b.patch];
+        for part in parts.into_iter().chain([&mut b.backlash]) {
             if let Some(v) = part.as_mut() {
                 divide(v);
             }

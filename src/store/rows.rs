@@ -11,18 +11,20 @@ use crate::pose::Pose;
 use crate::sample::{Budget, Sample};
 
 /// Column list of `samples`, in the order `sample_params` binds and `sample_from_row` reads:
-/// the version-1 columns, then the budget's (`u_<component>_<r|g|b>`, schema version 2).
+/// the version-1 columns, then the budget's (`u_<component>_<r|g|b>`, schema version 2; the
+/// backlash's at the end, version 3).
 pub(super) const SAMPLE_COLUMNS: &str = "plan_index, \
     theta_i_deg, phi_i_deg, theta_o_deg, phi_o_deg, \
     theta_i_meas_deg, phi_i_meas_deg, theta_o_meas_deg, phi_o_meas_deg, \
     brdf_r, brdf_g, brdf_b, std_r, std_g, std_b, flags, rig_time_s, \
     u_noise_r, u_noise_g, u_noise_b, u_dark_r, u_dark_g, u_dark_b, \
     u_calibration_r, u_calibration_g, u_calibration_b, u_angle_r, u_angle_g, u_angle_b, \
-    u_patch_r, u_patch_g, u_patch_b, u_drift_r, u_drift_g, u_drift_b";
+    u_patch_r, u_patch_g, u_patch_b, u_drift_r, u_drift_g, u_drift_b, \
+    u_backlash_r, u_backlash_g, u_backlash_b";
 
-/// Columns before the budget's, and the budget's (6 components × 3 channels).
+/// Columns before the budget's, and the budget's (7 components × 3 channels).
 const BASE_COLUMNS: usize = 17;
-const BUDGET_COLUMNS: usize = 18;
+const BUDGET_COLUMNS: usize = 21;
 
 /// `INSERT INTO samples (SAMPLE_COLUMNS) VALUES (?1, …)`.
 pub(super) fn sample_insert_sql() -> String {
@@ -140,7 +142,7 @@ pub(super) fn sample_from_row(r: &Row<'_>) -> rusqlite::Result<Sample> {
 
 /// The budget's columns of a row: a component is known only when all three channels are.
 fn budget_from_row(r: &Row<'_>) -> rusqlite::Result<Budget> {
-    let mut parts = [None; 6];
+    let mut parts = [None; 7];
     for (k, part) in parts.iter_mut().enumerate() {
         let at = BASE_COLUMNS + 3 * k;
         let v: [Option<f64>; 3] = [r.get(at)?, r.get(at + 1)?, r.get(at + 2)?];
@@ -149,6 +151,6 @@ fn budget_from_row(r: &Row<'_>) -> rusqlite::Result<Budget> {
             _ => None,
         };
     }
-    let [noise, dark, calibration, angle, patch, drift] = parts;
-    Ok(Budget { noise, dark, calibration, angle, patch, drift })
+    let [noise, dark, calibration, angle, patch, drift, backlash] = parts;
+    Ok(Budget { noise, dark, calibration, angle, patch, drift, backlash })
 }

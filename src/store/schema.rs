@@ -12,7 +12,7 @@ use super::error::StoreError;
 pub const APPLICATION_ID: i32 = 0x676F_6E69;
 
 /// The schema version this build writes and reads (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// The columns of one measurement (nominal and measured pose, f and its standard error per
 /// channel, flags) as SQL column definitions: a sample row and a sentinel row hold the same
@@ -103,10 +103,28 @@ ALTER TABLE samples ADD COLUMN u_drift_g REAL;
 ALTER TABLE samples ADD COLUMN u_drift_b REAL;
 ";
 
+/// Version 3: the budget's backlash component (`Budget::backlash`), kept apart from the angle
+/// part as it is correlated across samples: three columns at the end, NULL (unknown) in rows
+/// written before. The cells side table, where a file has one, gets them too
+/// ([`BACKLASH_V3_CELLS`]).
+const BACKLASH_V3: &str = "
+ALTER TABLE samples ADD COLUMN u_backlash_r REAL;
+ALTER TABLE samples ADD COLUMN u_backlash_g REAL;
+ALTER TABLE samples ADD COLUMN u_backlash_b REAL;
+";
+
+/// [`BACKLASH_V3`] for the `cells` table (created with a run's first cells, so not in every
+/// file).
+const BACKLASH_V3_CELLS: &str = "
+ALTER TABLE cells ADD COLUMN u_backlash_r REAL;
+ALTER TABLE cells ADD COLUMN u_backlash_g REAL;
+ALTER TABLE cells ADD COLUMN u_backlash_b REAL;
+";
+
 /// Migrations from older schema versions: `MIGRATIONS[k]` takes version `k + 1` to `k + 2`.
 /// A new file is created as version 1 and then migrated in the same transaction; a schema
 /// change appends its SQL here and bumps `SCHEMA_VERSION`.
-pub(super) const MIGRATIONS: [&str; 1] = [BUDGET_V2];
+pub(super) const MIGRATIONS: [&str; 2] = [BUDGET_V2, BACKLASH_V3];
 
 /// Checks that `conn` is a gonio run file this build can read, upgrading an older schema in one
 /// transaction. Errors: not SQLite / not gonio's / never finished creating → `NotAGonioRun`;
@@ -140,6 +158,17 @@ pub(super) fn check_and_migrate(conn: &mut Connection, path: &Path) -> Result<()
         let tx = conn.transaction().map_err(|e| sqlite(path, "starting a migration", e))?;
         for sql in &MIGRATIONS[(version - 1) as usize..] {
             tx.execute_batch(sql).map_err(|e| sqlite(path, "migrating the schema", e))?;
+        }
+        let cells: i64 = tx
+            .query_row(
+                "SELECT count(*) FROM sqlite_schema WHERE type = 'table' AND name = 'cells'",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(|e| sqlite(path, "listing tables", e))?;
+        if version < 3 && cells == 1 {
+            tx.execute_batch(BACKLASH_V3_CELLS)
+                .map_err(|e| sqlite(path, "migrating the cells table", e))?;
         }
         tx.pragma_update(None, "user_version", SCHEMA_VERSION)
             .map_err(|e| sqlite(path, "stamping the schema version", e))?;

@@ -264,6 +264,7 @@ async fn captured(material: &str, seed: u64) -> (Vec<gonio::sample::Sample>, Fit
     let options = FitOptions {
         scale_std_rel: gonio::fit::run_scale_std_rel(&store).unwrap(),
         geometry: gonio::fit::run_geometry(&store).unwrap(),
+        angles: gonio::fit::angles::run_angles(&store).unwrap(),
     };
     assert!(options.geometry.is_some() && options.scale_std_rel.is_some());
     (store.samples().unwrap(), options)

@@ -4,6 +4,7 @@
 mod daemon_support;
 mod sim_process;
 
+mod angle_budget;
 mod aniso;
 mod aniso_export;
 mod bus_client;
@@ -47,3 +48,4 @@ mod store;
 mod tradeoff;
 mod tradeoff_aniso;
 mod uncertainty;
+mod white_sigma;

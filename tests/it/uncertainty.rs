@@ -39,6 +39,7 @@ fn measured_budget() -> Budget {
         angle: Some([2e-4; 3]),
         patch: Some([0.0, 1e-4, 0.0]),
         drift: Some([0.0; 3]),
+        backlash: Some([1e-4, 0.0, 2e-4]),
     }
 }
 
@@ -53,7 +54,7 @@ fn the_budget_round_trips_through_the_store_and_the_csv_ends_with_std_total() {
     assert_eq!(back[0].budget, b);
     // std_total: every component in quadrature, calibration included; std: all but it.
     let total: [f64; 3] = std::array::from_fn(|c| {
-        [b.noise, b.dark, b.calibration, b.angle, b.patch, b.drift]
+        [b.noise, b.dark, b.calibration, b.angle, b.patch, b.drift, b.backlash]
             .iter()
             .map(|x| x.unwrap()[c].powi(2))
             .sum::<f64>()
@@ -72,7 +73,7 @@ fn the_budget_round_trips_through_the_store_and_the_csv_ends_with_std_total() {
     let meta = export::run_metadata(&store).unwrap();
     let comps = meta["uncertainty_budget"]["components"].as_array().unwrap();
     let names: Vec<&str> = comps.iter().map(|c| c["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["noise", "dark", "calibration", "angle", "patch", "drift"]);
+    assert_eq!(names, ["noise", "dark", "calibration", "angle", "patch", "drift", "backlash"]);
     assert!(comps[2]["correlated"].as_str().unwrap().starts_with("yes"));
     assert!(comps.iter().all(|c| !c["model"].as_str().unwrap().is_empty()));
 }
@@ -89,7 +90,7 @@ fn a_run_file_from_before_the_budget_opens_and_reads_with_the_budget_unknown() {
     });
     // Make it a schema-1 file: the budget columns gone, version 1.
     let raw = rusqlite::Connection::open(&path).unwrap();
-    for comp in ["noise", "dark", "calibration", "angle", "patch", "drift"] {
+    for comp in ["noise", "dark", "calibration", "angle", "patch", "drift", "backlash"] {
         for ch in ["r", "g", "b"] {
             raw.execute_batch(&format!("ALTER TABLE samples DROP COLUMN u_{comp}_{ch};")).unwrap();
         }
