@@ -222,15 +222,13 @@ impl AngleTerms {
             }
             let mut stay_index = std::collections::HashMap::new();
             let mut dir_index = std::collections::HashMap::new();
-            for i in 0..n {
-                let (stay, dir) = a.per_obs[i];
-                let d = slopes[i][k];
+            for (i, (&(stay, dir), slope)) in a.per_obs.iter().zip(&slopes).enumerate() {
+                let d = slope[k];
                 if random > 0.0 {
                     if stay_size[&stay] == 1 {
                         // Its own draw: independent, in the observation's σ.
-                        for c in 0..3 {
-                            out.sigma[i][c] = out.sigma[i][c].hypot(d[c] * random);
-                        }
+                        let s = &mut out.sigma[i];
+                        *s = std::array::from_fn(|c| s[c].hypot(d[c] * random));
                     } else {
                         let j = *stay_index.entry(stay).or_insert_with(|| {
                             out.names.push(format!("{name} stay {stay}"));

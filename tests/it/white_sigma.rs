@@ -20,7 +20,7 @@ async fn calibration_z(seeds: u64, repeatability_deg: f64) -> [Vec<f64>; 3] {
     for seed in 0..seeds {
         let mut config = gonio::config::RigConfig::default_rig();
         config.sim.noise = gonio::config::SimNoise::On;
-        config.sim.seed = 2000 + seed;
+        config.sim.seed = 1000 + seed;
         for a in &mut config.axes {
             a.repeatability_deg = repeatability_deg;
         }
@@ -34,8 +34,8 @@ async fn calibration_z(seeds: u64, repeatability_deg: f64) -> [Vec<f64>; 3] {
         let cal = engine::calibrate(&mut rig, op.as_mut(), &engine::JobControl::new(), &tx)
             .await
             .unwrap();
-        for c in 0..3 {
-            z[c].push((cal.rig_constant[c] - k_true) / cal.rig_constant_std[c]);
+        for (c, z) in z.iter_mut().enumerate() {
+            z.push((cal.rig_constant[c] - k_true) / cal.rig_constant_std[c]);
         }
     }
     z
@@ -56,8 +56,8 @@ fn pooled(z: &[Vec<f64>; 3]) -> f64 {
 async fn the_white_calibrations_sigma_covers_the_closed_form_with_and_without_repeatability() {
     for (seeds, repeatability, range) in [(200, 0.0, 0.93..=1.07), (60, 0.02, 0.85..=1.2)] {
         let z = calibration_z(seeds, repeatability).await;
-        for c in 0..3 {
-            let (m, s) = stats(&z[c]);
+        for (c, z) in z.iter().enumerate() {
+            let (m, s) = stats(z);
             eprintln!("repeatability {repeatability}°, {seeds} seeds, channel {c}: z mean {m:+.2}, spread {s:.2}");
             assert!((0.7..=1.4).contains(&s), "channel {c}: spread {s:.2}");
             assert!(m.abs() <= 3.0 * s / (seeds as f64).sqrt(), "channel {c}: mean {m:+.2}");
