@@ -543,6 +543,48 @@ mod tests {
         }
     }
 
+    /// The joint Jacobian in (u, z) of a fit with angle offsets against central differences of
+    /// its residuals (the offsets' columns through `residual_data_slope`, both branches).
+    #[test]
+    fn offset_jacobian_matches_finite_differences() {
+        let truth = gonio_brdf::Material::preset("red-plastic").unwrap();
+        let obs =
+            Observations::from_samples(&noisy_samples(&truth, &rig_poses(60, 5), 0.02, 1e-3, 3));
+        let n = obs.len();
+        // Three offsets: every third observation on each, slopes of either sign and of the
+        // size of the values (some residuals on the Gaussian branch: f ≤ 3σ for small values).
+        let entries: Vec<Vec<(usize, [f64; 3])>> = (0..n)
+            .map(|i| {
+                let f = obs.f[i];
+                vec![(i % 3, [0.3 * f[0], -0.2 * f[1], 0.5 * f[2]])]
+            })
+            .collect();
+        let sigma: Vec<[f64; 3]> = obs.sigma.iter().map(|s| s.map(|v| 1.5 * v)).collect();
+        let offsets = Offsets { sigma, entries, names: vec!["a".into(), "b".into(), "c".into()] };
+        for model in [FitModel::CookTorrance, FitModel::CookTorranceConductor] {
+            let u = DVector::from_vec(model::unbounded(model, [0.4, 0.1, 0.05], 0.3, 0.25, 1.6));
+            let z = [0.7, -1.2, 0.4];
+            let p = OffsetProblem::at(&obs, &offsets, model, &u, &z);
+            let j = p.full_jacobian();
+            let x = p.params();
+            for k in 0..x.len() {
+                let h = 1e-6 * (1.0 + x[k].abs());
+                let (mut a, mut b) = (x.clone(), x.clone());
+                a[k] += h;
+                b[k] -= h;
+                let mut q = OffsetProblem::at(&obs, &offsets, model, &u, &z);
+                q.set_params(&a);
+                let ra = q.residuals().unwrap();
+                q.set_params(&b);
+                let rb = q.residuals().unwrap();
+                let col = (ra - rb) / (2.0 * h);
+                let scale = col.amax().max(1e-12);
+                let err = (j.column(k) - &col).amax();
+                assert!(err <= 1e-6 * scale, "{model:?} column {k}: error {err:e} of {scale:e}");
+            }
+        }
+    }
+
     /// The analytic/semi-analytic Jacobian against central differences of the residuals.
     #[test]
     fn jacobian_matches_finite_differences() {

@@ -144,11 +144,15 @@ pub struct CoverageStudy {
 }
 
 /// The study's drive by default (`gonio coverage`): exact, as the acceptance figures
-/// are stated. With `--repeatability-deg 0.02` (the budget's angle part exercised) the samples
-/// stay covered (≥ 99.1 % within 3σ, spread ≤ 1.11, worst 4.1σ over 5 seeds) but the fit's
-/// σ-distance reaches 5.8 (χ²_red ≤ 1.67): the fit weights by the angle part the patch slope
-/// estimates, not by its model's own slope; a backlash (0.05°) is moreover one offset per
-/// approach direction, correlated across samples, which the budget counts as independent.
+/// are stated. With angle errors the fit carries them through its own model's slope, the
+/// shared ones (an axis's error while it stays, its backlash per approach direction) as
+/// offsets with their priors (`fit::angles`), and the budget keeps the backlash apart as a
+/// correlated part. Over 5 seeds, `--repeatability-deg 0.02`: fit σ-distance ≤ 3.3 (was 5.8),
+/// χ²_red ≤ 1.34 (was 1.51); `--backlash-deg 0.05`: ≤ 2.8 (5.3), χ²_red ≤ 1.14 (1.62); both:
+/// ≤ 3.1 (6.0), ≤ 1.27 (1.57). The samples stay covered (≥ 99.1 % within 3σ, spread ≤ 1.14)
+/// but for the grazing camera (θo = 80°) of the rough plastics, unflagged at up to 5.6σ with
+/// backlash: the patch hardly sees the value's slope along θo there (its two directions turn
+/// ωo by cos θo/d_c per mm), so the budget's angle part misses it.
 pub const DEFAULT_BACKLASH_DEG: f64 = 0.0;
 pub const DEFAULT_REPEATABILITY_DEG: f64 = 0.0;
 
