@@ -193,3 +193,96 @@ fn a_compressive_sensor_is_found_nonlinear() {
     let m = hdr::merge(&exposed, &super::settings(1, PatchEstimate::Centre)).unwrap();
     assert_eq!(m.flags, 0, "{:?}", m.states);
 }
+
+/// One pose's measurement as the golden file holds it: the integers exactly, then every
+/// number of the value and its errors (`{:?}`, which reads back to the same f64).
+fn golden_line(at: &str, m: &gonio::measure::PoseMeasurement) -> String {
+    let ints: Vec<String> = [m.flags as usize, m.frames, m.dark_frames]
+        .iter()
+        .chain(&m.valid_frames)
+        .map(|v| v.to_string())
+        .chain(m.exposures_us.iter().map(|t| format!("t{t}")))
+        .collect();
+    let floats: Vec<String> = m
+        .signal_rate
+        .iter()
+        .chain(&m.std)
+        .chain(&m.patch_spread)
+        .chain(&m.budget_inputs.dark_std)
+        .map(|v| format!("{v:?}"))
+        .collect();
+    format!("{at} | {} | {}", ints.join(" "), floats.join(" "))
+}
+
+/// Where a golden line and a measured one differ: the labels and integers exactly, each number
+/// within 1e-12 relative.
+fn golden_mismatch(want: &str, got: &str) -> Option<String> {
+    let parts = |l: &str| l.split(" | ").map(str::to_string).collect::<Vec<_>>();
+    let (w, g) = (parts(want), parts(got));
+    if w.len() != 3 || g.len() != 3 || w[..2] != g[..2] {
+        return Some(format!("want {want}\n got {got}"));
+    }
+    let nums = |s: &str| s.split(' ').map(|x| x.parse::<f64>().ok()).collect::<Vec<_>>();
+    let (wn, gn) = (nums(&w[2]), nums(&g[2]));
+    let close = wn.len() == gn.len()
+        && wn.iter().zip(&gn).all(|(a, b)| match (a, b) {
+            (Some(a), Some(b)) => (a - b).abs() <= 1e-12 * a.abs().max(b.abs()),
+            _ => false,
+        });
+    (!close).then(|| format!("want {want}\n got {got}"))
+}
+
+/// The bracket's judgement (each frame judged, then the linearity check) is computed once per
+/// frame set and serves the merge too. The values must be those of the path that judged twice:
+/// a seeded series of poses on the simulator — the white reference (clipped rungs among them,
+/// as a 16-bit full scale leaves them), red plastic and gold over a grid — against
+/// `golden_poses.txt`, written by that path at commit 7111ef3, every number within 1e-12.
+///
+/// The golden moves only with a change meant to move the values (the sensor's noise draws:
+/// rewritten with `GONIO_BLESS=1 cargo test -p gonio --test it measure::datacheck::the_bracket`
+/// in the commit that makes such a change, and said so there).
+#[tokio::test(start_paused = true)]
+async fn the_bracket_judged_once_gives_the_golden_values() {
+    let golden =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/it/measure/golden_poses.txt");
+    let (sim, mut camera, mut light) = white_rig(65535).await;
+    let mut wire = rig::Wire::new(&sim);
+    let policy = BracketPolicy::default();
+    let mut darks = DarkCache::new();
+    let mut lines = Vec::new();
+    let mut start = 160_000;
+    let white = measure_pose_from(&mut camera, &mut light, &policy, &mut darks, start).await;
+    lines.push(golden_line("white 0/45/0", &white.unwrap()));
+    for material in ["red-plastic", "gold"] {
+        sim.mount(Mounted::Material(gonio_brdf::Material::preset(material).unwrap()));
+        for ti in [-50.0, -20.0, 20.0, 50.0] {
+            for to in [10.0, 20.0, 50.0, 70.0] {
+                for po in [0.0, 180.0] {
+                    rig::move_to(&sim, &mut wire, ti, to, po).await;
+                    let m = measure_pose_from(&mut camera, &mut light, &policy, &mut darks, start)
+                        .await
+                        .unwrap();
+                    start = m.next_start_us().unwrap_or(start);
+                    lines.push(golden_line(&format!("{material} {ti}/{to}/{po}"), &m));
+                }
+            }
+        }
+    }
+    if std::env::var_os("GONIO_BLESS").is_some() {
+        std::fs::write(&golden, lines.join("\n") + "\n").unwrap();
+        return;
+    }
+    let want = std::fs::read_to_string(&golden).unwrap_or_else(|e| {
+        panic!("{}: {e} (written by GONIO_BLESS=1, see the doc comment)", golden.display())
+    });
+    let want: Vec<&str> = want.lines().collect();
+    assert_eq!(want.len(), lines.len(), "poses in {}", golden.display());
+    let bad: Vec<String> =
+        want.iter().zip(&lines).filter_map(|(w, g)| golden_mismatch(w, g)).collect();
+    assert!(bad.is_empty(), "{} of {} poses differ:\n{}", bad.len(), lines.len(), bad.join("\n"));
+    // The series is not trivial: clipped white rungs, dark frames reused, lobes and diffuse.
+    assert!(want[0]
+        .split(" | ")
+        .nth(1)
+        .is_some_and(|i| i.starts_with(&flags::CLIPPED.to_string())));
+}
