@@ -1,10 +1,11 @@
 //! What the frames themselves say about the camera, whatever the config claims (DESIGN.md §5):
 //! clipping found as a pile-up of pixels at one value near the top of a frame, and a bracket's
-//! linearity (its frames' exposure-normalized rates must agree within their noise). Owns those
-//! two tests; judging against the configured full scale and merging are `hdr`'s.
+//! linearity (its frames' exposure-normalized rates must agree within their noise), and the
+//! bracket judged as a whole, once per frame set (`judge_bracket`). Owns those two tests;
+//! judging against the configured full scale and merging are `hdr`'s.
 
 use super::dark::DarkFrame;
-use super::hdr::{exposure_s, Exposed, FrameState};
+use super::hdr::{exposure_s, judge, Exposed, FrameState, Judgement, MergeSettings};
 use super::noise::{pixel_noise_var_of, sum};
 use crate::camera::Frame;
 
@@ -59,6 +60,78 @@ pub fn pile_up(frame: &Frame, c: usize, dark: &DarkFrame) -> Option<u16> {
     let value = max - peak as u16;
     let big = pile >= MIN_PILE_PX.max(pixels / 128) && pile >= PILE_RATIO * (band + 1);
     (big && f64::from(value) - dark.level[c] >= min_signal).then_some(value)
+}
+
+/// A bracket judged as a whole: each frame's `hdr::judge` against its dark, then the
+/// bracket's linearity ([`check_linearity`]). The driver's re-judgement and `hdr::merge` both
+/// need it; computed once for a set of frames and darks ([`judge_bracket`]), it serves both
+/// (`hdr::merge_judged`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BracketJudgement {
+    /// Each frame's judgement, in input order, as `judge` gives it (before the linearity check).
+    pub judgements: Vec<Judgement>,
+    /// Per-channel state of every frame after the linearity check, in input order.
+    pub states: Vec<[FrameState; 3]>,
+    /// Per channel, whether the linearity check demoted a frame.
+    pub nonlinear: [bool; 3],
+}
+
+/// Judges every frame of `frames` with its own dark (`hdr::judge`), then the bracket's
+/// linearity with `th.noise_bin_px` ([`check_linearity`]).
+pub fn judge_bracket(frames: &[Exposed<'_>], th: &MergeSettings) -> BracketJudgement {
+    let judgements: Vec<Judgement> = frames.iter().map(|e| judge(e.frame, e.dark, th)).collect();
+    let mut states: Vec<[FrameState; 3]> = judgements.iter().map(|j| j.states).collect();
+    let nonlinear = check_linearity(frames, &mut states, th.noise_bin_px);
+    BracketJudgement { judgements, states, nonlinear }
+}
+
+/// A [`BracketJudgement`] with what it was judged on: each frame's key (the driver's rung) and
+/// dark. [`JudgedOn::for_frames`] gives it back only for the same frames and the same darks.
+#[derive(Clone, Debug)]
+pub struct JudgedOn {
+    on: Vec<(usize, DarkKey)>,
+    judgement: BracketJudgement,
+}
+
+impl JudgedOn {
+    /// `judgement` of `frames` (`judge_bracket`), the frames known by `keys` (one each).
+    pub fn new(keys: &[usize], frames: &[Exposed<'_>], judgement: BracketJudgement) -> Self {
+        JudgedOn { on: Self::key(keys, frames), judgement }
+    }
+
+    /// The judgement, if `frames` (known by `keys`) are the frames it was made of, each with
+    /// the same dark.
+    pub fn for_frames(&self, keys: &[usize], frames: &[Exposed<'_>]) -> Option<&BracketJudgement> {
+        let same = keys.len() == frames.len() && self.on == Self::key(keys, frames);
+        same.then_some(&self.judgement)
+    }
+
+    fn key(keys: &[usize], frames: &[Exposed<'_>]) -> Vec<(usize, DarkKey)> {
+        keys.iter().zip(frames).map(|(&k, e)| (k, DarkKey::of(e.dark))).collect()
+    }
+}
+
+/// Which dark a frame was judged with: a measured one by its exposure and when it was taken
+/// (a `DarkCache` holds one per exposure), a level-only estimate by its numbers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct DarkKey {
+    exposure_us: u32,
+    frames: usize,
+    taken_at: Option<tokio::time::Instant>,
+    level: [u64; 3],
+    read_noise: [u64; 3],
+}
+
+impl DarkKey {
+    fn of(d: &DarkFrame) -> Self {
+        DarkKey {
+            exposure_us: d.exposure_us,
+            frames: d.frames,
+            taken_at: (d.frames > 0).then_some(d.taken_at),
+            level: d.level.map(f64::to_bits),
+            read_noise: d.read_noise.map(f64::to_bits),
+        }
+    }
 }
 
 /// One valid frame's patch-mean rate for the linearity test.

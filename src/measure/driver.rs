@@ -12,8 +12,8 @@ use tokio::time::{Duration, Instant};
 use super::bracket::BracketSearch;
 use super::calibration::Calibration;
 use super::dark::DarkCache;
-use super::datacheck::check_linearity;
-use super::hdr::{judge, merge, Exposed, FrameState, Judgement, MergeSettings};
+use super::datacheck::{judge_bracket, JudgedOn};
+use super::hdr::{judge, merge, merge_judged, Exposed, FrameState, Judgement, MergeSettings};
 use super::pipeline::{Next, Walk};
 use super::policy::BracketPolicy;
 use super::{Light, MeasureError, PoseMeasurement};
@@ -156,6 +156,8 @@ struct Bracket {
     overhead: Overhead,
     /// When the camera was last busy for this bracket: a frame started or read (overhead).
     mark: Instant,
+    /// The last re-judgement, which the merge reuses when its frames and darks are the same.
+    judged: Option<JudgedOn>,
 }
 
 impl Bracket {
@@ -194,6 +196,7 @@ impl Bracket {
             dark_frames: 0,
             overhead: Overhead::default(),
             mark: Instant::now(),
+            judged: None,
         })
     }
 
@@ -291,10 +294,11 @@ impl Bracket {
 
     fn rejudge(&mut self, darks: &DarkCache) {
         let taken = self.taken();
-        let judged = rejudge(&taken, darks, &self.ladder, &self.th, &self.info);
+        let (judged, last) = rejudge(&taken, darks, &self.ladder, &self.th, &self.info);
         for (r, j) in judged {
             self.walk.rejudge(r, j);
         }
+        self.judged = Some(last);
     }
 
     fn merge(self, darks: &DarkCache) -> Result<PoseMeasurement, MeasureError> {
@@ -306,7 +310,12 @@ impl Bracket {
             let dark = darks.get(ladder[r]).ok_or(MeasureError::NoFrames)?;
             exposed.push(Exposed { exposure_us: ladder[r], frame, dark });
         }
-        let merged = merge(&exposed, &self.th)?;
+        // The last re-judgement, if it was of these frames with these darks, is not repeated.
+        let rungs: Vec<usize> = taken.keys().copied().collect();
+        let merged = match self.judged.as_ref().and_then(|j| j.for_frames(&rungs, &exposed)) {
+            Some(judged) => merge_judged(&exposed, &self.th, judged)?,
+            None => merge(&exposed, &self.th)?,
+        };
         let exposures_us: Vec<u32> = exposed.iter().map(|e| e.exposure_us).collect();
         Ok(PoseMeasurement {
             signal_rate: merged.signal_rate,
@@ -327,14 +336,15 @@ impl Bracket {
 
 /// Judges every frame again with the best darks known (measured ones by now), then the
 /// bracket's linearity (`datacheck::check_linearity`): a frame it demotes is judged nonlinear
-/// with no headroom in that channel, so the search looks below it instead. By rung.
+/// with no headroom in that channel, so the search looks below it instead. By rung; and the
+/// bracket's judgement itself, with what it was judged on (for the merge).
 fn rejudge(
     frames: &BTreeMap<usize, &Frame>,
     darks: &DarkCache,
     ladder: &[u32],
     th: &MergeSettings,
     info: &CameraInfo,
-) -> Vec<(usize, Judgement)> {
+) -> (Vec<(usize, Judgement)>, JudgedOn) {
     let known: Vec<_> = frames
         .keys()
         .map(|&r| darks.estimate(ladder[r], info.dark_hint_dn, info.read_noise_dn))
@@ -344,10 +354,9 @@ fn rejudge(
         .zip(&known)
         .map(|((&r, frame), dark)| Exposed { exposure_us: ladder[r], frame, dark })
         .collect();
-    let mut judged: Vec<Judgement> = exposed.iter().map(|e| judge(e.frame, e.dark, th)).collect();
-    let mut states: Vec<[FrameState; 3]> = judged.iter().map(|j| j.states).collect();
-    check_linearity(&exposed, &mut states, th.noise_bin_px);
-    for (j, s) in judged.iter_mut().zip(&states) {
+    let judgement = judge_bracket(&exposed, th);
+    let mut judged = judgement.judgements.clone();
+    for (j, s) in judged.iter_mut().zip(&judgement.states) {
         for (c, state) in s.iter().enumerate() {
             if *state == FrameState::Nonlinear {
                 j.states[c] = FrameState::Nonlinear;
@@ -355,7 +364,9 @@ fn rejudge(
             }
         }
     }
-    frames.keys().copied().zip(judged).collect()
+    let rungs: Vec<usize> = frames.keys().copied().collect();
+    let by_rung = rungs.iter().copied().zip(judged).collect();
+    (by_rung, JudgedOn::new(&rungs, &exposed, judgement))
 }
 
 /// Rig time the camera took beyond the exposures, over every frame of a measurement.

@@ -6,7 +6,7 @@
 use super::budget::BudgetInputs;
 use super::cells::ChannelPixels;
 use super::dark::DarkFrame;
-use super::datacheck::{check_linearity, pile_up};
+use super::datacheck::{judge_bracket, pile_up, BracketJudgement};
 use super::noise::{pixel_noise_var_of, sample_var};
 use super::patch::{patch_fit, weights, PatchEstimate, PatchFit};
 use super::MeasureError;
@@ -171,6 +171,16 @@ pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
 /// patch surface fits of the merged rates (`patch::patch_fit`, per-pixel variance Σ_k v_k /
 /// (Σ_k t_k)²); a patch the quartic does not describe sets PATCH_MODEL.
 pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, MeasureError> {
+    merge_judged(frames, th, &judge_bracket(frames, th))
+}
+
+/// [`merge`] of a bracket already judged: `judged` is `datacheck::judge_bracket` of these
+/// same frames and darks (the driver's last re-judgement), so it is not computed again.
+pub fn merge_judged(
+    frames: &[Exposed<'_>],
+    th: &MergeSettings,
+    judged: &BracketJudgement,
+) -> Result<HdrMerge, MeasureError> {
     let first = frames.first().ok_or(MeasureError::NoFrames)?;
     let (w, h) = first.frame.dimensions();
     if let Some(f) = frames.iter().find(|f| f.frame.dimensions() != (w, h)) {
@@ -178,9 +188,10 @@ pub fn merge(frames: &[Exposed<'_>], th: &MergeSettings) -> Result<HdrMerge, Mea
     }
     let c_p = weights(th.estimate, w, h);
     let sum_c2: f64 = c_p.iter().map(|c| c * c).sum();
-    let mut states: Vec<[FrameState; 3]> =
-        frames.iter().map(|f| judge(f.frame, f.dark, th).states).collect();
-    let nonlinear = check_linearity(frames, &mut states, th.noise_bin_px);
+    if judged.states.len() != frames.len() {
+        return merge(frames, th); // not these frames' judgement: judge them
+    }
+    let (states, nonlinear) = (judged.states.clone(), judged.nonlinear);
     let mut out = HdrMerge {
         signal_rate: [0.0; 3],
         std: [0.0; 3],
