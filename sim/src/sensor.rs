@@ -106,7 +106,7 @@ fn adc(dn: f64) -> u16 {
 /// distributions differ by at most 0.64 % of probability at any value (Kolmogorov distance;
 /// 0.21 % at 1,000 e⁻, the earlier switch) — computed exactly, Poisson pmf ⊗ normal CDF over
 /// the ADC's bins. Below it the draw is Poisson's own.
-const SHOT_NORMAL_E: f64 = 1e3;
+const SHOT_NORMAL_E: f64 = 20.0;
 
 /// The sensor's noise, with what every pixel shares worked out once per frame.
 struct Noise {
