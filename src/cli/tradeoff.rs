@@ -60,6 +60,18 @@ pub struct Args {
     /// The cells study's target table error, percent.
     #[arg(long, default_value_t = 1.0)]
     pub cells_target_percent: f64,
+    /// The cells study's patch edges, mm (comma-separated; the config's `sample.size_mm` when
+    /// omitted). Every pair with --cells-camera-mm is a rig of the study.
+    #[arg(long, value_delimiter = ',')]
+    pub cells_sample_mm: Vec<f64>,
+    /// The cells study's camera distances, mm (comma-separated; the config's
+    /// `camera.distance_mm` when omitted).
+    #[arg(long, value_delimiter = ',')]
+    pub cells_camera_mm: Vec<f64>,
+    /// Remove each capture's run file once its table is scored (a 3,000-pose run at 8 cells
+    /// is about 100 MB); kept under DIR/runs by default.
+    #[arg(long)]
+    pub cells_drop_runs: bool,
     /// Run the anisotropy sweep instead (comma-separated m_y/m_x, e.g. 1,2,4,8): a three-axis
     /// isotropic capture + fit against a four-axis capture + anisotropic fit
     /// (`gonio::tradeoff::aniso`); the error target is --target-percent.
@@ -118,26 +130,19 @@ fn run_cells(args: &Args) -> anyhow::Result<()> {
     study.cells = args.cells.clone();
     study.budgets = args.budgets.clone();
     study.target_error = args.cells_target_percent / 100.0;
+    study.sample_mm = args.cells_sample_mm.clone();
+    study.camera_mm = args.cells_camera_mm.clone();
+    study.keep_runs = !args.cells_drop_runs;
     study.chart_size = args.size;
     let mut report = |i: usize, n: usize, r: &tradeoff::cells::CellsRow| {
-        let e = r.table_error.map_or("—".into(), |e| format!("{:.3} %", 100.0 * e));
-        println!(
-            "[{i:>3}/{n}] {} {} cells {} budget {}: {} poses, {} samples, rig {:.0} s, table {e} \
-             ({:.1} % covered) {}",
-            r.material,
-            r.strategy,
-            r.cells,
-            r.budget,
-            r.poses,
-            r.samples,
-            r.rig_s,
-            100.0 * r.score.coverage(),
-            r.status
-        );
+        if i == 1 {
+            println!("{:10}{}", "", tradeoff::cells::header_text());
+        }
+        println!("[{i:>3}/{n}] {}", tradeoff::cells::row_text(r));
     };
     let outcome = tradeoff::cells::run(&study, &mut report).context("gonio tradeoff --cells")?;
     println!();
-    print!("{}", tradeoff::cells::summary_text(&study, &outcome.rows, &outcome.reach));
+    print!("{}", tradeoff::cells::summary_text(&study, &outcome));
     println!();
     println!("wrote:");
     for p in &outcome.written {

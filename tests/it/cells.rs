@@ -1,29 +1,39 @@
 //! Every pixel a sample (`[measure] cells = N`, issue 19): one small in-plane grid of
 //! red-plastic captured on the in-process simulator (noise on) with 1 and with 8 cells per
-//! side. Each cell is checked against independent truth — its angles against the patch point
-//! the simulated camera renders for its pixels (`gonio_sim::geometry::Scene::patch_point`,
-//! written out here), its value against the mounted material at those angles — and the run's
-//! store, CSV, JSON and MERL export take every cell.
+//! side, and at 8 cells noise-free and on a camera with 64× the pixels. Each cell is checked
+//! against independent truth — its angles against the patch point the simulated camera
+//! renders for its pixels (`gonio_sim::geometry::Scene::patch_point`, written out here), its
+//! value against the mounted material at those angles — and the run's store, CSV, JSON and
+//! MERL export take every cell.
 
 use std::sync::OnceLock;
 
 use glam::DVec3;
-use gonio::config::RigConfig;
+use gonio::config::{RigConfig, SimNoise};
 use gonio::engine::{capture, CaptureJob, JobControl};
 use gonio::plan::{GridSpec, Plan, Planner, StrategySpec};
 use gonio::sample::Sample;
 use gonio::store::RunStore;
 use gonio::tradeoff::cells::median_relative_error;
-use gonio_brdf::Material;
+use gonio_brdf::{Brdf, Material};
 
-/// The two runs, captured once for every test of this module.
+/// The runs, captured once for every test of this module.
 struct Runs {
     _dir: tempfile::TempDir,
     one: std::path::PathBuf,
     eight: std::path::PathBuf,
+    /// 8 cells, the simulator's noise off.
+    eight_clean: std::path::PathBuf,
+    /// 8 cells on a camera with [`FINE_ROI_PX`]² pixels on the patch.
+    eight_fine: std::path::PathBuf,
     config: RigConfig,
     plan: Plan,
 }
+
+/// Pixels a side of the default simulated camera's region of interest (`SensorSpec::roi_px`).
+const ROI_PX: u32 = 32;
+/// The finer camera's: a cell of 8 then has the default camera's whole region (32 × 32).
+const FINE_ROI_PX: u32 = 256;
 
 fn plan(config: &RigConfig) -> Plan {
     let spec = StrategySpec::Grid(GridSpec {
@@ -37,6 +47,25 @@ fn plan(config: &RigConfig) -> Plan {
     Planner::new(config).plan(&spec).unwrap()
 }
 
+/// Captures `plan` with `config` into `out` on the simulator `config` describes, its sensor's
+/// region of interest `roi_px` a side.
+async fn capture_into(config: &RigConfig, plan: &Plan, out: &std::path::Path, roi_px: u32) {
+    let mut spec = gonio::sim_spec::sim_spec(config).unwrap();
+    assert_eq!(spec.sensor.roi_px, ROI_PX, "the default simulated camera");
+    spec.sensor.roi_px = roi_px;
+    let sim = gonio_sim::SimRig::start_scaled(spec, 1.0).unwrap();
+    let mut rig = gonio::rig::Rig::with_sim(config, sim, 1.0).unwrap();
+    let job = CaptureJob {
+        plan: plan.clone(),
+        out: out.to_path_buf(),
+        label: "red-plastic".into(),
+        resume: false,
+    };
+    let (tx, _) = tokio::sync::broadcast::channel(64);
+    let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
+    assert_eq!((s.outcome.as_str(), s.done), ("completed", plan.poses.len()));
+}
+
 fn runs() -> &'static Runs {
     static RUNS: OnceLock<Runs> = OnceLock::new();
     RUNS.get_or_init(|| {
@@ -48,29 +77,44 @@ fn runs() -> &'static Runs {
             .start_paused(true)
             .build()
             .unwrap();
-        let mut paths = Vec::new();
-        for cells in [1, 8] {
+        let run = |name: &str, cells: u32, noise: SimNoise, roi_px: u32| {
             let mut c = config.clone();
             c.measure.cells = cells;
-            let out = dir.path().join(format!("c{cells}.gonio"));
-            rt.block_on(async {
-                let mut rig = gonio::rig::Rig::open(&c).await.unwrap();
-                let job = CaptureJob {
-                    plan: plan.clone(),
-                    out: out.clone(),
-                    label: "red-plastic".into(),
-                    resume: false,
-                };
-                let (tx, _) = tokio::sync::broadcast::channel(64);
-                let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-                assert_eq!((s.outcome.as_str(), s.done), ("completed", plan.poses.len()));
-            });
-            paths.push(out);
-        }
-        let eight = paths.pop().unwrap();
-        let one = paths.pop().unwrap();
-        Runs { _dir: dir, one, eight, config, plan }
+            c.sim.noise = noise;
+            let out = dir.path().join(format!("{name}.gonio"));
+            rt.block_on(capture_into(&c, &plan, &out, roi_px));
+            out
+        };
+        let one = run("c1", 1, SimNoise::On, ROI_PX);
+        let eight = run("c8", 8, SimNoise::On, ROI_PX);
+        let eight_clean = run("c8-clean", 8, SimNoise::Off, ROI_PX);
+        let eight_fine = run("c8-fine", 8, SimNoise::On, FINE_ROI_PX);
+        Runs { _dir: dir, one, eight, eight_clean, eight_fine, config, plan }
     })
+}
+
+/// The samples of every cell of a run.
+fn cell_samples(path: &std::path::Path) -> Vec<Sample> {
+    RunStore::open(path).unwrap().samples_with_cells().unwrap().into_iter().map(|c| c.1).collect()
+}
+
+/// Per unflagged sample and channel: (f − truth)/truth and (f − truth)/σ_total, the truth at
+/// the sample's measured angles.
+fn errors(samples: &[Sample], truth: &dyn Brdf) -> (Vec<f64>, Vec<f64>) {
+    let (mut rel, mut z) = (Vec::new(), Vec::new());
+    for s in samples.iter().filter(|s| s.flags == 0) {
+        let t = truth.eval(s.measured.wi(), s.measured.wo());
+        for ((f, t), sigma) in s.brdf.iter().zip(t).zip(s.std_total()) {
+            rel.push((f - t) / t);
+            z.push((f - t) / sigma);
+        }
+    }
+    (rel, z)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 /// Share of unflagged values within 3 σ_total of the truth at their angles.
@@ -135,9 +179,8 @@ fn every_cell_is_a_sample_at_its_own_angles_and_its_errors_cover_the_truth() {
         100.0 * w8
     );
     assert!(w8 >= w1.min(0.99), "cells: {w8} within 3σ, one cell {w1}");
-    // A cell has 1/64 of the pose's pixels, so its noise is up to 8× the pose's: the cells'
-    // median error may be larger than one cell's, but by no more than that (a bias would be).
-    assert!(m8 < 8.0 * m1, "median relative error: cells {m8}, one cell {m1}");
+    // What the cells' larger median error is made of: `a_cells_error_is_its_noise…`.
+    assert!(m8 > m1, "median relative error: cells {m8}, one cell {m1}");
     assert!(flagged * 20 < cell_samples.len(), "{flagged} of {} cells flagged", cell_samples.len());
 }
 
@@ -224,4 +267,50 @@ fn cells_outside_their_range_are_refused_naming_the_field() {
     assert!(e.contains("measure.cells"), "{e}");
     let text = format!("{}\n[measure]\ncells = 8\n", gonio::config::default_config_toml());
     assert_eq!(RigConfig::from_toml_str(&text, "t.toml").unwrap().measure.cells, 8);
+}
+
+/// What a cell's error against the truth is made of (issue 19: the cells' median error is 4×
+/// one cell's on the default simulated camera).
+/// - Noise: with σ_total the sample's whole budget, z = (f − truth)/σ_total has median |z|
+///   0.674 for a normal error; a bias the budget misses, or a wrong σ, moves it.
+/// - No bias: with the simulator's noise off a cell is its truth at its centre to within the
+///   12-bit ADC's rounding and the cell's curvature (second order in its 1/8 of the patch):
+///   the signed median within ±3·10⁻⁵ (a uniform scale error of the cells, such as dividing
+///   by the white's patch mean of the irradiance twice, 1.5·10⁻⁴ here, fails it).
+/// - Pixels: the default simulated camera puts 32 × 32 pixels on the 20 mm patch (a real
+///   camera at 400 mm about 500 × 500), so a cell of 8 averages 16. With 256 × 256, a cell
+///   has the 1,024 pixels the default camera gives a whole pose, and its median error is no
+///   worse than one cell's on the default camera.
+#[test]
+fn a_cells_error_is_its_noise_and_a_finer_camera_brings_it_under_one_cells() {
+    let r = runs();
+    let truth = Material::preset("red-plastic").unwrap();
+    let (rel, z) = errors(&cell_samples(&r.eight), &truth);
+    let (rel1, z1) = errors(&RunStore::open(&r.one).unwrap().samples().unwrap(), &truth);
+    let abs = |v: &[f64]| median(v.iter().map(|x| x.abs()).collect());
+    let (z8, z1) = (abs(&z), abs(&z1));
+    println!("median |z|: cells = 8 {z8:.3}, cells = 1 {z1:.3} (normal: 0.674)");
+    assert!((0.55..0.80).contains(&z8), "median |z| of the cells: {z8}");
+
+    let (clean, _) = errors(&cell_samples(&r.eight_clean), &truth);
+    let (signed, size) = (median(clean.clone()), abs(&clean));
+    println!("noise off, cells = 8: median relative error {size:.2e}, signed {signed:.2e}");
+    assert!(signed.abs() < 3e-5 && size < 2e-4, "noise off: {signed:e} signed, {size:e}");
+
+    let fine = cell_samples(&r.eight_fine);
+    let (rel_fine, z_fine) = errors(&fine, &truth);
+    let (m1, m8, m_fine) = (abs(&rel1), abs(&rel), abs(&rel_fine));
+    let within = gonio::accuracy::sample_error(&fine, &truth).within_3_sigma;
+    println!(
+        "median relative error: cells = 1 {:.4} %, cells = 8 {:.4} %, cells = 8 at {FINE_ROI_PX}² \
+         pixels {:.4} % (median |z| {:.3}, within 3σ {:.2} %)",
+        100.0 * m1,
+        100.0 * m8,
+        100.0 * m_fine,
+        abs(&z_fine),
+        100.0 * within
+    );
+    assert!(m_fine <= m1, "cells on the finer camera {m_fine}, one cell on the default {m1}");
+    assert!(within >= 0.99, "{within}");
+    assert_eq!(fine.len(), 64 * r.plan.poses.len());
 }

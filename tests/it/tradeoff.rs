@@ -212,9 +212,11 @@ fn a_study_needs_the_simulated_rig_and_sane_arguments() {
 }
 
 /// The cells study (`gonio tradeoff --cells`), small: red-plastic on two grids with 1 and 4
-/// cells per side. The same plan with 4 cells costs the same rig time and fills more MERL bins,
-/// so its table covers more of the validation set and its error (a hole counts 1) is lower;
-/// the score's parts agree with each other and with the files.
+/// cells per side, on the default 20 mm patch and on a 40 mm one. The same plan with 4 cells
+/// costs the same rig time and fills more MERL bins, so its table covers more of the
+/// validation set and its error (a hole counts 1) is lower; the larger patch spans more
+/// angles, so its cells fill more bins again; the score's parts agree with each other and
+/// with the files.
 #[test]
 fn the_cells_study_scores_each_table_and_more_cells_cover_more() {
     use gonio::tradeoff::cells::{self, CellsStudy};
@@ -224,10 +226,12 @@ fn the_cells_study_scores_each_table_and_more_cells_cover_more() {
     study.strategies = vec![StrategyKind::Grid];
     study.cells = vec![1, 4];
     study.budgets = vec![30, 100];
+    study.sample_mm = vec![20.0, 40.0];
+    study.keep_runs = false;
     study.validation_poses = 1500;
     study.chart_size = (640, 480);
     let outcome = cells::run(&study, &mut |_, _, _| {}).unwrap();
-    assert_eq!(outcome.rows.len(), 4);
+    assert_eq!(outcome.rows.len(), 8);
     for pair in outcome.rows.chunks(2) {
         let (one, four) = (&pair[0], &pair[1]);
         assert_eq!((one.cells, four.cells, one.budget), (1, 4, four.budget));
@@ -246,18 +250,47 @@ fn the_cells_study_scores_each_table_and_more_cells_cover_more() {
             let want = (covered + (1.0 - c)).sqrt();
             assert!((s.error - want).abs() < 1e-9, "{r:?}");
             assert_eq!(r.table_error, Some(s.error));
-            // The samples cover their truth as the cells test asks.
-            assert!(r.within_3_sigma >= 0.99, "{r:?}");
+            // The samples cover their truth as the cells test asks (on the default patch).
+            assert!(r.rig.sample_mm > 20.0 || r.within_3_sigma >= 0.99, "{r:?}");
         }
     }
+    // The 40 mm patch: the same poses, and 4 cells fill more bins than on the 20 mm one.
+    let (small, large) = outcome.rows.split_at(4);
+    for (a, b) in small.iter().zip(large) {
+        assert_eq!((a.rig.sample_mm, b.rig.sample_mm), (20.0, 40.0));
+        assert_eq!((a.poses, a.cells), (b.poses, b.cells));
+        if a.cells == 4 {
+            assert!(b.bins as f64 > 1.3 * a.bins as f64, "{a:?} {b:?}");
+        }
+    }
+    // Every capture was scored, and its run removed.
+    assert_eq!(std::fs::read_dir(dir.path().join("runs")).unwrap().count(), 0);
     let (header, rows) = read_csv(&dir.path().join("cells.csv"));
     assert_eq!(header[..4], ["material", "strategy", "cells", "budget"]);
-    assert_eq!(rows.len(), 4);
+    assert_eq!(rows.len(), 8);
     for (row, r) in rows.iter().zip(&outcome.rows) {
         assert_eq!(num(row, "table_rms_error"), r.score.error);
         assert_eq!(num(row, "covered_poses"), r.score.covered as f64);
+        assert_eq!(num(row, "sample_mm"), r.rig.sample_mm);
+        assert_eq!(num(row, "camera_mm"), 400.0);
     }
-    assert_eq!(png_size(&dir.path().join("cells.png")), (640, 480));
+    for tag in ["s20-c400", "s40-c400"] {
+        assert_eq!(png_size(&dir.path().join(format!("cells-{tag}.png"))), (640, 480));
+    }
     let text = std::fs::read_to_string(dir.path().join("cells.txt")).unwrap();
     assert!(text.contains("counted as 1") && text.contains("×4"), "{text}");
+    // The text table is the rows' own lines, then the floor and the bounds.
+    for r in &outcome.rows {
+        assert!(text.contains(&cells::row_text(r)), "{text}");
+    }
+    assert!(text.contains("Resolution floor") && text.contains("no hole"), "{text}");
+    assert_eq!(outcome.floors.len(), 1);
+    assert_eq!(outcome.bounds.len(), 4);
+
+    // A patch larger than the rig allows is refused before anything is captured.
+    let mut bad = CellsStudy::new(dir.path().join("bad"));
+    bad.sample_mm = vec![800.0];
+    let e = cells::run(&bad, &mut |_, _, _| {}).unwrap_err().to_string();
+    assert!(e.contains("800 mm") && e.contains("patch"), "{e}");
+    assert!(!dir.path().join("bad").exists());
 }

@@ -1,16 +1,16 @@
-//! The cells study (issue 19, `gonio tradeoff --cells 1,4,8`): per material, strategy, cells per
-//! side and budget, capture on the in-process simulator, fill a MERL table from the samples (no
-//! fit) and score that table against the truth on the validation set (`metric`: the rule, a
-//! hole counting 1); then the rig time each (strategy, cells) needs to reach the target error
-//! and the gain of N cells over one at equal table error. Owns that sequence; capture is
-//! `cell::capture_run`'s, binning `export::merl_out`'s, the files `report`'s.
+//! The cells study (issue 19, `gonio tradeoff --cells 1,4,8`): per material, rig geometry,
+//! strategy, cells per side and budget, capture on the simulator, bin the samples into a MERL
+//! table (no fit) and score it (`metric`). Owns that sequence; the reach and gains are
+//! `series`', the bounds `bound`'s, the files `report`'s, the capture `cell::capture_run`'s.
 
+mod bound;
 mod metric;
 mod report;
+mod series;
 
 use std::path::PathBuf;
 
-use gonio_brdf::Material;
+use gonio_brdf::{Material, PatchGeometry, PatchWeight};
 
 use super::{budget::spec_for_budget, cell::capture_run, io_err, paused_runtime};
 use super::{StrategyKind, TradeoffError};
@@ -19,8 +19,44 @@ use crate::config::RigConfig;
 use crate::export::{merl_from_samples, MerlBinning};
 use crate::plan::Planner;
 
+pub use bound::{coverage_needed, extrapolated_poses, resolution_floor, Bound, LEVELS};
 pub use metric::{median_relative_error, table_score, validation_set, NearestBins, TableScore};
-pub use report::summary_text;
+pub use report::{header_text, row_text, summary_text};
+pub use series::{gain, gain_at, rig_time_to, series_of, CellsReach, Gain, Series};
+
+/// A rig geometry the study compares: the patch edge and the camera's distance (the config's
+/// `sample.size_mm` and `camera.distance_mm`; everything else is the study's `config`). The
+/// physics is the simulator's and the cells' as for any config.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct RigGeometry {
+    pub sample_mm: f64,
+    pub camera_mm: f64,
+}
+
+impl RigGeometry {
+    /// The geometry `config` states.
+    pub fn of(config: &RigConfig) -> RigGeometry {
+        RigGeometry { sample_mm: config.sample.size_mm, camera_mm: config.camera.distance_mm }
+    }
+
+    /// `config` with this geometry.
+    pub fn apply(&self, config: &RigConfig) -> RigConfig {
+        let mut c = config.clone();
+        c.sample.size_mm = self.sample_mm;
+        c.camera.distance_mm = self.camera_mm;
+        c
+    }
+
+    /// "20 mm @ 400 mm": patch edge at camera distance.
+    pub fn label(&self) -> String {
+        format!("{} mm @ {} mm", self.sample_mm, self.camera_mm)
+    }
+
+    /// "s20-c400", for file names.
+    pub fn tag(&self) -> String {
+        format!("s{}-c{}", self.sample_mm, self.camera_mm)
+    }
+}
 
 /// The study to run; [`CellsStudy::new`] gives the issue's defaults.
 #[derive(Clone, Debug)]
@@ -34,6 +70,10 @@ pub struct CellsStudy {
     pub cells: Vec<u32>,
     /// Budgets in poses.
     pub budgets: Vec<u32>,
+    /// Patch edges and camera distances compared, mm (every pair of the two; empty: the
+    /// config's), [`CellsStudy::rigs`].
+    pub sample_mm: Vec<f64>,
+    pub camera_mm: Vec<f64>,
     /// Poses of the validation set ([`validation_set`]).
     pub validation_poses: usize,
     /// The table error whose rig time is reported (1 % = 0.01).
@@ -42,6 +82,9 @@ pub struct CellsStudy {
     /// table holds only what was measured, and the reader fills its holes (`metric`).
     pub neighbour_radius: u32,
     pub out: PathBuf,
+    /// Keep each capture's run file under `out/runs` (a 3,000-pose run at 8 cells holds
+    /// 192,000 samples, about 100 MB); false: each is removed once scored.
+    pub keep_runs: bool,
     pub chart_size: (u32, u32),
 }
 
@@ -55,12 +98,27 @@ impl CellsStudy {
             strategies: vec![StrategyKind::Grid, StrategyKind::Adaptive],
             cells: vec![1, 4, 8],
             budgets: vec![100, 300, 1000, 3000],
+            sample_mm: Vec::new(),
+            camera_mm: Vec::new(),
             validation_poses: VALIDATION_POSES,
             target_error: 0.01,
             neighbour_radius: 0,
             out: out.into(),
+            keep_runs: true,
             chart_size: crate::chart::STUDY_CHART_SIZE,
         }
+    }
+
+    /// The rig geometries compared: every (patch edge, camera distance) pair of `sample_mm` ×
+    /// `camera_mm`, an empty list standing for the config's value.
+    pub fn rigs(&self) -> Vec<RigGeometry> {
+        let base = RigGeometry::of(&self.config);
+        let or_base = |v: &[f64], b: f64| if v.is_empty() { vec![b] } else { v.to_vec() };
+        let cameras = or_base(&self.camera_mm, base.camera_mm);
+        or_base(&self.sample_mm, base.sample_mm)
+            .into_iter()
+            .flat_map(|s| cameras.iter().map(move |&c| RigGeometry { sample_mm: s, camera_mm: c }))
+            .collect()
     }
 }
 
@@ -76,6 +134,7 @@ pub const GLOSSY: &str = "glossy";
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct CellsRow {
     pub material: String,
+    pub rig: RigGeometry,
     pub strategy: String,
     pub cells: u32,
     pub budget: u32,
@@ -99,42 +158,63 @@ pub struct CellsRow {
     pub status: String,
 }
 
-/// The rig time to reach the target error per (material, strategy, cells).
-#[derive(Clone, Debug, PartialEq)]
-pub struct CellsReach {
-    pub material: String,
-    pub strategy: String,
-    pub cells: u32,
-    /// Rig seconds at which the table error falls to the target (log-log interpolation between
-    /// budgets), `None` when no budget reached it.
-    pub rig_s: Option<f64>,
-    /// The smallest table error any budget gave.
-    pub best_error: Option<f64>,
-}
-
 /// What the study produced.
 #[derive(Clone, Debug)]
 pub struct CellsOutcome {
     pub rows: Vec<CellsRow>,
     pub reach: Vec<CellsReach>,
+    /// Per material: the error of a table holding the truth in every bin
+    /// ([`resolution_floor`]), the least any capture's table can score.
+    pub floors: Vec<(String, f64)>,
+    /// Per series and cells: what bounds its error ([`Bound`]).
+    pub bounds: Vec<Bound>,
     pub written: Vec<PathBuf>,
 }
 
-/// Rig time at which `points` (rig s, error), in budget order, first reach `target`:
-/// log-log interpolation between the last point above and the first at or below it.
-pub fn rig_time_to(points: &[(f64, f64)], target: f64) -> Option<f64> {
-    let ok: Vec<(f64, f64)> =
-        points.iter().copied().filter(|(t, e)| *t > 0.0 && *e > 0.0 && e.is_finite()).collect();
-    let k = ok.iter().position(|&(_, e)| e <= target)?;
-    if k == 0 {
-        return Some(ok[0].0);
+/// The study's rigs as configs, each checked: the config's own rules and a patch that fits
+/// between the light and the camera.
+fn rig_configs(study: &CellsStudy) -> Result<Vec<(RigGeometry, RigConfig)>, TradeoffError> {
+    let mut out = Vec::new();
+    for rig in study.rigs() {
+        let config = rig.apply(&study.config);
+        let bad = |message: String| TradeoffError::BadArgument {
+            what: format!("rig {}", rig.label()),
+            message,
+        };
+        config.validate().map_err(|e| bad(e.to_string()))?;
+        PatchGeometry::new(
+            rig.sample_mm,
+            config.light.distance_mm,
+            rig.camera_mm,
+            PatchWeight::Mean,
+        )
+        .map_err(|e| bad(e.to_string()))?;
+        out.push((rig, config));
     }
-    let ((t0, e0), (t1, e1)) = (ok[k - 1], ok[k]);
-    let f = (target.ln() - e0.ln()) / (e1.ln() - e0.ln());
-    Some((t0.ln() + f * (t1.ln() - t0.ln())).exp())
+    Ok(out)
 }
 
-/// Runs the study, reporting each finished row, and writes cells.csv, cells.png, cells.txt.
+/// The study's truths: (name, the `sim.material` spec, the material).
+fn truths(study: &CellsStudy) -> Result<Vec<(String, String, Material)>, TradeoffError> {
+    let mut truths = Vec::new();
+    for name in &study.materials {
+        if name == GLOSSY {
+            let base = Material::resolve("red-plastic")?;
+            // ok: red-plastic is a microfacet material
+            let m = super::truth::with_roughness(&base, 0.1).expect("red-plastic has a roughness");
+            let dir = study.out.join("materials");
+            std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+            let path = dir.join("glossy.toml");
+            std::fs::write(&path, m.to_toml_string()?).map_err(io_err(&path))?;
+            truths.push((name.clone(), path.display().to_string(), m));
+        } else {
+            truths.push((name.clone(), name.clone(), Material::resolve(name)?));
+        }
+    }
+    Ok(truths)
+}
+
+/// Runs the study, reporting each finished row, and writes cells.csv, the charts and cells.txt.
 pub fn run(
     study: &CellsStudy,
     progress: &mut dyn FnMut(usize, usize, &CellsRow),
@@ -152,157 +232,103 @@ pub fn run(
             message: format!("{n} is outside 1…{}", crate::config::MAX_CELLS),
         });
     }
+    let rigs = rig_configs(study)?;
     let runs = study.out.join("runs");
     std::fs::create_dir_all(&runs).map_err(io_err(&runs))?;
-    let mut truths: Vec<(String, String, Material)> = Vec::new();
-    for name in &study.materials {
-        if name == GLOSSY {
-            let base = Material::resolve("red-plastic")?;
-            // ok: red-plastic is a microfacet material
-            let m = super::truth::with_roughness(&base, 0.1).expect("red-plastic has a roughness");
-            let dir = study.out.join("materials");
-            std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
-            let path = dir.join("glossy.toml");
-            std::fs::write(&path, m.to_toml_string()?).map_err(io_err(&path))?;
-            truths.push((name.clone(), path.display().to_string(), m));
-        } else {
-            truths.push((name.clone(), name.clone(), Material::resolve(name)?));
-        }
-    }
-    let planner = Planner::new(&study.config);
-    let validation = validation_set(&planner, study.validation_poses);
+    let truths = truths(study)?;
+    // One validation set for every rig: the geometries differ in lengths, not in the angles
+    // the arms reach.
+    let validation = validation_set(&Planner::new(&study.config), study.validation_poses);
     let rt = paused_runtime()?;
-    let total = truths.len() * study.strategies.len() * study.cells.len() * study.budgets.len();
+    let total = truths.len()
+        * rigs.len()
+        * study.strategies.len()
+        * study.cells.len()
+        * study.budgets.len();
     let mut rows = Vec::with_capacity(total);
+    let mut floors = Vec::with_capacity(truths.len());
     for (name, spec, truth) in &truths {
-        for &kind in &study.strategies {
-            for &budget in &study.budgets {
-                let plan = spec_for_budget(kind, budget, &planner)
-                    .and_then(|s| Ok(planner.plan(&s)?))
-                    .map_err(|e| e.to_string());
-                for &n in &study.cells {
-                    let mut row = CellsRow {
-                        material: name.clone(),
-                        strategy: kind.name().into(),
-                        cells: n,
-                        budget,
-                        ..CellsRow::default()
-                    };
-                    let t0 = std::time::Instant::now();
-                    match &plan {
-                        Err(e) => row.status = format!("plan failed: {e}"),
-                        Ok(plan) => {
-                            let mut config = study.config.clone();
-                            config.sim.material = spec.clone();
-                            config.measure.cells = n;
-                            let path =
-                                runs.join(format!("{name}-{}-c{n}-b{budget}.gonio", kind.name()));
-                            match rt.block_on(capture_run(&config, plan, &path, name.clone())) {
-                                Err(e) => row.status = format!("capture failed: {e}"),
-                                Ok((summary, samples)) => {
-                                    let binning = MerlBinning { radius: study.neighbour_radius };
-                                    let (table, fill) = merl_from_samples(&samples, binning);
-                                    let score = table_score(&table, truth, &validation);
-                                    row.poses = summary.done;
-                                    row.samples = samples.len();
-                                    row.rig_s = summary.rig_time_s;
-                                    row.table_error =
-                                        score.error.is_finite().then_some(score.error);
-                                    row.score = score;
-                                    row.bins = fill.bins_with_samples;
-                                    row.median_error = median_relative_error(&samples, truth);
-                                    row.within_3_sigma =
-                                        sample_error(&samples, truth).within_3_sigma;
-                                    row.status = "ok".into();
+        floors.push((name.clone(), resolution_floor(truth, &validation)));
+        for (rig, rig_config) in &rigs {
+            let planner = Planner::new(rig_config);
+            for &kind in &study.strategies {
+                for &budget in &study.budgets {
+                    let plan = spec_for_budget(kind, budget, &planner)
+                        .and_then(|s| Ok(planner.plan(&s)?))
+                        .map_err(|e| e.to_string());
+                    for &n in &study.cells {
+                        let mut row = CellsRow {
+                            material: name.clone(),
+                            rig: *rig,
+                            strategy: kind.name().into(),
+                            cells: n,
+                            budget,
+                            ..CellsRow::default()
+                        };
+                        let t0 = std::time::Instant::now();
+                        match &plan {
+                            Err(e) => row.status = format!("plan failed: {e}"),
+                            Ok(plan) => {
+                                let mut config = rig_config.clone();
+                                config.sim.material = spec.clone();
+                                config.measure.cells = n;
+                                let file = format!(
+                                    "{name}-{}-{}-c{n}-b{budget}.gonio",
+                                    rig.tag(),
+                                    kind.name()
+                                );
+                                let path = runs.join(file);
+                                let captured =
+                                    rt.block_on(capture_run(&config, plan, &path, name.clone()));
+                                score(&mut row, captured, truth, &validation, study);
+                                if !study.keep_runs {
+                                    if let Err(e) = crate::store::remove_run_files(&path) {
+                                        row.status =
+                                            format!("{} (run not removed: {e})", row.status);
+                                    }
                                 }
                             }
                         }
+                        row.wall_s = t0.elapsed().as_secs_f64();
+                        rows.push(row);
+                        progress(rows.len(), total, &rows[rows.len() - 1]);
                     }
-                    row.wall_s = t0.elapsed().as_secs_f64();
-                    rows.push(row);
-                    progress(rows.len(), total, &rows[rows.len() - 1]);
                 }
             }
         }
     }
-    let reach = reach_of(study, &rows);
-    let written = report::write(study, &rows, &reach)?;
-    Ok(CellsOutcome { rows, reach, written })
+    let reach = series::reach_of(study, &rows);
+    let bounds = bound::bounds(study, &rows);
+    let mut outcome = CellsOutcome { rows, reach, floors, bounds, written: Vec::new() };
+    outcome.written = report::write(study, &outcome)?;
+    Ok(outcome)
 }
 
-/// [`CellsReach`] of every (material, strategy, cells) in study order.
-fn reach_of(study: &CellsStudy, rows: &[CellsRow]) -> Vec<CellsReach> {
-    let mut out = Vec::new();
-    for name in &study.materials {
-        for kind in &study.strategies {
-            for &n in &study.cells {
-                let points: Vec<(f64, f64)> = rows
-                    .iter()
-                    .filter(|r| &r.material == name && r.strategy == kind.name() && r.cells == n)
-                    .filter_map(|r| Some((r.rig_s, r.table_error?)))
-                    .collect();
-                out.push(CellsReach {
-                    material: name.clone(),
-                    strategy: kind.name().into(),
-                    cells: n,
-                    rig_s: rig_time_to(&points, study.target_error),
-                    best_error: points.iter().map(|p| p.1).min_by(f64::total_cmp),
-                });
-            }
+/// Fills `row` from a capture's outcome: its table's score and its samples against the truth.
+fn score(
+    row: &mut CellsRow,
+    captured: Result<(crate::engine::Summary, Vec<crate::sample::Sample>), String>,
+    truth: &Material,
+    validation: &[crate::pose::Pose],
+    study: &CellsStudy,
+) {
+    let (summary, samples) = match captured {
+        Err(e) => {
+            row.status = format!("capture failed: {e}");
+            return;
         }
-    }
-    out
-}
-
-/// The gain of `n` cells over one for (material, strategy): rig time at one cell over rig time
-/// at `n` for the same table error — at the target when both reach it, else at the smallest
-/// error both reach (the larger of their best errors). (error level, gain).
-pub fn gain(
-    rows: &[CellsRow],
-    material: &str,
-    strategy: &str,
-    n: u32,
-    target: f64,
-) -> Option<(f64, f64)> {
-    let points = |c: u32| -> Vec<(f64, f64)> {
-        rows.iter()
-            .filter(|r| r.material == material && r.strategy == strategy && r.cells == c)
-            .filter_map(|r| Some((r.rig_s, r.table_error?)))
-            .collect()
+        Ok(x) => x,
     };
-    let (one, many) = (points(1), points(n));
-    let best = |p: &[(f64, f64)]| p.iter().map(|x| x.1).min_by(f64::total_cmp);
-    let level = best(&one)?.max(best(&many)?).max(target);
-    Some((level, rig_time_to(&one, level)? / rig_time_to(&many, level)?))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rig_time_to_a_target_interpolates_log_log_between_budgets() {
-        // Error ∝ t^(−1/2): 10 % at 100 s, 5 % at 400 s; 7.07 % is reached at 200 s.
-        let pts = [(100.0, 0.1), (400.0, 0.05), (1600.0, 0.025)];
-        let t = rig_time_to(&pts, 0.1 / 2f64.sqrt()).unwrap();
-        assert!((t / 200.0 - 1.0).abs() < 1e-12, "{t}");
-        assert_eq!(rig_time_to(&pts, 0.2), Some(100.0));
-        assert_eq!(rig_time_to(&pts, 0.01), None);
-        // Four times less rig time for the same error: a gain of 4.
-        let row = |cells, rig_s, e| CellsRow {
-            material: "m".into(),
-            strategy: "grid".into(),
-            cells,
-            rig_s,
-            table_error: Some(e),
-            ..CellsRow::default()
-        };
-        let rows: Vec<CellsRow> = pts
-            .iter()
-            .map(|&(t, e)| row(1, t, e))
-            .chain(pts.iter().map(|&(t, e)| row(8, t / 4.0, e)))
-            .collect();
-        let (level, g) = gain(&rows, "m", "grid", 8, 0.03).unwrap();
-        assert!((level - 0.03).abs() < 1e-15 && (g - 4.0).abs() < 1e-9, "{level} {g}");
-    }
+    let binning = MerlBinning { radius: study.neighbour_radius };
+    let (table, fill) = merl_from_samples(&samples, binning);
+    let score = table_score(&table, truth, validation);
+    row.poses = summary.done;
+    row.samples = samples.len();
+    row.rig_s = summary.rig_time_s;
+    row.table_error = score.error.is_finite().then_some(score.error);
+    row.score = score;
+    row.bins = fill.bins_with_samples;
+    row.median_error = median_relative_error(&samples, truth);
+    row.within_3_sigma = sample_error(&samples, truth).within_3_sigma;
+    row.status = "ok".into();
 }

@@ -1,16 +1,187 @@
-//! The cells study's files: cells.csv (a row per capture), cells.png (rig time against table
-//! error, a series per material × strategy × cells) and cells.txt (the rule, the table, the rig
-//! time to the target and the gain at equal error — also what the CLI prints). Running the
-//! study is `cells`', scoring a table `metric`'s.
+//! The cells study's files: cells.csv (a row per capture), the charts (rig time against table
+//! error; one per rig geometry when there are several) and cells.txt (the table, rig time and
+//! gain per error level, the bounds; also what the CLI prints). The columns are one list,
+//! `COLUMNS`, with CSV names and text labels; running the study is `cells`'.
 
+use std::fmt::Write;
 use std::path::PathBuf;
 
-use super::{gain, CellsReach, CellsRow, CellsStudy};
+use super::{gain, gain_at, CellsOutcome, CellsRow, CellsStudy, Gain, RigGeometry, LEVELS};
 use crate::chart::{tradeoff_chart_labelled, ChartStyle, TradeoffRow};
 use crate::tradeoff::{io_err, TradeoffError};
 
-/// The chart's rows: one series per (material, strategy, cells).
-pub(super) fn chart_rows(rows: &[CellsRow]) -> Vec<TradeoffRow> {
+/// One column of the study's table: its CSV name and value (full precision), and its text
+/// label, width and value (`None`: CSV only).
+struct Column {
+    csv: &'static str,
+    csv_value: fn(&CellsRow) -> String,
+    text: Option<Text>,
+}
+
+/// A column as the text table shows it.
+struct Text {
+    label: &'static str,
+    width: usize,
+    left: bool,
+    value: fn(&CellsRow) -> String,
+}
+
+const fn text(label: &'static str, width: usize, value: fn(&CellsRow) -> String) -> Option<Text> {
+    Some(Text { label, width, left: false, value })
+}
+
+fn full(v: f64) -> String {
+    format!("{v:?}")
+}
+
+fn full_opt(v: Option<f64>) -> String {
+    v.map(full).unwrap_or_default()
+}
+
+/// "12.34 %", or "—" for no value.
+fn pct(v: Option<f64>) -> String {
+    v.map_or("—".to_string(), |e| format!("{:.2} %", 100.0 * e))
+}
+
+/// `Some` of a finite value.
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// Every column of cells.csv, in order; those with a text part make the text table.
+const COLUMNS: &[Column] = &[
+    Column {
+        csv: "material",
+        csv_value: |r| r.material.clone(),
+        text: Some(Text {
+            label: "material",
+            width: 12,
+            left: true,
+            value: |r| r.material.clone(),
+        }),
+    },
+    Column {
+        csv: "strategy",
+        csv_value: |r| r.strategy.clone(),
+        text: Some(Text { label: "strategy", width: 9, left: true, value: |r| r.strategy.clone() }),
+    },
+    Column {
+        csv: "cells",
+        csv_value: |r| r.cells.to_string(),
+        text: text("cells", 5, |r| r.cells.to_string()),
+    },
+    Column {
+        csv: "budget",
+        csv_value: |r| r.budget.to_string(),
+        text: text("budget", 6, |r| r.budget.to_string()),
+    },
+    Column {
+        csv: "poses",
+        csv_value: |r| r.poses.to_string(),
+        text: text("poses", 6, |r| r.poses.to_string()),
+    },
+    Column {
+        csv: "samples",
+        csv_value: |r| r.samples.to_string(),
+        text: text("samples", 8, |r| r.samples.to_string()),
+    },
+    Column {
+        csv: "bins",
+        csv_value: |r| r.bins.to_string(),
+        text: text("bins", 7, |r| r.bins.to_string()),
+    },
+    Column {
+        csv: "rig_s",
+        csv_value: |r| full(r.rig_s),
+        text: text("rig s", 7, |r| format!("{:.0}", r.rig_s)),
+    },
+    Column { csv: "wall_s", csv_value: |r| full(r.wall_s), text: None },
+    Column {
+        csv: "table_rms_error",
+        csv_value: |r| full_opt(r.table_error),
+        text: text("table err", 9, |r| pct(r.table_error)),
+    },
+    Column { csv: "validation_poses", csv_value: |r| r.score.poses.to_string(), text: None },
+    Column { csv: "covered_poses", csv_value: |r| r.score.covered.to_string(), text: None },
+    Column {
+        csv: "table_coverage",
+        csv_value: |r| full(r.score.coverage()),
+        text: text("covered", 8, |r| pct(Some(r.score.coverage()))),
+    },
+    Column {
+        csv: "covered_rms_error",
+        csv_value: |r| full_opt(finite(r.score.covered_error)),
+        text: text("cov err", 8, |r| pct(finite(r.score.covered_error))),
+    },
+    Column {
+        csv: "nearest_filled_rms_error",
+        csv_value: |r| full_opt(finite(r.score.filled_error)),
+        text: text("nearest", 10, |r| pct(finite(r.score.filled_error))),
+    },
+    Column {
+        csv: "sample_median_rel_error",
+        csv_value: |r| full(r.median_error),
+        text: text("median err", 10, |r| format!("{:.4} %", 100.0 * r.median_error)),
+    },
+    Column {
+        csv: "sample_within_3sigma",
+        csv_value: |r| full(r.within_3_sigma),
+        text: text("in 3σ", 8, |r| pct(Some(r.within_3_sigma))),
+    },
+    Column {
+        csv: "sample_mm",
+        csv_value: |r| full(r.rig.sample_mm),
+        text: text("sample", 6, |r| format!("{}", r.rig.sample_mm)),
+    },
+    Column {
+        csv: "camera_mm",
+        csv_value: |r| full(r.rig.camera_mm),
+        text: text("camera", 6, |r| format!("{}", r.rig.camera_mm)),
+    },
+    Column {
+        csv: "status",
+        csv_value: |r| r.status.clone(),
+        text: Some(Text {
+            label: "",
+            width: 0,
+            left: true,
+            value: |r| if r.status == "ok" { String::new() } else { r.status.clone() },
+        }),
+    },
+];
+
+/// Joins the text cells of a row (or the labels) at their widths.
+fn text_line(cell: impl Fn(&Text) -> String) -> String {
+    let mut s = String::new();
+    for t in COLUMNS.iter().filter_map(|c| c.text.as_ref()) {
+        let v = cell(t);
+        let pad = t.width.saturating_sub(v.chars().count());
+        if !s.is_empty() {
+            s.push(' ');
+        }
+        if t.left {
+            s.push_str(&v);
+            s.push_str(&" ".repeat(pad));
+        } else {
+            s.push_str(&" ".repeat(pad));
+            s.push_str(&v);
+        }
+    }
+    s.trim_end().to_string()
+}
+
+/// The text table's header line.
+pub fn header_text() -> String {
+    text_line(|t| t.label.to_string())
+}
+
+/// One capture as a line of the text table (also the CLI's progress line).
+pub fn row_text(r: &CellsRow) -> String {
+    text_line(|t| (t.value)(r))
+}
+
+/// The chart's rows: one series per (material, strategy, cells) of `rows`.
+fn chart_rows(rows: &[&CellsRow]) -> Vec<TradeoffRow> {
     rows.iter()
         .map(|r| TradeoffRow {
             strategy: format!("{} {} ×{}", r.material, r.strategy, r.cells),
@@ -21,89 +192,75 @@ pub(super) fn chart_rows(rows: &[CellsRow]) -> Vec<TradeoffRow> {
         .collect()
 }
 
-/// Draws the chart (rig time against table error) to `path`.
-pub(super) fn chart(
+/// Draws the chart (rig time against table error) of `rows` to `path`.
+fn chart(
     study: &CellsStudy,
-    rows: &[CellsRow],
+    rows: &[&CellsRow],
+    rig: Option<RigGeometry>,
     path: &std::path::Path,
 ) -> Result<(), TradeoffError> {
-    let labels = (
-        "Rig time against the measured table's error, per material, strategy and cells",
-        "table error: RMS relative error, a hole counting 100 % (%)",
-    );
-    let target = Some(study.target_error);
-    let style = ChartStyle { size: study.chart_size, palette: &[], target };
+    let title = match rig {
+        None => "Rig time against the measured table's error, per material, strategy and cells"
+            .to_string(),
+        Some(rig) => format!(
+            "Rig time against the measured table's error: {} mm patch, camera at {} mm",
+            rig.sample_mm, rig.camera_mm
+        ),
+    };
+    let labels = (title.as_str(), "table error: RMS relative error, a hole counting 100 % (%)");
+    let style =
+        ChartStyle { size: study.chart_size, palette: &[], target: Some(study.target_error) };
     tradeoff_chart_labelled(&chart_rows(rows), path, style, labels)?;
     Ok(())
 }
 
-/// cells.csv, cells.png and cells.txt in the study's directory.
+/// cells.csv, the charts (cells.png for one rig geometry, cells-<rig>.png for each of
+/// several) and cells.txt in the study's directory.
 pub(super) fn write(
     study: &CellsStudy,
-    rows: &[CellsRow],
-    reach: &[CellsReach],
+    outcome: &CellsOutcome,
 ) -> Result<Vec<PathBuf>, TradeoffError> {
     let csv_path = study.out.join("cells.csv");
     let csv_err = |source| TradeoffError::Csv { path: csv_path.clone(), source };
     let mut w = csv::Writer::from_path(&csv_path).map_err(csv_err)?;
-    w.write_record([
-        "material",
-        "strategy",
-        "cells",
-        "budget",
-        "poses",
-        "samples",
-        "bins",
-        "rig_s",
-        "wall_s",
-        "table_rms_error",
-        "validation_poses",
-        "covered_poses",
-        "table_coverage",
-        "covered_rms_error",
-        "nearest_filled_rms_error",
-        "sample_median_rel_error",
-        "sample_within_3sigma",
-        "status",
-    ])
-    .map_err(csv_err)?;
-    for r in rows {
-        let opt = |v: Option<f64>| v.map(|x| format!("{x:?}")).unwrap_or_default();
-        w.write_record([
-            r.material.clone(),
-            r.strategy.clone(),
-            r.cells.to_string(),
-            r.budget.to_string(),
-            r.poses.to_string(),
-            r.samples.to_string(),
-            r.bins.to_string(),
-            format!("{:?}", r.rig_s),
-            format!("{:?}", r.wall_s),
-            opt(r.table_error),
-            r.score.poses.to_string(),
-            r.score.covered.to_string(),
-            format!("{:?}", r.score.coverage()),
-            opt(finite(r.score.covered_error)),
-            opt(finite(r.score.filled_error)),
-            format!("{:?}", r.median_error),
-            format!("{:?}", r.within_3_sigma),
-            r.status.clone(),
-        ])
-        .map_err(csv_err)?;
+    w.write_record(COLUMNS.iter().map(|c| c.csv)).map_err(csv_err)?;
+    for r in &outcome.rows {
+        w.write_record(COLUMNS.iter().map(|c| (c.csv_value)(r))).map_err(csv_err)?;
     }
     w.flush().map_err(|e| TradeoffError::Io { path: csv_path.clone(), source: e })?;
-    let png = study.out.join("cells.png");
-    chart(study, rows, &png)?;
+    let mut written = vec![csv_path];
+    let rigs = study.rigs();
+    if rigs.len() == 1 {
+        let png = study.out.join("cells.png");
+        chart(study, &outcome.rows.iter().collect::<Vec<_>>(), None, &png)?;
+        written.push(png);
+    } else {
+        for rig in rigs {
+            let rows: Vec<&CellsRow> = outcome.rows.iter().filter(|r| r.rig == rig).collect();
+            let png = study.out.join(format!("cells-{}.png", rig.tag()));
+            chart(study, &rows, Some(rig), &png)?;
+            written.push(png);
+        }
+    }
     let txt = study.out.join("cells.txt");
-    std::fs::write(&txt, summary_text(study, rows, reach)).map_err(io_err(&txt))?;
-    Ok(vec![csv_path, png, txt])
+    std::fs::write(&txt, summary_text(study, outcome)).map_err(io_err(&txt))?;
+    written.push(txt);
+    Ok(written)
 }
 
-/// The study's table and reach as text (cells.txt, and what the CLI prints).
-pub fn summary_text(study: &CellsStudy, rows: &[CellsRow], reach: &[CellsReach]) -> String {
-    use std::fmt::Write;
+/// Rig time as "1234 s" or "5.6 h".
+fn duration(s: f64) -> String {
+    if s < 36_000.0 {
+        format!("{s:.0} s")
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
+}
+
+/// The study's table, rig times, gains and bounds as text (cells.txt, and what the CLI prints).
+pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
     let mut s = String::new();
-    let pct = |v: Option<f64>| v.map_or("—".to_string(), |e| format!("{:.2} %", 100.0 * e));
+    let rows = &outcome.rows;
     let poses = rows.iter().map(|r| r.score.poses).max().unwrap_or(0);
     let _ = writeln!(
         s,
@@ -113,95 +270,139 @@ pub fn summary_text(study: &CellsStudy, rows: &[CellsRow], reach: &[CellsReach])
          'table err' is the RMS relative error of f·cos θi with every hole (a pose with no \
          filled bin in its stencil) counted as 1 — the figure the target applies to; 'covered' \
          the share of poses with data, 'cov err' the error on those alone, 'nearest' the error \
-         with holes read from the nearest filled bin (shown, not used).",
+         with holes read from the nearest filled bin (shown, not used); 'sample' the patch \
+         edge and 'camera' its distance, mm.",
         study.neighbour_radius
     );
+    let _ = writeln!(s, "{}", header_text());
+    for r in rows {
+        let _ = writeln!(s, "{}", row_text(r));
+    }
+    let _ = writeln!(s);
     let _ = writeln!(
         s,
-        "{:<12} {:<9} {:>5} {:>6} {:>6} {:>8} {:>8} {:>9} {:>10} {:>8} {:>9} {:>9} {:>10} {:>8}",
-        "material",
-        "strategy",
-        "cells",
-        "budget",
-        "poses",
-        "samples",
-        "bins",
-        "rig s",
-        "table err",
-        "covered",
-        "cov err",
-        "nearest",
-        "median err",
-        "in 3σ"
+        "Resolution floor (the truth's own table, every bin at its centre value, scored alike):"
     );
-    for r in rows {
-        let _ = writeln!(
-            s,
-            "{:<12} {:<9} {:>5} {:>6} {:>6} {:>8} {:>8} {:>9.0} {:>10} {:>7.2}% {:>9} {:>9} \
-             {:>9.4}% {:>7.2}%  {}",
-            r.material,
-            r.strategy,
-            r.cells,
-            r.budget,
-            r.poses,
-            r.samples,
-            r.bins,
-            r.rig_s,
-            pct(r.table_error),
-            100.0 * r.score.coverage(),
-            pct(finite(r.score.covered_error)),
-            pct(finite(r.score.filled_error)),
-            100.0 * r.median_error,
-            100.0 * r.within_3_sigma,
-            if r.status == "ok" { "" } else { r.status.as_str() }
-        );
+    for (name, e) in &outcome.floors {
+        let _ = writeln!(s, "  {name:<12} {}", pct(Some(*e)));
     }
     let _ = writeln!(s);
     let _ = writeln!(s, "Rig time to reach {} table error:", pct(Some(study.target_error)));
-    for r in reach {
-        let t = r.rig_s.map_or("not reached".to_string(), |t| format!("{t:.0} s"));
+    for r in &outcome.reach {
+        let t = r.rig_s.map_or("not reached".to_string(), duration);
         let _ = writeln!(
             s,
-            "  {:<12} {:<9} ×{:<2} {:>12}   (best {})",
-            r.material,
-            r.strategy,
+            "  {:<40} ×{:<2} {:>12}   (best {})",
+            r.series.label(),
             r.cells,
             t,
             pct(r.best_error)
         );
     }
+    levels_text(&mut s, study, outcome);
     let _ = writeln!(s);
-    let _ = writeln!(s, "Gain in rig time over one cell at equal table error:");
-    for name in &study.materials {
-        for kind in &study.strategies {
-            for &n in study.cells.iter().filter(|&&n| n > 1) {
-                match gain(rows, name, kind.name(), n, study.target_error) {
-                    Some((level, g)) => {
-                        let _ = writeln!(
-                            s,
-                            "  {:<12} {:<9} ×{:<2} {:>6.2}× at {}",
-                            name,
-                            kind.name(),
-                            n,
-                            g,
-                            pct(Some(level))
-                        );
-                    }
-                    None => {
-                        let _ = writeln!(
-                            s,
-                            "  {name:<12} {:<9} ×{n:<2}      — (no common error)",
-                            kind.name()
-                        );
-                    }
-                }
-            }
+    let _ = writeln!(s, "Gain in rig time over one cell at the least table error both reach:");
+    for series in super::series_of(rows) {
+        for &n in study.cells.iter().filter(|&&n| n > 1) {
+            let g = gain(rows, &series, n, study.target_error)
+                .map_or("     — (no common error)".to_string(), |(level, g)| {
+                    format!("{g:>6.2}× at {}", pct(Some(level)))
+                });
+            let _ = writeln!(s, "  {:<40} ×{n:<2} {g}", series.label());
         }
     }
+    bounds_text(&mut s, study, outcome);
     s
 }
 
-/// `Some` of a finite value.
-fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
+/// The error levels some series reached, and the target.
+fn levels(study: &CellsStudy, rows: &[CellsRow]) -> Vec<f64> {
+    let best = rows.iter().filter_map(|r| r.table_error).fold(f64::INFINITY, f64::min);
+    let mut v: Vec<f64> = LEVELS.iter().copied().filter(|&l| l >= best).collect();
+    if !v.iter().any(|&l| (l - study.target_error).abs() < 1e-12) {
+        v.push(study.target_error);
+    }
+    v
+}
+
+/// Rig time per series and cells at each level, and the gain of cells over one there.
+fn levels_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
+    let rows = &outcome.rows;
+    let levels = levels(study, rows);
+    let head: String = levels.iter().map(|l| format!(" {:>8}", pct(Some(*l)))).collect();
+    let _ = writeln!(s);
+    let _ =
+        writeln!(s, "Rig time to reach each table error (log-log between budgets; — not reached):");
+    let _ = writeln!(s, "  {:<44}{head}", "");
+    for series in super::series_of(rows) {
+        for &n in &study.cells {
+            let points = series.points(rows, n);
+            let cells: String = levels
+                .iter()
+                .map(|&l| {
+                    let t = super::rig_time_to(&points, l);
+                    format!(" {:>8}", t.map_or("—".to_string(), duration))
+                })
+                .collect();
+            let _ = writeln!(s, "  {:<40} ×{n:<2}{cells}", series.label());
+        }
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "Gain in rig time over one cell at each table error ('>' where one cell did not reach \
+         it: its largest budget's rig time over that of N cells, a lower bound):"
+    );
+    let _ = writeln!(s, "  {:<44}{head}", "");
+    for series in super::series_of(rows) {
+        for &n in study.cells.iter().filter(|&&n| n > 1) {
+            let cells: String = levels
+                .iter()
+                .map(|&l| {
+                    let g = match gain_at(rows, &series, n, l) {
+                        Some(Gain::Exact(g)) => format!("{g:.2}×"),
+                        Some(Gain::AtLeast(g)) => format!(">{g:.1}×"),
+                        None => "—".into(),
+                    };
+                    format!(" {g:>8}")
+                })
+                .collect();
+            let _ = writeln!(s, "  {:<40} ×{n:<2}{cells}", series.label());
+        }
+    }
+}
+
+/// What bounds each series' error at its largest budget.
+fn bounds_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "What bounds the table error, at each series' largest budget: bins per pose, coverage, \
+         the error on covered poses; the coverage {} needs given that error ('none' when the \
+         covered error alone exceeds it); the poses and rig time at which coverage would leave \
+         no hole (extrapolated: −ln(1 − coverage) as a power of the poses through the two \
+         largest budgets).",
+        pct(Some(study.target_error))
+    );
+    let _ = writeln!(
+        s,
+        "  {:<44} {:>6} {:>9} {:>8} {:>8} {:>10} {:>10} {:>10}",
+        "", "poses", "bins/pose", "covered", "cov err", "needs", "no hole", "rig time"
+    );
+    for b in &outcome.bounds {
+        let needs = b.coverage_needed.map_or("none".to_string(), |c| format!("{:.3} %", 100.0 * c));
+        let _ = writeln!(
+            s,
+            "  {:<40} ×{:<2} {:>6} {:>9.1} {:>8} {:>8} {:>10} {:>10} {:>10}",
+            b.series.label(),
+            b.cells,
+            b.poses,
+            b.bins_per_pose,
+            pct(Some(b.coverage)),
+            pct(finite(b.covered_error)),
+            needs,
+            b.poses_no_hole.map_or("—".to_string(), |p| format!("{p:.0}")),
+            b.rig_s_no_hole.map_or("—".to_string(), duration)
+        );
+    }
 }
