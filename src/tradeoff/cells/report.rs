@@ -26,6 +26,16 @@ struct Text {
     value: fn(&CellsRow) -> String,
 }
 
+/// A column whose CSV name is its label and whose value reads the same in both.
+const fn same(
+    name: &'static str,
+    width: usize,
+    left: bool,
+    value: fn(&CellsRow) -> String,
+) -> Column {
+    Column { csv: name, csv_value: value, text: Some(Text { label: name, width, left, value }) }
+}
+
 const fn text(label: &'static str, width: usize, value: fn(&CellsRow) -> String) -> Option<Text> {
     Some(Text { label, width, left: false, value })
 }
@@ -50,46 +60,13 @@ fn finite(v: f64) -> Option<f64> {
 
 /// Every column of cells.csv, in order; those with a text part make the text table.
 const COLUMNS: &[Column] = &[
-    Column {
-        csv: "material",
-        csv_value: |r| r.material.clone(),
-        text: Some(Text {
-            label: "material",
-            width: 12,
-            left: true,
-            value: |r| r.material.clone(),
-        }),
-    },
-    Column {
-        csv: "strategy",
-        csv_value: |r| r.strategy.clone(),
-        text: Some(Text { label: "strategy", width: 9, left: true, value: |r| r.strategy.clone() }),
-    },
-    Column {
-        csv: "cells",
-        csv_value: |r| r.cells.to_string(),
-        text: text("cells", 5, |r| r.cells.to_string()),
-    },
-    Column {
-        csv: "budget",
-        csv_value: |r| r.budget.to_string(),
-        text: text("budget", 6, |r| r.budget.to_string()),
-    },
-    Column {
-        csv: "poses",
-        csv_value: |r| r.poses.to_string(),
-        text: text("poses", 6, |r| r.poses.to_string()),
-    },
-    Column {
-        csv: "samples",
-        csv_value: |r| r.samples.to_string(),
-        text: text("samples", 8, |r| r.samples.to_string()),
-    },
-    Column {
-        csv: "bins",
-        csv_value: |r| r.bins.to_string(),
-        text: text("bins", 7, |r| r.bins.to_string()),
-    },
+    same("material", 12, true, |r| r.material.clone()),
+    same("strategy", 9, true, |r| r.strategy.clone()),
+    same("cells", 5, false, |r| r.cells.to_string()),
+    same("budget", 6, false, |r| r.budget.to_string()),
+    same("poses", 6, false, |r| r.poses.to_string()),
+    same("samples", 8, false, |r| r.samples.to_string()),
+    same("bins", 7, false, |r| r.bins.to_string()),
     Column {
         csv: "rig_s",
         csv_value: |r| full(r.rig_s),
