@@ -283,7 +283,7 @@ pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
         for &n in study.cells.iter().filter(|&&n| n > 1) {
             let g = gain(rows, &series, n, study.target_error)
                 .map_or("     — (no common error)".to_string(), |(level, g)| {
-                    format!("{g:>6.2}× at {}", pct(Some(level)))
+                    format!("{:>7} at {}", gain_text(g), pct(Some(level)))
                 });
             let _ = writeln!(s, "  {:<40} ×{n:<2} {g}", series.label());
         }
@@ -300,6 +300,14 @@ fn levels(study: &CellsStudy, rows: &[CellsRow]) -> Vec<f64> {
         v.push(study.target_error);
     }
     v
+}
+
+/// "6.31×", or "≥2.6×" for a lower bound.
+fn gain_text(g: Gain) -> String {
+    match g {
+        Gain::Exact(g) => format!("{g:.2}×"),
+        Gain::AtLeast(g) => format!("≥{g:.1}×"),
+    }
 }
 
 /// Rig time per series and cells at each level, and the gain of cells over one there.
@@ -327,8 +335,9 @@ fn levels_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
     let _ = writeln!(s);
     let _ = writeln!(
         s,
-        "Gain in rig time over one cell at each table error ('>' where one cell did not reach \
-         it: its largest budget's rig time over that of N cells, a lower bound):"
+        "Gain in rig time over one cell at each table error ('≥': a lower bound — one cell did \
+         not reach the error by its largest budget, or N cells were below it at their smallest; \
+         '—': not reached, or one cell below it at its smallest budget):"
     );
     let _ = writeln!(s, "  {:<44}{head}", "");
     for series in super::series_of(rows) {
@@ -336,11 +345,7 @@ fn levels_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
             let cells: String = levels
                 .iter()
                 .map(|&l| {
-                    let g = match gain_at(rows, &series, n, l) {
-                        Some(Gain::Exact(g)) => format!("{g:.2}×"),
-                        Some(Gain::AtLeast(g)) => format!(">{g:.1}×"),
-                        None => "—".into(),
-                    };
+                    let g = gain_at(rows, &series, n, l).map_or("—".into(), gain_text);
                     format!(" {g:>8}")
                 })
                 .collect();

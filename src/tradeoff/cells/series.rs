@@ -98,26 +98,32 @@ pub(super) fn reach_of(study: &CellsStudy, rows: &[CellsRow]) -> Vec<CellsReach>
     out
 }
 
-/// The gain of `n` cells over one in `series`: rig time at one cell over rig time at `n` for
-/// the same table error — at the target when both reach it, else at the smallest error both
-/// reach (the larger of their best errors). (error level, gain).
-pub fn gain(rows: &[CellsRow], series: &Series, n: u32, target: f64) -> Option<(f64, f64)> {
+/// The gain of `n` cells over one in `series` at the least error both reach: at the target
+/// when both reach it, else at the larger of their best errors ([`gain_at`] there). (error
+/// level, gain).
+pub fn gain(rows: &[CellsRow], series: &Series, n: u32, target: f64) -> Option<(f64, Gain)> {
     let (one, many) = (series.points(rows, 1), series.points(rows, n));
     let best = |p: &[(f64, f64)]| p.iter().map(|x| x.1).min_by(f64::total_cmp);
     let level = best(&one)?.max(best(&many)?).max(target);
-    Some((level, rig_time_to(&one, level)? / rig_time_to(&many, level)?))
+    Some((level, gain_at(rows, series, n, level)?))
 }
 
-/// The gain of `n` cells over one in `series` at the table error `level`: `Exact` when both
-/// reach it; `AtLeast` when only `n` cells do — one cell's error was still above `level` at
-/// its largest budget, so it needs more than that budget's rig time (the table error falls
-/// with the budget).
+/// The gain of `n` cells over one in `series` at the table error `level`, t₁/t_n: `Exact`
+/// when both reach it between budgets; `AtLeast` when t_n is only bounded above — `n` cells
+/// were at or below `level` already at their smallest budget — or t₁ below — one cell was
+/// still above it at its largest budget (the table error falls with the budget). `None` when
+/// `n` cells never reach it, or one cell reaches it at its smallest budget (t₁ bounded above
+/// only).
 pub fn gain_at(rows: &[CellsRow], series: &Series, n: u32, level: f64) -> Option<Gain> {
-    let many = rig_time_to(&series.points(rows, n), level)?;
-    let one = series.points(rows, 1);
+    let (one, many) = (series.points(rows, 1), series.points(rows, n));
+    let first_below = |p: &[(f64, f64)]| p.first().is_some_and(|&(_, e)| e <= level);
+    let t_many = rig_time_to(&many, level)?;
+    let bounded = first_below(&many);
     match rig_time_to(&one, level) {
-        Some(t) => Some(Gain::Exact(t / many)),
-        None => one.iter().map(|p| p.0).max_by(f64::total_cmp).map(|t| Gain::AtLeast(t / many)),
+        Some(_) if first_below(&one) => None,
+        Some(t) if bounded => Some(Gain::AtLeast(t / t_many)),
+        Some(t) => Some(Gain::Exact(t / t_many)),
+        None => one.iter().map(|p| p.0).max_by(f64::total_cmp).map(|t| Gain::AtLeast(t / t_many)),
     }
 }
 
@@ -157,7 +163,10 @@ mod tests {
             .collect();
         let series = Series::of(&rows[0]);
         let (level, g) = gain(&rows, &series, 8, 0.03).unwrap();
-        assert!((level - 0.03).abs() < 1e-15 && (g - 4.0).abs() < 1e-9, "{level} {g}");
+        assert!((level - 0.03).abs() < 1e-15, "{level}");
+        assert!(matches!(g, Gain::Exact(g) if (g - 4.0).abs() < 1e-9), "{g:?}");
+        // Both at 10 % at their smallest budgets: neither time is known, nor the gain.
+        assert_eq!(gain_at(&rows, &series, 8, 0.1), None);
         match gain_at(&rows, &series, 8, 0.03) {
             Some(Gain::Exact(g)) => assert!((g - 4.0).abs() < 1e-9, "{g}"),
             other => panic!("{other:?}"),
@@ -170,6 +179,12 @@ mod tests {
         assert!(four > 100.0 && four < 400.0, "{four}");
         match gain_at(&rows, &series, 4, 0.02) {
             Some(Gain::AtLeast(g)) => assert!((g - 1600.0 / four).abs() < 1e-9, "{g}"),
+            other => panic!("{other:?}"),
+        }
+        // Four cells are at 5 % at their smallest budget (25 s), which bounds their time only:
+        // one cell's 400 s over it is a lower bound.
+        match gain_at(&rows, &series, 4, 0.05) {
+            Some(Gain::AtLeast(g)) => assert!((g - 16.0).abs() < 1e-9, "{g}"),
             other => panic!("{other:?}"),
         }
         assert_eq!(gain_at(&rows, &series, 8, 0.001), None);
