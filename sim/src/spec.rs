@@ -226,11 +226,8 @@ impl Default for SensorSpec {
             read_noise_e: 3.0,
             dark_offset_dn: 64.0,
             readout_ms: 20.0,
-            // Off by default for now: on, it changes the noise realization of every run (frames
-            // guessed and dropped draw from the camera's seed), which statistical tests pinned
-            // to today's realizations notice; `tests/it/readout.rs` and the capture figures
-            // turn it on.
-            overlapped_exposure: false,
+            // The simulated sensor is a machine-vision camera with a frame store.
+            overlapped_exposure: true,
         }
     }
 }

@@ -93,14 +93,38 @@ fn a_small_study_writes_its_files_and_its_errors_behave() {
         assert!(num(r, "rms_error") < 0.01, "{r:?}");
         assert!(num(r, "m_error") < 0.01 && num(r, "kd_error") < 0.02, "{r:?}");
     }
-    // Error falls with budget for the grid (seed 1; checked on seeds 1…8 with `gonio tradeoff
-    // --strategies grid --budgets 30,150 --repeats 8`: from 30 to 150 the RMS error fell 8/8
-    // by ≥ 1.2×, the m error by ≥ 1.1× and the n error by ≥ 1.2×).
+    // Error falls with budget for the grid, over 6 draws (this study's seed and 5 more). One
+    // draw is too few: from 30 to 150 poses the errors fall only 1.3× (RMS), 1.6× (m) and
+    // 1.9× (n) in RMS over 20 seeds, and a single draw's error is noise-driven, so one seed
+    // alone failed some `fell` 13 times in 20 (10 with overlapped exposure and 10 without,
+    // the same distributions). The geometric mean over the three of the RMS over 6 draws at
+    // 30 against that at 150, resampled from those 20 seeds, is ≤ 1 in 0.8 % of draws.
     let (small, large) =
         (find(&rows, "grid", "budget", "30"), find(&rows, "grid", "budget", "150"));
-    for col in ["rms_error", "m_error", "n_error"] {
-        assert!(num(large, col) < num(small, col), "{col}: {small:?} → {large:?}");
-    }
+    let more_dir = tempfile::tempdir().unwrap();
+    let mut more = Study::new("red-plastic", more_dir.path());
+    more.config.sim.seed = study.config.sim.seed + 1;
+    more.strategies = vec![StrategyKind::Grid];
+    more.budgets = vec![30, 150];
+    more.repeats = 5;
+    more.roughness = Vec::new();
+    more.chart_size = (320, 240);
+    tradeoff::run(&more, &mut |_| {}).unwrap();
+    let (_, more_rows) = read_csv(&more_dir.path().join("tradeoff.csv"));
+    let rms_over = |budget: &str, col: &str| {
+        let draws: Vec<f64> = std::iter::once(if budget == "30" { small } else { large })
+            .chain(more_rows.iter().filter(|r| r["budget"] == budget))
+            .map(|r| num(r, col))
+            .collect();
+        assert_eq!(draws.len(), 6, "{budget}");
+        (draws.iter().map(|e| e * e).sum::<f64>() / 6.0).sqrt()
+    };
+    let fell: Vec<f64> = ["rms_error", "m_error", "n_error"]
+        .iter()
+        .map(|col| rms_over("30", col) / rms_over("150", col))
+        .collect();
+    let geometric_mean = fell.iter().map(|x| x.ln()).sum::<f64>().exp().cbrt();
+    assert!(geometric_mean > 1.0, "30 → 150 poses, RMS error over 6 draws fell by {fell:?}");
     assert!(num(large, "rig_s") > num(small, "rig_s"));
 
     // roughness.csv: the sweep's header; the grid fails where the peak is narrower than its

@@ -114,13 +114,21 @@ fn a_run_file_from_before_the_budget_opens_and_reads_with_the_budget_unknown() {
 /// on) against issue 15's acceptance: ≥ 99 % within 3 std_total, spread 0.9…1.15, no
 /// unflagged sample beyond 5σ — on a simulated drive whose arms stop 0.02° (1σ) off where the
 /// encoder reads them, so the budget's angle part carries its share.
+///
+/// Over 5 seeds pooled, as the study's own acceptance is stated (`gonio coverage --seeds 5`).
+/// One seed is too few: the z of a run share its white calibration's scale error (a seed's
+/// mean z reaches ±0.9), so over 40 seeds (20 with overlapped exposure, 20 without: the same
+/// distributions) one seed alone missed a bound in about 1 in 4 (within 3σ 0.980…1.000,
+/// spread 0.86…1.12 with sd 0.06, worst 2.4…4.1σ). Five pooled, resampled from those seeds:
+/// within 3σ 0.996–0.997 ± 0.002, spread 0.97–1.00 ± 0.025, worst 3.5–3.7 ± 0.2σ, so about
+/// 1 draw in 100 misses a bound (the spread's lower one, 2.8 sd away, most often).
 #[test]
 fn reported_uncertainties_cover_the_simulators_truth() {
     let dir = tempfile::tempdir().unwrap();
     let study = CoverageStudy {
         config: gonio::config::RigConfig::default_rig(),
         cases: coverage::cases(true),
-        seeds: 1,
+        seeds: 5,
         fit: false,
         out: dir.path().to_path_buf(),
         backlash_deg: 0.0,
@@ -131,7 +139,7 @@ fn reported_uncertainties_cover_the_simulators_truth() {
     assert_eq!(rows.len(), 2);
     for r in &rows {
         assert!(r.error.is_none(), "{}: {:?}", r.case, r.error);
-        assert!(r.samples > 20, "{}: {} samples", r.case, r.samples);
+        assert!(r.samples > 5 * 20, "{}: {} samples", r.case, r.samples);
         assert!(
             r.within_3_sigma >= 0.99,
             "{}: {:.1} % within 3σ",
