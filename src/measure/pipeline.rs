@@ -99,8 +99,12 @@ impl Walk {
         };
         let mut start = vec![want];
         if self.guess.contains(&want) {
+            // The search grows the bracket a rung at a time from `want`: a guessed rung next
+            // to it is asked for far more often than one further off (capture bench, 1,000
+            // poses: 97 % of the rungs next to it, 0 of 24 two rungs above).
             start = std::mem::take(&mut self.guess)
                 .into_iter()
+                .filter(|r| r.abs_diff(want) <= 1)
                 .filter(|r| !self.taken.contains_key(r) && !self.spare.contains_key(r))
                 .collect();
         }
@@ -238,9 +242,11 @@ fn outcomes(
         if dim {
             states.push((FrameState::UnderNoise, headroom, floor.min(1.0)));
         }
-        // One outcome per channel, or no prediction: a bracket left reading out on a guess
-        // that turns out wrong must be measured again (a move back), far dearer than a readout.
-        if states.len() != 1 {
+        // Every state the channel can take within the margin (a channel near a threshold has
+        // two); the bracket is left reading out only when it completes in every one of them,
+        // since one that turns out to want more must be measured again (a move back), far
+        // dearer than a readout.
+        if states.is_empty() {
             return None;
         }
         per_channel.push(states);
@@ -371,6 +377,29 @@ mod tests {
         let mut rungs = run(&scene, 2, &[], true).0;
         rungs.sort();
         assert_eq!(rungs, [1, 2, 3]);
+    }
+
+    #[test]
+    fn a_last_frame_near_a_threshold_reads_out_under_the_move_when_either_state_completes() {
+        // Red at rung 1 has headroom 4.0 for the ×4 step (within the margin: rung 2's red may
+        // saturate or not); green and blue have room. Either way the bracket completes with
+        // the guessed rung 0 at hand, so rung 2 need not be read before the rig moves on.
+        let j3 = |states, headroom: [f64; 3], floor: [f64; 3]| Judgement {
+            states,
+            headroom,
+            floor_margin: floor,
+        };
+        let l = ladder(4);
+        for red_at_2 in [S, V] {
+            let scene = [
+                j3([V; 3], [64.0, 320.0, 320.0], [3.0; 3]),
+                j3([V; 3], [4.0, 20.0, 20.0], [12.0; 3]),
+                j3([red_at_2, V, V], [1.0, 5.0, 5.0], [48.0; 3]),
+                j3([S; 3], [0.25, 1.2, 1.2], [192.0; 3]),
+            ];
+            let (started, last) = run(&scene, 1, &[l[0], l[1], l[2]], true);
+            assert_eq!((started, last), (vec![0, 1, 2], true), "red at rung 2: {red_at_2:?}");
+        }
     }
 
     #[test]
