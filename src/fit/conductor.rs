@@ -315,9 +315,15 @@ fn scan(obs: &Observations, model: FitModel, m: f64) -> ([f64; 3], f64) {
 /// Starts: the two best roughnesses of a log-spaced scan ([`scan`]: F0 per channel by linear
 /// least squares at each m), each with η of [`ETA_STARTS`] and k per channel from F0 at that
 /// η: k² = (F0 (η+1)² − (η−1)²)/(1 − F0), F0 clamped into [0.02, 0.98].
-pub fn starts(obs: &Observations, model: FitModel) -> Vec<super::solve::Start> {
+/// The anisotropic model's starts take `aniso`, the physical optimum of `cook-torrance-aniso`
+/// when `auto` has it (kd ×3, ks, m_x, m_y, τ, n): see [`starts_aniso`].
+pub fn starts(
+    obs: &Observations,
+    model: FitModel,
+    aniso: Option<&[f64]>,
+) -> Vec<super::solve::Start> {
     if model == FitModel::CookTorranceConductorAniso {
-        return starts_aniso(obs);
+        return starts_aniso(obs, aniso);
     }
     let mut scanned: Vec<(f64, [f64; 3], f64)> = m_grid()
         .map(|m| {
@@ -347,13 +353,20 @@ const START_RATIOS: [f64; 2] = [3.0, 8.0];
 const START_TANGENTS: [f64; 4] = [0.0, 45.0, 90.0, 135.0];
 
 /// The anisotropic model's starts: each isotropic start of the classic model ([`starts`]: the
-/// scan's roughness as the geometric mean √(m_x m_y), its η and k) at each ratio of
-/// [`START_RATIOS`] and each tangent of [`START_TANGENTS`].
-fn starts_aniso(obs: &Observations) -> Vec<super::solve::Start> {
+/// scan's roughness as the geometric mean √(m_x m_y), its η and k) with the lobe of
+/// `cook-torrance-aniso`'s optimum `aniso` when given (its (m_x, m_y, τ): the lobe's shape
+/// does not depend on the Fresnel term much), else at each ratio of [`START_RATIOS`] and each
+/// tangent of [`START_TANGENTS`].
+fn starts_aniso(obs: &Observations, aniso: Option<&[f64]>) -> Vec<super::solve::Start> {
     let mut out = Vec::new();
-    for (start, u) in starts(obs, FitModel::CookTorranceConductor) {
+    for (start, u) in starts(obs, FitModel::CookTorranceConductor, None) {
         let p = physical(&u).0;
         let (eta, k, m) = ([p[0], p[1], p[2]], [p[3], p[4], p[5]], p[M]);
+        if let Some(a) = aniso {
+            let (mx, my, t) = (a[4], a[5], a[6]);
+            out.push((start.map(|(_, eta0)| (mx, eta0)), unbounded_aniso(eta, k, [mx, my], t)));
+            continue;
+        }
         for r in START_RATIOS {
             let mx = (m / r.sqrt()).clamp(2.0 * M_MIN, 0.5);
             let my = (m * r.sqrt()).clamp(2.0 * M_MIN, 0.95);

@@ -217,6 +217,31 @@ pub fn fit_with(
     Ok(outcome)
 }
 
+/// Why `auto` does not try `cook-torrance-conductor-aniso` after the models `fitted`: an
+/// isotropic conductor describes the data, or the dielectric anisotropic lobe does not fit
+/// better than every isotropic model (no anisotropy shown); `None`: try it.
+fn no_brushed_metal(fitted: &[Fitted]) -> Option<String> {
+    let bic = |f: &Fitted| f.outcome.report.bic[f.model.name()];
+    let described =
+        |f: &&Fitted| f.model.is_conductor() && f.outcome.report.error_inflation.is_none();
+    if let Some(iso) = fitted.iter().find(described) {
+        return Some(format!("no anisotropy tried: {} describes the data", iso.model.name()));
+    }
+    let Some(aniso) = fitted.iter().find(|f| f.model == FitModel::CookTorranceAniso) else {
+        return Some("no anisotropy tried: cook-torrance-aniso was not fitted".into());
+    };
+    let iso = fitted.iter().filter(|f| f.model != FitModel::CookTorranceAniso);
+    match iso.min_by(|a, b| bic(a).total_cmp(&bic(b))) {
+        Some(best) if bic(best) <= bic(aniso) => Some(format!(
+            "no anisotropy tried: {} fits better than cook-torrance-aniso (BIC {:.1} ≤ {:.1})",
+            best.model.name(),
+            bic(best),
+            bic(aniso)
+        )),
+        _ => None,
+    }
+}
+
 /// Every model of [`FitModel::ALL`] (two lobes started from the one-lobe optimum; they and the
 /// conductors only when one dielectric lobe does not describe the data), then the simplest
 /// whose BIC is within 2 of the lowest.
@@ -224,9 +249,15 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
     let mut fitted: Vec<Fitted> = Vec::new();
     let mut rejected = BTreeMap::new();
     for m in FitModel::ALL {
+        // The optimum a model starts from: the one-lobe dielectric's, and for the brushed
+        // metal the dielectric anisotropic lobe's.
+        let from = match m {
+            FitModel::CookTorranceConductorAniso => FitModel::CookTorranceAniso,
+            _ => FitModel::CookTorrance,
+        };
         let one = fitted
             .iter()
-            .find(|f| f.model == FitModel::CookTorrance)
+            .find(|f| f.model == from)
             .map(|f| model::physical(f.model, f.u.as_slice()).0);
         // Two lobes, anisotropy, the Fresnel-weighted diffuse and the conductors are tried only
         // when one dielectric lobe does not describe the data (all but two lobes also when no dielectric
@@ -236,13 +267,10 @@ fn auto(obs: &Observations, geometry: Option<&PatchGeometry>) -> Result<Fitted, 
         if m.is_conductor() && ct.is_some_and(|ct| ct.outcome.report.error_inflation.is_none()) {
             continue;
         }
-        // A brushed metal's model only when no isotropic conductor describes the data.
+        // A brushed metal's model only when the data show an anisotropy (cook-torrance-aniso's
+        // BIC below every isotropic model's) and no isotropic conductor describes them.
         if m == FitModel::CookTorranceConductorAniso {
-            let iso = fitted
-                .iter()
-                .find(|f| f.model.is_conductor() && f.outcome.report.error_inflation.is_none());
-            if let Some(iso) = iso {
-                let why = format!("no anisotropy tried: {} describes the data", iso.model.name());
+            if let Some(why) = no_brushed_metal(&fitted) {
                 rejected.insert(m.name().into(), why);
                 continue;
             }

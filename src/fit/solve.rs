@@ -54,7 +54,7 @@ fn starts(obs: &Observations, m: FitModel, one: Option<&[f64]>) -> Vec<Start> {
         return vec![(None, model::unbounded(m, kd_start(obs, 0.5), 0.0, 0.0, 0.0))];
     }
     if m.is_conductor() {
-        return super::conductor::starts(obs, m);
+        return super::conductor::starts(obs, m, one);
     }
     if let (2, Some(p)) = (m.lobes(), one) {
         let (kd, ks, r, n) = ([p[0], p[1], p[2]], p[3], p[4], p[5]);

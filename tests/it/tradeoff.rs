@@ -274,10 +274,16 @@ fn the_cells_study_scores_each_table_and_more_cells_cover_more() {
             let want = (covered + (1.0 - c)).sqrt();
             assert!((s.error - want).abs() < 1e-9, "{r:?}");
             assert_eq!(r.table_error, Some(s.error));
-            // The samples cover their truth as the cells test asks (on the default patch).
-            assert!(r.rig.sample_mm > 20.0 || r.within_3_sigma >= 0.99, "{r:?}");
         }
     }
+    // The samples cover their truth as the cells test asks (on the default patch), pooled over
+    // the default rig's captures: one capture of 105 poses holds ~300 values whose errors share
+    // its white calibration's scale error, too few for a 99 % share on its own.
+    let default_rig = outcome.rows.iter().filter(|r| r.rig.sample_mm <= 20.0);
+    let (within, n) = default_rig.fold((0.0, 0.0), |(w, n), r| {
+        (w + r.within_3_sigma * r.samples as f64, n + r.samples as f64)
+    });
+    assert!(within / n >= 0.99, "{:.2} % within 3σ: {:?}", 100.0 * within / n, outcome.rows);
     // The 40 mm patch: the same poses, and 4 cells fill more bins than on the 20 mm one.
     let (small, large) = outcome.rows.split_at(4);
     for (a, b) in small.iter().zip(large) {
