@@ -353,19 +353,18 @@ const START_RATIOS: [f64; 2] = [3.0, 8.0];
 const START_TANGENTS: [f64; 4] = [0.0, 45.0, 90.0, 135.0];
 
 /// The anisotropic model's starts: each isotropic start of the classic model ([`starts`]: the
-/// scan's roughness as the geometric mean √(m_x m_y), its η and k) with the lobe of
+/// scan's roughness as the geometric mean √(m_x m_y), its η and k) first with the lobe of
 /// `cook-torrance-aniso`'s optimum `aniso` when given (its (m_x, m_y, τ): the lobe's shape
-/// does not depend on the Fresnel term much), else at each ratio of [`START_RATIOS`] and each
-/// tangent of [`START_TANGENTS`].
+/// hardly depends on the Fresnel term), then at each ratio of [`START_RATIOS`] and each
+/// tangent of [`START_TANGENTS`] (tried when no earlier start describes the data).
 fn starts_aniso(obs: &Observations, aniso: Option<&[f64]>) -> Vec<super::solve::Start> {
-    let mut out = Vec::new();
+    let (mut seeded, mut out) = (Vec::new(), Vec::new());
     for (start, u) in starts(obs, FitModel::CookTorranceConductor, None) {
         let p = physical(&u).0;
         let (eta, k, m) = ([p[0], p[1], p[2]], [p[3], p[4], p[5]], p[M]);
         if let Some(a) = aniso {
             let (mx, my, t) = (a[4], a[5], a[6]);
-            out.push((start.map(|(_, eta0)| (mx, eta0)), unbounded_aniso(eta, k, [mx, my], t)));
-            continue;
+            seeded.push((start.map(|(_, eta0)| (mx, eta0)), unbounded_aniso(eta, k, [mx, my], t)));
         }
         for r in START_RATIOS {
             let mx = (m / r.sqrt()).clamp(2.0 * M_MIN, 0.5);
@@ -375,5 +374,6 @@ fn starts_aniso(obs: &Observations, aniso: Option<&[f64]>) -> Vec<super::solve::
             }
         }
     }
-    out
+    seeded.extend(out);
+    seeded
 }
