@@ -1,5 +1,6 @@
 //! SIGKILL the real `gonio capture` at random (seeded) moments, at least 20 times over one
-//! capture, resuming after each (DESIGN §6: killing the process at any instant loses at most
+//! capture (over a new run when a child got through the rest of its run inside its window),
+//! resuming after each (DESIGN §6: killing the process at any instant loses at most
 //! the pose in flight; resume continues at the first unmeasured plan index — never a duplicate,
 //! never a gap). Independent truth: the run file itself, read by the store after every kill,
 //! and SQLite's own integrity check at the end.
@@ -67,7 +68,7 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
     let out = dir.path().join("run.gonio");
 
     let mut rng = ChaCha8Rng::seed_from_u64(0x5EED_0005);
-    let (mut kills, mut spawns, mut kills_mid_loop) = (0, 0, 0);
+    let (mut kills, mut spawns, mut kills_mid_loop, mut restarts) = (0, 0, 0, 0);
     let mut done = 0;
     // Wall seconds per pose of a child, an upper bound learnt as we go (start-up included).
     let mut per_pose = f64::INFINITY;
@@ -101,8 +102,13 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
         }
         done = now;
         if let Some(status) = finished {
+            // The child ran the rest of the capture inside its window (a quick moment of a
+            // loaded machine after a long start-up had raised `lead_ms`): that run is checked
+            // as the last one is below, and the kills go on over a new run.
             assert!(status.success(), "a child failed on its own: {status:?}");
-            panic!("the capture finished after only {kills} kills ({spawns} spawns)");
+            check_completed(&out, &plan);
+            gonio::store::remove_run_files(&out).unwrap();
+            (done, restarts, lead_ms) = (0, restarts + 1, 0.0);
         }
     }
     // Kills landed inside the capture loop, not only during start-up.
@@ -112,7 +118,18 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
     // The last resume runs to the end.
     let status = spawn(&plan_path, &out).wait().unwrap();
     assert!(status.success(), "{status:?}");
-    let store = RunStore::open(&out).unwrap();
+    check_completed(&out, &plan);
+    eprintln!(
+        "{kills} kills ({kills_mid_loop} mid-capture) over {spawns} spawns; {n} poses; \
+         {restarts} runs finished inside a window and were started again"
+    );
+}
+
+/// A run that a resume completed: every plan index exactly once, at its plan pose, with a
+/// finite value; status completed; SQLite's integrity check; the calibration stored.
+fn check_completed(out: &Path, plan: &gonio::plan::Plan) {
+    let n = plan.poses.len();
+    let store = RunStore::open(out).unwrap();
     assert_eq!(store.measured_indices().unwrap(), (0..n as u32).collect::<Vec<_>>());
     let samples = store.samples().unwrap();
     assert_eq!(samples.len(), n);
@@ -124,5 +141,4 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
     assert_eq!(store.status().unwrap(), RunStatus::Completed);
     store.integrity_check().unwrap();
     assert!(store.calibration::<gonio::measure::Calibration>().unwrap().is_some());
-    eprintln!("{kills} kills ({kills_mid_loop} mid-capture) over {spawns} spawns; {n} poses");
 }
