@@ -104,6 +104,25 @@ impl AxisMotion {
         s.clamp(0.0, d)
     }
 
+    /// The least time, seconds, an axis moving toward a goal `distance` motor ticks away can
+    /// take to reach it: cruising at v, then braking at a (the tail of the trapezoid). Within
+    /// the braking distance v²/2a: t = √(2d/a); beyond it: (d − v²/2a)/v + v/a; rectangular
+    /// profile (a = 0): d/v. What a poll that found the axis short of its goal waits for.
+    pub fn braking_seconds(&self, distance: f64) -> f64 {
+        let d = distance.abs();
+        let v = self.velocity_ticks_per_s().max(VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0);
+        if self.profile_acceleration == 0 {
+            return d / v;
+        }
+        let a = self.accel_ticks_per_s2();
+        let brake = v * v / (2.0 * a);
+        if d <= brake {
+            (2.0 * d / a).sqrt()
+        } else {
+            (d - brake) / v + v / a
+        }
+    }
+
     /// Profile time of a move between two motor positions (settling excluded).
     pub fn move_time(&self, from_ticks: i32, to_ticks: i32) -> Duration {
         Duration::from_secs_f64(self.profile_seconds(to_ticks as f64 - from_ticks as f64))
@@ -140,6 +159,16 @@ impl MotionModel {
     /// Profile time of axis `axis` moving between two motor positions.
     pub fn axis_move_time(&self, axis: usize, from_ticks: i32, to_ticks: i32) -> Duration {
         self.axes.get(axis).map_or(Duration::ZERO, |a| a.move_time(from_ticks, to_ticks))
+    }
+
+    /// The least time, seconds, before every axis at `present` can be at its goal in `goals`
+    /// (the slowest axis's [`AxisMotion::braking_seconds`]).
+    pub fn braking_seconds(&self, present: &[i32], goals: &[i32]) -> f64 {
+        self.axes
+            .iter()
+            .zip(present.iter().zip(goals))
+            .map(|(axis, (&p, &g))| axis.braking_seconds(f64::from(g) - f64::from(p)))
+            .fold(0.0, f64::max)
     }
 
     /// Time of the move `from` → `to` (tick vectors in axis order; extra entries are ignored).
@@ -225,6 +254,30 @@ mod tests {
         let r = axis(50, 0);
         let v = r.velocity_ticks_per_s();
         assert!(close(r.travelled(2048.0, 0.1), v * 0.1, 1e-12));
+    }
+
+    #[test]
+    fn braking_time_is_the_tail_of_the_trapezoid() {
+        let m = axis(66, 8);
+        let (v, a) = (m.velocity_ticks_per_s(), m.accel_ticks_per_s2());
+        // The last d ticks of a long move take the profile's braking time: a move of D ticks
+        // is at D − d when T − t_left remains.
+        let long = 4096.0;
+        let total = m.profile_seconds(long);
+        for d in [1.0, 50.0, v * v / (2.0 * a), 2000.0] {
+            let left = m.braking_seconds(d);
+            let at = m.travelled(long, total - left);
+            assert!(close(long - at, d, 1e-6), "{d}: {at}");
+        }
+        assert_eq!(m.braking_seconds(0.0), 0.0);
+        assert!(close(
+            axis(50, 0).braking_seconds(100.0),
+            100.0 / axis(50, 0).velocity_ticks_per_s(),
+            1e-12
+        ));
+        let rig = MotionModel { axes: vec![m.clone(), axis(44, 6)] };
+        let both = rig.braking_seconds(&[0, 0], &[30, 3000]);
+        assert_eq!(both, m.braking_seconds(30.0).max(axis(44, 6).braking_seconds(3000.0)));
     }
 
     #[test]

@@ -21,7 +21,7 @@ use crate::kinematics::{Kinematics, Unreachable};
 use crate::motion::MotionModel;
 
 pub use light::RigLight;
-pub use mover::{Moving, Settled};
+pub use mover::{first_poll_s, Moving, Settled, POLL_MARGIN, TIMER_TICK};
 pub use stop::{AxisStop, StopReport};
 
 /// What went wrong with the rig.
@@ -355,7 +355,7 @@ impl Rig {
 }
 
 /// The bus timing the config describes.
-fn bus_timing(config: &RigConfig) -> BusTiming {
+pub fn bus_timing(config: &RigConfig) -> BusTiming {
     BusTiming {
         baud: config.bus.baud,
         adapter_latency: Duration::from_secs_f64(config.bus.adapter_latency_ms.max(0.0) / 1e3),

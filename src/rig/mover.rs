@@ -1,8 +1,9 @@
 //! Moving the rig to a pose: kinematics (every soft limit and rule checked before any Goal
 //! Position is sent), one Sync Write for all axes, a sleep through the travel the motion model
-//! predicts, then polling Moving and Present Position by Sync Read until still (with a timeout
-//! derived from the move's estimate), and settling counted from the poll that found the axes
-//! still. Owns no radiometry.
+//! predicts (the first poll timed to reach the servos as the trapezoid ends: `first_poll_s`),
+//! then polling Moving and Present Position by Sync Read until still (the next poll when the
+//! farthest axis can have braked to its goal; a timeout derived from the move's estimate), and
+//! settling counted from the poll that found the axes still. Owns no radiometry.
 
 use std::time::Duration;
 
@@ -16,8 +17,15 @@ use crate::pose::Pose;
 /// Moving (122) through Present Position (132..136) in one Sync Read.
 const POLL_ADDR: u16 = x_series::MOVING.addr;
 const POLL_LEN: u16 = x_series::PRESENT_POSITION.addr + 4 - x_series::MOVING.addr;
-/// Polling interval when the first poll after the estimated end still finds an axis moving.
+/// The controller's timers wake on whole milliseconds (tokio's timer wheel): a sleep ends at
+/// the first tick at or after its deadline.
+pub const TIMER_TICK: Duration = Duration::from_millis(1);
+/// Least interval between two polls of one leg (the second when the first found an axis moving).
 const POLL_EVERY: Duration = Duration::from_millis(2);
+/// A leg's first poll reaches the servos this long after the slowest axis's trapezoid ends:
+/// far above the rounding of the two profile computations (the controller's and the servo's,
+/// ~1e-12 s), far below a poll (~3 ms). A poll that still finds an axis moving costs one more.
+pub const POLL_MARGIN: Duration = Duration::from_micros(20);
 /// Wire bytes of a Sync Write (header, ID, length, instruction, address, data length, CRC)
 /// and per axis (ID + 4 data bytes); of a Sync Read before its one byte per ID (Protocol 2.0).
 const SYNC_WRITE_BYTES: usize = 14;
@@ -56,8 +64,29 @@ struct Leg {
     mv: crate::motion::MoveTime,
     /// Rig time the Sync Write went out.
     start: f64,
-    /// Rig time the travel is predicted to end (the Sync Write on the wire + the travel).
+    /// Rig time the travel is predicted to end at the latest (the Sync Write on the wire and
+    /// through the adapter + the travel).
     travel_end: f64,
+    /// Rig time the first poll is sent ([`first_poll_s`] after `start`).
+    first_poll: f64,
+}
+
+/// When a leg's first poll is sent, seconds after its Sync Write of the goals (`axes` of
+/// them) was handed to the port: it reaches the servos [`POLL_MARGIN`] after the travel ends,
+/// both counted from the goals' arrival — the goals' wire time + the travel − the poll's wire
+/// time + the margin. Both packets cross the same adapter one after the other, so its latency
+/// delays both alike and cancels; where it does not, the poll finds an axis moving and the
+/// next one waits for it (`Rig::settle_leg`). Settling still counts from the latest moment the
+/// poll that finds the axes still can have reached them (its wire time + the adapter latency).
+pub fn first_poll_s(timing: &crate::bus::BusTiming, axes: usize, travel_s: f64) -> f64 {
+    let goals = timing.wire_time(SYNC_WRITE_BYTES + SYNC_WRITE_PER_AXIS * axes);
+    let poll = timing.wire_time(poll_bytes(axes));
+    goals.as_secs_f64() + travel_s - poll.as_secs_f64() + POLL_MARGIN.as_secs_f64()
+}
+
+/// Wire bytes of the poll (a Sync Read of Moving..Present Position) of `axes` servos.
+fn poll_bytes(axes: usize) -> usize {
+    SYNC_READ_BYTES + axes
 }
 
 impl Moving {
@@ -151,29 +180,34 @@ impl Rig {
         let on_wire =
             timing.wire_time(SYNC_WRITE_BYTES + SYNC_WRITE_PER_AXIS * n) + timing.adapter_latency;
         let travel_end = start + on_wire.as_secs_f64() + mv.travel.as_secs_f64();
-        Ok(Leg { targets, mv, start, travel_end })
+        let first_poll = start + first_poll_s(&timing, n, mv.travel.as_secs_f64());
+        Ok(Leg { targets, mv, start, travel_end, first_poll })
     }
 
-    /// The rest of a leg: sleep through the predicted travel, poll until still, settle.
+    /// The rest of a leg: sleep through the predicted travel, poll until still (a poll that
+    /// finds an axis short of its goal is followed by one timed for when the farthest axis can
+    /// have braked to it, at least `POLL_EVERY` later), settle from the latest moment the
+    /// servos can have sampled the poll that found them still.
     async fn settle_leg(
         &mut self,
         leg: Leg,
         control: Option<&watch::Receiver<Command>>,
     ) -> Result<Settled, RigError> {
-        let Leg { targets, mv, start, travel_end } = leg;
+        let Leg { targets, mv, start, travel_end: _, first_poll } = leg;
         let timeout = mv.total() * 2 + Duration::from_secs(2);
         let timing = self.bus.timing();
         let n = self.ids.len();
         let arrive =
             |bytes: usize| (timing.wire_time(bytes) + timing.adapter_latency).as_secs_f64();
-        self.sleep_until(travel_end, control).await?;
+        self.sleep_until(first_poll, control).await?;
         let ids = self.ids.clone();
         let mut polls = 0;
         // The latest moment the servos can have sampled the poll that first finds them still:
         // the move ended before it, so settling counts from it.
         let mut sampled;
         loop {
-            sampled = self.now_s() + arrive(SYNC_READ_BYTES + n);
+            let sent = self.now_s();
+            sampled = sent + arrive(poll_bytes(n));
             let replies = self
                 .bus
                 .sync_read(POLL_ADDR, POLL_LEN, &ids)
@@ -210,7 +244,12 @@ impl Rig {
                     timeout,
                 });
             }
-            self.sleep_watching(POLL_EVERY, control).await?;
+            // Sampled no earlier than `sent` + its wire time, the axes need at least the
+            // braking time from there: the next poll reaches them then (wire times cancel).
+            let left = self.motion.braking_seconds(&self.ticks, &targets);
+            let next = (sent + left + POLL_MARGIN.as_secs_f64())
+                .max(self.now_s() + POLL_EVERY.as_secs_f64());
+            self.sleep_until(next, control).await?;
         }
         if !mv.settle.is_zero() {
             self.sleep_until(sampled + mv.settle.as_secs_f64(), control).await?;

@@ -372,10 +372,13 @@ fn estimate_components_add_up() {
     let planner = Planner::new(&c);
     let plan = planner.plan(&StrategySpec::Grid(GridSpec::default())).unwrap();
     let e = plan.estimate.as_ref().unwrap();
-    // Bus per move at 1 Mbit/s, 1 ms latency, 3 servos (by hand): the goal Sync Write of
-    // 14 + 5·3 = 29 B is sent (1.29 ms) and waited for at the servos (1.29 ms), and the poll of
-    // 14 + 3 = 17 B counts until the servos have it (1.17 ms): 3.75 ms.
-    let per_move = (1.29 + 1.29 + 1.17) / 1000.0;
+    // Bus per move at 1 Mbit/s, 1 ms latency, 3 servos (by hand): the poll of 14 + 3 = 17 B
+    // leaves as the travel ends counted from the goals' arrival — the goal Sync Write's
+    // 14 + 5·3 = 29 B on the wire (0.29 ms) less its own 0.17 ms, + the 0.02 ms margin — on the
+    // timer's next 1 ms tick (0.5 ms late on average), and counts until the servos can have
+    // it (0.17 + 1 ms latency = 1.17 ms); the settle from then ends on the tick after it
+    // (0.83 ms more): 0.12 + 0.02 + 0.5 + 1.17 + 0.83 = 2.64 ms.
+    let per_move = (0.12 + 0.02 + 0.5 + 1.17 + 0.83) / 1000.0;
     assert!((e.bus_s - e.moves as f64 * per_move).abs() < 1e-9, "{} vs {}", e.bus_s, per_move);
     // The poses' moves start at the white reference's pose, after the white-reference step.
     let k = Kinematics::new(&c);

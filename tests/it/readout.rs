@@ -1,7 +1,9 @@
 //! Readout under motion and overlapped exposure against the simulator's ground truth (issue 19
 //! point 2): no lit frame is ever exposed while an axis moves (the simulator's own record of
 //! its trajectories and light), the samples are the same within noise against the truth with
-//! overlapped exposure on and off, and overlapping saves the rig time the readouts cost.
+//! overlapped exposure on and off, and overlapping saves the rig time the readouts cost. And a
+//! move's rig time against its closed form: the trapezoid, the settle and one poll timed for
+//! the trapezoid's end; a servo slower than the model polled until still, settled after it.
 
 use gonio::config::RigConfig;
 use gonio::engine::{capture, CaptureJob, JobControl, Summary};
@@ -154,4 +156,109 @@ async fn overlapped_exposure_saves_readouts_and_measures_the_same_samples() {
             );
         }
     }
+}
+
+/// Rig seconds `t` rounded up to the controller's timer tick (a sleep ends on the first tick at
+/// or after its deadline).
+fn on_tick(t: f64) -> f64 {
+    let tick = gonio::rig::TIMER_TICK.as_secs_f64();
+    (t / tick - 1e-9).ceil() * tick
+}
+
+/// A move takes its trapezoid, its settle and one poll, in closed form: the poll leaves on the
+/// first timer tick after the goals' wire time + the travel − its own wire time + the margin
+/// (so it reaches the servos as the trapezoid ends), and the settle counts from the latest
+/// moment the servos can have it (its wire time + the adapter latency), ending on a tick.
+/// The older timing — the poll sent once the goals can have crossed the adapter too — is
+/// slower by the adapter latency and the goals' wire time (less the ticks they share).
+#[tokio::test(start_paused = true)]
+async fn a_move_takes_its_trapezoid_its_settle_and_one_poll() {
+    let config = RigConfig::default_rig();
+    let mut rig = Rig::open(&config).await.unwrap();
+    rig.prepare(true).await.unwrap();
+    let (baud, latency) = (1e6, 1e-3);
+    assert_eq!((config.bus.baud, config.bus.adapter_latency_ms), (1_000_000, 1.0));
+    let wire = |bytes: f64| bytes * 10.0 / baud;
+    let n = config.axes.len() as f64;
+    let (goals, poll) = (wire(14.0 + 5.0 * n), wire(14.0 + n));
+    let margin = gonio::rig::POLL_MARGIN.as_secs_f64();
+    let poses = [
+        gonio::pose::Pose::new(40.0, 0.0, 0.0, 0.0),
+        gonio::pose::Pose::new(40.0, 0.0, 30.0, 180.0),
+        gonio::pose::Pose::new(20.0, 0.0, 45.0, 180.0),
+        gonio::pose::Pose::new(60.0, 0.0, 10.0, 90.0),
+    ];
+    for pose in poses {
+        let from = rig.ticks().to_vec();
+        let goal = rig.kinematics().to_ticks(&pose, &from).unwrap();
+        let route = rig.kinematics().route(rig.motion(), &from, &goal).unwrap();
+        assert_eq!(route.legs.len(), 1, "{pose:?}: a direct move");
+        let to = &route.legs[0];
+        // Closed forms per axis (motor ticks): v = PV · 0.229 rpm, a = PA · 214.577 rev/min²;
+        // trapezoid d/v + v/a, triangle 2√(d/a); the slowest moving axis decides, and the
+        // longest settle among the moving axes.
+        let mut travel = 0.0f64;
+        let mut settle = 0.0f64;
+        for (i, axis) in config.axes.iter().enumerate() {
+            let d = f64::from((to[i] - from[i]).abs());
+            if d == 0.0 {
+                continue;
+            }
+            let v = f64::from(axis.profile_velocity_units()) * 0.229 * 4096.0 / 60.0;
+            let a = f64::from(axis.profile_acceleration_units()) * 214.577 * 4096.0 / 3600.0;
+            let t = if d >= v * v / a { d / v + v / a } else { 2.0 * (d / a).sqrt() };
+            travel = travel.max(t);
+            settle = settle.max(axis.settle_ms / 1e3);
+        }
+        let t0 = rig.now_s();
+        let settled = rig.move_to(&pose, None).await.unwrap();
+        let took = rig.now_s() - t0;
+        let sent = on_tick(t0 + goals + travel - poll + margin);
+        let want = on_tick(sent + poll + latency + settle) - t0;
+        assert_eq!(settled.polls, 1, "{pose:?}");
+        assert!((took - want).abs() < 1e-6, "{pose:?}: {took} s, closed form {want} s");
+        let older = on_tick(on_tick(t0 + goals + latency + travel) + poll + latency + settle) - t0;
+        assert!(took < older, "{pose:?}: {took} s ≥ {older} s");
+        eprintln!(
+            "{pose:?}: travel {travel:.4} + settle {settle:.3} + {:.2} ms",
+            1e3 * (took - travel - settle)
+        );
+    }
+}
+
+/// A servo slower than the controller's model (its Velocity Limit below the profile the config
+/// asks for): the first poll finds it moving, each next one is timed for when it can have
+/// braked to its goal from where the last one saw it — a few polls, not one every 2 ms — and
+/// the settle begins only after its true stop (the trapezoid at the limit, in closed form).
+#[tokio::test(start_paused = true)]
+async fn a_servo_slower_than_the_model_is_polled_until_still_and_settles_after_its_stop() {
+    use gonio_protocol::table::x_series as x;
+    let config = RigConfig::default_rig();
+    let mut rig = Rig::open(&config).await.unwrap();
+    let arm = &config.axes[0];
+    let limit = 30u32;
+    assert!(arm.profile_velocity_units() > limit);
+    rig.bus().write_u32(arm.id, x::VELOCITY_LIMIT.addr, limit).await.unwrap();
+    rig.prepare(true).await.unwrap();
+    let pose = gonio::pose::Pose::new(40.0, 0.0, 0.0, 0.0);
+    let from = rig.ticks().to_vec();
+    let to = rig.kinematics().to_ticks(&pose, &from).unwrap();
+    assert!(to.iter().zip(&from).skip(1).all(|(a, b)| a == b), "only the light arm moves");
+    let d = f64::from((to[0] - from[0]).abs());
+    let v = f64::from(limit) * 0.229 * 4096.0 / 60.0;
+    let a = f64::from(arm.profile_acceleration_units()) * 214.577 * 4096.0 / 3600.0;
+    assert!(d >= v * v / a);
+    let t0 = rig.now_s();
+    let settled = rig.move_to(&pose, None).await.unwrap();
+    let took = rig.now_s() - t0;
+    // The goals reach the servo after their wire time at the earliest; it stops d/v + v/a
+    // later, and must then settle in full.
+    let stop = 29.0 * 10.0 / 1e6 + d / v + v / a;
+    let settle = arm.settle_ms / 1e3;
+    eprintln!("{} polls, {took:.4} s; stop {stop:.4} s + settle {settle} s", settled.polls);
+    assert!(took >= stop + settle, "{took} s < stop {stop} s + settle {settle} s");
+    // At most a poll (3 ms), the poll interval and the latency and ticks late.
+    assert!(took <= stop + settle + 0.010, "{took} s");
+    assert!((2..=8).contains(&settled.polls), "{} polls", settled.polls);
+    assert_eq!(settled.ticks[0], to[0]);
 }

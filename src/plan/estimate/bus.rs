@@ -31,11 +31,18 @@ pub struct BusModel {
     pub baud: u32,
     pub adapter_latency_s: f64,
     pub return_delay_s: f64,
-    /// What a move costs beside the motion: the Sync Write of the goals, then the engine waits
-    /// for it to reach the servos before sleeping through the travel; the one poll that finds
-    /// them still counts until the servos have it (settling runs from then, over its replies).
+    /// What a move costs beside the motion: the one poll that finds the servos still counts
+    /// until they can have it at the latest (settling runs from then, over its replies).
     #[serde(alias = "transactions")]
     pub per_move: Vec<BusTransaction>,
+    /// What a move waits beside its transactions, seconds: the first poll leaves as the
+    /// travel, counted from the goals' arrival, ends (`rig::first_poll_s`: the goals' wire time
+    /// less the poll's, and `rig::POLL_MARGIN`, after the travel); and the controller's timer
+    /// wakes on its next tick (`rig::TIMER_TICK`): half a tick late on average for the poll,
+    /// and for the end of the settle — counted from the poll's arrival, a fixed time after the
+    /// tick it left on — the rest of that tick.
+    #[serde(default)]
+    pub per_move_wait_s: f64,
     /// Bringing the rig up: per axis ping, hardware error, mode, profile; the light; positions,
     /// goals := present, torque on.
     #[serde(default)]
@@ -58,15 +65,13 @@ impl BusModel {
         let n = config.axes.len() as u32;
         let axes = f64::from(n);
         let t = transaction;
-        BusModel {
+        let poll = t("poll (sync read moving..present) reaching the servos", 1.0, 14 + n, 0, 0);
+        let mut model = BusModel {
             baud: config.bus.baud,
             adapter_latency_s: config.bus.adapter_latency_ms / 1000.0,
             return_delay_s: config.bus.return_delay_us / 1e6,
-            per_move: vec![
-                t("sync write goal position", 1.0, 14 + 5 * n, 0, 0),
-                t("goal position reaching the servos", 1.0, 14 + 5 * n, 0, 0),
-                t("poll (sync read moving..present) reaching the servos", 1.0, 14 + n, 0, 0),
-            ],
+            per_move: vec![poll.clone()],
+            per_move_wait_s: 0.0,
             bring_up: vec![
                 t("ping servo", axes, 10, 1, 14),
                 t("read hardware error status", axes, 14, 1, 12),
@@ -78,7 +83,14 @@ impl BusModel {
                 t("sync write goal := present", 1.0, 14 + 5 * n, 0, 0),
                 t("write torque enable", axes, 13, 1, 11),
             ],
-        }
+        };
+        let tick = crate::rig::TIMER_TICK.as_secs_f64();
+        let timing = crate::rig::bus_timing(config);
+        let lead = crate::rig::first_poll_s(&timing, n as usize, 0.0);
+        let arrive = model.transaction_s(&poll);
+        let settle_tick = (arrive / tick).ceil() * tick - arrive;
+        model.per_move_wait_s = lead + 0.5 * tick + settle_tick;
+        model
     }
 
     /// Seconds of one transaction of kind `t`.
@@ -93,9 +105,9 @@ impl BusModel {
         list.iter().map(|t| t.count * self.transaction_s(t)).sum()
     }
 
-    /// Bus seconds per move.
+    /// Bus seconds per move, and the waits beside them.
     pub fn per_move_s(&self) -> f64 {
-        self.total_s(&self.per_move)
+        self.total_s(&self.per_move) + self.per_move_wait_s
     }
 
     /// Bus seconds of bringing the rig up.
