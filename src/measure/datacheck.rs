@@ -74,6 +74,10 @@ pub struct BracketJudgement {
     pub states: Vec<[FrameState; 3]>,
     /// Per channel, whether the linearity check demoted a frame.
     pub nonlinear: [bool; 3],
+    /// Per frame and channel, the per-pixel noise variance of S − D (its own dark,
+    /// `noise::pixel_noise_var_of` with `noise_bin_px`) where the linearity check estimated
+    /// it, for the merge to reuse; `None` where it did not.
+    pub noise_var: Vec<[Option<f64>; 3]>,
 }
 
 /// Judges every frame of `frames` with its own dark (`hdr::judge`), then the bracket's
@@ -81,8 +85,9 @@ pub struct BracketJudgement {
 pub fn judge_bracket(frames: &[Exposed<'_>], th: &MergeSettings) -> BracketJudgement {
     let judgements: Vec<Judgement> = frames.iter().map(|e| judge(e.frame, e.dark, th)).collect();
     let mut states: Vec<[FrameState; 3]> = judgements.iter().map(|j| j.states).collect();
-    let nonlinear = check_linearity(frames, &mut states, th.noise_bin_px);
-    BracketJudgement { judgements, states, nonlinear }
+    let mut noise_var = vec![[None; 3]; frames.len()];
+    let nonlinear = linearity(frames, &mut states, th.noise_bin_px, &mut noise_var);
+    BracketJudgement { judgements, states, nonlinear, noise_var }
 }
 
 /// A [`BracketJudgement`] with what it was judged on: each frame's key (the driver's rung) and
@@ -139,6 +144,8 @@ struct Rate {
     k: usize,
     rate: f64,
     var: f64,
+    /// The frame's per-pixel noise variance (DN²), which `var` is made of.
+    pixel_var: f64,
 }
 
 /// The bracket's linearity, channel by channel: among the frames `states` calls valid, taken
@@ -152,6 +159,17 @@ pub fn check_linearity(
     states: &mut [[FrameState; 3]],
     bin: u32,
 ) -> [bool; 3] {
+    linearity(frames, states, bin, &mut vec![[None; 3]; frames.len()])
+}
+
+/// [`check_linearity`], keeping each frame's noise variance where it estimated one in
+/// `noise_var` (by frame and channel).
+fn linearity(
+    frames: &[Exposed<'_>],
+    states: &mut [[FrameState; 3]],
+    bin: u32,
+    noise_var: &mut [[Option<f64>; 3]],
+) -> [bool; 3] {
     let mut demoted = [false; 3];
     for c in 0..3 {
         let mut order: Vec<usize> =
@@ -162,6 +180,9 @@ pub fn check_linearity(
         order.sort_by_key(|&k| frames[k].exposure_us);
         let rates: Vec<Rate> =
             order.iter().filter_map(|&k| rate_of(&frames[k], c, bin, k)).collect();
+        for r in &rates {
+            noise_var[r.k][c] = Some(r.pixel_var);
+        }
         let (mut w_sum, mut wr_sum) = (0.0, 0.0);
         for (i, r) in rates.iter().enumerate() {
             if i > 0 && w_sum > 0.0 {
@@ -190,11 +211,11 @@ fn rate_of(f: &Exposed<'_>, c: usize, bin: u32, k: usize) -> Option<Rate> {
     let mut net = Vec::with_capacity((w as usize) * (h as usize));
     f.dark.net_into(f.frame, c, &mut net);
     let n = f64::from(w) * f64::from(h);
-    let total = sum(net.iter().copied());
+    let total = sum(&net);
     let v = pixel_noise_var_of(w, h, bin, &net)?;
     let t = exposure_s(f.exposure_us);
     let level_var = if per_pixel { 0.0 } else { f.dark.level_var[c] };
-    Some(Rate { k, rate: total / n / t, var: (v / n + level_var) / (t * t) })
+    Some(Rate { k, rate: total / n / t, var: (v / n + level_var) / (t * t), pixel_var: v })
 }
 
 #[cfg(test)]

@@ -192,6 +192,7 @@ pub fn merge_judged(
         return merge(frames, th); // not these frames' judgement: judge them
     }
     let (states, nonlinear) = (judged.states.clone(), judged.nonlinear);
+    let noise_var = |k: usize, c: usize| judged.noise_var.get(k).and_then(|v| v[c]);
     let mut out = HdrMerge {
         signal_rate: [0.0; 3],
         std: [0.0; 3],
@@ -204,7 +205,7 @@ pub fn merge_judged(
     out.inputs.roi_px = (w, h);
     let weights = Weights { c_p, sum_c2 };
     for c in 0..3 {
-        let ch = merge_channel(frames, &states, c, th, &weights)?;
+        let ch = merge_channel(frames, &states, c, th, &weights, |k| noise_var(k, c))?;
         out.signal_rate[c] = ch.rate;
         out.std[c] = ch.std;
         out.valid_frames[c] = ch.valid;
@@ -247,13 +248,16 @@ struct Channel {
     pixels: ChannelPixels,
 }
 
-/// `merge` for channel `c` (frames already checked to be of one size).
+/// `merge` for channel `c` (frames already checked to be of one size). `known_var(k)`: frame
+/// k's per-pixel noise variance in this channel where the bracket's judgement estimated it
+/// already (the same S − D and bin: `BracketJudgement::noise_var`).
 fn merge_channel(
     frames: &[Exposed<'_>],
     states: &[[FrameState; 3]],
     c: usize,
     th: &MergeSettings,
     weights: &Weights,
+    known_var: impl Fn(usize) -> Option<f64>,
 ) -> Result<Channel, MeasureError> {
     let (w, h) = frames[0].frame.dimensions(); // ok: merge checked frames is non-empty
     let state = |k: usize| states[k][c];
@@ -293,7 +297,8 @@ fn merge_channel(
         for (acc, v) in net.iter_mut().zip(&values) {
             *acc += v;
         }
-        let v = pixel_noise_var_of(w, h, th.noise_bin_px, &values)
+        let v = known_var(k)
+            .or_else(|| pixel_noise_var_of(w, h, th.noise_bin_px, &values))
             .ok_or(MeasureError::RoiTooSmall { width: w, height: h })?;
         // The dark as subtracted: per pixel, its noise (read noise²/frames) is inside v (the
         // second differences of S − D see it); as a level, its variance is added.

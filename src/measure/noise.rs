@@ -46,22 +46,26 @@ pub fn pixel_noise_var_of(width: u32, height: u32, bin: u32, values: &[f64]) -> 
     };
     // B is bw wide: rows of `blocks` are `width` long unbinned, `bw` binned.
     let stride = if bin == 1 { width as usize } else { bw };
-    let at = |x: usize, y: usize| blocks[y * stride + x];
     let mut pooled = Pooled::default();
     let mut d = Vec::with_capacity(bw.max(bh) * bw.max(bh));
+    let row = |y: usize| &blocks[y * stride..y * stride + bw];
     if bw >= 3 {
+        // Along each row, y outer and x inner.
         for y in 0..bh {
-            for x in 1..bw - 1 {
-                d.push(at(x - 1, y) - 2.0 * at(x, y) + at(x + 1, y));
-            }
+            d.extend(row(y).windows(3).map(|b| b[0] - 2.0 * b[1] + b[2]));
         }
         pooled.add(&d);
     }
     if bh >= 3 {
+        // Along each column, x outer and y inner: computed a row of B at a time (three rows
+        // side by side), each difference stored where that order puts it.
+        let n = bh - 2;
         d.clear();
-        for x in 0..bw {
-            for y in 1..bh - 1 {
-                d.push(at(x, y - 1) - 2.0 * at(x, y) + at(x, y + 1));
+        d.resize(bw * n, 0.0);
+        for y in 1..bh - 1 {
+            let (up, mid, down) = (row(y - 1), row(y), row(y + 1));
+            for x in 0..bw {
+                d[x * n + y - 1] = up[x] - 2.0 * mid[x] + down[x];
             }
         }
         pooled.add(&d);
@@ -103,8 +107,8 @@ impl Pooled {
         if group.is_empty() {
             return;
         }
-        let mean = sum(group.iter().copied()) / group.len() as f64;
-        self.m2 += sum(group.iter().map(|v| (v - mean) * (v - mean)));
+        let mean = sum(group) / group.len() as f64;
+        self.m2 += sum_squares_about(group, mean);
         self.n += group.len();
         self.groups += 1;
     }
@@ -122,17 +126,35 @@ pub(crate) fn sample_var(values: &[f64]) -> f64 {
     if n < 2 {
         return 0.0;
     }
-    let mean = sum(values.iter().copied()) / n as f64;
-    sum(values.iter().map(|v| (v - mean) * (v - mean))) / (n - 1) as f64
+    let mean = sum(values) / n as f64;
+    sum_squares_about(values, mean) / (n - 1) as f64
 }
 
 /// Σ of the values in eight interleaved partial sums (independent chains the CPU overlaps
-/// and vectorizes; a single running sum waits on each addition). Rounding differs from the
-/// sequential sum's by a few ulp of the total.
-pub(crate) fn sum(values: impl Iterator<Item = f64>) -> f64 {
+/// and vectorizes; a single running sum waits on each addition): value i goes to partial
+/// sum i mod 8. Rounding differs from the sequential sum's by a few ulp of the total.
+pub(crate) fn sum(values: &[f64]) -> f64 {
+    sum_of(values, |v| v)
+}
+
+/// Σ (v − mean)² over `values`, summed as [`sum`] sums.
+fn sum_squares_about(values: &[f64], mean: f64) -> f64 {
+    sum_of(values, |v| (v - mean) * (v - mean))
+}
+
+/// Σ f(v) in [`sum`]'s eight partial sums, a chunk of eight at a time.
+#[inline(always)]
+fn sum_of(values: &[f64], f: impl Fn(f64) -> f64) -> f64 {
     let mut acc = [0.0f64; 8];
-    for (i, v) in values.enumerate() {
-        acc[i % 8] += v;
+    let chunks = values.chunks_exact(8);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for (a, &v) in acc.iter_mut().zip(chunk) {
+            *a += f(v);
+        }
+    }
+    for (a, &v) in acc.iter_mut().zip(rest) {
+        *a += f(v);
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
 }

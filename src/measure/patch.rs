@@ -71,22 +71,22 @@ pub struct PatchFit {
     pub misfit: bool,
 }
 
-/// Monomials uᵃvᵇ with a + b ≤ `order` that the ROI's shape supports (a power k along an axis
-/// needs k + 1 pixels along it), at pixel (x, y); u, v scaled by half the longer side.
+/// Exponents (a, b) of the monomials uᵃvᵇ with a + b ≤ `order` that the ROI's shape supports
+/// (a power k along an axis needs k + 1 pixels along it), in the basis's order.
+fn terms(order: u32, width: u32, height: u32) -> Vec<(u32, u32)> {
+    let (max_a, max_b) = (order.min(width.saturating_sub(1)), order.min(height.saturating_sub(1)));
+    (0..=max_a).flat_map(|a| (0..=max_b.min(order - a)).map(move |b| (a, b))).collect()
+}
+
+/// The monomials of [`terms`] at pixel (x, y); u, v scaled by half the longer side.
 fn basis(order: u32, width: u32, height: u32) -> impl Fn(u32, u32) -> Vec<f64> {
     let (cx, cy) = ((f64::from(width) - 1.0) / 2.0, (f64::from(height) - 1.0) / 2.0);
     let scale = f64::from(width.max(height)) / 2.0;
-    let (max_a, max_b) = (order.min(width.saturating_sub(1)), order.min(height.saturating_sub(1)));
+    let terms = terms(order, width, height);
     move |x: u32, y: u32| {
         let u = (f64::from(x) - cx) / scale;
         let v = (f64::from(y) - cy) / scale;
-        let mut b = Vec::new();
-        for a in 0..=max_a {
-            for c in 0..=max_b.min(order - a) {
-                b.push(u.powi(a as i32) * v.powi(c as i32));
-            }
-        }
-        b
+        terms.iter().map(|&(a, c)| u.powi(a as i32) * v.powi(c as i32)).collect()
     }
 }
 
@@ -100,6 +100,10 @@ struct Surface {
     chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
     /// Weights c_p of the centre value (coefficient 0), row-major.
     centre: Vec<f64>,
+    /// The monomials' exponents ([`terms`]), `k` of them.
+    terms: Vec<(u32, u32)>,
+    /// (G⁻¹)ᵢᵢ: the variance of coefficient i per unit pixel variance, `k` of them.
+    coef_var: Vec<f64>,
 }
 
 /// Terms of the largest surface, the quartic: (4 + 1)(4 + 2)/2.
@@ -149,7 +153,15 @@ impl Surface {
         let g0 = chol.solve(&e0);
         let centre =
             rows.iter().map(|r| r.iter().zip(g0.iter()).map(|(a, b)| a * b).sum()).collect();
-        Some(Surface { rows: rows.concat(), k, chol, centre })
+        let coef_var = (0..k)
+            .map(|i| {
+                let mut e = DVector::<f64>::zeros(k);
+                e[i] = 1.0;
+                chol.solve(&e)[i]
+            })
+            .collect();
+        let terms = terms(order, width, height);
+        Some(Surface { rows: rows.concat(), k, chol, centre, terms, coef_var })
     }
 
     fn k(&self) -> usize {
@@ -161,25 +173,33 @@ impl Surface {
         self.rows.chunks_exact(self.k)
     }
 
-    /// Coefficients of the fit to `values` (row-major like the rows).
-    fn coefficients(&self, values: &[f64]) -> DVector<f64> {
-        // Φᵀv, each term summed over the pixels in order, in a fixed-size array (the terms'
-        // sums are independent: they run side by side).
+    /// Φᵀv of `values` (row-major like the rows): each term's Σ_p φ_p v_p over the pixels in
+    /// order, in a fixed-size array (the terms' sums are independent: they run side by side).
+    fn moments(&self, values: &[f64]) -> [f64; MAX_TERMS] {
         let mut rhs = [0.0f64; MAX_TERMS];
-        let rhs = &mut rhs[..self.k()];
+        let acc = &mut rhs[..self.k()];
         for (r, v) in self.rows().zip(values) {
-            for (acc, b) in rhs.iter_mut().zip(r) {
+            for (acc, b) in acc.iter_mut().zip(r) {
                 *acc += b * v;
             }
         }
-        self.chol.solve(&DVector::from_column_slice(rhs))
+        rhs
     }
 
-    /// (G⁻¹)ᵢᵢ: the variance of coefficient i per unit pixel variance.
-    fn coef_var(&self, i: usize) -> f64 {
-        let mut e = DVector::<f64>::zeros(self.k());
-        e[i] = 1.0;
-        self.chol.solve(&e)[i]
+    /// Coefficients of the fit whose Φᵀv is `moments` (the first `k`).
+    fn solve(&self, moments: &[f64]) -> DVector<f64> {
+        self.chol.solve(&DVector::from_column_slice(&moments[..self.k()]))
+    }
+
+    /// [`Surface::moments`] of a surface whose terms are a subset of this one's (`sub`: the
+    /// quadratic of this quartic), picked out of this one's `moments`: the same sums of the
+    /// same products, so the same numbers. `None` when a term of `sub` is not among these.
+    fn moments_of(&self, sub: &Surface, moments: &[f64; MAX_TERMS]) -> Option<[f64; MAX_TERMS]> {
+        let mut out = [0.0f64; MAX_TERMS];
+        for (o, t) in out.iter_mut().zip(&sub.terms) {
+            *o = moments[self.terms.iter().position(|s| s == t)?];
+        }
+        Some(out)
     }
 }
 
@@ -199,19 +219,24 @@ pub fn patch_fit(
     let quad = Surface::of(2, width, height)?;
     let quart = Surface::of(4, width, height)?;
     let scale = f64::from(width.max(height)) / 2.0;
+    // The quadratic's sums are the quartic's own (its terms are among the quartic's).
+    let m4 = quart.moments(values);
+    let m2 = quart.moments_of(&quad, &m4).unwrap_or_else(|| quad.moments(values));
     // Basis order of `basis(2, …)`: 1, v, v², u, uv, u²: the u slope is index 3, v's index 1.
-    let a2 = quad.coefficients(values);
+    let a2 = quad.solve(&m2);
     let slope_px = [a2[3] / scale, a2[1] / scale];
-    let slope_var = [quad.coef_var(3), quad.coef_var(1)].map(|g| g * pixel_var / (scale * scale));
-    let d: Vec<f64> = quart.centre.iter().zip(c_p).map(|(q, c)| q - c).collect();
-    let bias = d.iter().zip(values).map(|(d, v)| d * v).sum();
-    let bias_std = (pixel_var * d.iter().map(|x| x * x).sum::<f64>()).sqrt();
+    let slope_var = [quad.coef_var[3], quad.coef_var[1]].map(|g| g * pixel_var / (scale * scale));
+    // d_p = q_p − c_p: the quartic's centre weights less the estimate's.
+    let d = || quart.centre.iter().zip(c_p).map(|(q, c)| q - c);
+    let bias = d().zip(values).map(|(d, v)| d * v).sum();
+    let bias_std = (pixel_var * d().map(|x| x * x).sum::<f64>()).sqrt();
     let lobe_bias = lobe_bias(&quad, &a2, c_p);
-    let a4 = quart.coefficients(values);
+    let a4 = quart.solve(&m4);
+    let a4 = a4.as_slice();
     let rss: f64 = quart
         .rows()
         .zip(values)
-        .map(|(r, v)| v - r.iter().zip(a4.iter()).map(|(b, a)| b * a).sum::<f64>())
+        .map(|(r, v)| v - r.iter().zip(a4).map(|(b, a)| b * a).sum::<f64>())
         .map(|e| e * e)
         .sum();
     let dof = values.len().saturating_sub(quart.k()).max(1) as f64;
