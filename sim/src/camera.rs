@@ -13,7 +13,8 @@ use rand_chacha::ChaCha8Rng;
 use crate::clock::Clock;
 use crate::error::SimError;
 use crate::geometry::Scene;
-use crate::rig::Shared;
+use crate::render::Footprint;
+use crate::rig::{Shared, SharedBrdf};
 use crate::sensor::{self, Image, SensorInfo};
 
 /// One frame.
@@ -51,6 +52,22 @@ pub(crate) struct Timeline {
     records: VecDeque<ExposureRecord>,
     /// Lit frames (light on during the exposure) exposed while an axis moved, ever.
     lit_while_moving: u64,
+    /// The footprint of the last lit frame rendered and its material, for the next frame of
+    /// the same scene (`SimCamera::render`).
+    last: Option<Rendered>,
+}
+
+/// A footprint and the material it is of.
+#[derive(Clone)]
+struct Rendered {
+    brdf: SharedBrdf,
+    footprint: Arc<Footprint>,
+}
+
+impl std::fmt::Debug for Rendered {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Rendered").field("footprint", &self.footprint).finish_non_exhaustive()
+    }
 }
 
 /// The camera of a simulated rig. Clone + Send + Sync; every handle of a rig is its one camera.
@@ -145,7 +162,7 @@ impl SimCamera {
             (scene, st.brdf.clone(), intensity, st.camera_rng.random::<u64>())
         };
         let n = spec.sensor.roi_px;
-        let radiance = crate::render::radiance(&scene, brdf.as_ref(), intensity, n);
+        let radiance = self.render(&scene, &brdf, intensity, n);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let t_s = t1 - t0;
         let image = sensor::expose(&radiance, n, n, t_s, &spec.sensor, spec.noise, &mut rng);
@@ -153,6 +170,27 @@ impl SimCamera {
         self.record(t0, t1);
         clock.sleep_until(ready).await;
         Ok(Frame { image, exposure_us, rig_time_s: t0 })
+    }
+
+    /// The frame's radiance (`render::radiance`), with the last lit frame's footprint when it
+    /// is of the same scene and material (a bracket at rest: its frames differ in the light's
+    /// intensity only), else a new one, kept for the next frame.
+    fn render(&self, scene: &Scene, brdf: &SharedBrdf, intensity: f64, n: u32) -> Vec<[f64; 3]> {
+        if scene.blocked || intensity <= 0.0 {
+            return crate::render::radiance(scene, brdf.as_ref(), intensity, n); // dark
+        }
+        let last = self.timeline().last.clone();
+        let same = |r: &Rendered| Arc::ptr_eq(&r.brdf, brdf) && r.footprint.is_of(scene, n);
+        let footprint = match last.filter(same) {
+            Some(r) => r.footprint,
+            None => {
+                let footprint = Arc::new(Footprint::new(scene, brdf.as_ref(), n));
+                let kept = Rendered { brdf: brdf.clone(), footprint: footprint.clone() };
+                self.timeline().last = Some(kept);
+                footprint
+            }
+        };
+        footprint.radiance(intensity)
     }
 
     /// Records what the world did during the exposure [t0, t1], now that it is over.

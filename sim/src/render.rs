@@ -1,7 +1,8 @@
 //! The camera's renderer: radiance of every region-of-interest pixel, L = f(ωi', ωo')·I·cos θi'/r²
 //! for that pixel's point on the patch (DESIGN.md §4), from the actual joint geometry and the
 //! mounted BRDF — the whole frame's f in one `eval_batch` call (the SIMD kernel for a
-//! Cook–Torrance). No global illumination, lens or spectrum. Sensor response is `sensor`'s.
+//! Cook–Torrance), kept for the next frame of the scene (`Footprint`). No global illumination,
+//! lens or spectrum. Sensor response is `sensor`'s.
 
 use glam::DVec3;
 use gonio_brdf::Brdf;
@@ -15,30 +16,76 @@ use crate::geometry::{irradiance, Scene};
 /// Per pixel p (`Scene::patch_point`): E = I·cos θi'/r² and ωi' (`geometry::irradiance`),
 /// ωo' = normalize(camera − p); then f(ωi', ωo') for every pixel at once, L = f·E.
 pub fn radiance(scene: &Scene, brdf: &dyn Brdf, intensity_w_sr: f64, n: u32) -> Vec<[f64; 3]> {
-    let px = (n as usize) * (n as usize);
-    let mut out = vec![[0.0; 3]; px];
     if scene.blocked || intensity_w_sr <= 0.0 {
-        return out;
+        return vec![[0.0; 3]; (n as usize) * (n as usize)];
     }
-    let mut wi = Vec::with_capacity(px);
-    let mut wo = Vec::with_capacity(px);
-    let mut e = Vec::with_capacity(px);
-    for row in 0..n {
-        for col in 0..n {
-            let p = scene.patch_point(col, row, n);
-            let (e_p, wi_p) = irradiance(intensity_w_sr, scene.light, p);
-            let wo_p: DVec3 = (scene.camera - p).normalize();
-            let lit = e_p > 0.0 && wo_p.z > 0.0;
-            wi.push(wi_p);
-            wo.push(wo_p);
-            e.push(if lit { e_p } else { 0.0 });
+    Footprint::new(scene, brdf, n).radiance(intensity_w_sr)
+}
+
+/// What [`radiance`] owes to the scene and the material alone, not to the light's intensity:
+/// per pixel f(ωi', ωo') and whether the camera sees the point from above. The frames of one
+/// scene (a bracket at rest) share it; [`Footprint::radiance`] adds the intensity (E per
+/// pixel), the same numbers as `radiance` gives.
+#[derive(Clone, Debug)]
+pub struct Footprint {
+    scene: Scene,
+    n: u32,
+    /// f per pixel, row-major, 1/sr.
+    f: Vec<[f64; 3]>,
+    /// ωo'·z > 0 per pixel.
+    seen: Vec<bool>,
+}
+
+impl Footprint {
+    /// The footprint of `brdf` in `scene` on the `n` × `n` ROI: one `eval_batch`.
+    pub fn new(scene: &Scene, brdf: &dyn Brdf, n: u32) -> Self {
+        let px = (n as usize) * (n as usize);
+        let mut wi = Vec::with_capacity(px);
+        let mut wo = Vec::with_capacity(px);
+        let mut seen = Vec::with_capacity(px);
+        for row in 0..n {
+            for col in 0..n {
+                let p = scene.patch_point(col, row, n);
+                let wo_p: DVec3 = (scene.camera - p).normalize();
+                wi.push(irradiance(1.0, scene.light, p).1); // ωi' is the intensity's own
+                wo.push(wo_p);
+                seen.push(wo_p.z > 0.0);
+            }
         }
+        let mut f = vec![[0.0; 3]; px];
+        brdf.eval_batch(&wi, &wo, &mut f);
+        Footprint { scene: *scene, n, f, seen }
     }
-    brdf.eval_batch(&wi, &wo, &mut out);
-    for (l, &e) in out.iter_mut().zip(&e) {
-        *l = if e > 0.0 { [l[0] * e, l[1] * e, l[2] * e] } else { [0.0; 3] };
+
+    /// True when this is the footprint of `scene` (bit for bit: what every pixel's geometry is
+    /// computed from) on an `n` × `n` ROI; the material is the caller's to match.
+    pub fn is_of(&self, scene: &Scene, n: u32) -> bool {
+        let bits = |s: &Scene| {
+            let v = |d: DVec3| d.to_array().map(f64::to_bits);
+            (v(s.light), v(s.camera), s.patch_m.to_bits(), s.blocked)
+        };
+        self.n == n && bits(&self.scene) == bits(scene)
     }
-    out
+
+    /// [`radiance`] under a light of `intensity_w_sr`: L = f·E per pixel, E from
+    /// `geometry::irradiance`; zeros when blocked or dark.
+    pub fn radiance(&self, intensity_w_sr: f64) -> Vec<[f64; 3]> {
+        let mut out = vec![[0.0; 3]; self.f.len()];
+        if self.scene.blocked || intensity_w_sr <= 0.0 {
+            return out;
+        }
+        let n = self.n;
+        let pixels = (0..n).flat_map(|row| (0..n).map(move |col| (col, row)));
+        for (((l, f), &seen), (col, row)) in out.iter_mut().zip(&self.f).zip(&self.seen).zip(pixels)
+        {
+            let p = self.scene.patch_point(col, row, n);
+            let (e, _) = irradiance(intensity_w_sr, self.scene.light, p);
+            if e > 0.0 && seen {
+                *l = [f[0] * e, f[1] * e, f[2] * e];
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]
@@ -121,6 +168,24 @@ mod tests {
                 };
                 assert!(frame(&got) == frame(&want), "{name} scene {k}: frames differ");
             }
+        }
+    }
+
+    /// A footprint serves every frame of its scene: under any intensity the same radiance as
+    /// `radiance` renders afresh, to the bit; it is the footprint of its scene only.
+    #[test]
+    fn a_footprint_renders_what_radiance_does_at_any_intensity() {
+        let g = GeometrySpec::default();
+        let n = SensorSpec::default().roi_px;
+        let m = Material::preset("two-lobe-plastic").unwrap();
+        for scene in scenes(&g).iter().step_by(7) {
+            let fp = Footprint::new(scene, &m, n);
+            for i in [0.0, 0.5, 2.0, 2.000_000_1, 37.0] {
+                assert!(fp.radiance(i) == radiance(scene, &m, i, n), "{scene:?} at {i} W/sr");
+            }
+            assert!(fp.is_of(scene, n) && !fp.is_of(scene, n - 1));
+            let moved = Scene { light: scene.light * (1.0 + f64::EPSILON), ..*scene };
+            assert!(!fp.is_of(&moved, n));
         }
     }
 

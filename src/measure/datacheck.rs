@@ -34,9 +34,13 @@ pub const LINEARITY_Z: f64 = 6.0;
 /// unclipped image fails the ratio (its level sets widen below a maximum); a perfectly uniform
 /// bright frame without any noise passes it and cannot be told from a clipped one.
 pub fn pile_up(frame: &Frame, c: usize, dark: &DarkFrame) -> Option<u16> {
+    pile_up_below(frame, c, dark, frame.pixels().map(|p| p.0[c]).max()?)
+}
+
+/// [`pile_up`] of a frame whose channel `c` is known to peak at `max`.
+pub(crate) fn pile_up_below(frame: &Frame, c: usize, dark: &DarkFrame, max: u16) -> Option<u16> {
     let sigma = dark.read_noise[c];
     let b = (3.0 * sigma).ceil().clamp(1.0, 1000.0) as u32;
-    let max = frame.pixels().map(|p| p.0[c]).max()?;
     let min_signal = PILE_MIN_SIGNAL_SIGMA * sigma.max(1.0);
     if f64::from(max) - dark.level[c] < min_signal {
         return None;
@@ -44,8 +48,8 @@ pub fn pile_up(frame: &Frame, c: usize, dark: &DarkFrame) -> Option<u16> {
     // counts[i]: pixels at value max − i, for i in 0 ..= 5b + 1 (every band the rule needs).
     let span = 5 * b + 2;
     let mut counts = vec![0usize; span as usize];
-    for p in frame.pixels() {
-        let below = u32::from(max - p.0[c]);
+    for px in frame.as_raw().chunks_exact(3) {
+        let below = u32::from(max.saturating_sub(px[c]));
         if below < span {
             counts[below as usize] += 1;
         }

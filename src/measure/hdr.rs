@@ -6,7 +6,7 @@
 use super::budget::BudgetInputs;
 use super::cells::ChannelPixels;
 use super::dark::DarkFrame;
-use super::datacheck::{judge_bracket, pile_up, BracketJudgement};
+use super::datacheck::{judge_bracket, pile_up_below, BracketJudgement};
 use super::noise::{pixel_noise_var_of, sample_var};
 use super::patch::{patch_fit, weights, PatchEstimate, PatchFit};
 use super::MeasureError;
@@ -110,8 +110,13 @@ pub fn judge(frame: &Frame, dark: &DarkFrame, th: &MergeSettings) -> Judgement {
     let net: [f64; 3] = std::array::from_fn(|c| sum[c] / n - dark.level[c]);
     let floor: [f64; 3] = std::array::from_fn(|c| th.noise_floor_k * dark.read_noise[c]);
     let saturated: [bool; 3] = std::array::from_fn(|c| f64::from(max[c]) >= th.saturation_dn);
-    let pile: [Option<u16>; 3] =
-        std::array::from_fn(|c| if saturated[c] { None } else { pile_up(frame, c, dark) });
+    let pile: [Option<u16>; 3] = std::array::from_fn(|c| {
+        if saturated[c] {
+            None
+        } else {
+            pile_up_below(frame, c, dark, max[c])
+        }
+    });
     Judgement {
         states: std::array::from_fn(|c| {
             if saturated[c] {

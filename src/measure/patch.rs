@@ -96,6 +96,8 @@ fn basis(order: u32, width: u32, height: u32) -> impl Fn(u32, u32) -> Vec<f64> {
 struct Surface {
     /// The design rows (basis values per pixel), row-major, `k` per pixel.
     rows: Vec<f64>,
+    /// The same values term by term: the columns, each over the pixels row-major.
+    cols: Vec<f64>,
     k: usize,
     chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
     /// Weights c_p of the centre value (coefficient 0), row-major.
@@ -161,7 +163,8 @@ impl Surface {
             })
             .collect();
         let terms = terms(order, width, height);
-        Some(Surface { rows: rows.concat(), k, chol, centre, terms, coef_var })
+        let cols = (0..k).flat_map(|i| rows.iter().map(move |r| r[i])).collect();
+        Some(Surface { rows: rows.concat(), cols, k, chol, centre, terms, coef_var })
     }
 
     fn k(&self) -> usize {
@@ -174,16 +177,51 @@ impl Surface {
     }
 
     /// Φᵀv of `values` (row-major like the rows): each term's Σ_p φ_p v_p over the pixels in
-    /// order, in a fixed-size array (the terms' sums are independent: they run side by side).
+    /// order, in a fixed-size array (the terms' sums are independent: they run side by side,
+    /// unrolled for the quadratic's and the quartic's number of terms).
     fn moments(&self, values: &[f64]) -> [f64; MAX_TERMS] {
-        let mut rhs = [0.0f64; MAX_TERMS];
-        let acc = &mut rhs[..self.k()];
-        for (r, v) in self.rows().zip(values) {
-            for (acc, b) in acc.iter_mut().zip(r) {
-                *acc += b * v;
+        match self.k {
+            6 => self.moments_of_k::<6>(values),
+            MAX_TERMS => self.moments_of_k::<MAX_TERMS>(values),
+            _ => {
+                let mut rhs = [0.0f64; MAX_TERMS];
+                let acc = &mut rhs[..self.k()];
+                for (r, v) in self.rows().zip(values) {
+                    for (acc, b) in acc.iter_mut().zip(r) {
+                        *acc += b * v;
+                    }
+                }
+                rhs
             }
         }
+    }
+
+    /// [`Surface::moments`] for `K` = `k` terms.
+    fn moments_of_k<const K: usize>(&self, values: &[f64]) -> [f64; MAX_TERMS] {
+        let mut acc = [0.0f64; K];
+        for (r, v) in self.rows.chunks_exact(K).zip(values) {
+            for i in 0..K {
+                acc[i] += r[i] * v;
+            }
+        }
+        let mut rhs = [0.0f64; MAX_TERMS];
+        rhs[..K].copy_from_slice(&acc);
         rhs
+    }
+
+    /// Σ_p (v_p − φ_p·a)², the residual sum of squares of the surface with coefficients `a`
+    /// (each pixel's φ_p·a summed over the terms in order), pixels summed in order. Worked a
+    /// term at a time over every pixel (a column of the design: the pixels side by side).
+    fn rss(&self, values: &[f64], a: &[f64]) -> f64 {
+        let n = self.cols.len() / self.k; // pixels
+        let col = |i: usize| &self.cols[i * n..(i + 1) * n];
+        let mut fit: Vec<f64> = col(0).iter().map(|b| b * a[0]).collect();
+        for (i, &a) in a.iter().enumerate().take(self.k).skip(1) {
+            for (f, b) in fit.iter_mut().zip(col(i)) {
+                *f += b * a;
+            }
+        }
+        values.iter().zip(&fit).map(|(v, f)| v - f).map(|e| e * e).sum()
     }
 
     /// Coefficients of the fit whose Φᵀv is `moments` (the first `k`).
@@ -231,14 +269,7 @@ pub fn patch_fit(
     let bias = d().zip(values).map(|(d, v)| d * v).sum();
     let bias_std = (pixel_var * d().map(|x| x * x).sum::<f64>()).sqrt();
     let lobe_bias = lobe_bias(&quad, &a2, c_p);
-    let a4 = quart.solve(&m4);
-    let a4 = a4.as_slice();
-    let rss: f64 = quart
-        .rows()
-        .zip(values)
-        .map(|(r, v)| v - r.iter().zip(a4).map(|(b, a)| b * a).sum::<f64>())
-        .map(|e| e * e)
-        .sum();
+    let rss = quart.rss(values, quart.solve(&m4).as_slice());
     let dof = values.len().saturating_sub(quart.k()).max(1) as f64;
     let misfit = rss / dof > pixel_var * (1.0 + 4.0 * (2.0 / dof).sqrt());
     Some(PatchFit { slope_px, slope_var, bias, bias_std, lobe_bias, misfit })
