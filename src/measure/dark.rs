@@ -121,9 +121,9 @@ impl DarkFrame {
     /// first): the per-pixel dark when it `matches` the frame's size, else the level.
     pub fn net_into(&self, frame: &Frame, c: usize, out: &mut Vec<f64>) {
         out.clear();
-        let signal = frame.as_raw().chunks_exact(3).map(|px| f64::from(px[c]));
+        let signal = frame.as_raw().iter().skip(c).step_by(3).map(|&s| f64::from(s));
         if self.matches(frame.width(), frame.height()) {
-            let dark = self.pixels.chunks_exact(3).map(|px| px[c]);
+            let dark = self.pixels.iter().skip(c).step_by(3);
             out.extend(signal.zip(dark).map(|(s, d)| s - d));
         } else {
             let level = self.level[c];

@@ -57,12 +57,16 @@ pub fn pixel_noise_var_of(width: u32, height: u32, bin: u32, values: &[f64]) -> 
         pooled.add(&d);
     }
     if bh >= 3 {
-        // Along each column, x outer and y inner.
+        // Along each column, x outer and y inner: computed a row of B at a time (three rows
+        // side by side), each difference stored where that order puts it.
+        let n = bh - 2;
         d.clear();
-        for x in 0..bw {
-            let column = blocks[x..].iter().step_by(stride).take(bh);
-            let (up, mid, down) = (column.clone(), column.clone().skip(1), column.skip(2));
-            d.extend(up.zip(mid).zip(down).map(|((a, b), c)| a - 2.0 * b + c));
+        d.resize(bw * n, 0.0);
+        for y in 1..bh - 1 {
+            let (up, mid, down) = (row(y - 1), row(y), row(y + 1));
+            for x in 0..bw {
+                d[x * n + y - 1] = up[x] - 2.0 * mid[x] + down[x];
+            }
         }
         pooled.add(&d);
     }
