@@ -1,8 +1,7 @@
 //! The camera's renderer: radiance of every region-of-interest pixel, L = f(ωi', ωo')·I·cos θi'/r²
-//! for that pixel's point on the patch (DESIGN.md §4), from the actual joint geometry and the
-//! mounted BRDF — the whole frame's f in one `eval_batch` call (the SIMD kernel for a
-//! Cook–Torrance), kept for the next frame of the scene (`Footprint`). No global illumination,
-//! lens or spectrum. Sensor response is `sensor`'s.
+//! at that pixel's patch point (DESIGN.md §4), from the actual joints and the mounted BRDF — the
+//! frame's f in one `eval_batch`, kept for the scene's next frame (`Footprint`). No global
+//! illumination, lens or spectrum. Sensor response is `sensor`'s.
 
 use glam::DVec3;
 use gonio_brdf::Brdf;
