@@ -34,9 +34,13 @@ pub const LINEARITY_Z: f64 = 6.0;
 /// unclipped image fails the ratio (its level sets widen below a maximum); a perfectly uniform
 /// bright frame without any noise passes it and cannot be told from a clipped one.
 pub fn pile_up(frame: &Frame, c: usize, dark: &DarkFrame) -> Option<u16> {
+    pile_up_below(frame, c, dark, frame.pixels().map(|p| p.0[c]).max()?)
+}
+
+/// [`pile_up`] of a frame whose channel `c` is known to peak at `max`.
+pub(crate) fn pile_up_below(frame: &Frame, c: usize, dark: &DarkFrame, max: u16) -> Option<u16> {
     let sigma = dark.read_noise[c];
     let b = (3.0 * sigma).ceil().clamp(1.0, 1000.0) as u32;
-    let max = frame.pixels().map(|p| p.0[c]).max()?;
     let min_signal = PILE_MIN_SIGNAL_SIGMA * sigma.max(1.0);
     if f64::from(max) - dark.level[c] < min_signal {
         return None;
@@ -44,8 +48,8 @@ pub fn pile_up(frame: &Frame, c: usize, dark: &DarkFrame) -> Option<u16> {
     // counts[i]: pixels at value max − i, for i in 0 ..= 5b + 1 (every band the rule needs).
     let span = 5 * b + 2;
     let mut counts = vec![0usize; span as usize];
-    for p in frame.pixels() {
-        let below = u32::from(max - p.0[c]);
+    for px in frame.as_raw().chunks_exact(3) {
+        let below = u32::from(max.saturating_sub(px[c]));
         if below < span {
             counts[below as usize] += 1;
         }
@@ -74,6 +78,10 @@ pub struct BracketJudgement {
     pub states: Vec<[FrameState; 3]>,
     /// Per channel, whether the linearity check demoted a frame.
     pub nonlinear: [bool; 3],
+    /// Per frame and channel, the per-pixel noise variance of S − D (its own dark,
+    /// `noise::pixel_noise_var_of` with `noise_bin_px`) where the linearity check estimated
+    /// it, for the merge to reuse; `None` where it did not.
+    pub noise_var: Vec<[Option<f64>; 3]>,
 }
 
 /// Judges every frame of `frames` with its own dark (`hdr::judge`), then the bracket's
@@ -81,8 +89,9 @@ pub struct BracketJudgement {
 pub fn judge_bracket(frames: &[Exposed<'_>], th: &MergeSettings) -> BracketJudgement {
     let judgements: Vec<Judgement> = frames.iter().map(|e| judge(e.frame, e.dark, th)).collect();
     let mut states: Vec<[FrameState; 3]> = judgements.iter().map(|j| j.states).collect();
-    let nonlinear = check_linearity(frames, &mut states, th.noise_bin_px);
-    BracketJudgement { judgements, states, nonlinear }
+    let mut noise_var = vec![[None; 3]; frames.len()];
+    let nonlinear = linearity(frames, &mut states, th.noise_bin_px, &mut noise_var);
+    BracketJudgement { judgements, states, nonlinear, noise_var }
 }
 
 /// A [`BracketJudgement`] with what it was judged on: each frame's key (the driver's rung) and
@@ -139,6 +148,8 @@ struct Rate {
     k: usize,
     rate: f64,
     var: f64,
+    /// The frame's per-pixel noise variance (DN²), which `var` is made of.
+    pixel_var: f64,
 }
 
 /// The bracket's linearity, channel by channel: among the frames `states` calls valid, taken
@@ -152,6 +163,17 @@ pub fn check_linearity(
     states: &mut [[FrameState; 3]],
     bin: u32,
 ) -> [bool; 3] {
+    linearity(frames, states, bin, &mut vec![[None; 3]; frames.len()])
+}
+
+/// [`check_linearity`], keeping each frame's noise variance where it estimated one in
+/// `noise_var` (by frame and channel).
+fn linearity(
+    frames: &[Exposed<'_>],
+    states: &mut [[FrameState; 3]],
+    bin: u32,
+    noise_var: &mut [[Option<f64>; 3]],
+) -> [bool; 3] {
     let mut demoted = [false; 3];
     for c in 0..3 {
         let mut order: Vec<usize> =
@@ -162,6 +184,9 @@ pub fn check_linearity(
         order.sort_by_key(|&k| frames[k].exposure_us);
         let rates: Vec<Rate> =
             order.iter().filter_map(|&k| rate_of(&frames[k], c, bin, k)).collect();
+        for r in &rates {
+            noise_var[r.k][c] = Some(r.pixel_var);
+        }
         let (mut w_sum, mut wr_sum) = (0.0, 0.0);
         for (i, r) in rates.iter().enumerate() {
             if i > 0 && w_sum > 0.0 {
@@ -190,11 +215,11 @@ fn rate_of(f: &Exposed<'_>, c: usize, bin: u32, k: usize) -> Option<Rate> {
     let mut net = Vec::with_capacity((w as usize) * (h as usize));
     f.dark.net_into(f.frame, c, &mut net);
     let n = f64::from(w) * f64::from(h);
-    let total = sum(net.iter().copied());
+    let total = sum(&net);
     let v = pixel_noise_var_of(w, h, bin, &net)?;
     let t = exposure_s(f.exposure_us);
     let level_var = if per_pixel { 0.0 } else { f.dark.level_var[c] };
-    Some(Rate { k, rate: total / n / t, var: (v / n + level_var) / (t * t) })
+    Some(Rate { k, rate: total / n / t, var: (v / n + level_var) / (t * t), pixel_var: v })
 }
 
 #[cfg(test)]
