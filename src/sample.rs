@@ -33,6 +33,13 @@ pub mod flags {
     /// kink; `measure::patch::PatchFit::misfit`), so the budget's `patch` part does not bound
     /// it, or its bias is clearly detected and exceeds the noise (`measure::budget::flags`).
     pub const PATCH_MODEL: u32 = 1 << 7;
+    /// The angle errors' effect cannot be bounded from the patch: the axes have errors
+    /// (repeatability, backlash, the encoder's tick) and the value's slope along some axis
+    /// lies where the patch's pixels do not look (a grazing arm turns its direction by only
+    /// cos θ/d per mm across the patch), so the budget's `angle` part may be far too small
+    /// (`measure::budget::angle_flags`). The value itself is measured as any other; a fit
+    /// takes the slope from its own model (`fit::angles`). Never set on an exact drive.
+    pub const ANGLE_UNBOUNDED: u32 = 1 << 8;
 }
 
 /// One measured plan index.

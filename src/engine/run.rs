@@ -392,7 +392,8 @@ fn commit(
             f = v;
             let angles = crate::measure::AngleModel::from_config(s.rig.config());
             budget = crate::measure::budget::of(&m, calibration, &settled.actual, f, &angles);
-            sample_flags |= crate::measure::budget::flags(&m);
+            sample_flags |= crate::measure::budget::flags(&m)
+                | crate::measure::budget::angle_flags(&angles, &settled.actual, f, &budget);
         }
         Err(e) => {
             sample_flags |= flags::UNDER_NOISE;

@@ -137,7 +137,9 @@ pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
                      value against absolute truth has sqrt(std^2 + (eps*brdf)^2)",
             "flags": "bits: 1 few frames, 2 saturated, 4 under noise floor, 8 occluded, \
                       16 position warning, 32 clipped, 64 nonlinear, 128 patch model (the patch \
-                      is not a quartic surface within its noise: the patch part is not bounded)",
+                      is not a quartic surface within its noise: the patch part is not bounded), \
+                      256 angle unbounded (the value's slope lies where the patch does not \
+                      look: the angle part is not bounded)",
         }),
     );
     m.insert("uncertainty_budget".into(), budget_description());

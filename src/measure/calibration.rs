@@ -229,6 +229,11 @@ pub fn describe_flags(bits: u32) -> String {
             "the patch is not a quartic surface within its noise (structure finer than the \
              patch): the patch estimate's model error is not bounded",
         ),
+        (
+            flags::ANGLE_UNBOUNDED,
+            "the angle errors' effect is not bounded (the value's slope lies where the patch \
+             does not look: a grazing arm)",
+        ),
     ];
     let parts: Vec<&str> = names.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
     if parts.is_empty() {

@@ -7,6 +7,10 @@
 use gonio_brdf::{PatchGeometry, PatchWeight};
 use serde::Serialize;
 
+mod local;
+
+use local::Local;
+
 use super::budget::{self, AngleModel, BudgetInputs, Value};
 use super::calibration::Calibration;
 use super::patch::PatchFit;
@@ -39,6 +43,19 @@ pub struct ChannelPixels {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PixelRates {
     pub channels: [ChannelPixels; 3],
+}
+
+impl ChannelPixels {
+    /// Per-pixel variance of a pixel whose rate is `r`, (DN/s)²: F + (V − F)⁺ · r / r̄ (photon
+    /// noise grows with the signal, read noise does not), r̄ = `mean` the region's mean rate.
+    fn pixel_var(&self, r: f64, mean: f64) -> f64 {
+        let scale = if mean > 0.0 { (r / mean).max(0.0) } else { 1.0 };
+        self.floor + (self.var - self.floor).max(0.0) * scale
+    }
+
+    fn mean(&self) -> f64 {
+        self.rate.iter().sum::<f64>() / self.rate.len() as f64
+    }
 }
 
 impl PixelRates {
@@ -97,19 +114,24 @@ impl Cells {
     /// The samples of every cell of measurement `m`, taken at `actual` (encoder) angles and
     /// commanded as `nominal`, in cell order. Per cell, channel c:
     ///
-    /// - rate r = the mean of its pixels' merged rates;
+    /// - rate r = the mean of its pixels' merged rates, corrected to the value at the cell's
+    ///   centre by the cell's local surface (`local::fit`: ln R a cubic over the window of 3 × 3
+    ///   cells around it): r + (M(0) − M̄), M the surface, M̄ its mean over the cell. Without
+    ///   it the mean of a cell spanning a curved lobe is off by ½ tr(H Σ) — 3 % at 4 cells on a
+    ///   40 mm patch at 200 mm, 15σ; the correction leaves ~10 % of that (noise off);
     /// - sensor noise: per-pixel variance V_cell = F + (V − F)⁺ · r / r̄ (photon noise grows with
     ///   the signal, read noise does not; V and F the region's, r̄ its mean rate), so
-    ///   σ² = V_cell / n + var(dark level), n the cell's pixels;
+    ///   σ² = V_cell / n + var(dark level) + var(correction), n the cell's pixels;
     /// - angles: ωi', ωo' of the patch point at the cell's centre (`PatchGeometry::at`, the map
     ///   of [`PIXEL_MAP`]);
     /// - value f = r / (K · cos θi' · (d_l/r')²) (`Calibration::brdf` with the point's
     ///   irradiance relative to the centre's distance, E = I cos θi'/r'², DESIGN §5);
-    /// - budget (`budget::of_value`): the patch part is the cell mean's bias against its
-    ///   centre's value from the second differences of the cells' rates (`surface`: exact for
-    ///   a quadratic across three cells), where significant; the angle part uses the
-    ///   slope of the cells' rates; flags are the frame's (saturation, clipping, …) and the
-    ///   cell's own PATCH_MODEL.
+    /// - budget (`budget::of_value`): the patch part is what the correction still depends on,
+    ///   |its change at one order lower| (a quadratic in ln R); the angle part uses the local
+    ///   surface's slope at the centre; flags are the frame's (saturation, clipping, …) and the
+    ///   cell's own PATCH_MODEL: a surface that does not describe its window's pixels
+    ///   (χ²/dof beyond its spread), whose cell keeps its uncorrected mean and the correction
+    ///   as its patch part, an estimate and not a bound.
     #[allow(clippy::too_many_arguments)]
     pub fn samples(
         &self,
@@ -123,30 +145,58 @@ impl Cells {
     ) -> Result<Vec<CellSample>, MeasureError> {
         let (w, h) = m.budget_inputs.roi_px;
         let rates = self.rates(&m.budget_inputs)?;
-        let n = self.n as usize;
         let frame_flags = m.flags & !flags::PATCH_MODEL;
         let mut out = Vec::with_capacity(rates.len());
         for (k, cell) in rates.iter().enumerate() {
-            let (i, j) = (k % n, k / n);
             let u = f64::from(cell.x.0 + cell.x.1) / f64::from(w) - 1.0;
             let v = f64::from(cell.y.0 + cell.y.1) / f64::from(h) - 1.0;
             let (wi, wo, g) = self.geometry.at(actual.wi(), actual.wo(), u, v);
             let (nwi, nwo, _) = self.geometry.at(nominal.wi(), nominal.wo(), u, v);
             let pose = Pose::from_dirs(wi, wo);
-            let fit = self.surface(&rates, i, j);
+            let mut own_flags = 0;
+            let (mut rate, mut std) = (cell.rate, cell.var.map(f64::sqrt));
+            let mut patch = [None; 3];
+            for c in 0..3 {
+                let Some(l) = self.local(&m.budget_inputs, cell, c) else {
+                    // No surface (too few pixels, a singular fit): the mean stands, its bias
+                    // against the centre unknown.
+                    own_flags |= flags::PATCH_MODEL;
+                    continue;
+                };
+                // A surface that does not describe the window's pixels corrects nothing: the
+                // mean stands, flagged, with the surface's correction as the size of its bias.
+                let (correction, residual) = if l.misfit {
+                    own_flags |= flags::PATCH_MODEL;
+                    (0.0, l.correction.abs())
+                } else {
+                    (l.correction, l.lower_order_change)
+                };
+                rate[c] += correction;
+                std[c] = std[c].hypot(l.correction_std);
+                patch[c] = Some(PatchFit {
+                    slope_px: l.slope_px,
+                    slope_var: l.slope_var,
+                    // Corrected to the centre: no bias left to estimate, only the surface's
+                    // own model error, always counted (`budget::patch_part` takes the larger).
+                    bias: 0.0,
+                    bias_std: l.correction_std,
+                    lobe_bias: residual,
+                    misfit: l.misfit,
+                });
+            }
             let inputs = BudgetInputs {
                 dark_std: cell.dark_var.map(f64::sqrt),
-                patch: fit.map(Some),
+                patch,
                 roi_px: (w, h),
                 pixels: Default::default(),
             };
-            let value = Value { rate: cell.rate, std: cell.var.map(f64::sqrt), inputs: &inputs };
+            let value = Value { rate, std, inputs: &inputs };
             let geometry = actual.wi().z * g;
             let (brdf, budget, own_flags) = match calibration.brdf(value.rate, value.std, geometry)
             {
                 Ok((f, _)) => {
                     let b = budget::of_value(&value, calibration, &pose, f, angles, geometry);
-                    (f, b, budget::flags_of(&value))
+                    (f, b, own_flags | budget::angle_flags(angles, &pose, f, &b))
                 }
                 Err(_) => ([0.0; 3], Default::default(), flags::UNDER_NOISE),
             };
@@ -178,8 +228,7 @@ impl Cells {
             });
         }
         let span = |k: u32, len: u32| (k * len / n, (k + 1) * len / n);
-        let mean_all: [f64; 3] =
-            std::array::from_fn(|c| px[c].rate.iter().sum::<f64>() / px[c].rate.len() as f64);
+        let mean_all: [f64; 3] = std::array::from_fn(|c| px[c].mean());
         let mut out = Vec::with_capacity((n * n) as usize);
         for j in 0..n {
             for i in 0..n {
@@ -194,11 +243,7 @@ impl Cells {
                     s / count
                 });
                 let var = std::array::from_fn(|c| {
-                    let p = &px[c];
-                    let shot = (p.var - p.floor).max(0.0);
-                    let scale =
-                        if mean_all[c] > 0.0 { (rate[c] / mean_all[c]).max(0.0) } else { 1.0 };
-                    (p.floor + shot * scale) / count + p.level_var
+                    px[c].pixel_var(rate[c], mean_all[c]) / count + px[c].level_var
                 });
                 let dark_var = std::array::from_fn(|c| px[c].dark_var / count + px[c].level_var);
                 out.push(CellRate { x, y, rate, var, dark_var });
@@ -207,69 +252,16 @@ impl Cells {
         Ok(out)
     }
 
-    /// The local surface at cell (i, j) from the cells' rates, per channel, as the budget reads
-    /// a patch fit: the slope (DN/s per region pixel; central differences, one-sided at the
-    /// edges) and the cell mean's bias against its centre value, −κ_x D_xx − κ_y D_yy with D
-    /// the second differences of the cells' rates (at the nearest cell that has both
-    /// neighbours; none with fewer than three cells a side) and κ = (p² − 1)/(24 p²) for p
-    /// pixels a side — exact for a quadratic: the mean of its p pixel centres exceeds the
-    /// centre's value by c (p² − 1)/12, and D = 2 c p² — each with its variance from the
-    /// cells' noise.
-    fn surface(&self, rates: &[CellRate], i: usize, j: usize) -> [PatchFit; 3] {
-        let n = self.n as usize;
-        let at = |i: usize, j: usize| &rates[j * n + i];
-        let centre = |r: &CellRate| {
-            (f64::from(r.x.0 + r.x.1) / 2.0 - 0.5, f64::from(r.y.0 + r.y.1) / 2.0 - 0.5)
-        };
-        std::array::from_fn(|c| {
-            // Slopes: (a, b) the neighbours along the axis, distance in region pixels.
-            let slope = |a: &CellRate, b: &CellRate, d: f64| {
-                ((b.rate[c] - a.rate[c]) / d, (a.var[c] + b.var[c]) / (d * d))
-            };
-            let (lo_i, hi_i) = (i.saturating_sub(1), (i + 1).min(n - 1));
-            let (lo_j, hi_j) = (j.saturating_sub(1), (j + 1).min(n - 1));
-            let dx = centre(at(hi_i, j)).0 - centre(at(lo_i, j)).0;
-            let dy = centre(at(i, hi_j)).1 - centre(at(i, lo_j)).1;
-            let (sx, vx) = slope(at(lo_i, j), at(hi_i, j), dx);
-            let (sy, vy) = slope(at(i, lo_j), at(i, hi_j), dy);
-            // Σ_axes −κ D as Σ coefficient · rate over the cells it uses, κ = (p² − 1)/(24 p²)
-            // for a cell p pixels wide along the axis.
-            let kappa = |p: u32| {
-                let p = f64::from(p);
-                (p * p - 1.0) / (24.0 * p * p)
-            };
-            let me = at(i, j);
-            let (kx, ky) = (kappa(me.x.1 - me.x.0), kappa(me.y.1 - me.y.0));
-            let mut terms: Vec<(usize, f64)> = Vec::with_capacity(6);
-            if n >= 3 {
-                let (ci, cj) = (i.clamp(1, n - 2), j.clamp(1, n - 2));
-                for (k, w) in [(ci - 1, 1.0), (ci, -2.0), (ci + 1, 1.0)] {
-                    terms.push((j * n + k, -w * kx));
-                }
-                for (k, w) in [(cj - 1, 1.0), (cj, -2.0), (cj + 1, 1.0)] {
-                    terms.push((k * n + i, -w * ky));
-                }
-            }
-            let mut merged: Vec<(usize, f64)> = Vec::with_capacity(terms.len());
-            for (k, w) in terms {
-                match merged.iter_mut().find(|(m, _)| *m == k) {
-                    Some(e) => e.1 += w,
-                    None => merged.push((k, w)),
-                }
-            }
-            let bias = merged.iter().map(|&(k, w)| w * rates[k].rate[c]).sum();
-            let bias_var: f64 = merged.iter().map(|&(k, w)| w * w * rates[k].var[c]).sum();
-            PatchFit {
-                slope_px: [sx, sy],
-                slope_var: [vx, vy],
-                bias,
-                bias_std: bias_var.sqrt(),
-                // The neighbour estimate above is the cell's whole bias (exact for a quadratic
-                // across three cells); the whole-patch lobe prediction does not apply to a cell.
-                lobe_bias: 0.0,
-                misfit: false,
-            }
-        })
+    /// Channel `c` of `cell`'s local surface from the merged pixels (`local::fit`), each
+    /// pixel's variance by [`ChannelPixels::pixel_var`].
+    fn local(&self, inputs: &BudgetInputs, cell: &CellRate, c: usize) -> Option<Local> {
+        let p = &inputs.pixels.channels[c];
+        let mean = p.mean();
+        let var = |r: f64| p.pixel_var(r, mean);
+        let (width, height) = inputs.roi_px;
+        let px = local::Pixels { rate: &p.rate, width, height, var: &var };
+        local::fit(&px, local::Span { x: cell.x, y: cell.y }, cell.rate[c])
+            .filter(|l| l.correction.is_finite() && l.correction_std.is_finite())
     }
 }
 
@@ -405,7 +397,7 @@ mod tests {
     }
 
     #[test]
-    fn a_cell_is_the_mean_of_its_pixels_with_the_exact_slope_and_bias_of_a_quadratic() {
+    fn a_cell_is_the_mean_of_its_pixels_and_its_local_surface_is_exact_for_a_lobe() {
         let q = |x: f64, y: f64| 100.0 + 2.0 * x - y + 0.05 * x * x + 0.03 * y * y;
         let m = measured(32, 32, q);
         let c = cells(8);
@@ -420,18 +412,24 @@ mod tests {
         assert!((rates[k].rate[1] - mean).abs() < 1e-9);
         // Noise: 16 pixels of variance 1.
         assert!((rates[k].var[0] - 1.0 / 16.0).abs() < 1e-15);
-        let fit = c.surface(&rates, 2, 5)[0];
-        // Centre (9.5, 21.5): q there minus the mean is −(0.05 + 0.03)·(4² − 1)/12 = −0.1.
-        assert!((q(9.5, 21.5) - mean - fit.bias).abs() < 1e-9, "{fit:?}");
-        assert!((fit.bias + 0.1).abs() < 1e-9);
-        // Slopes at the centre, per pixel: 2 + 0.1·9.5 and −1 + 0.06·21.5.
-        assert!((fit.slope_px[0] - 2.95).abs() < 1e-9 && (fit.slope_px[1] - 0.29).abs() < 1e-9);
-        // An edge cell borrows the second difference of its inner neighbour: still exact.
-        let edge = c.surface(&rates, 0, 7)[2];
-        let mean0: f64 =
-            (28..32).flat_map(|y| (0..4).map(move |x| q(f64::from(x), f64::from(y)))).sum::<f64>()
-                / 16.0;
-        assert!((q(1.5, 29.5) - mean0 - edge.bias).abs() < 1e-9);
+        // A lobe R = exp(quadratic) across the region: ln R is the local surface's own family,
+        // so the corrected value is the lobe at the cell's centre (pixel coordinates of cell
+        // (i, j)'s centre: 4i + 1.5, 4j + 1.5), an edge cell's as well as an inner one's.
+        let lobe = |x: f64, y: f64| {
+            let (u, v) = ((x - 20.0) / 6.0, (y - 12.0) / 9.0);
+            1e7 * (-(u * u + v * v + 0.3 * u * v)).exp()
+        };
+        let m = measured(32, 32, lobe);
+        let rates = c.rates(&m.budget_inputs).unwrap();
+        for (i, j) in [(2, 5), (0, 7), (7, 0), (4, 3)] {
+            let cell = &rates[j * 8 + i];
+            let l = c.local(&m.budget_inputs, cell, 0).unwrap();
+            let centre = lobe(4.0 * i as f64 + 1.5, 4.0 * j as f64 + 1.5);
+            let corrected = cell.rate[0] + l.correction;
+            assert!((corrected / centre - 1.0).abs() < 1e-9, "cell ({i}, {j}): {l:?}");
+            assert!((cell.rate[0] / centre - 1.0).abs() > 1e-3, "the mean alone is biased");
+            assert!(!l.misfit);
+        }
         // Too many cells for the region.
         assert!(cells(40).rates(&m.budget_inputs).is_err());
     }

@@ -14,6 +14,7 @@ mod capture_bad_input;
 mod capture_crash;
 mod capture_e2e;
 mod capture_faults;
+mod cell_budget;
 mod cells;
 mod chart;
 mod config;
