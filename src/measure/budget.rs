@@ -14,6 +14,10 @@ use crate::config::{Coordinate, RigConfig};
 use crate::pose::Pose;
 pub use crate::sample::Budget;
 
+mod unbounded;
+
+pub use unbounded::{angle_flags, ANGLE_UNBOUNDED_SHARE};
+
 /// A component of the budget as the sidecar lists it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct Component {
@@ -59,7 +63,9 @@ pub const COMPONENTS: [Component; 7] = [
                 quartic surface's centre value minus the estimate, where significant (beyond \
                 2σ of its own noise), and the bias a lobe-shaped patch (a₀·exp(quadratic)) \
                 has by its own quadratic surface; beyond a quartic the sample is flagged \
-                PATCH_MODEL",
+                PATCH_MODEL. A cell (measure::cells) is corrected to its centre by its local \
+                surface; its patch part is how much that correction changes at one order \
+                lower",
         correlated: "no",
     },
     Component {
@@ -226,32 +232,51 @@ impl AngleModel {
         if !(rate > 0.0 && rate.is_finite()) || roi_px.0 == 0 || roi_px.1 == 0 {
             return zero;
         }
-        let (wi, wo) = (pose.wi(), pose.wo());
+        let wi = pose.wi();
         let pitch = [self.patch_mm / f64::from(roi_px.0), self.patch_mm / f64::from(roi_px.1)];
-        let across = |w: DVec3, e: DVec3| e - e.dot(w) * w;
-        let v: [(DVec3, DVec3); 2] = [DVec3::X, DVec3::Y]
-            .map(|e| (-across(wi, e) / self.light_mm, -across(wo, e) / self.camera_mm));
-        let dot = |a: &(DVec3, DVec3), b: &(DVec3, DVec3)| a.0.dot(b.0) + a.1.dot(b.1);
+        let v = self.patch_turns(pose);
         let g: [f64; 2] = std::array::from_fn(|k| {
             let e = if k == 0 { DVec3::X } else { DVec3::Y };
             let g = fit.slope_px[k] / (rate * pitch[k]) - 3.0 * e.dot(wi) / self.light_mm;
             let var = fit.slope_var[k] / (rate * pitch[k]).powi(2);
             g.signum() * (g * g - var).max(0.0).sqrt()
         });
-        // Solve the 2×2 normal equations (v_e·v_f) α = g; a degenerate direction drops out.
-        let (m00, m01, m11) = (dot(&v[0], &v[0]), dot(&v[0], &v[1]), dot(&v[1], &v[1]));
-        let det = m00 * m11 - m01 * m01;
-        let alpha = if det > 1e-12 * (m00 * m11).max(f64::MIN_POSITIVE) {
-            [(m11 * g[0] - m01 * g[1]) / det, (m00 * g[1] - m01 * g[0]) / det]
-        } else if m00 >= m11 && m00 > 0.0 {
-            [g[0] / m00, 0.0]
-        } else if m11 > 0.0 {
-            [0.0, g[1] / m11]
-        } else {
+        let Some(alpha) = span_coefficients(&v, g) else {
             return zero;
         };
         let grad = (v[0].0 * alpha[0] + v[1].0 * alpha[1], v[0].1 * alpha[0] + v[1].1 * alpha[1]);
-        self.axes.iter().map(|&(c, _)| dot(&grad, &turn(pose, c))).collect()
+        self.axes.iter().map(|&(c, _)| pair_dot(&grad, &turn(pose, c))).collect()
+    }
+
+    /// How the patch's two directions, x (columns) and y (rows), turn the direction pair per
+    /// mm: v_e = (−Π_i e/d_l, −Π_o e/d_c), Π the projection across ω (`f_slopes`).
+    fn patch_turns(&self, pose: &Pose) -> [(DVec3, DVec3); 2] {
+        let (wi, wo) = (pose.wi(), pose.wo());
+        let across = |w: DVec3, e: DVec3| e - e.dot(w) * w;
+        [DVec3::X, DVec3::Y]
+            .map(|e| (-across(wi, e) / self.light_mm, -across(wo, e) / self.camera_mm))
+    }
+}
+
+/// Dot product of two direction-pair vectors (dωi, dωo).
+fn pair_dot(a: &(DVec3, DVec3), b: &(DVec3, DVec3)) -> f64 {
+    a.0.dot(b.0) + a.1.dot(b.1)
+}
+
+/// α with Σ_f (v_e·v_f) α_f = g_e for the patch's two turns `v` (the smallest-norm
+/// combination Σ α_e v_e whose products with v_e are g_e); a degenerate direction drops out,
+/// `None` when both do.
+fn span_coefficients(v: &[(DVec3, DVec3); 2], g: [f64; 2]) -> Option<[f64; 2]> {
+    let (m00, m01, m11) = (pair_dot(&v[0], &v[0]), pair_dot(&v[0], &v[1]), pair_dot(&v[1], &v[1]));
+    let det = m00 * m11 - m01 * m01;
+    if det > 1e-12 * (m00 * m11).max(f64::MIN_POSITIVE) {
+        Some([(m11 * g[0] - m01 * g[1]) / det, (m00 * g[1] - m01 * g[0]) / det])
+    } else if m00 >= m11 && m00 > 0.0 {
+        Some([g[0] / m00, 0.0])
+    } else if m11 > 0.0 {
+        Some([0.0, g[1] / m11])
+    } else {
+        None
     }
 }
 
