@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 
 use gonio::export::rgl::{PhiRange, RglLayout, RglOptions, RglResolution, Values};
-use gonio::export::{self, AnisotropicRun, Format, MerlBinning};
+use gonio::export::{self, AnisotropicRun, Format, MerlBinning, MerlMethod, Resampling};
 use gonio::fit::{fit_run, ModelChoice};
 use gonio::store::RunStore;
 use gonio_brdf::Material;
@@ -44,6 +44,13 @@ pub struct Args {
     /// of a measured bin takes the nearest measured bins' mean; 0 = only measured bins.
     #[arg(long, default_value_t = 0, value_name = "BINS")]
     pub merl_radius: u32,
+    /// MERL from samples only: each bin the value at its centre, estimated from the samples
+    /// near it at their measured angles (a local quadratic in ln f, no model fitted); a bin
+    /// without enough samples around it stays -1. The sidecar states the rule and counts the
+    /// bins. Instead of binning (each bin the mean of the samples in it); not with
+    /// --merl-radius.
+    #[arg(long)]
+    pub merl_resample: bool,
     /// MERL from samples of an anisotropic run (the light at more than one azimuth of the
     /// sample: a turned sample stage, a four-axis plan): bin it anyway, each bin the mean over
     /// φh (the sample's rotation), and say so in the sidecar; without it such a run is refused.
@@ -96,6 +103,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if args.merl_radius != 0 && (args.format != Format::Merl || args.from_fit.is_some()) {
         bail!("--merl-radius applies to --format merl from samples only");
+    }
+    if args.merl_resample && (args.format != Format::Merl || args.from_fit.is_some()) {
+        bail!("--merl-resample applies to --format merl from samples only");
+    }
+    if args.merl_resample && args.merl_radius != 0 {
+        bail!(
+            "--merl-resample and --merl-radius {} exclude each other: a resampled table fills \
+             the bins between samples itself (give one of them)",
+            args.merl_radius
+        );
     }
     if args.isotropic_average && (args.format != Format::Merl || args.from_fit.is_some()) {
         bail!("--isotropic-average applies to --format merl from samples only");
@@ -157,8 +174,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             } else {
                 AnisotropicRun::Refuse
             };
-            let binning = MerlBinning { radius: args.merl_radius };
-            let written = export::write_merl_from_run(store, out, binning, anisotropic)?;
+            let method = if args.merl_resample {
+                MerlMethod::Resampled(Resampling::default())
+            } else {
+                MerlMethod::Binned(MerlBinning { radius: args.merl_radius })
+            };
+            let written = export::write_merl_from_run(store, out, method, anisotropic)?;
             let fill = written.fill;
             match &written.isotropic_average {
                 Some(a) => println!("{}", a.statement()),
@@ -168,15 +189,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ),
                 None => {}
             }
-            println!(
-                "wrote {} (MERL from {} samples: {} bins measured, {} from neighbours, the rest \
-                 -1) and {}",
-                out.display(),
-                fill.samples_used,
-                fill.bins_with_samples,
-                fill.bins_from_neighbours,
-                side.display()
-            );
+            match &written.resampled {
+                Some(r) => println!(
+                    "wrote {} (MERL resampled to the bin centres from {} samples: {} bins \
+                     filled, {} of them holding a sample of their own; holes near samples: {} \
+                     with too few, {} not surrounded; the rest -1) and {}",
+                    out.display(),
+                    r.samples_used,
+                    r.filled_bins,
+                    r.filled_with_own_samples,
+                    r.holes_too_few,
+                    r.holes_not_surrounded,
+                    side.display()
+                ),
+                None => println!(
+                    "wrote {} (MERL from {} samples: {} bins measured, {} from neighbours, the \
+                     rest -1) and {}",
+                    out.display(),
+                    fill.samples_used,
+                    fill.bins_with_samples,
+                    fill.bins_from_neighbours,
+                    side.display()
+                ),
+            }
         }
         (Format::Rgl, store, Some(fit)) => {
             let m = material(fit)?;

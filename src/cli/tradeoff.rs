@@ -72,6 +72,11 @@ pub struct Args {
     /// is about 100 MB); kept under DIR/runs by default.
     #[arg(long)]
     pub cells_drop_runs: bool,
+    /// The cells study's tables of each capture (comma-separated): binned (each bin the mean
+    /// of its samples) and/or resampled (each bin the value at its centre from the samples
+    /// near it); each is scored, a row per capture and table.
+    #[arg(long, value_delimiter = ',', default_value = "binned,resampled")]
+    pub cells_table: Vec<tradeoff::cells::TableKind>,
     /// Run the anisotropy sweep instead (comma-separated m_y/m_x, e.g. 1,2,4,8): a three-axis
     /// isotropic capture + fit against a four-axis capture + anisotropic fit
     /// (`gonio::tradeoff::aniso`); the error target is --target-percent.
@@ -133,6 +138,7 @@ fn run_cells(args: &Args) -> anyhow::Result<()> {
     study.sample_mm = args.cells_sample_mm.clone();
     study.camera_mm = args.cells_camera_mm.clone();
     study.keep_runs = !args.cells_drop_runs;
+    study.tables = args.cells_table.clone();
     study.chart_size = args.size;
     let mut report = |i: usize, n: usize, r: &tradeoff::cells::CellsRow| {
         if i == 1 {

@@ -1,6 +1,6 @@
 //! MERL tables out of a run (DESIGN §7): from the measured samples — each binned by its
-//! MEASURED angles into MERL's (θh, θd, φd) bins, φd folded by reciprocity, bins averaged — or
-//! from a fitted material. An anisotropic run (`isotropy`'s rule) is refused unless its
+//! MEASURED angles into MERL's (θh, θd, φd) bins, φd folded by reciprocity, bins averaged, or
+//! resampled to the bin centres (`resample`) — or from a fitted material. An anisotropic run (`isotropy`'s rule) is refused unless its
 //! isotropic average is asked for, and then the sidecar says what was averaged. The table
 //! type, its binning and the file format are `gonio_brdf`'s; this module owns only which
 //! samples go where, the "near enough" rule and the account of an isotropic average.
@@ -15,6 +15,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use super::isotropy::{self, folded_phi_i_deg, Azimuths};
+use super::resample::{merl_resampled, ResampleFill, Resampling};
 use super::ExportError;
 use super::{format_sidecar, pretty, sidecar_path, write_file, write_table};
 use crate::sample::{flags, Sample};
@@ -49,6 +50,53 @@ pub struct MerlFill {
     pub bins_clamped: usize,
     /// Bins holding data in the end (the rest are −1).
     pub filled_bins: usize,
+}
+
+/// How a MERL table from samples is made: binned (each bin the mean of the samples in it,
+/// read as if at its centre) or resampled (each bin the value at its centre, `resample`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum MerlMethod {
+    Binned(MerlBinning),
+    Resampled(Resampling),
+}
+
+impl From<MerlBinning> for MerlMethod {
+    fn from(b: MerlBinning) -> Self {
+        MerlMethod::Binned(b)
+    }
+}
+
+impl From<Resampling> for MerlMethod {
+    fn from(r: Resampling) -> Self {
+        MerlMethod::Resampled(r)
+    }
+}
+
+/// The MERL table of `samples` by `method`, its fill and, resampled, the resampling's
+/// account. For the resampled table, `MerlFill` counts the samples, the bins holding samples
+/// of their own among the filled ones, the clamped and the filled bins (none from neighbours).
+pub fn merl_table(
+    samples: &[Sample],
+    method: impl Into<MerlMethod>,
+) -> (MeasuredTable, MerlFill, Option<ResampleFill>) {
+    match method.into() {
+        MerlMethod::Binned(b) => {
+            let (t, f) = merl_from_samples(samples, b);
+            (t, f, None)
+        }
+        MerlMethod::Resampled(r) => {
+            let (t, rf) = merl_resampled(samples, r);
+            let fill = MerlFill {
+                samples_used: rf.samples_used,
+                samples_excluded: rf.samples_excluded,
+                bins_with_samples: rf.filled_with_own_samples,
+                bins_from_neighbours: 0,
+                bins_clamped: rf.bins_clamped,
+                filled_bins: rf.filled_bins,
+            };
+            (t, fill, Some(rf))
+        }
+    }
 }
 
 /// Per-bin running sums.
@@ -266,9 +314,23 @@ pub fn isotropic_average(
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MerlWritten {
     pub fill: MerlFill,
+    /// Set when the table was resampled: its account.
+    pub resampled: Option<ResampleFill>,
     /// Set when the run is anisotropic and its isotropic average was asked for.
     pub isotropic_average: Option<IsotropicAverage>,
 }
+
+/// The resampled table's rule, for its sidecar (`resample`'s module doc at length).
+const RESAMPLING_TEXT: &str = "each bin holds the value at its centre, estimated from the \
+    usable samples (not occluded, with a half vector) at their measured angles: the weighted \
+    least-squares quadratic (tricube weights, bandwidth 1.1 x the farthest neighbour) in ln f \
+    per channel (f where a neighbour is <= 0) through the `neighbours` nearest samples within \
+    `radius_bins`, in the directions they spread in (along one where their standard deviation \
+    is under `thin_bins`, the value on them, for a centre within `off_bins` of them), distances in MERL's bin coordinates (sqrt(theta_h_deg*90), theta_d_deg, \
+    phi_d_deg folded into [0, 180), periodic), no BRDF model; a bin is filled when at least \
+    `min_samples` lie within the radius and the estimate's effective sample count 1/sum(l_i^2) is at \
+    least `min_effective` (else -1, as are bins whose centre is at or below the horizon); \
+    relative_sigma propagates each sample's independent std through the estimate's weights";
 
 /// How to get an anisotropic run out whole, for the refusal.
 const MERL_WAYS_OUT: &str = "to bin it anyway, averaged over φh (the sample's rotation), give \
@@ -277,16 +339,25 @@ const MERL_WAYS_OUT: &str = "to bin it anyway, averaged over φh (the sample's r
     write the fit's full-φi RGL file (`gonio export --format rgl --from-fit FIT --rgl-azimuths \
     N`)";
 
-/// Writes the MERL table of the run's measured samples to `out` (see [`MerlBinning`] for which
-/// bins get data) and a sidecar `<out>.json` saying so. An anisotropic run (`isotropy`'s rule)
+/// Writes the MERL table of the run's measured samples to `out` by `method` (see
+/// [`MerlBinning`] and `resample` for which bins get data) and a sidecar `<out>.json` saying
+/// how the table was made and counting its bins. An anisotropic run (`isotropy`'s rule)
 /// is refused (`ExportError::Format`, naming the reason and the ways out) unless `anisotropic`
 /// asks for its isotropic average, which the sidecar then accounts for.
 pub fn write_merl_from_run(
     store: &RunStore,
     out: &Path,
-    binning: MerlBinning,
+    method: impl Into<MerlMethod>,
     anisotropic: AnisotropicRun,
 ) -> Result<MerlWritten, ExportError> {
+    let method = method.into();
+    if let MerlMethod::Resampled(r) = method {
+        r.check().map_err(|reason| ExportError::Format {
+            path: out.to_path_buf(),
+            format: "MERL",
+            reason: format!("resampling: {reason}"),
+        })?;
+    }
     let samples = store.samples()?;
     if samples.is_empty() {
         return Err(ExportError::Empty {
@@ -305,20 +376,34 @@ pub fn write_merl_from_run(
             Some(isotropic_average(&samples, &plan, azimuths))
         }
     };
-    let (table, fill) = merl_from_samples(&samples, binning);
+    let (table, fill, resampled) = merl_table(&samples, method);
     write_table(&table, out)?;
-    let mut source = json!({
-        "from": "samples",
-        "binning": "each sample by its measured angles; phi_d folded into [0, 180) by reciprocity; \
-                    bins averaged per channel",
-        "neighbour_radius_bins": binning.radius,
-        "fill": fill,
-    });
+    let mut source = match method {
+        MerlMethod::Binned(binning) => json!({
+            "from": "samples",
+            "method": "binned",
+            "binning": "each sample by its measured angles; phi_d folded into [0, 180) by \
+                        reciprocity; bins averaged per channel",
+            "neighbour_radius_bins": binning.radius,
+            "fill": fill,
+        }),
+        MerlMethod::Resampled(r) => json!({
+            "from": "samples",
+            "method": "resampled",
+            "resampling": RESAMPLING_TEXT,
+            "parameters": r,
+            "min_samples": super::resample::MIN_SAMPLES,
+            "thin_bins": super::resample::THIN_BINS,
+            "off_bins": super::resample::OFF_BINS,
+            "fill": fill,
+            "resample_fill": resampled,
+        }),
+    };
     if let Some(a) = &average {
         source["isotropic_average"] = json!(a);
         source["isotropic_average"]["statement"] = a.statement().into();
     }
     let meta = format_sidecar(Some(store), "gonio-merl-metadata/1", "merl_source", source)?;
     write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
-    Ok(MerlWritten { fill, isotropic_average: average })
+    Ok(MerlWritten { fill, resampled, isotropic_average: average })
 }

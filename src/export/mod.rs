@@ -14,6 +14,7 @@ mod merl_out;
 mod metadata;
 pub mod mitsuba_xml;
 pub mod pabopto;
+pub mod resample;
 pub mod rgl;
 mod table_in;
 
@@ -23,10 +24,11 @@ pub use csv_out::{samples_csv, CSV_COLUMNS};
 pub use error::ExportError;
 pub use isotropy::{azimuths, run_azimuths, Azimuths};
 pub use merl_out::{
-    isotropic_average, merl_from_material, merl_from_samples, write_merl_from_run, AnisotropicRun,
-    IsotropicAverage, MerlBinning, MerlFill, MerlWritten, PerBin,
+    isotropic_average, merl_from_material, merl_from_samples, merl_table, write_merl_from_run,
+    AnisotropicRun, IsotropicAverage, MerlBinning, MerlFill, MerlMethod, MerlWritten, PerBin,
 };
 pub use metadata::{run_json, run_metadata, RUN_JSON_FORMAT, SIDECAR_FORMAT};
+pub use resample::{merl_resampled, ResampleFill, Resampling};
 pub use table_in::{detect, read_table, Data, Table, TableFormat, TableInError, TABLE_REL_STD};
 
 use gonio_brdf::Material;

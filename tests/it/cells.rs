@@ -314,3 +314,33 @@ fn a_cells_error_is_its_noise_and_a_finer_camera_brings_it_under_one_cells() {
     assert!(within >= 0.99, "{within}");
     assert_eq!(fine.len(), 64 * r.plan.poses.len());
 }
+
+/// The study's metric (`tradeoff::cells::table_score`: the R3 validation set, a hole counting
+/// 1) on the 8-cell capture's tables: resampled to the bin centres (`export::resample`), the
+/// table covers more of the validation set than binned and errs less on it; on the poses the
+/// binned table covers, it errs less there too (binned, a bin holds its samples' mean at
+/// their own angles, read as if at its centre).
+#[test]
+fn the_resampled_table_beats_the_binned_one_on_the_study_metric() {
+    use gonio::tradeoff::cells::{table_score, validation_set};
+    let r = runs();
+    let truth = Material::preset("red-plastic").unwrap();
+    let validation = validation_set(&Planner::new(&r.config), 8192);
+    let samples = cell_samples(&r.eight);
+    let (binned, _) = gonio::export::merl_from_samples(&samples, Default::default());
+    let (resampled, fill) = gonio::export::merl_resampled(&samples, Default::default());
+    let (b, s) =
+        (table_score(&binned, &truth, &validation), table_score(&resampled, &truth, &validation));
+    let covered: Vec<gonio::pose::Pose> = validation
+        .iter()
+        .filter(|p| binned.lookup_interpolated(p.wi(), p.wo()).is_some())
+        .cloned()
+        .collect();
+    let (bc, sc) =
+        (table_score(&binned, &truth, &covered), table_score(&resampled, &truth, &covered));
+    println!("binned {b:?}\nresampled {s:?} ({fill:?})");
+    println!("on the {} poses binned covers: binned {bc:?}\nresampled {sc:?}", covered.len());
+    assert!(s.covered > b.covered && s.error < b.error, "{b:?} {s:?}");
+    assert!(covered.len() >= 10, "{}", covered.len());
+    assert!(sc.covered_error < bc.covered_error, "{bc:?} {sc:?}");
+}

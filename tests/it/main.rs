@@ -39,6 +39,7 @@ mod plan_adaptive_capture;
 mod plan_estimate;
 mod plan_four_axes;
 mod readout;
+mod resample;
 mod safety_bounds;
 mod safety_errors;
 mod safety_resume;

@@ -21,11 +21,10 @@
 //!   nearest filled bin is often on the peak, and the reading is off by orders of magnitude.
 
 use glam::DVec3;
-use gonio_brdf::coords::to_half_diff;
-use gonio_brdf::table::{PHI_D_BINS, THETA_D_BINS, THETA_H_BINS};
 use gonio_brdf::{Brdf, MeasuredTable};
 
 use crate::accuracy::rms_relative_error;
+use crate::export::resample::space::{self, BucketGrid};
 use crate::plan::Planner;
 use crate::pose::Pose;
 use crate::sample::Sample;
@@ -113,104 +112,37 @@ pub fn table_score(table: &MeasuredTable, truth: &dyn Brdf, poses: &[Pose]) -> T
 
 /// Edge of a bucket of the nearest-bin search, in bins.
 const BUCKET: usize = 6;
-const BUCKETS: [usize; 3] =
-    [THETA_H_BINS.div_ceil(BUCKET), THETA_D_BINS.div_ceil(BUCKET), PHI_D_BINS.div_ceil(BUCKET)];
 
-/// The filled bins of a table, bucketed for nearest-bin queries in bin numbers (θh bin, θd
-/// bin, φd bin; φd periodic over its 180 bins).
+/// The filled bins of a table, bucketed for nearest-bin queries in MERL's continuous bin
+/// coordinates (`export::resample::space`).
 pub struct NearestBins {
-    /// Bin indices per bucket, bucket (a, b, c) at a + BUCKETS[0]·(b + BUCKETS[1]·c).
-    buckets: Vec<Vec<usize>>,
-    any: bool,
+    grid: BucketGrid,
+    /// Bin index of each grid point, ascending.
+    bins: Vec<usize>,
 }
 
 impl NearestBins {
     /// The filled bins of `table`.
     pub fn of(table: &MeasuredTable) -> NearestBins {
-        let mut buckets = vec![Vec::new(); BUCKETS.iter().product()];
-        let mut any = false;
-        for idx in 0..gonio_brdf::table::BINS {
-            if table.get_bin(idx).is_some() {
-                let (h, d, p) = MeasuredTable::bin_coords(idx);
-                buckets[bucket_index([h / BUCKET, d / BUCKET, p / BUCKET])].push(idx);
-                any = true;
-            }
-        }
-        NearestBins { buckets, any }
+        let bins: Vec<usize> =
+            (0..gonio_brdf::table::BINS).filter(|&i| table.get_bin(i).is_some()).collect();
+        let grid = BucketGrid::new(bins.iter().map(|&i| space::centre(i)).collect(), BUCKET);
+        NearestBins { grid, bins }
     }
 
     /// The filled bin nearest a direction pair: its index, `None` for an empty table or
     /// ωi = −ωo. Distance: Euclidean between the pair's continuous bin coordinates (θh bin
-    /// √(θh°·90), θd°, φd° folded into [0°, 180°)) and the bin's centre, φd the short way round.
+    /// √(θh°·90), θd°, φd° folded into [0°, 180°)) and the bin's centre, φd the short way round
+    /// (ties: the smaller index).
     pub fn nearest(&self, wi: DVec3, wo: DVec3) -> Option<usize> {
-        if !self.any {
-            return None;
-        }
-        let hd = to_half_diff(wi, wo)?;
-        let q = [
-            (hd.theta_h.max(0.0).to_degrees() * 90.0).sqrt().min(THETA_H_BINS as f64 - 1e-9),
-            hd.theta_d.to_degrees().clamp(0.0, THETA_D_BINS as f64 - 1e-9),
-            hd.phi_d.rem_euclid(std::f64::consts::PI).to_degrees().min(PHI_D_BINS as f64 - 1e-9),
-        ];
-        let home = q.map(|x| x as usize / BUCKET);
-        let mut best: Option<(f64, usize)> = None;
-        let max_ring = *BUCKETS.iter().max().unwrap_or(&1) as i64;
-        for r in 0..=max_ring {
-            // Every bin of ring r lies at least (r − 1) buckets away.
-            if best.is_some_and(|(d2, _)| d2 <= ((r - 1).max(0) as f64 * BUCKET as f64).powi(2)) {
-                break;
-            }
-            for c in ring(home, r) {
-                for &idx in &self.buckets[bucket_index(c)] {
-                    let d2 = distance2(q, idx);
-                    if best.is_none_or(|(b, i)| d2 < b || (d2 == b && idx < i)) {
-                        best = Some((d2, idx));
-                    }
-                }
-            }
-        }
-        best.map(|(_, idx)| idx)
+        let q = space::coords_of(wi, wo)?;
+        self.grid.nearest(q).map(|id| self.bins[id])
     }
 
     /// f of the filled bin nearest the pair.
     fn value(&self, table: &MeasuredTable, wi: DVec3, wo: DVec3) -> Option<[f64; 3]> {
         table.get_bin(self.nearest(wi, wo)?)
     }
-}
-
-fn bucket_index(c: [usize; 3]) -> usize {
-    c[0] + BUCKETS[0] * (c[1] + BUCKETS[1] * c[2])
-}
-
-/// The buckets at Chebyshev distance exactly `r` from `home` (θh and θd clipped at the table's
-/// edges, φd wrapping; at large r a wrapped bucket may come twice, which costs only time).
-fn ring(home: [usize; 3], r: i64) -> impl Iterator<Item = [usize; 3]> {
-    let span = move |axis: usize| {
-        let h = home[axis] as i64;
-        (h - r..=h + r).filter(move |&x| axis == 2 || (0..BUCKETS[axis] as i64).contains(&x))
-    };
-    span(0).flat_map(move |a| {
-        span(1).flat_map(move |b| {
-            span(2).filter_map(move |c| {
-                let off = [a - home[0] as i64, b - home[1] as i64, c - home[2] as i64];
-                if off.iter().map(|x| x.abs()).max() != Some(r) {
-                    return None;
-                }
-                let c = c.rem_euclid(BUCKETS[2] as i64) as usize;
-                Some([a as usize, b as usize, c])
-            })
-        })
-    })
-}
-
-/// Squared distance, in bins, from continuous bin coordinates `q` to the centre of bin `idx`.
-fn distance2(q: [f64; 3], idx: usize) -> f64 {
-    let (h, d, p) = MeasuredTable::bin_coords(idx);
-    let dh = q[0] - (h as f64 + 0.5);
-    let dd = q[1] - (d as f64 + 0.5);
-    let dp = (q[2] - (p as f64 + 0.5)).rem_euclid(PHI_D_BINS as f64);
-    let dp = dp.min(PHI_D_BINS as f64 - dp);
-    dh * dh + dd * dd + dp * dp
 }
 
 /// Median relative error |f − truth|/truth of the unflagged samples (per channel, pooled) at
@@ -235,8 +167,13 @@ pub fn median_relative_error(samples: &[Sample], truth: &dyn Brdf) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gonio_brdf::coords::{from_half_diff, HalfDiff};
+    use gonio_brdf::coords::{from_half_diff, to_half_diff, HalfDiff};
     use gonio_brdf::table::BINS;
+
+    /// Squared distance, in bins, from continuous bin coordinates `q` to bin `idx`'s centre.
+    fn distance2(q: [f64; 3], idx: usize) -> f64 {
+        space::distance2(q, space::centre(idx))
+    }
 
     fn pair(theta_h_deg: f64, theta_d_deg: f64, phi_d_deg: f64) -> (DVec3, DVec3) {
         from_half_diff(HalfDiff {

@@ -1,6 +1,7 @@
 //! The cells study (issue 19, `gonio tradeoff --cells 1,4,8`): per material, rig geometry,
-//! strategy, cells per side and budget, capture on the simulator, bin the samples into a MERL
-//! table (no fit) and score it (`metric`). Owns that sequence; the reach and gains are
+//! strategy, cells per side and budget, capture on the simulator, make a MERL table of the
+//! samples (no fit) — binned, resampled to the bin centres, or both ([`TableKind`]) — and
+//! score it (`metric`). Owns that sequence; the reach and gains are
 //! `series`', the bounds `bound`'s, the files `report`'s, the capture `cell::capture_run`'s.
 
 mod bound;
@@ -16,7 +17,7 @@ use super::{budget::spec_for_budget, cell::capture_run, io_err, paused_runtime};
 use super::{StrategyKind, TradeoffError};
 use crate::accuracy::sample_error;
 use crate::config::RigConfig;
-use crate::export::{merl_from_samples, MerlBinning};
+use crate::export::{merl_table, MerlBinning, MerlMethod, Resampling};
 use crate::plan::Planner;
 
 pub use bound::{coverage_needed, extrapolated_poses, resolution_floor, Bound, LEVELS};
@@ -58,6 +59,25 @@ impl RigGeometry {
     }
 }
 
+/// How the study makes a capture's table from its samples (`--cells-table`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum TableKind {
+    /// Each bin the mean of the samples in it (`export::merl_from_samples`).
+    Binned,
+    /// Each bin the value at its centre from the samples near it (`export::resample`).
+    #[default]
+    Resampled,
+}
+
+impl TableKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            TableKind::Binned => "binned",
+            TableKind::Resampled => "resampled",
+        }
+    }
+}
+
 /// The study to run; [`CellsStudy::new`] gives the issue's defaults.
 #[derive(Clone, Debug)]
 pub struct CellsStudy {
@@ -81,6 +101,10 @@ pub struct CellsStudy {
     /// Bins a table's empty bin borrows from when it is built (`MerlBinning::radius`); 0: the
     /// table holds only what was measured, and the reader fills its holes (`metric`).
     pub neighbour_radius: u32,
+    /// The tables made of each capture, each scored (a row per capture and table).
+    pub tables: Vec<TableKind>,
+    /// How a resampled table is made.
+    pub resampling: Resampling,
     pub out: PathBuf,
     /// Keep each capture's run file under `out/runs` (a 3,000-pose run at 8 cells holds
     /// 192,000 samples, about 100 MB); false: each is removed once scored.
@@ -103,6 +127,8 @@ impl CellsStudy {
             validation_poses: VALIDATION_POSES,
             target_error: 0.01,
             neighbour_radius: 0,
+            tables: vec![TableKind::Binned, TableKind::Resampled],
+            resampling: Resampling::default(),
             out: out.into(),
             keep_runs: true,
             chart_size: crate::chart::STUDY_CHART_SIZE,
@@ -136,6 +162,8 @@ pub struct CellsRow {
     pub material: String,
     pub rig: RigGeometry,
     pub strategy: String,
+    /// How the table was made (`TableKind::name`).
+    pub table: String,
     pub cells: u32,
     pub budget: u32,
     /// Poses measured and samples they gave (poses × cells²).
@@ -148,7 +176,7 @@ pub struct CellsRow {
     pub table_error: Option<f64>,
     /// The whole score: coverage, the error on covered poses, holes read from the nearest bin.
     pub score: TableScore,
-    /// MERL bins holding samples of their own.
+    /// MERL bins holding data (binned: those holding samples of their own).
     pub bins: usize,
     /// Unflagged samples against the truth at their angles: median relative error and the
     /// share within 3 σ_total.
@@ -240,11 +268,22 @@ pub fn run(
     // the arms reach.
     let validation = validation_set(&Planner::new(&study.config), study.validation_poses);
     let rt = paused_runtime()?;
+    if study.tables.is_empty() {
+        return Err(TradeoffError::BadArgument {
+            what: "--cells-table".into(),
+            message: "no table to score (binned, resampled)".into(),
+        });
+    }
+    study
+        .resampling
+        .check()
+        .map_err(|message| TradeoffError::BadArgument { what: "resampling".into(), message })?;
     let total = truths.len()
         * rigs.len()
         * study.strategies.len()
         * study.cells.len()
-        * study.budgets.len();
+        * study.budgets.len()
+        * study.tables.len();
     let mut rows = Vec::with_capacity(total);
     let mut floors = Vec::with_capacity(truths.len());
     for (name, spec, truth) in &truths {
@@ -257,7 +296,7 @@ pub fn run(
                         .and_then(|s| Ok(planner.plan(&s)?))
                         .map_err(|e| e.to_string());
                     for &n in &study.cells {
-                        let mut row = CellsRow {
+                        let row = CellsRow {
                             material: name.clone(),
                             rig: *rig,
                             strategy: kind.name().into(),
@@ -266,8 +305,8 @@ pub fn run(
                             ..CellsRow::default()
                         };
                         let t0 = std::time::Instant::now();
-                        match &plan {
-                            Err(e) => row.status = format!("plan failed: {e}"),
+                        let done = match &plan {
+                            Err(e) => failed(study, &row, format!("plan failed: {e}")),
                             Ok(plan) => {
                                 let mut config = rig_config.clone();
                                 config.sim.material = spec.clone();
@@ -280,18 +319,24 @@ pub fn run(
                                 let path = runs.join(file);
                                 let captured =
                                     rt.block_on(capture_run(&config, plan, &path, name.clone()));
-                                score(&mut row, captured, truth, &validation, study);
+                                let mut done = score(&row, captured, truth, &validation, study);
                                 if !study.keep_runs {
                                     if let Err(e) = crate::store::remove_run_files(&path) {
-                                        row.status =
-                                            format!("{} (run not removed: {e})", row.status);
+                                        for r in &mut done {
+                                            r.status =
+                                                format!("{} (run not removed: {e})", r.status);
+                                        }
                                     }
                                 }
+                                done
                             }
+                        };
+                        let wall_s = t0.elapsed().as_secs_f64();
+                        for mut r in done {
+                            r.wall_s = wall_s;
+                            rows.push(r);
+                            progress(rows.len(), total, &rows[rows.len() - 1]);
                         }
-                        row.wall_s = t0.elapsed().as_secs_f64();
-                        rows.push(row);
-                        progress(rows.len(), total, &rows[rows.len() - 1]);
                     }
                 }
             }
@@ -304,31 +349,58 @@ pub fn run(
     Ok(outcome)
 }
 
-/// Fills `row` from a capture's outcome: its table's score and its samples against the truth.
+/// `row` once per table of the study, with the status `why`.
+fn failed(study: &CellsStudy, row: &CellsRow, why: String) -> Vec<CellsRow> {
+    study
+        .tables
+        .iter()
+        .map(|t| CellsRow { table: t.name().into(), status: why.clone(), ..row.clone() })
+        .collect()
+}
+
+/// `row` completed from a capture's outcome once per table of the study: the table's score
+/// and the samples against the truth.
 fn score(
-    row: &mut CellsRow,
+    row: &CellsRow,
     captured: Result<(crate::engine::Summary, Vec<crate::sample::Sample>), String>,
     truth: &Material,
     validation: &[crate::pose::Pose],
     study: &CellsStudy,
-) {
+) -> Vec<CellsRow> {
     let (summary, samples) = match captured {
-        Err(e) => {
-            row.status = format!("capture failed: {e}");
-            return;
-        }
+        Err(e) => return failed(study, row, format!("capture failed: {e}")),
         Ok(x) => x,
     };
-    let binning = MerlBinning { radius: study.neighbour_radius };
-    let (table, fill) = merl_from_samples(&samples, binning);
-    let score = table_score(&table, truth, validation);
-    row.poses = summary.done;
-    row.samples = samples.len();
-    row.rig_s = summary.rig_time_s;
-    row.table_error = score.error.is_finite().then_some(score.error);
-    row.score = score;
-    row.bins = fill.bins_with_samples;
-    row.median_error = median_relative_error(&samples, truth);
-    row.within_3_sigma = sample_error(&samples, truth).within_3_sigma;
-    row.status = "ok".into();
+    let median_error = median_relative_error(&samples, truth);
+    let within_3_sigma = sample_error(&samples, truth).within_3_sigma;
+    study
+        .tables
+        .iter()
+        .map(|&kind| {
+            let method = match kind {
+                TableKind::Binned => {
+                    MerlMethod::Binned(MerlBinning { radius: study.neighbour_radius })
+                }
+                TableKind::Resampled => MerlMethod::Resampled(study.resampling),
+            };
+            let (table, fill, _) = merl_table(&samples, method);
+            let score = table_score(&table, truth, validation);
+            CellsRow {
+                table: kind.name().into(),
+                poses: summary.done,
+                samples: samples.len(),
+                rig_s: summary.rig_time_s,
+                table_error: score.error.is_finite().then_some(score.error),
+                score,
+                bins: match kind {
+                    TableKind::Binned => fill.bins_with_samples,
+                    TableKind::Resampled => fill.filled_bins,
+                },
+                median_error,
+                within_3_sigma,
+                status: "ok".into(),
+                ..row.clone()
+            }
+        })
+        .collect()
 }

@@ -62,6 +62,7 @@ fn finite(v: f64) -> Option<f64> {
 const COLUMNS: &[Column] = &[
     same("material", 12, true, |r| r.material.clone()),
     same("strategy", 9, true, |r| r.strategy.clone()),
+    same("table", 9, true, |r| r.table.clone()),
     same("cells", 5, false, |r| r.cells.to_string()),
     same("budget", 6, false, |r| r.budget.to_string()),
     same("poses", 6, false, |r| r.poses.to_string()),
@@ -161,7 +162,7 @@ pub fn row_text(r: &CellsRow) -> String {
 fn chart_rows(rows: &[&CellsRow]) -> Vec<TradeoffRow> {
     rows.iter()
         .map(|r| TradeoffRow {
-            strategy: format!("{} {} ×{}", r.material, r.strategy, r.cells),
+            strategy: format!("{} {} {} ×{}", r.material, r.strategy, r.table, r.cells),
             budget: r.budget,
             rig_s: r.rig_s,
             error: r.table_error,
@@ -241,7 +242,11 @@ pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
     let poses = rows.iter().map(|r| r.score.poses).max().unwrap_or(0);
     let _ = writeln!(
         s,
-        "Measured table: MERL bins from the samples (no fit; neighbour radius {}), read as a \
+        "Measured table: MERL bins from the samples, no fit — 'binned': each bin the mean of \
+         the samples in it (neighbour radius {}); 'resampled': each bin the value at its \
+         centre by a local quadratic in ln f through the {} nearest samples within {} bins, \
+         filled where at least {} lie there and the estimate's effective sample count is at \
+         least {} (export::resample) — read as a \
          MERL reader does (trilinear between the filled bins of a pose's 8-bin stencil). \
          Scored on {poses} validation poses the rig reaches (R3 sequence over θi, θo, φd): \
          'table err' is the RMS relative error of f·cos θi with every hole (a pose with no \
@@ -249,7 +254,11 @@ pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
          the share of poses with data, 'cov err' the error on those alone, 'nearest' the error \
          with holes read from the nearest filled bin (shown, not used); 'sample' the patch \
          edge and 'camera' its distance, mm.",
-        study.neighbour_radius
+        study.neighbour_radius,
+        study.resampling.neighbours,
+        study.resampling.radius_bins,
+        crate::export::resample::MIN_SAMPLES,
+        study.resampling.min_effective,
     );
     let _ = writeln!(s, "{}", header_text());
     for r in rows {
@@ -269,7 +278,7 @@ pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
         let t = r.rig_s.map_or("not reached".to_string(), duration);
         let _ = writeln!(
             s,
-            "  {:<40} ×{:<2} {:>12}   (best {})",
+            "  {:<50} ×{:<2} {:>12}   (best {})",
             r.series.label(),
             r.cells,
             t,
@@ -285,7 +294,7 @@ pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
                 .map_or("     — (no common error)".to_string(), |(level, g)| {
                     format!("{:>7} at {}", gain_text(g), pct(Some(level)))
                 });
-            let _ = writeln!(s, "  {:<40} ×{n:<2} {g}", series.label());
+            let _ = writeln!(s, "  {:<50} ×{n:<2} {g}", series.label());
         }
     }
     bounds_text(&mut s, study, outcome);
@@ -318,7 +327,7 @@ fn levels_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
     let _ = writeln!(s);
     let _ =
         writeln!(s, "Rig time to reach each table error (log-log between budgets; — not reached):");
-    let _ = writeln!(s, "  {:<44}{head}", "");
+    let _ = writeln!(s, "  {:<54}{head}", "");
     for series in super::series_of(rows) {
         for &n in &study.cells {
             let points = series.points(rows, n);
@@ -329,7 +338,7 @@ fn levels_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
                     format!(" {:>8}", t.map_or("—".to_string(), duration))
                 })
                 .collect();
-            let _ = writeln!(s, "  {:<40} ×{n:<2}{cells}", series.label());
+            let _ = writeln!(s, "  {:<50} ×{n:<2}{cells}", series.label());
         }
     }
     let _ = writeln!(s);
@@ -339,7 +348,7 @@ fn levels_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
          not reach the error by its largest budget, or N cells were below it at their smallest; \
          '—': not reached, or one cell below it at its smallest budget):"
     );
-    let _ = writeln!(s, "  {:<44}{head}", "");
+    let _ = writeln!(s, "  {:<54}{head}", "");
     for series in super::series_of(rows) {
         for &n in study.cells.iter().filter(|&&n| n > 1) {
             let cells: String = levels
@@ -349,7 +358,7 @@ fn levels_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
                     format!(" {g:>8}")
                 })
                 .collect();
-            let _ = writeln!(s, "  {:<40} ×{n:<2}{cells}", series.label());
+            let _ = writeln!(s, "  {:<50} ×{n:<2}{cells}", series.label());
         }
     }
 }
@@ -368,14 +377,14 @@ fn bounds_text(s: &mut String, study: &CellsStudy, outcome: &CellsOutcome) {
     );
     let _ = writeln!(
         s,
-        "  {:<44} {:>6} {:>9} {:>8} {:>8} {:>10} {:>10} {:>10}",
+        "  {:<54} {:>6} {:>9} {:>8} {:>8} {:>10} {:>10} {:>10}",
         "", "poses", "bins/pose", "covered", "cov err", "needs", "no hole", "rig time"
     );
     for b in &outcome.bounds {
         let needs = b.coverage_needed.map_or("none".to_string(), |c| format!("{:.3} %", 100.0 * c));
         let _ = writeln!(
             s,
-            "  {:<40} ×{:<2} {:>6} {:>9.1} {:>8} {:>8} {:>10} {:>10} {:>10}",
+            "  {:<50} ×{:<2} {:>6} {:>9.1} {:>8} {:>8} {:>10} {:>10} {:>10}",
             b.series.label(),
             b.cells,
             b.poses,

@@ -6,18 +6,25 @@
 use super::{CellsRow, CellsStudy, RigGeometry};
 
 /// The captures that form one curve of rig time against table error, but for the cells: a
-/// material on a rig geometry with a strategy.
+/// material on a rig geometry with a strategy, its tables made one way.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Series {
     pub material: String,
     pub rig: RigGeometry,
     pub strategy: String,
+    /// How its tables were made (`TableKind::name`).
+    pub table: String,
 }
 
 impl Series {
     /// The series `row` belongs to.
     pub fn of(row: &CellsRow) -> Series {
-        Series { material: row.material.clone(), rig: row.rig, strategy: row.strategy.clone() }
+        Series {
+            material: row.material.clone(),
+            rig: row.rig,
+            strategy: row.strategy.clone(),
+            table: row.table.clone(),
+        }
     }
 
     /// Its captures at `cells` per side, in budget order.
@@ -28,6 +35,7 @@ impl Series {
                     && r.material == self.material
                     && r.rig == self.rig
                     && r.strategy == self.strategy
+                    && r.table == self.table
             })
             .collect()
     }
@@ -37,9 +45,9 @@ impl Series {
         self.rows(rows, cells).iter().filter_map(|r| Some((r.rig_s, r.table_error?))).collect()
     }
 
-    /// "glossy 20 mm @ 400 mm grid".
+    /// "glossy 20 mm @ 400 mm grid resampled".
     pub fn label(&self) -> String {
-        format!("{} {} {}", self.material, self.rig.label(), self.strategy)
+        format!("{} {} {} {}", self.material, self.rig.label(), self.strategy, self.table)
     }
 }
 
@@ -151,6 +159,7 @@ mod tests {
             material: "m".into(),
             rig: RigGeometry { sample_mm: 20.0, camera_mm: 400.0 },
             strategy: "grid".into(),
+            table: "binned".into(),
             cells,
             rig_s,
             table_error: Some(e),

@@ -1,0 +1,287 @@
+//! The MERL table of a run resampled to its bin centres (`gonio export --format merl
+//! --merl-resample`): each bin holds the value AT its centre, estimated from the samples
+//! near it at their measured angles by a weighted local quadratic regression in ln f — no
+//! BRDF model — or −1 where too few samples lie near enough. Owns the estimator, the fill
+//! rule and its account; the bin space and its search are `space`'s, the regression's kernel
+//! `local`'s, the file and sidecar `merl_out`'s.
+//!
+//! # The rule
+//! - **Distance**: Euclidean in MERL's continuous bin coordinates (√(θh°·90), θd°, φd°
+//!   folded by reciprocity, periodic over 180°; `space`), one unit a bin: the table's own
+//!   spacing, fine in θh where a lobe is steep.
+//! - **Neighbours**: a bin's estimate uses its [`Resampling::neighbours`] nearest usable
+//!   samples within [`Resampling::radius_bins`] of its centre, weighted by the tricube
+//!   (1 − (d/b)³)³ with b 1.1 × the farthest one's distance.
+//! - **Estimate**: the quadratic in the offsets (10 terms) fitted by weighted least squares,
+//!   its value at the centre — in the directions the neighbours span: along one where they
+//!   spread less than [`THIN_BINS`] (a sheet, as an in-plane run's samples) the value on
+//!   them is taken, for a centre within [`OFF_BINS`] of them (`local`); per channel in ln f (f > 0 in every neighbour; else in f, and
+//!   a negative estimate is stored as 0). As the equivalent kernel, value = Σ lᵢ yᵢ
+//!   (`local`).
+//! - **Filled when trustworthy**: at least [`MIN_SAMPLES`] samples within the radius and an
+//!   effective sample count 1/Σ lᵢ² of at least [`Resampling::min_effective`] — a centre the
+//!   samples do not surround (an extrapolation) has large |lᵢ| and fails it, as does one off
+//!   a sheet of samples by more than [`OFF_BINS`]. Every other
+//!   bin, and every bin whose centre puts ωi or ωo at or below the horizon, is −1.
+//! - **Uncertainty**: the estimate's relative σ, √(Σ lᵢ² (σᵢ/fᵢ)²) from each sample's
+//!   independent σ (`Sample::std`: noise, dark, angle, patch, drift; the calibration, common
+//!   to all, is not averaged down) — not the regression's bias — summarized in the sidecar.
+//! - **Usable samples**: not flagged OCCLUDED, with a half vector (ωi ≠ −ωo), finite.
+
+mod local;
+pub mod space;
+
+use gonio_brdf::coords::{from_half_diff, HalfDiff};
+use gonio_brdf::table::BINS;
+use gonio_brdf::{MeasuredTable, HORIZON_COS};
+use serde::Serialize;
+
+use crate::sample::{flags, Sample};
+use space::BucketGrid;
+
+/// The least samples within the radius a bin's estimate needs: the quadratic's terms and two.
+pub const MIN_SAMPLES: usize = local::TERMS + 2;
+
+/// Edge of a bucket of the sample search, bins.
+const BUCKET: usize = 3;
+
+/// A direction along which a bin's neighbours spread less than this (standard deviation,
+/// bins) is not fitted: the estimate is the value on their sheet or line (`local`).
+pub const THIN_BINS: f64 = 0.25;
+
+/// How far a bin's centre may lie off such a sheet or line, bins.
+pub const OFF_BINS: f64 = 1.0;
+
+/// How a resampled table is made (the module's rule); [`Resampling::default`] is
+/// `gonio export --merl-resample`'s.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Resampling {
+    /// Samples a bin's estimate uses at most: its nearest.
+    pub neighbours: usize,
+    /// How far a sample may lie from a bin's centre, bins.
+    pub radius_bins: f64,
+    /// The least effective sample count 1/Σ lᵢ² of a filled bin's estimate.
+    pub min_effective: f64,
+}
+
+impl Default for Resampling {
+    fn default() -> Self {
+        Resampling { neighbours: 80, radius_bins: 5.0, min_effective: 4.0 }
+    }
+}
+
+impl Resampling {
+    /// Why these parameters cannot make a table, naming the one at fault.
+    pub fn check(&self) -> Result<(), String> {
+        if self.neighbours < MIN_SAMPLES || self.neighbours > 10_000 {
+            return Err(format!(
+                "neighbours {} must be in {MIN_SAMPLES}…10000 (the quadratic has {} terms)",
+                self.neighbours,
+                local::TERMS
+            ));
+        }
+        if !(self.radius_bins.is_finite() && self.radius_bins > 0.0 && self.radius_bins <= 30.0) {
+            return Err(format!("radius {} bins must be in (0, 30]", self.radius_bins));
+        }
+        if !(self.min_effective.is_finite() && self.min_effective >= 1.0) {
+            return Err(format!("min_effective {} must be at least 1", self.min_effective));
+        }
+        Ok(())
+    }
+}
+
+/// A distribution over filled bins: median, 10th and 90th percentiles, largest.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Spread {
+    pub p10: f64,
+    pub median: f64,
+    pub p90: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    fn of(mut v: Vec<f64>) -> Spread {
+        if v.is_empty() {
+            return Spread::default();
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+        Spread { p10: at(0.1), median: at(0.5), p90: at(0.9), max: v[v.len() - 1] }
+    }
+}
+
+/// What a resampled table holds and why the rest are holes (the sidecar's account).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ResampleFill {
+    pub samples_used: usize,
+    /// Flagged OCCLUDED, no half vector, or not finite.
+    pub samples_excluded: usize,
+    /// Bins holding an estimate.
+    pub filled_bins: usize,
+    /// Of those, bins holding a usable sample of their own (the rest are between samples).
+    pub filled_with_own_samples: usize,
+    /// Holes with some sample within the radius but fewer than [`MIN_SAMPLES`].
+    pub holes_too_few: usize,
+    /// Holes whose estimate's effective count fell under the minimum (not surrounded).
+    pub holes_not_surrounded: usize,
+    /// Bins near samples whose centre is at or below the horizon (−1, as in MERL's files).
+    pub bins_below_horizon: usize,
+    /// Filled bins with a channel fitted in f rather than ln f (some neighbour ≤ 0 there).
+    pub bins_linear: usize,
+    /// Of those, bins whose estimate came out negative in a channel, stored as 0.
+    pub bins_clamped: usize,
+    /// Effective sample count 1/Σ lᵢ² over filled bins.
+    pub effective_samples: Spread,
+    /// The estimate's relative σ from the samples' σ_total (largest channel) over filled bins.
+    pub relative_sigma: Spread,
+}
+
+/// The resampled MERL table of `samples` under `r` and its account (the module's rule).
+/// `r` must pass [`Resampling::check`].
+pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, ResampleFill) {
+    let mut fill = ResampleFill::default();
+    let mut points = Vec::with_capacity(samples.len());
+    let mut used: Vec<Point> = Vec::with_capacity(samples.len());
+    let mut own = vec![false; BINS];
+    for s in samples {
+        let finite = s.brdf.iter().chain(&s.std).all(|v| v.is_finite());
+        match space::coords_of(s.measured.wi(), s.measured.wo()) {
+            Some(q) if s.flags & flags::OCCLUDED == 0 && finite => {
+                points.push(q);
+                used.push(Point { f: s.brdf, sigma: s.std });
+                if let Some(idx) = MeasuredTable::bin_index_of(s.measured.wi(), s.measured.wo()) {
+                    own[idx] = true;
+                }
+            }
+            _ => fill.samples_excluded += 1,
+        }
+    }
+    fill.samples_used = used.len();
+    let grid = BucketGrid::new(points, BUCKET);
+    let near = grid.near_points(r.radius_bins);
+    let mut table = MeasuredTable::empty();
+    let (mut effective, mut sigma) = (Vec::new(), Vec::new());
+    let mut work = Work::default();
+    for idx in 0..BINS {
+        let c = space::centre(idx);
+        if !near[grid.bucket_of(c)] {
+            continue;
+        }
+        grid.k_nearest(c, r.neighbours, r.radius_bins, &mut work.found);
+        if work.found.is_empty() {
+            continue;
+        }
+        if !above_horizon(idx) {
+            fill.bins_below_horizon += 1;
+            continue;
+        }
+        if work.found.len() < MIN_SAMPLES {
+            fill.holes_too_few += 1;
+            continue;
+        }
+        let Some(e) = estimate(&grid, &used, c, &mut work) else {
+            fill.holes_not_surrounded += 1;
+            continue;
+        };
+        if e.effective < r.min_effective {
+            fill.holes_not_surrounded += 1;
+            continue;
+        }
+        fill.bins_linear += usize::from(e.linear);
+        fill.bins_clamped += usize::from(e.value.iter().any(|&v| v < 0.0));
+        // ok: idx < BINS, and the value is finite (checked in `estimate`) and clamped ≥ 0.
+        let _ = table.set_bin(idx, e.value.map(|v| v.max(0.0)));
+        fill.filled_bins += 1;
+        fill.filled_with_own_samples += usize::from(own[idx]);
+        effective.push(e.effective);
+        sigma.push(e.relative_sigma);
+    }
+    fill.effective_samples = Spread::of(effective);
+    fill.relative_sigma = Spread::of(sigma);
+    (table, fill)
+}
+
+/// Whether bin `idx`'s centre (φh = 0) has ωi and ωo above the horizon.
+fn above_horizon(idx: usize) -> bool {
+    let (theta_h, theta_d, phi_d) = MeasuredTable::bin_center(idx);
+    let (wi, wo) = from_half_diff(HalfDiff { theta_h, phi_h: 0.0, theta_d, phi_d });
+    wi.z > HORIZON_COS && wo.z > HORIZON_COS
+}
+
+/// A usable sample's value and independent σ per channel, 1/sr.
+struct Point {
+    f: [f64; 3],
+    sigma: [f64; 3],
+}
+
+/// Buffers reused from bin to bin.
+#[derive(Default)]
+struct Work {
+    found: Vec<(f64, u32)>,
+    x: Vec<[f64; 3]>,
+    w: Vec<f64>,
+    l: Vec<f64>,
+}
+
+/// One bin's estimate.
+struct Estimate {
+    value: [f64; 3],
+    effective: f64,
+    relative_sigma: f64,
+    /// Some channel fitted in f, not ln f.
+    linear: bool,
+}
+
+/// The estimate at centre `c` from the samples `work.found` (squared distance, id), the
+/// module's rule; `None` when the regression cannot be solved or is not finite.
+fn estimate(grid: &BucketGrid, used: &[Point], c: [f64; 3], work: &mut Work) -> Option<Estimate> {
+    let farthest = work.found.last().map_or(0.0, |f| f.0.sqrt());
+    let b = (1.1 * farthest).max(1e-6);
+    work.x.clear();
+    work.w.clear();
+    for &(d2, id) in &work.found {
+        let o = space::offset(grid.points()[id as usize], c);
+        work.x.push(o.map(|v| v / b));
+        let t = (d2.sqrt() / b).min(1.0);
+        work.w.push((1.0 - t * t * t).powi(3));
+    }
+    match local::equivalent_kernel(&work.x, &work.w, THIN_BINS / b, OFF_BINS / b, &mut work.l) {
+        local::Fit::Kernel { .. } => {}
+        local::Fit::OffTheData | local::Fit::Unsolved => return None,
+    }
+    let l = &work.l;
+    let sum_l2: f64 = l.iter().map(|v| v * v).sum();
+    let mut value = [0.0; 3];
+    let mut var = [0.0f64; 3];
+    let mut linear = false;
+    for ch in 0..3 {
+        let ys = work.found.iter().map(|&(_, id)| &used[id as usize]);
+        if work.found.iter().all(|&(_, id)| used[id as usize].f[ch] > 0.0) {
+            let mut ln = 0.0;
+            for (li, s) in l.iter().zip(ys) {
+                ln += li * s.f[ch].ln();
+                var[ch] += (li * s.sigma[ch] / s.f[ch]).powi(2);
+            }
+            value[ch] = ln.exp();
+        } else {
+            linear = true;
+            let mut v = 0.0;
+            let mut abs_var = 0.0;
+            for (li, s) in l.iter().zip(ys) {
+                v += li * s.f[ch];
+                abs_var += (li * s.sigma[ch]).powi(2);
+            }
+            value[ch] = v;
+            var[ch] = abs_var / (v * v).max(f64::MIN_POSITIVE);
+        }
+    }
+    if !value.iter().all(|v| v.is_finite()) || !(sum_l2 > 0.0) {
+        return None;
+    }
+    Some(Estimate {
+        value,
+        effective: 1.0 / sum_l2,
+        relative_sigma: var.iter().fold(0.0f64, |m, v| m.max(v.sqrt())),
+        linear,
+    })
+}
