@@ -315,11 +315,11 @@ fn a_cells_error_is_its_noise_and_a_finer_camera_brings_it_under_one_cells() {
     assert_eq!(fine.len(), 64 * r.plan.poses.len());
 }
 
-/// The study's metric (`tradeoff::cells::table_score`: the R3 validation set, a hole counting
-/// 1) on the 8-cell capture's tables: resampled to the bin centres (`export::resample`), the
-/// table covers more of the validation set than binned and errs less on it; on the poses the
-/// binned table covers, it errs less there too (binned, a bin holds its samples' mean at
-/// their own angles, read as if at its centre).
+/// The study's metric (`tradeoff::cells::table_score`: the R3 validation set, a hole
+/// counting as error one) on the 8-cell capture's tables: resampled to the bin centres
+/// (`export::resample`), the table covers more of the validation set than binned and errs
+/// less on it; on the poses the binned table covers, it errs less there too (binned, a bin
+/// holds its samples' mean at their own angles, read as if at its centre).
 #[test]
 fn the_resampled_table_beats_the_binned_one_on_the_study_metric() {
     use gonio::tradeoff::cells::{table_score, validation_set};

@@ -31,8 +31,8 @@ fn basis(t: [f64; 3], dims: usize) -> SVector<f64, TERMS> {
     let mut p = SVector::<f64, TERMS>::zeros();
     p[0] = 1.0;
     let mut k = 1;
-    for a in 0..dims {
-        p[k] = t[a];
+    for &ta in &t[..dims] {
+        p[k] = ta;
         k += 1;
     }
     for a in 0..dims {

@@ -7,8 +7,10 @@
 //!
 //! # The rule
 //! - **Distance**: Euclidean in MERL's continuous bin coordinates (√(θh°·90), θd°, φd°
-//!   folded by reciprocity, periodic over 180°; `space`), one unit a bin: the table's own
-//!   spacing, fine in θh where a lobe is steep.
+//!   folded by reciprocity, periodic over 180°; `space`), one unit a bin — the table's own
+//!   spacing, fine in θh where a lobe is steep — with the φd offset scaled by
+//!   [`phi_d_scale`] at the bin's centre: φd is degenerate near the specular direction
+//!   (θh → 0) and retro-reflection (θd → 0).
 //! - **Neighbours**: a bin's estimate uses its [`Resampling::neighbours`] nearest usable
 //!   samples within [`Resampling::radius_bins`] of its centre, weighted by the tricube
 //!   (1 − (d/b)³)³ with b 1.1 × the farthest one's distance.
@@ -158,16 +160,18 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
     }
     fill.samples_used = used.len();
     let grid = BucketGrid::new(points, BUCKET);
-    let near = grid.near_points(r.radius_bins);
+    let rb = r.radius_bins;
+    let near = grid.near_points([rb, rb, rb / PHI_D_SCALE_MIN]);
     let mut table = MeasuredTable::empty();
     let (mut effective, mut sigma) = (Vec::new(), Vec::new());
     let mut work = Work::default();
-    for idx in 0..BINS {
+    for (idx, &has_own) in own.iter().enumerate() {
         let c = space::centre(idx);
         if !near[grid.bucket_of(c)] {
             continue;
         }
-        grid.k_nearest(c, r.neighbours, r.radius_bins, &mut work.found);
+        let scale = [1.0, 1.0, phi_d_scale(c)];
+        grid.k_nearest_scaled(c, r.neighbours, r.radius_bins, scale, &mut work.found);
         if work.found.is_empty() {
             continue;
         }
@@ -179,7 +183,7 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
             fill.holes_too_few += 1;
             continue;
         }
-        let Some(e) = estimate(&grid, &used, c, &mut work) else {
+        let Some(e) = estimate(&grid, &used, c, scale, &mut work) else {
             fill.holes_not_surrounded += 1;
             continue;
         };
@@ -192,7 +196,7 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
         // ok: idx < BINS, and the value is finite (checked in `estimate`) and clamped ≥ 0.
         let _ = table.set_bin(idx, e.value.map(|v| v.max(0.0)));
         fill.filled_bins += 1;
-        fill.filled_with_own_samples += usize::from(own[idx]);
+        fill.filled_with_own_samples += usize::from(has_own);
         effective.push(e.effective);
         sigma.push(e.relative_sigma);
     }
@@ -200,6 +204,21 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
     fill.relative_sigma = Spread::of(sigma);
     (table, fill)
 }
+
+/// How much a φd bin counts in the distance at bin coordinates `c`, against a θh or θd bin:
+/// 2·min(sin θh, sin θd), within [[`PHI_D_SCALE_MIN`], 1]. Turning φd by δ moves the pair by
+/// about δ·sin θd (d turns about h) and, as θh → 0, by δ·sin θh only up to a turn of the
+/// whole pair about the normal (which an isotropic BRDF does not see): near the specular
+/// direction and near retro-reflection φd is degenerate, and samples many φd bins away are
+/// near.
+pub fn phi_d_scale(c: [f64; 3]) -> f64 {
+    let theta_h = (c[0] * c[0] / 90.0).to_radians();
+    let theta_d = c[1].to_radians();
+    (2.0 * theta_h.sin().min(theta_d.sin())).clamp(PHI_D_SCALE_MIN, 1.0)
+}
+
+/// The least φd scale: 1/18 (a radius of 5 bins then spans 90 φd bins each way, all of them).
+pub const PHI_D_SCALE_MIN: f64 = 1.0 / 18.0;
 
 /// Whether bin `idx`'s centre (φh = 0) has ωi and ωo above the horizon.
 fn above_horizon(idx: usize) -> bool {
@@ -234,14 +253,20 @@ struct Estimate {
 
 /// The estimate at centre `c` from the samples `work.found` (squared distance, id), the
 /// module's rule; `None` when the regression cannot be solved or is not finite.
-fn estimate(grid: &BucketGrid, used: &[Point], c: [f64; 3], work: &mut Work) -> Option<Estimate> {
+fn estimate(
+    grid: &BucketGrid,
+    used: &[Point],
+    c: [f64; 3],
+    scale: [f64; 3],
+    work: &mut Work,
+) -> Option<Estimate> {
     let farthest = work.found.last().map_or(0.0, |f| f.0.sqrt());
     let b = (1.1 * farthest).max(1e-6);
     work.x.clear();
     work.w.clear();
     for &(d2, id) in &work.found {
         let o = space::offset(grid.points()[id as usize], c);
-        work.x.push(o.map(|v| v / b));
+        work.x.push([0, 1, 2].map(|a| o[a] * scale[a] / b));
         let t = (d2.sqrt() / b).min(1.0);
         work.w.push((1.0 - t * t * t).powi(3));
     }
@@ -275,7 +300,9 @@ fn estimate(grid: &BucketGrid, used: &[Point], c: [f64; 3], work: &mut Work) -> 
             var[ch] = abs_var / (v * v).max(f64::MIN_POSITIVE);
         }
     }
-    if !value.iter().all(|v| v.is_finite()) || !(sum_l2 > 0.0) {
+    if !value.iter().all(|v| v.is_finite())
+        || sum_l2.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+    {
         return None;
     }
     Some(Estimate {

@@ -130,26 +130,32 @@ impl BucketGrid {
         }
     }
 
-    /// Per bucket (by [`BucketGrid::bucket_of`]): whether some point may lie within `radius`
-    /// bins of a point in it (a point in a bucket no more than ⌈radius/edge⌉ buckets away).
-    pub fn near_points(&self, radius: f64) -> Vec<bool> {
-        let rings = (radius / self.edge as f64).ceil() as usize;
+    /// Per bucket (by [`BucketGrid::bucket_of`]): whether some point may lie within `half[a]`
+    /// bins of a point in it along each coordinate a (a point in a bucket no more than
+    /// ⌈half/edge⌉ buckets away in each).
+    pub fn near_points(&self, half: [f64; 3]) -> Vec<bool> {
+        let reach = half.map(|h| (h / self.edge as f64).ceil() as i64);
         let mut near = vec![false; self.start.len() - 1];
-        let mut ring = Vec::new();
-        for b in 0..near.len() {
-            if self.start[b] == self.start[b + 1] {
+        let d = self.dims.map(|x| x as i64);
+        for bucket in 0..near.len() {
+            if self.start[bucket] == self.start[bucket + 1] {
                 continue;
             }
             let c = [
-                b % self.dims[0],
-                (b / self.dims[0]) % self.dims[1],
-                b / (self.dims[0] * self.dims[1]),
+                (bucket % self.dims[0]) as i64,
+                ((bucket / self.dims[0]) % self.dims[1]) as i64,
+                (bucket / (self.dims[0] * self.dims[1])) as i64,
             ];
-            let q = c.map(|x| (x * self.edge) as f64);
-            for r in 0..=rings {
-                self.ring(q, r, &mut ring);
-                for &n in &ring {
-                    near[Self::index(self.dims, n)] = true;
+            let phi: Vec<usize> = if 2 * reach[2] + 1 >= d[2] {
+                (0..self.dims[2]).collect()
+            } else {
+                (c[2] - reach[2]..=c[2] + reach[2]).map(|x| x.rem_euclid(d[2]) as usize).collect()
+            };
+            for a in (c[0] - reach[0]).max(0)..=(c[0] + reach[0]).min(d[0] - 1) {
+                for b in (c[1] - reach[1]).max(0)..=(c[1] + reach[1]).min(d[1] - 1) {
+                    for &p in &phi {
+                        near[Self::index(self.dims, [a as usize, b as usize, p])] = true;
+                    }
                 }
             }
         }
@@ -189,33 +195,44 @@ impl BucketGrid {
         best.map(|(_, id)| id as usize)
     }
 
-    /// The up to `k` points nearest `q` within `radius` bins, nearest first, as (squared
-    /// distance, id) into `out` (cleared first).
-    pub fn k_nearest(&self, q: [f64; 3], k: usize, radius: f64, out: &mut Vec<(f64, u32)>) {
+    /// The up to `k` points nearest `q` within `radius` under the distance whose offsets are
+    /// scaled per coordinate by `scale` (each in (0, 1]: a coordinate that counts less), as
+    /// (squared scaled distance, id) into `out` (cleared first), nearest first.
+    pub fn k_nearest_scaled(
+        &self,
+        q: [f64; 3],
+        k: usize,
+        radius: f64,
+        scale: [f64; 3],
+        out: &mut Vec<(f64, u32)>,
+    ) {
         out.clear();
         if k == 0 {
             return;
         }
         let r2 = radius * radius;
-        let mut ring = Vec::new();
-        for r in 0..=self.max_ring() {
-            let reach = (r.saturating_sub(1) * self.edge) as f64;
-            if reach > radius {
-                break;
-            }
-            // Before ring r, every point unseen is at least (r − 1) buckets away.
-            if out.len() >= k && r > 0 {
-                out.select_nth_unstable_by(k - 1, by_distance);
-                if out[k - 1].0 <= reach * reach {
-                    break;
-                }
-            }
-            self.ring(q, r, &mut ring);
-            for &c in &ring {
-                for &id in self.bucket(c) {
-                    let d2 = distance2(q, self.points[id as usize]);
-                    if d2 <= r2 {
-                        out.push((d2, id));
+        let span = |a: usize| {
+            let half = radius / scale[a];
+            let lo = ((q[a] - half).floor().max(-1e9) as i64).div_euclid(self.edge as i64);
+            let hi = ((q[a] + half).floor().min(1e9) as i64).div_euclid(self.edge as i64);
+            (lo, hi)
+        };
+        let (u, v, w) = (span(0), span(1), span(2));
+        let np = self.dims[2] as i64;
+        let phi: Vec<usize> = if w.1 - w.0 + 1 >= np {
+            (0..self.dims[2]).collect()
+        } else {
+            (w.0..=w.1).map(|c| c.rem_euclid(np) as usize).collect()
+        };
+        for a in u.0.max(0)..=u.1.min(self.dims[0] as i64 - 1) {
+            for b in v.0.max(0)..=v.1.min(self.dims[1] as i64 - 1) {
+                for &c in &phi {
+                    for &id in self.bucket([a as usize, b as usize, c]) {
+                        let o = offset(self.points[id as usize], q);
+                        let d2: f64 = (0..3).map(|i| (o[i] * scale[i]).powi(2)).sum();
+                        if d2 <= r2 {
+                            out.push((d2, id));
+                        }
                     }
                 }
             }
@@ -255,14 +272,24 @@ mod tests {
         let points: Vec<[f64; 3]> = (0..3000).map(|_| point()).collect();
         let grid = BucketGrid::new(points.clone(), 4);
         let mut out = Vec::new();
-        for (k, radius) in [(1, 100.0), (10, 6.0), (40, 9.0), (5, 0.5)] {
+        let scaled = |q: [f64; 3], p: [f64; 3], s: [f64; 3]| -> f64 {
+            let o = offset(p, q);
+            (0..3).map(|i| (o[i] * s[i]).powi(2)).sum()
+        };
+        for (k, radius, s) in [
+            (1, 100.0, [1.0; 3]),
+            (10, 6.0, [1.0; 3]),
+            (40, 9.0, [1.0, 1.0, 0.1]),
+            (5, 0.5, [1.0; 3]),
+            (30, 5.0, [1.0, 0.5, 0.03]),
+        ] {
             for _ in 0..100 {
                 let q = point();
-                grid.k_nearest(q, k, radius, &mut out);
+                grid.k_nearest_scaled(q, k, radius, s, &mut out);
                 let mut scan: Vec<(f64, u32)> = points
                     .iter()
                     .enumerate()
-                    .map(|(i, &p)| (distance2(q, p), i as u32))
+                    .map(|(i, &p)| (scaled(q, p, s), i as u32))
                     .filter(|x| x.0 <= radius * radius)
                     .collect();
                 scan.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
