@@ -157,7 +157,10 @@ mod tests {
         assert_eq!(equivalent_kernel(&x, &w, 0.05, 0.1, &mut l), Fit::Kernel { dims: 2 });
         let y = |p: [f64; 3]| 1.0 + p[0] - 2.0 * p[1] + 0.3 * p[0] * p[1];
         let got: f64 = l.iter().zip(&x).map(|(li, xi)| li * y(*xi)).sum();
-        assert!((got - 1.0).abs() < 1e-7, "{got}");
+        // The fitted directions are the covariance's eigenvectors, tilted off x and y by the
+        // sheet's scatter (10⁻³ against 0.02 off the point): the value comes from a foot on
+        // the sheet about 10⁻⁵ away from (0, 0, 0.02), hence 10⁻⁴ rather than rounding.
+        assert!((got - 1.0).abs() < 1e-4, "{got}");
         assert_eq!(equivalent_kernel(&x, &w, 0.05, 0.01, &mut l), Fit::OffTheData);
         assert_eq!(equivalent_kernel(&x, &vec![0.0; x.len()], 0.05, 0.1, &mut l), Fit::Unsolved);
     }
