@@ -254,6 +254,8 @@ fn the_cells_study_scores_each_table_and_more_cells_cover_more() {
     study.keep_runs = false;
     study.validation_poses = 1500;
     study.chart_size = (640, 480);
+    // The binned table's study (the resampled one: tests/it/resample.rs, cells.rs).
+    study.tables = vec![cells::TableKind::Binned];
     let outcome = cells::run(&study, &mut |_, _, _| {}).unwrap();
     assert_eq!(outcome.rows.len(), 8);
     for pair in outcome.rows.chunks(2) {

@@ -62,9 +62,9 @@ fn finite(v: f64) -> Option<f64> {
 const COLUMNS: &[Column] = &[
     same("material", 12, true, |r| r.material.clone()),
     same("strategy", 9, true, |r| r.strategy.clone()),
-    same("table", 9, true, |r| r.table.clone()),
     same("cells", 5, false, |r| r.cells.to_string()),
     same("budget", 6, false, |r| r.budget.to_string()),
+    same("table", 9, true, |r| r.table.clone()),
     same("poses", 6, false, |r| r.poses.to_string()),
     same("samples", 8, false, |r| r.samples.to_string()),
     same("bins", 7, false, |r| r.bins.to_string()),
