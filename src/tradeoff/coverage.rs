@@ -150,9 +150,11 @@ pub struct CoverageStudy {
 /// correlated part. Over 5 seeds, `--repeatability-deg 0.02`: fit σ-distance ≤ 3.3 (was 5.8),
 /// χ²_red ≤ 1.34 (was 1.51); `--backlash-deg 0.05`: ≤ 2.8 (5.3), χ²_red ≤ 1.13 (1.62); both:
 /// ≤ 3.1 (6.0), ≤ 1.27 (1.57). The samples stay covered (≥ 99.1 % within 3σ, spread ≤ 1.14)
-/// but for the grazing camera (θo = 80°) of the rough plastics, unflagged at up to 5.6σ with
-/// backlash: the patch hardly sees the value's slope along θo there (its two directions turn
-/// ωo by cos θo/d_c per mm), so the budget's angle part misses it.
+/// but for the grazing camera (θo = 80°) of the rough plastics, which were unflagged at up to
+/// 5.6σ with backlash: the patch hardly sees the value's slope along θo there (its two
+/// directions turn ωo by cos θo/d_c per mm), so the budget's angle part misses it. Those
+/// samples are now flagged `ANGLE_UNBOUNDED` (`measure::budget::unbounded`): worst unflagged
+/// |z| 4.0 with 0.05° backlash.
 pub const DEFAULT_BACKLASH_DEG: f64 = 0.0;
 pub const DEFAULT_REPEATABILITY_DEG: f64 = 0.0;
 
