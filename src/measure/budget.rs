@@ -61,11 +61,12 @@ pub const COMPONENTS: [Component; 7] = [
         name: "patch",
         model: "bias of the patch estimate against the true centre value: the larger of the \
                 quartic surface's centre value minus the estimate, where significant (beyond \
-                2σ of its own noise), and the bias a lobe-shaped patch (a₀·exp(quadratic)) \
-                has by its own quadratic surface; beyond a quartic the sample is flagged \
-                PATCH_MODEL. A cell (measure::cells) is corrected to its centre by its local \
-                surface; its patch part is how much that correction changes at one order \
-                lower",
+                2σ of its own noise) or where the lobe's third-order terms disagree with the \
+                quartic's (a lobe's flank over a base), and the bias a lobe-shaped patch \
+                (a₀·exp(quadratic)) has by its own quadratic surface; beyond a quartic the \
+                sample is flagged PATCH_MODEL. A cell (measure::cells) is corrected to its \
+                centre by its local surface; its patch part is how much that correction \
+                changes at one order lower",
         correlated: "no",
     },
     Component {
@@ -342,15 +343,20 @@ pub fn axis_errors_deg(config: &RigConfig) -> Vec<AxisErrors> {
 pub const PATCH_BIAS_SIGNIFICANCE: f64 = 2.0;
 
 /// The patch part in DN/s: the larger of the quartic's bias estimate |Δ|, where significant
-/// (beyond [`PATCH_BIAS_SIGNIFICANCE`]·σ_Δ), and the lobe's predicted bias |B_lobe|
-/// (`PatchFit::lobe_bias`, from the quadratic surface alone). Δ is the general measure but as
-/// noisy as the value itself (σ_Δ ≈ 1.1 σ on a 32 × 32 patch), so a bias of 2–3 σ near a
-/// sharp lobe's peak went undetected half the time; B_lobe sees the same bias from the lobe's
-/// well-determined curvature (within ~5 % on the simulator's sharp plastics there) and is ≈ 0
-/// where the patch is flat.
+/// (beyond [`PATCH_BIAS_SIGNIFICANCE`]·σ_Δ) or where the lobe does not describe the patch
+/// (`PatchFit::lobe_misfit`), and the lobe's predicted bias |B_lobe| (`PatchFit::lobe_bias`,
+/// from the quadratic surface alone). Δ is the general measure but as noisy as the value
+/// itself (σ_Δ ≈ 1.1 σ on a 32 × 32 patch), so a bias of 2–3 σ near a sharp lobe's peak went
+/// undetected half the time; B_lobe sees the same bias from the lobe's well-determined
+/// curvature (within ~5 % on the simulator's sharp plastics there) and is ≈ 0 where the patch
+/// is flat. On a lobe's steep flank over a diffuse base (a m = 0.05 plastic 16° past
+/// specular: ln f falls by ~4 across a 20 mm patch) B_lobe is 8× too low and a 3 σ_Δ bias
+/// went undetected 1 time in 5, unflagged at 5.1 σ; the lobe's third-order terms show the
+/// misfit, and there |Δ| counts whatever its size: E[Δ²] = B² + σ_Δ², the bias and what is
+/// not known of it.
 pub fn patch_part(fit: &PatchFit) -> f64 {
     let significant = fit.bias.abs() > PATCH_BIAS_SIGNIFICANCE * fit.bias_std;
-    let quartic = if significant { fit.bias.abs() } else { 0.0 };
+    let quartic = if significant || fit.lobe_misfit { fit.bias.abs() } else { 0.0 };
     quartic.max(fit.lobe_bias.abs())
 }
 
@@ -361,8 +367,9 @@ pub fn patch_part(fit: &PatchFit) -> f64 {
 /// - calibration = ε_c · |f|;
 /// - angle = |f| · σ_rel ([`AngleModel::relative_error`]);
 /// - patch = [`patch_part`] / (K cos θi): the quartic's bias estimate |Δ| where |Δ| >
-///   [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ (`PatchFit::bias`), or the lobe's predicted bias
-///   (`PatchFit::lobe_bias`) where that is larger;
+///   [`PATCH_BIAS_SIGNIFICANCE`] · σ_Δ (`PatchFit::bias`) or the lobe does not describe the
+///   patch (`PatchFit::lobe_misfit`), or the lobe's predicted bias (`PatchFit::lobe_bias`)
+///   where that is larger;
 /// - drift = 0 here: the correction and its residual come later, when a reader asks the store
 ///   for the samples (`store::drift::apply`) and the run has sentinels;
 /// - backlash = |f| · σ_rel of the axes' half play ([`AngleModel::backlash_relative_error`]),
@@ -513,6 +520,7 @@ mod tests {
             bias: 0.0,
             bias_std: 0.0,
             lobe_bias: 0.0,
+            lobe_misfit: false,
             misfit: false,
         };
         assert!(model.f_slopes(&pose, rate, &fit, (32, 32))[0].abs() < 1e-6);

@@ -181,6 +181,7 @@ impl Cells {
                     bias: 0.0,
                     bias_std: l.correction_std,
                     lobe_bias: residual,
+                    lobe_misfit: false,
                     misfit: l.misfit,
                 });
             }

@@ -2,7 +2,10 @@
 //! value is Σ c_p R_p — the plain region-of-interest mean, or the patch-centre value of a
 //! least-squares quadratic surface — and the surface fits that judge that estimate's model
 //! error for the uncertainty budget (`PatchFit`). Owns the weights and fits (each ROI shape's
-//! least-squares set-up built once per process: `Surface::of`); merging is `hdr`.
+//! least-squares set-up built once per process: `Surface::of`); merging is `hdr`; the lobe
+//! model that predicts the estimate's bias from the quadratic, and its check, are `lobe`'s.
+
+mod lobe;
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -60,11 +63,18 @@ pub struct PatchFit {
     /// √(v Σ (q_p − c_p)²).
     pub bias: f64,
     pub bias_std: f64,
-    /// The estimate's bias predicted from its own quadratic surface, DN/s ([`lobe_bias`]):
+    /// The estimate's bias predicted from its own quadratic surface, DN/s (`lobe::Lobe::bias`):
     /// what the fourth-order terms of a lobe-shaped patch (R = a₀·exp(g), g quadratic) add
     /// to the estimate. Far less noisy than `bias` (it rests on the well-determined slopes and
     /// curvatures), so it reveals a lobe's bias that `bias` cannot tell from its noise.
     pub lobe_bias: f64,
+    /// The lobe model behind `lobe_bias` does not describe the patch: its third-order terms
+    /// (what exp(quadratic) implies for u³, u²v, uv², v³) disagree with the quartic's own
+    /// beyond their noise (`lobe::LOBE_CHECK_CHI2`). A lobe's steep flank over a diffuse
+    /// base, or steeper than the lobe's Taylor terms reach: `lobe_bias` is then far too low
+    /// (8× on a m = 0.05 plastic 16° past specular) and bounds nothing, and the quartic's
+    /// `bias` is the measure whatever its significance (`budget::patch_part`).
+    pub lobe_misfit: bool,
     /// The quartic itself leaves more than the pixel noise: its residual variance per pixel
     /// exceeds v by more than four standard errors of a variance (4 √(2/dof)) — structure
     /// finer than the patch (a narrow peak, a kink) that no bound from the surface covers.
@@ -104,6 +114,8 @@ struct Surface {
     centre: Vec<f64>,
     /// The monomials' exponents ([`terms`]), `k` of them.
     terms: Vec<(u32, u32)>,
+    /// G⁻¹: the covariance of the coefficients per unit pixel variance (`k` × `k`).
+    inverse: DMatrix<f64>,
     /// (G⁻¹)ᵢᵢ: the variance of coefficient i per unit pixel variance, `k` of them.
     coef_var: Vec<f64>,
 }
@@ -162,9 +174,10 @@ impl Surface {
                 chol.solve(&e)[i]
             })
             .collect();
+        let inverse = chol.inverse();
         let terms = terms(order, width, height);
         let cols = (0..k).flat_map(|i| rows.iter().map(move |r| r[i])).collect();
-        Some(Surface { rows: rows.concat(), cols, k, chol, centre, terms, coef_var })
+        Some(Surface { rows: rows.concat(), cols, k, chol, centre, terms, inverse, coef_var })
     }
 
     fn k(&self) -> usize {
@@ -268,57 +281,14 @@ pub fn patch_fit(
     let d = || quart.centre.iter().zip(c_p).map(|(q, c)| q - c);
     let bias = d().zip(values).map(|(d, v)| d * v).sum();
     let bias_std = (pixel_var * d().map(|x| x * x).sum::<f64>()).sqrt();
-    let lobe_bias = lobe_bias(&quad, &a2, c_p);
-    let rss = quart.rss(values, quart.solve(&m4).as_slice());
+    let lobe = lobe::Lobe::of_quadratic(&a2);
+    let lobe_bias = lobe.map_or(0.0, |l| l.bias(&quad, c_p));
+    let a4 = quart.solve(&m4);
+    let lobe_misfit = lobe.is_some_and(|l| l.misfit(&quart, &a4, pixel_var));
+    let rss = quart.rss(values, a4.as_slice());
     let dof = values.len().saturating_sub(quart.k()).max(1) as f64;
     let misfit = rss / dof > pixel_var * (1.0 + 4.0 * (2.0 / dof).sqrt());
-    Some(PatchFit { slope_px, slope_var, bias, bias_std, lobe_bias, misfit })
-}
-
-/// The bias Σ c_p R_p − R(0) of the estimate with weights `c_p` on a lobe-shaped patch,
-/// predicted from the quadratic surface's coefficients `a2` (order of `basis(2, …)`: 1, v,
-/// v², u, uv, u²; u, v in the basis's scaled units), DN/s.
-///
-/// Model: R = a₀·exp(g), g = αu + βv + γu² + δuv + εv² (a Beckmann lobe is exp(−tan²θh/m²),
-/// and over a patch θh moves nearly linearly with u, v). To second order R/a₀ = 1 + αu + βv +
-/// (γ + α²/2)u² + (δ + αβ)uv + (ε + β²/2)v², which gives g from the fit; the even fourth-order
-/// terms of exp(g), those that bias a centre on a symmetric patch, are
-///
-///   c₄₀ = γ²/2 + α²γ/2 + α⁴/24,   c₀₄ = ε²/2 + β²ε/2 + β⁴/24,
-///   c₂₂ = (2γε + δ²)/2 + (α²ε + β²γ + 2αβδ)/2 + α²β²/4,
-///
-/// and the bias is a₀ (c₄₀ Σc_p u⁴ + c₂₂ Σc_p u²v² + c₀₄ Σc_p v⁴) (the quadratic terms are
-/// reproduced exactly by the centre estimate; for the plain mean they are its bias too, not
-/// counted here). Limits: where f is not one lobe — a diffuse base under it, a kink, the
-/// grazing rise — the prediction is low or off, and the quartic's own `bias` is the measure.
-fn lobe_bias(quad: &Surface, a2: &DVector<f64>, c_p: &[f64]) -> f64 {
-    let a0 = a2[0];
-    if !(a0 > 0.0 && a0.is_finite()) || a2.len() < 6 {
-        return 0.0;
-    }
-    let (alpha, beta) = (a2[3] / a0, a2[1] / a0);
-    let gamma = a2[5] / a0 - alpha * alpha / 2.0;
-    let delta = a2[4] / a0 - alpha * beta;
-    let eps = a2[2] / a0 - beta * beta / 2.0;
-    let c40 = gamma * gamma / 2.0 + alpha * alpha * gamma / 2.0 + alpha.powi(4) / 24.0;
-    let c04 = eps * eps / 2.0 + beta * beta * eps / 2.0 + beta.powi(4) / 24.0;
-    let c22 = (2.0 * gamma * eps + delta * delta) / 2.0
-        + (alpha * alpha * eps + beta * beta * gamma + 2.0 * alpha * beta * delta) / 2.0
-        + alpha * alpha * beta * beta / 4.0;
-    // The rows hold 1, v, v², u, uv, u²: u = row[3], v = row[1].
-    let (mut p40, mut p22, mut p04) = (0.0, 0.0, 0.0);
-    for (r, c) in quad.rows().zip(c_p) {
-        let (u2, v2) = (r[3] * r[3], r[1] * r[1]);
-        p40 += c * u2 * u2;
-        p22 += c * u2 * v2;
-        p04 += c * v2 * v2;
-    }
-    let b = a0 * (c40 * p40 + c22 * p22 + c04 * p04);
-    if b.is_finite() {
-        b
-    } else {
-        0.0
-    }
+    Some(PatchFit { slope_px, slope_var, bias, bias_std, lobe_bias, lobe_misfit, misfit })
 }
 
 #[cfg(test)]
@@ -437,5 +407,35 @@ mod tests {
         });
         assert!(patch_fit(w, h, &peak, 1e-2, &c).unwrap().misfit);
         assert_eq!(patch_fit(4, 4, &[1.0; 16], 1.0, &weights(PatchEstimate::Centre, 4, 4)), None);
+        // The Gaussian lobe is the lobe model: its third-order terms are the lobe's.
+        let sigma = 1.0 / 60.0; // per pixel, of the centre value: the simulator's ~60
+        assert!(!patch_fit(w, h, &flank, (sigma * r0).powi(2), &c).unwrap().lobe_misfit);
+    }
+
+    /// A lobe's steep flank over a base 9× its centre value, R = 9 + exp(2u − u²/2 − 0.3v²)
+    /// (u, v in half-sides; a m = 0.05 plastic 16° past specular on a 20 mm patch: ln f of
+    /// the lobe falls by ~4 across it): the lobe model, which takes the slopes as all the
+    /// lobe's, predicts 1/30 of the estimate's exact bias; the third-order terms show it, and
+    /// the budget's patch part takes the quartic's Δ although it is not significant (1.6 σ_Δ).
+    #[test]
+    fn a_flank_over_a_base_fails_the_lobe_check_and_the_quartic_counts() {
+        let (w, h) = (32, 32);
+        let c = weights(PatchEstimate::Centre, w, h);
+        let r = |x: f64, y: f64| {
+            let (u, v) = ((x - 15.5) / 16.0, (y - 15.5) / 16.0);
+            9.0 + (2.0 * u - 0.5 * u * u - 0.3 * v * v).exp()
+        };
+        let vals = surface(w, h, r);
+        let exact: f64 = c.iter().zip(&vals).map(|(c, v)| c * v).sum::<f64>() - 10.0;
+        let var = 0.5f64.powi(2); // 1/20 of the value per pixel: Δ within its noise
+        let fit = patch_fit(w, h, &vals, var, &c).unwrap();
+        assert!(fit.lobe_misfit, "{fit:?}");
+        assert!(fit.lobe_bias.abs() < exact.abs() / 10.0, "{} vs {exact}", fit.lobe_bias);
+        assert!((-fit.bias / exact - 1.0).abs() < 0.1, "Δ {} vs {exact}", fit.bias);
+        assert!(fit.bias.abs() < crate::measure::budget::PATCH_BIAS_SIGNIFICANCE * fit.bias_std);
+        assert_eq!(crate::measure::budget::patch_part(&fit), fit.bias.abs());
+        // Without the misfit the insignificant Δ would not count: the lobe's 1/30 would.
+        let trusted = PatchFit { lobe_misfit: false, ..fit };
+        assert_eq!(crate::measure::budget::patch_part(&trusted), fit.lobe_bias.abs());
     }
 }

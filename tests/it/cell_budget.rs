@@ -15,7 +15,7 @@ use gonio_brdf::{Brdf, CookTorrance, Diffuse, FresnelKind, Material, Normalizati
 
 /// Captures `plan` with `config` (its `sim.material` a file written here) into `dir` and
 /// returns every sample of the run (the cells when it has cells) with its cell index.
-fn capture_run(
+pub(crate) fn capture_run(
     config: &RigConfig,
     material: &Material,
     plan: &Plan,
@@ -86,13 +86,7 @@ fn cell_mean_bias(
 ) -> f64 {
     let px = 32 / n;
     let (i, j) = (cell % n, cell / n);
-    let sees = |x: f64, y: f64| {
-        let p = DVec3::new((x / 32.0 - 0.5) * a, (y / 32.0 - 0.5) * a, 0.0);
-        let l = pose.wi() * dl - p;
-        let wi = l.normalize();
-        let wo = (pose.wo() * dc - p).normalize();
-        truth.eval(wi, wo)[1] * wi.z / l.length_squared()
-    };
+    let sees = |x: f64, y: f64| pixel_rate(truth, pose, (x, y), a, dl, dc)[1];
     let mut mean = 0.0;
     for y in j * px..(j + 1) * px {
         for x in i * px..(i + 1) * px {
@@ -103,6 +97,25 @@ fn cell_mean_bias(
     let centre =
         sees(f64::from(i * px) + f64::from(px) / 2.0, f64::from(j * px) + f64::from(px) / 2.0);
     mean / centre - 1.0
+}
+
+/// The rate pixel (x, y) (a point of it: x + ½ is its centre) of the simulated camera's 32 × 32
+/// region sees, up to the light's intensity and the sensor's gain, per channel: f(ωi', ωo') ·
+/// cos θi'/r'² at the patch point ((x/32 − ½) · a, (y/32 − ½) · a) of a patch of side `a`, the
+/// light and the camera along the pose's directions at `dl` and `dc` (mm).
+pub(crate) fn pixel_rate(
+    truth: &dyn Brdf,
+    pose: &Pose,
+    (x, y): (f64, f64),
+    a: f64,
+    dl: f64,
+    dc: f64,
+) -> [f64; 3] {
+    let p = DVec3::new((x / 32.0 - 0.5) * a, (y / 32.0 - 0.5) * a, 0.0);
+    let l = pose.wi() * dl - p;
+    let wi = l.normalize();
+    let wo = (pose.wo() * dc - p).normalize();
+    truth.eval(wi, wo).map(|f| f * wi.z / l.length_squared())
 }
 
 /// Seeds pooled per test (a run's values share one white calibration's error, so one run

@@ -35,6 +35,7 @@ mod kinematics;
 mod layers;
 mod measure;
 mod operator;
+mod patch_flank;
 mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;
