@@ -327,10 +327,20 @@ const RESAMPLING_TEXT: &str = "each bin holds the value at its centre, estimated
     per channel (f where a neighbour is <= 0) through the `neighbours` nearest samples within \
     `radius_bins`, in the directions they spread in (along one where their standard deviation \
     is under `thin_bins`, the value on them, for a centre within `off_bins` of them), distances in MERL's bin coordinates (sqrt(theta_h_deg*90), theta_d_deg, \
-    phi_d_deg folded into [0, 180), periodic), no BRDF model; a bin is filled when at least \
-    `min_samples` lie within the radius and the estimate's effective sample count 1/sum(l_i^2) is at \
-    least `min_effective` (else -1, as are bins whose centre is at or below the horizon); \
-    relative_sigma propagates each sample's independent std through the estimate's weights";
+    phi_d_deg folded into [0, 180), periodic), no BRDF model; a bin is filled by the quadratic when \
+    at least `min_samples` lie within the radius and the estimate's effective sample count \
+    1/sum(l_i^2) is at least `min_effective`; else, at the edge of the samples' reach (the \
+    nearest sample within `edge_reach_bins`), by the same quadratic with an effective count of \
+    at least `edge_min_effective`, else the local linear (at least `min_samples_linear`, \
+    effective count at least `linear_min_effective`), else the tricube-weighted mean of the \
+    `mean_neighbours` nearest (at least `mean_min_samples`); an estimate outside its \
+    neighbours' values widened by `range_sigmas` of their std is refused (quadratic: the next \
+    order is tried) or clamped into them (linear), counted in resample_fill; the rest are -1, \
+    as are bins whose centre is at or below the horizon; resample_fill counts the bins by the \
+    order that filled them; relative_sigma propagates each sample's independent std through \
+    the estimate's weights and, for the linear and the mean, adds their bias in quadrature \
+    (the linear's change to the mean of the same neighbours, the mean's weighted RMS spread \
+    of its neighbours)";
 
 /// How to get an anisotropic run out whole, for the refusal.
 const MERL_WAYS_OUT: &str = "to bin it anyway, averaged over φh (the sample's rotation), give \
@@ -395,6 +405,13 @@ pub fn write_merl_from_run(
             "min_samples": super::resample::MIN_SAMPLES,
             "thin_bins": super::resample::THIN_BINS,
             "off_bins": super::resample::OFF_BINS,
+            "edge_reach_bins": super::resample::EDGE_REACH_BINS,
+            "edge_min_effective": super::resample::EDGE_MIN_EFFECTIVE,
+            "min_samples_linear": super::resample::MIN_SAMPLES_LINEAR,
+            "linear_min_effective": super::resample::LINEAR_MIN_EFFECTIVE,
+            "mean_neighbours": super::resample::MEAN_NEIGHBOURS,
+            "mean_min_samples": super::resample::MEAN_MIN_SAMPLES,
+            "range_sigmas": super::resample::RANGE_SIGMAS,
             "fill": fill,
             "resample_fill": resampled,
         }),

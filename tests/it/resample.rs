@@ -267,8 +267,139 @@ fn the_resampled_file_is_a_merl_file_with_its_account() {
     assert_eq!(src["method"], "resampled");
     assert_eq!(src["resample_fill"]["filled_bins"], r.filled_bins);
     assert_eq!(src["parameters"]["radius_bins"], Resampling::default().radius_bins);
+    assert_eq!(src["edge_reach_bins"], gonio::export::resample::EDGE_REACH_BINS);
+    let orders = ["filled_quadratic", "filled_quadratic_edge", "filled_linear", "filled_mean"];
+    let by_order: u64 = orders.iter().map(|k| src["resample_fill"][k].as_u64().unwrap()).sum();
+    assert_eq!(by_order, r.filled_bins as u64);
     assert!(src["resampling"].as_str().unwrap().contains("centre"));
     let bad = Resampling { radius_bins: -1.0, ..Default::default() };
     let e = export::write_merl_from_run(&store, &out, bad, Default::default()).unwrap_err();
     assert!(e.to_string().contains("radius"), "{e}");
+}
+
+/// The bins whose centre lies outside the samples' box by at most `beyond` bins in θh or θd
+/// (one coordinate, the others inside the box by a margin of 2 bins, φd scaled): the edge of
+/// the samples' reach.
+fn just_beyond(beyond: f64) -> Vec<usize> {
+    (0..BINS)
+        .filter(|&i| {
+            let c = space::centre(i);
+            let m = [2.0, 2.0, 2.0 / phi_d_scale(c)];
+            let inside = |a: usize| c[a] >= LO[a] + m[a] && c[a] <= HI[a] - m[a];
+            let out = |a: usize| {
+                let d = (LO[a] - c[a]).max(c[a] - HI[a]);
+                d > 0.0 && d <= beyond
+            };
+            inside(2) && ((out(0) && inside(1)) || (out(1) && inside(0)))
+        })
+        .collect()
+}
+
+/// Noise-free samples filling a box: the bins just beyond its faces (centres up to 1.5 bins
+/// out, where the quadratic extrapolates one-sided and fails its effective count) are filled
+/// by the edge rule (`export::resample`), all but 3 in 100 (those with no sample within the
+/// edge reach, 2 bins: 2.2 % measured), and hold the closed form within 2.5 % at the median
+/// and 20 % at the 90th percentile (measured 0.96 % / 10.0 % red-plastic, 1.38 % / 17.8 %
+/// glossy: deterministic, seeded and noise-free; the worst are past
+/// the θh face, where the m = 0.2 lobe falls by half over 1.5 bins and the estimate is held
+/// at its neighbours' range). Each order's count is in the account.
+#[test]
+fn bins_just_beyond_the_samples_edge_are_filled_near_the_truth() {
+    let red = Material::preset("red-plastic").unwrap();
+    let glossy = gonio::tradeoff::truth::with_roughness(&red, 0.1).unwrap();
+    let bins = just_beyond(1.5);
+    assert!(bins.len() > 1000, "{}", bins.len());
+    for (name, m) in [("red-plastic", &red), ("glossy", &glossy)] {
+        let samples = scattered(m, 30_000, 11);
+        let truth = MeasuredTable::filled_from(m);
+        let (table, fill) = merl_resampled(&samples, Resampling::default());
+        let mut errors: Vec<f64> = bins
+            .iter()
+            .filter_map(|&idx| {
+                let (got, want) = (table.get_bin(idx)?, truth.get_bin(idx)?);
+                Some((0..3).map(|c| (got[c] - want[c]).abs() / want[c]).fold(0.0, f64::max))
+            })
+            .collect();
+        errors.sort_by(f64::total_cmp);
+        let holes = bins.len() - errors.len();
+        let at = |q: f64| errors[((errors.len() - 1) as f64 * q) as usize];
+        println!(
+            "{name}: {} bins just beyond the box, {holes} holes, error median {:.2} % p90 {:.2} % \
+             max {:.2} %; {fill:?}",
+            bins.len(),
+            100.0 * at(0.5),
+            100.0 * at(0.9),
+            100.0 * at(1.0)
+        );
+        assert!(holes * 100 <= 3 * bins.len(), "{name}: {holes} holes of {}", bins.len());
+        assert!(at(0.5) < 0.025 && at(0.9) < 0.20, "{name}: {} {}", at(0.5), at(0.9));
+        assert!(fill.filled_quadratic_edge + fill.filled_linear > 0, "{fill:?}");
+        let orders = fill.filled_quadratic
+            + fill.filled_quadratic_edge
+            + fill.filled_linear
+            + fill.filled_mean;
+        assert_eq!(orders, fill.filled_bins, "{fill:?}");
+        assert!(fill.relative_sigma.max < 1.0, "{fill:?}");
+    }
+}
+
+/// A seeded standard normal (Box–Muller).
+fn normal(seed: u64) -> impl FnMut() -> f64 {
+    let mut u = uniform(seed);
+    move || {
+        let (a, b) = (u().max(1e-300), u());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+}
+
+/// Noisy samples (5 % Gaussian, σ said) in the box, sparse enough that the edge bins'
+/// polynomials extrapolate through noise: every filled bin's value, per channel, lies within
+/// the span of its neighbours' values (the 80 nearest within the radius, as the rule finds
+/// them) widened by 3 σ — the refused estimates counted — and the σ summary holds no absurd
+/// value (under 100 %: a bin's σ is noise, and for a lower order its bias, not an
+/// extrapolation's blow-up). Bins whose nearest sample is farther than the edge reach and
+/// one bin more are holes.
+#[test]
+fn no_estimate_lies_outside_its_neighbours_range() {
+    let red = Material::preset("red-plastic").unwrap();
+    let mut g = normal(17);
+    let samples: Vec<Sample> = scattered(&red, 4_000, 23)
+        .into_iter()
+        .map(|s| {
+            let brdf = s.brdf.map(|v| v * (1.0 + 0.05 * g()));
+            Sample { brdf, std: s.brdf.map(|v| 0.01 * v), ..s }
+        })
+        .collect();
+    let r = Resampling::default();
+    let (table, fill) = merl_resampled(&samples, r);
+    println!("{fill:?}");
+    let points: Vec<[f64; 3]> = samples
+        .iter()
+        .map(|s| space::coords_of(s.measured.wi(), s.measured.wo()).unwrap())
+        .collect();
+    let grid = BucketGrid::new(points, 3);
+    let mut found = Vec::new();
+    let mut far_filled = 0;
+    for idx in (0..BINS).filter(|&i| table.get_bin(i).is_some()) {
+        let got = table.get_bin(idx).unwrap();
+        let c = space::centre(idx);
+        let scale = [1.0, 1.0, phi_d_scale(c)];
+        grid.k_nearest_scaled(c, r.neighbours, r.radius_bins, scale, &mut found);
+        for (ch, &v) in got.iter().enumerate() {
+            let (lo, hi) = found.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &(_, id)| {
+                let s = &samples[id as usize];
+                (lo.min(s.brdf[ch] - 3.0 * s.std[ch]), hi.max(s.brdf[ch] + 3.0 * s.std[ch]))
+            });
+            // 1e-12: the round trip through ln f.
+            assert!(
+                v >= lo * (1.0 - 1e-12) && v <= hi * (1.0 + 1e-12),
+                "bin {idx} channel {ch}: {v} outside [{lo}, {hi}]"
+            );
+        }
+        far_filled +=
+            usize::from(found[0].0.sqrt() > gonio::export::resample::EDGE_REACH_BINS + 1.0);
+    }
+    assert!(fill.out_of_range_quadratic + fill.out_of_range_linear > 0, "{fill:?}");
+    assert!(fill.relative_sigma.max < 1.0, "{fill:?}");
+    assert_eq!(far_filled, 0);
 }

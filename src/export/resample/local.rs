@@ -1,12 +1,16 @@
-//! Weighted local quadratic regression at a point, as its equivalent kernel: the weights
-//! lᵢ such that the fitted value at the point is Σ lᵢ yᵢ for any data yᵢ (Fan & Gijbels 1996,
-//! §3.2), in the directions the data span. Owns the basis, the choice of directions and the
-//! solve; the coordinates, weights and what y is are the caller's (`resample`).
+//! Weighted local polynomial regression (quadratic, linear or constant) at a point, as its
+//! equivalent kernel: the weights lᵢ such that the fitted value at the point is Σ lᵢ yᵢ for
+//! any data yᵢ (Fan & Gijbels 1996, §3.2), in the directions the data span. Owns the basis,
+//! the choice of directions and the solve; the coordinates, weights, which degree and what y
+//! is are the caller's (`resample`).
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Terms of the quadratic in three coordinates: 1, x, y, z, x², y², z², xy, xz, yz.
 pub const TERMS: usize = 10;
+
+/// Terms of the linear polynomial in three coordinates: 1, x, y, z.
+pub const LINEAR_TERMS: usize = 4;
 
 /// Ridge on every term but the constant, relative to Σ wᵢ: a guard against rounding, far
 /// below any term the fitted directions carry.
@@ -25,9 +29,9 @@ pub enum Fit {
     Unsolved,
 }
 
-/// The basis at coordinates `t` (the first `dims` used): 1, the `dims` coordinates, their
-/// squares and products; the unused terms 0.
-fn basis(t: [f64; 3], dims: usize) -> SVector<f64, TERMS> {
+/// The basis of degree `degree` (1 or 2) at coordinates `t` (the first `dims` used): 1, the
+/// `dims` coordinates and, for 2, their squares and products; the unused terms 0.
+fn basis(t: [f64; 3], dims: usize, degree: usize) -> SVector<f64, TERMS> {
     let mut p = SVector::<f64, TERMS>::zeros();
     p[0] = 1.0;
     let mut k = 1;
@@ -35,36 +39,54 @@ fn basis(t: [f64; 3], dims: usize) -> SVector<f64, TERMS> {
         p[k] = ta;
         k += 1;
     }
-    for a in 0..dims {
-        for b in a..dims {
-            p[k] = t[a] * t[b];
-            k += 1;
+    if degree >= 2 {
+        for a in 0..dims {
+            for b in a..dims {
+                p[k] = t[a] * t[b];
+                k += 1;
+            }
         }
     }
     p
 }
 
-/// Terms of the quadratic in `dims` coordinates.
-pub const fn terms(dims: usize) -> usize {
-    1 + dims + dims * (dims + 1) / 2
+/// Terms of the polynomial of degree `degree` (0, 1 or 2) in `dims` coordinates.
+pub const fn terms(dims: usize, degree: usize) -> usize {
+    match degree {
+        0 => 1,
+        1 => 1 + dims,
+        _ => 1 + dims + dims * (dims + 1) / 2,
+    }
 }
 
-/// The equivalent kernel of the weighted least-squares quadratic through points at offsets
-/// `x` from the point estimated (in units of the bandwidth, so that the terms are O(1)) with
-/// weights `w` ≥ 0, into `l` (cleared first).
+/// The equivalent kernel of the weighted least-squares polynomial of degree `degree` (0: the
+/// weighted mean, lᵢ = wᵢ/Σw, every direction unfitted and no distance checked; 1: linear;
+/// 2: quadratic) through points at offsets `x` from the point estimated (in units of the
+/// bandwidth, so that the terms are O(1)) with weights `w` ≥ 0, into `l` (cleared first).
 ///
 /// The directions: the eigenvectors of the points' weighted covariance; one along which they
 /// spread less than `thin` (standard deviation) is not fitted — the data cannot tell a slope
 /// there — and the point must then lie within `off` of their weighted mean along it, else
 /// [`Fit::OffTheData`]. In the t coordinates along the fitted directions, β = (TᵀWT + λD)⁻¹TᵀWy
 /// and the value at the point β₀ = Σ lᵢ yᵢ with lᵢ = wᵢ·φ(tᵢ)ᵀ(TᵀWT + λD)⁻¹e₀ (D = diag(0, 1,
-/// …, 1), λ = [`RIDGE`]·Σw): Σ lᵢ = 1 and a quadratic in the fitted directions is reproduced
-/// at the point.
-pub fn equivalent_kernel(x: &[[f64; 3]], w: &[f64], thin: f64, off: f64, l: &mut Vec<f64>) -> Fit {
+/// …, 1), λ = [`RIDGE`]·Σw): Σ lᵢ = 1 and a polynomial of the degree in the fitted
+/// directions is reproduced at the point.
+pub fn equivalent_kernel(
+    x: &[[f64; 3]],
+    w: &[f64],
+    degree: usize,
+    thin: f64,
+    off: f64,
+    l: &mut Vec<f64>,
+) -> Fit {
     l.clear();
     let total: f64 = w.iter().sum();
     if !(total > 0.0 && total.is_finite()) {
         return Fit::Unsolved;
+    }
+    if degree == 0 {
+        l.extend(w.iter().map(|wi| wi / total));
+        return Fit::Kernel { dims: 0 };
     }
     let v = |p: &[f64; 3]| Vector3::new(p[0], p[1], p[2]);
     let mean = x.iter().zip(w).fold(Vector3::zeros(), |m, (p, &wi)| m + wi * v(p)) / total;
@@ -92,10 +114,10 @@ pub fn equivalent_kernel(x: &[[f64; 3]], w: &[f64], thin: f64, off: f64, l: &mut
     };
     let mut a = SMatrix::<f64, TERMS, TERMS>::zeros();
     for (p, &wi) in x.iter().zip(w) {
-        let b = basis(t_of(p), dims);
+        let b = basis(t_of(p), dims, degree);
         a += wi * b * b.transpose();
     }
-    let used = terms(dims);
+    let used = terms(dims, degree);
     for k in 1..TERMS {
         a[(k, k)] += if k < used { RIDGE * total } else { 1.0 };
     }
@@ -105,7 +127,7 @@ pub fn equivalent_kernel(x: &[[f64; 3]], w: &[f64], thin: f64, off: f64, l: &mut
     let mut e0 = SVector::<f64, TERMS>::zeros();
     e0[0] = 1.0;
     let z = chol.solve(&e0);
-    l.extend(x.iter().zip(w).map(|(p, &wi)| wi * basis(t_of(p), dims).dot(&z)));
+    l.extend(x.iter().zip(w).map(|(p, &wi)| wi * basis(t_of(p), dims, degree).dot(&z)));
     if l.iter().all(|v| v.is_finite()) {
         Fit::Kernel { dims }
     } else {
@@ -138,7 +160,7 @@ mod tests {
             let x: Vec<[f64; 3]> = (0..40).map(|_| [u() + shift, u(), u()]).collect();
             let w: Vec<f64> = x.iter().map(|p| 1.0 + p[0] * p[0]).collect();
             let mut l = Vec::new();
-            assert_eq!(equivalent_kernel(&x, &w, 0.05, 0.1, &mut l), Fit::Kernel { dims: 3 });
+            assert_eq!(equivalent_kernel(&x, &w, 2, 0.05, 0.1, &mut l), Fit::Kernel { dims: 3 });
             let got: f64 = l.iter().zip(&x).map(|(li, xi)| li * q(*xi)).sum();
             assert!((got - q([0.0; 3])).abs() < 1e-7, "shift {shift}: {got}");
             assert!((l.iter().sum::<f64>() - 1.0).abs() < 1e-7);
@@ -154,14 +176,33 @@ mod tests {
         let x: Vec<[f64; 3]> = (0..30).map(|_| [u(), u(), 0.02 + 0.001 * u()]).collect();
         let w = vec![1.0; x.len()];
         let mut l = Vec::new();
-        assert_eq!(equivalent_kernel(&x, &w, 0.05, 0.1, &mut l), Fit::Kernel { dims: 2 });
+        assert_eq!(equivalent_kernel(&x, &w, 2, 0.05, 0.1, &mut l), Fit::Kernel { dims: 2 });
         let y = |p: [f64; 3]| 1.0 + p[0] - 2.0 * p[1] + 0.3 * p[0] * p[1];
         let got: f64 = l.iter().zip(&x).map(|(li, xi)| li * y(*xi)).sum();
         // The fitted directions are the covariance's eigenvectors, tilted off x and y by the
         // sheet's scatter (10⁻³ against 0.02 off the point): the value comes from a foot on
         // the sheet about 10⁻⁵ away from (0, 0, 0.02), hence 10⁻⁴ rather than rounding.
         assert!((got - 1.0).abs() < 1e-4, "{got}");
-        assert_eq!(equivalent_kernel(&x, &w, 0.05, 0.01, &mut l), Fit::OffTheData);
-        assert_eq!(equivalent_kernel(&x, &vec![0.0; x.len()], 0.05, 0.1, &mut l), Fit::Unsolved);
+        assert_eq!(equivalent_kernel(&x, &w, 2, 0.05, 0.01, &mut l), Fit::OffTheData);
+        assert_eq!(equivalent_kernel(&x, &vec![0.0; x.len()], 2, 0.05, 0.1, &mut l), Fit::Unsolved);
+    }
+
+    /// Degree 1 reproduces a linear function at a point off to one side of the data (an
+    /// extrapolation), which degree 2 would too; degree 0 is the weighted mean.
+    #[test]
+    fn lower_degrees_reproduce_their_polynomials() {
+        let lin = |x: [f64; 3]| 1.5 - 0.4 * x[0] + 0.2 * x[1] + 0.9 * x[2];
+        let mut u = uniform(11);
+        let x: Vec<[f64; 3]> = (0..25).map(|_| [0.5 + 0.5 * u(), u(), u()]).collect();
+        let w: Vec<f64> = x.iter().map(|p| 2.0 - p[1]).collect();
+        let mut l = Vec::new();
+        assert_eq!(equivalent_kernel(&x, &w, 1, 0.05, 0.1, &mut l), Fit::Kernel { dims: 3 });
+        let got: f64 = l.iter().zip(&x).map(|(li, xi)| li * lin(*xi)).sum();
+        assert!((got - lin([0.0; 3])).abs() < 1e-7, "{got}");
+        assert_eq!(equivalent_kernel(&x, &w, 0, 0.05, 0.1, &mut l), Fit::Kernel { dims: 0 });
+        let mean =
+            x.iter().zip(&w).map(|(p, wi)| wi * lin(*p)).sum::<f64>() / w.iter().sum::<f64>();
+        let got: f64 = l.iter().zip(&x).map(|(li, xi)| li * lin(*xi)).sum();
+        assert!((got - mean).abs() < 1e-12, "{got} {mean}");
     }
 }

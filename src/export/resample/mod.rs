@@ -1,8 +1,9 @@
 //! The MERL table of a run resampled to its bin centres (`gonio export --format merl
 //! --merl-resample`): each bin holds the value AT its centre, estimated from the samples
-//! near it at their measured angles by a weighted local quadratic regression in ln f — no
-//! BRDF model — or −1 where too few samples lie near enough. Owns the estimator, the fill
-//! rule and its account; the bin space and its search are `space`'s, the regression's kernel
+//! near it at their measured angles by a weighted local quadratic regression in ln f (at the
+//! edge of the samples' reach a linear one, or a weighted mean) — no BRDF model — or −1 where
+//! no sample lies near enough. Owns the fill rule and its account; each bin's estimate by
+//! order is `estimate`'s, the bin space and its search `space`'s, the regression's kernel
 //! `local`'s, the file and sidecar `merl_out`'s.
 //!
 //! # The rule
@@ -20,16 +21,38 @@
 //!   them is taken, for a centre within [`OFF_BINS`] of them (`local`); per channel in ln f (f > 0 in every neighbour; else in f, and
 //!   a negative estimate is stored as 0). As the equivalent kernel, value = Σ lᵢ yᵢ
 //!   (`local`).
-//! - **Filled when trustworthy**: at least [`MIN_SAMPLES`] samples within the radius and an
-//!   effective sample count 1/Σ lᵢ² of at least [`Resampling::min_effective`] — a centre the
-//!   samples do not surround (an extrapolation) has large |lᵢ| and fails it, as does one off
-//!   a sheet of samples by more than [`OFF_BINS`]. Every other
-//!   bin, and every bin whose centre puts ωi or ωo at or below the horizon, is −1.
+//! - **Filled when trustworthy** (`estimate`), the first of these orders whose conditions
+//!   hold and whose estimate is in range:
+//!   1. the quadratic: at least [`MIN_SAMPLES`] samples within the radius and an effective
+//!      sample count 1/Σ lᵢ² of at least [`Resampling::min_effective`] — a centre the samples
+//!      do not surround (an extrapolation) has large |lᵢ| and fails it, as does one off a
+//!      sheet of samples by more than [`OFF_BINS`];
+//!   2. at the edge of the samples' reach — the nearest sample within
+//!      [`EDGE_REACH_BINS`] of the centre — the same quadratic with an effective count of at
+//!      least [`EDGE_MIN_EFFECTIVE`] (its noise under 0.71 of a sample's);
+//!   3. there, the linear (same neighbours and weights, 4 terms): at least
+//!      [`MIN_SAMPLES_LINEAR`] samples and an effective count of at least
+//!      [`LINEAR_MIN_EFFECTIVE`] (a one-sided extrapolation over a bin or two has 1–2);
+//!   4. else there, the weighted mean of the nearest [`MEAN_NEIGHBOURS`] (tricube, bandwidth
+//!      1.1 × the farthest of them), at least [`MEAN_MIN_SAMPLES`].
+//!
+//!   **In range**: an estimate (ln f, or f) outside the span of its neighbours' values, each
+//!   widened by [`RANGE_SIGMAS`] of its σ, is not trusted (an extrapolated polynomial gone
+//!   wild): a quadratic is refused and the next order tried; a linear one is clamped into
+//!   the span (on a steep flank the truth may lie beyond it: the clamp keeps the estimate at
+//!   the data's edge, its σ the change to the mean); both counted. The mean is always in
+//!   range. Every other bin — no sample within [`EDGE_REACH_BINS`] once the surrounded
+//!   quadratic fails — and every bin whose centre puts ωi or ωo at or below the horizon, is
+//!   −1.
 //! - **Uncertainty**: the estimate's relative σ, √(Σ lᵢ² (σᵢ/fᵢ)²) from each sample's
 //!   independent σ (`Sample::std`: noise, dark, angle, patch, drift; the calibration, common
-//!   to all, is not averaged down) — not the regression's bias — summarized in the sidecar.
+//!   to all, is not averaged down); for a lower order its bias in quadrature: the linear's
+//!   change to the weighted mean of the same neighbours, the mean's weighted RMS spread of
+//!   its neighbours about it (the quadratic's bias is not included). Summarized in the
+//!   sidecar.
 //! - **Usable samples**: not flagged OCCLUDED, with a half vector (ωi ≠ −ωo), finite.
 
+mod estimate;
 mod local;
 pub mod space;
 
@@ -39,6 +62,11 @@ use gonio_brdf::{MeasuredTable, HORIZON_COS};
 use serde::Serialize;
 
 use crate::sample::{flags, Sample};
+use estimate::{Hole, Point, Work};
+pub use estimate::{
+    Order, EDGE_MIN_EFFECTIVE, EDGE_REACH_BINS, LINEAR_MIN_EFFECTIVE, MEAN_MIN_SAMPLES,
+    MEAN_NEIGHBOURS, MIN_SAMPLES_LINEAR, RANGE_SIGMAS,
+};
 use space::BucketGrid;
 
 /// The least samples within the radius a bin's estimate needs: the quadratic's terms and two.
@@ -120,21 +148,33 @@ pub struct ResampleFill {
     pub samples_excluded: usize,
     /// Bins holding an estimate.
     pub filled_bins: usize,
+    /// Of those, by the order that filled them (the module's rule).
+    pub filled_quadratic: usize,
+    pub filled_quadratic_edge: usize,
+    pub filled_linear: usize,
+    pub filled_mean: usize,
+    /// Quadratic estimates outside their neighbours' range, refused (the next order tried).
+    pub out_of_range_quadratic: usize,
+    /// Linear estimates outside their neighbours' range, clamped into it.
+    pub out_of_range_linear: usize,
     /// Of those, bins holding a usable sample of their own (the rest are between samples).
     pub filled_with_own_samples: usize,
-    /// Holes with some sample within the radius but fewer than [`MIN_SAMPLES`].
+    /// Holes with some sample within the radius but fewer than [`MIN_SAMPLES`], none within
+    /// [`EDGE_REACH_BINS`] (or too few for the lower orders).
     pub holes_too_few: usize,
-    /// Holes whose estimate's effective count fell under the minimum (not surrounded).
+    /// Holes whose quadratic failed (not surrounded, off a sheet, out of range), with no
+    /// sample within [`EDGE_REACH_BINS`] (or the lower orders failing too).
     pub holes_not_surrounded: usize,
     /// Bins near samples whose centre is at or below the horizon (−1, as in MERL's files).
     pub bins_below_horizon: usize,
     /// Filled bins with a channel fitted in f rather than ln f (some neighbour ≤ 0 there).
-    pub bins_linear: usize,
+    pub bins_fitted_in_f: usize,
     /// Of those, bins whose estimate came out negative in a channel, stored as 0.
     pub bins_clamped: usize,
     /// Effective sample count 1/Σ lᵢ² over filled bins.
     pub effective_samples: Spread,
-    /// The estimate's relative σ from the samples' σ_total (largest channel) over filled bins.
+    /// The estimate's relative σ (largest channel) over filled bins: from the samples'
+    /// independent σ, and for a lower order its bias.
     pub relative_sigma: Spread,
 }
 
@@ -150,7 +190,7 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
         match space::coords_of(s.measured.wi(), s.measured.wo()) {
             Some(q) if s.flags & flags::OCCLUDED == 0 && finite => {
                 points.push(q);
-                used.push(Point { f: s.brdf, sigma: s.std });
+                used.push(Point::new(s.brdf, s.std));
                 if let Some(idx) = MeasuredTable::bin_index_of(s.measured.wi(), s.measured.wo()) {
                     own[idx] = true;
                 }
@@ -179,19 +219,27 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
             fill.bins_below_horizon += 1;
             continue;
         }
-        if work.found.len() < MIN_SAMPLES {
-            fill.holes_too_few += 1;
-            continue;
-        }
-        let Some(e) = estimate(&grid, &used, c, scale, &mut work) else {
-            fill.holes_not_surrounded += 1;
-            continue;
+        let trial = estimate::estimate_bin(&grid, &used, c, scale, &r, &mut work);
+        fill.out_of_range_quadratic += usize::from(trial.out_of_range[0]);
+        fill.out_of_range_linear += usize::from(trial.out_of_range[1]);
+        let e = match trial.estimate {
+            Ok(e) => e,
+            Err(Hole::TooFew) => {
+                fill.holes_too_few += 1;
+                continue;
+            }
+            Err(Hole::NotSurrounded) => {
+                fill.holes_not_surrounded += 1;
+                continue;
+            }
         };
-        if e.effective < r.min_effective {
-            fill.holes_not_surrounded += 1;
-            continue;
+        match e.order {
+            Order::Quadratic => fill.filled_quadratic += 1,
+            Order::QuadraticEdge => fill.filled_quadratic_edge += 1,
+            Order::Linear => fill.filled_linear += 1,
+            Order::Mean => fill.filled_mean += 1,
         }
-        fill.bins_linear += usize::from(e.linear);
+        fill.bins_fitted_in_f += usize::from(e.in_f);
         fill.bins_clamped += usize::from(e.value.iter().any(|&v| v < 0.0));
         // ok: idx < BINS, and the value is finite (checked in `estimate`) and clamped ≥ 0.
         let _ = table.set_bin(idx, e.value.map(|v| v.max(0.0)));
@@ -225,90 +273,4 @@ fn above_horizon(idx: usize) -> bool {
     let (theta_h, theta_d, phi_d) = MeasuredTable::bin_center(idx);
     let (wi, wo) = from_half_diff(HalfDiff { theta_h, phi_h: 0.0, theta_d, phi_d });
     wi.z > HORIZON_COS && wo.z > HORIZON_COS
-}
-
-/// A usable sample's value and independent σ per channel, 1/sr.
-struct Point {
-    f: [f64; 3],
-    sigma: [f64; 3],
-}
-
-/// Buffers reused from bin to bin.
-#[derive(Default)]
-struct Work {
-    found: Vec<(f64, u32)>,
-    x: Vec<[f64; 3]>,
-    w: Vec<f64>,
-    l: Vec<f64>,
-}
-
-/// One bin's estimate.
-struct Estimate {
-    value: [f64; 3],
-    effective: f64,
-    relative_sigma: f64,
-    /// Some channel fitted in f, not ln f.
-    linear: bool,
-}
-
-/// The estimate at centre `c` from the samples `work.found` (squared distance, id), the
-/// module's rule; `None` when the regression cannot be solved or is not finite.
-fn estimate(
-    grid: &BucketGrid,
-    used: &[Point],
-    c: [f64; 3],
-    scale: [f64; 3],
-    work: &mut Work,
-) -> Option<Estimate> {
-    let farthest = work.found.last().map_or(0.0, |f| f.0.sqrt());
-    let b = (1.1 * farthest).max(1e-6);
-    work.x.clear();
-    work.w.clear();
-    for &(d2, id) in &work.found {
-        let o = space::offset(grid.points()[id as usize], c);
-        work.x.push([0, 1, 2].map(|a| o[a] * scale[a] / b));
-        let t = (d2.sqrt() / b).min(1.0);
-        work.w.push((1.0 - t * t * t).powi(3));
-    }
-    match local::equivalent_kernel(&work.x, &work.w, THIN_BINS / b, OFF_BINS / b, &mut work.l) {
-        local::Fit::Kernel { .. } => {}
-        local::Fit::OffTheData | local::Fit::Unsolved => return None,
-    }
-    let l = &work.l;
-    let sum_l2: f64 = l.iter().map(|v| v * v).sum();
-    let mut value = [0.0; 3];
-    let mut var = [0.0f64; 3];
-    let mut linear = false;
-    for ch in 0..3 {
-        let ys = work.found.iter().map(|&(_, id)| &used[id as usize]);
-        if work.found.iter().all(|&(_, id)| used[id as usize].f[ch] > 0.0) {
-            let mut ln = 0.0;
-            for (li, s) in l.iter().zip(ys) {
-                ln += li * s.f[ch].ln();
-                var[ch] += (li * s.sigma[ch] / s.f[ch]).powi(2);
-            }
-            value[ch] = ln.exp();
-        } else {
-            linear = true;
-            let mut v = 0.0;
-            let mut abs_var = 0.0;
-            for (li, s) in l.iter().zip(ys) {
-                v += li * s.f[ch];
-                abs_var += (li * s.sigma[ch]).powi(2);
-            }
-            value[ch] = v;
-            var[ch] = abs_var / (v * v).max(f64::MIN_POSITIVE);
-        }
-    }
-    if !value.iter().all(|v| v.is_finite())
-        || sum_l2.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
-    {
-        return None;
-    }
-    Some(Estimate {
-        value,
-        effective: 1.0 / sum_l2,
-        relative_sigma: var.iter().fold(0.0f64, |m, v| m.max(v.sqrt())),
-        linear,
-    })
 }
