@@ -154,7 +154,8 @@ pub struct CoverageStudy {
 /// 5.6σ with backlash: the patch hardly sees the value's slope along θo there (its two
 /// directions turn ωo by cos θo/d_c per mm), so the budget's angle part misses it. Those
 /// samples are now flagged `ANGLE_UNBOUNDED` (`measure::budget::unbounded`): worst unflagged
-/// |z| 4.0 with 0.05° backlash.
+/// |z| 4.0 with 0.05° backlash, 3.2 since a lobe's steep flank over a base counts its patch
+/// bias (`measure::patch::lobe`; on the exact drive 5.1 → 3.6).
 pub const DEFAULT_BACKLASH_DEG: f64 = 0.0;
 pub const DEFAULT_REPEATABILITY_DEG: f64 = 0.0;
 
