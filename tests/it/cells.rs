@@ -344,3 +344,107 @@ fn the_resampled_table_beats_the_binned_one_on_the_study_metric() {
     assert!(covered.len() >= 10, "{}", covered.len());
     assert!(sc.covered_error < bc.covered_error, "{bc:?} {sc:?}");
 }
+
+/// The run files of `dir`'s study (`runs/*.gonio`) by name, with their modification times.
+fn run_files(dir: &std::path::Path) -> Vec<(std::path::PathBuf, std::time::SystemTime)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "gonio"))
+        .map(|p| {
+            let t = std::fs::metadata(&p).unwrap().modified().unwrap();
+            (p, t)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// A row as a re-run must give it again: all but the wall time and where its run came from.
+fn scored(r: &gonio::tradeoff::cells::CellsRow) -> gonio::tradeoff::cells::CellsRow {
+    gonio::tradeoff::cells::CellsRow { wall_s: 0.0, run: Default::default(), ..r.clone() }
+}
+
+/// The cells study re-run into the same directory (a long study resumes after a kill, a new
+/// table rule rescores without capturing): each kept run file holding the same complete
+/// capture is rescored, not captured again — its rows equal the first run's and the file is
+/// untouched — while one of another config (the simulator's seed) or an incomplete one is
+/// captured afresh, saying why. Budgets per cells count (`--cells-budgets`) give each count its
+/// own captures; a count the study does not run is refused by name.
+#[test]
+fn a_rerun_rescores_kept_runs_and_captures_changed_or_incomplete_ones_afresh() {
+    use gonio::store::RunStatus;
+    use gonio::tradeoff::cells::{self, CellsStudy, RunSource, TableKind};
+    use gonio::tradeoff::StrategyKind;
+    let dir = tempfile::tempdir().unwrap();
+    let mut study = CellsStudy::new(dir.path());
+    study.materials = vec!["red-plastic".into()];
+    study.strategies = vec![StrategyKind::Grid];
+    study.cells = vec![1, 2];
+    study.budgets = vec![30];
+    study.cells_budgets = vec![(1, vec![30, 60])];
+    study.validation_poses = 500;
+    study.chart_size = (320, 240);
+    study.tables = vec![TableKind::Binned];
+    let mut sources = Vec::new();
+    let mut run = |s: &CellsStudy| {
+        sources.clear();
+        let o = cells::run(s, &mut |_, _, r| sources.push(r.run.clone())).unwrap();
+        assert_eq!(sources, o.rows.iter().map(|r| r.run.clone()).collect::<Vec<_>>());
+        o.rows
+    };
+    let first = run(&study);
+    let keys: Vec<(u32, u32)> = first.iter().map(|r| (r.cells, r.budget)).collect();
+    assert_eq!(keys, [(1, 30), (2, 30), (1, 60)]);
+    assert!(first.iter().all(|r| r.status == "ok" && r.run == RunSource::Captured), "{first:?}");
+    assert!(first[2].poses > first[0].poses, "{first:?}");
+    let files = run_files(dir.path());
+    assert_eq!(files.len(), 3, "{files:?}");
+
+    // The same study again: every run kept, the same rows, no file written.
+    let second = run(&study);
+    assert!(second.iter().all(|r| r.run == RunSource::Kept), "{second:?}");
+    assert_eq!(
+        second.iter().map(scored).collect::<Vec<_>>(),
+        first.iter().map(scored).collect::<Vec<_>>()
+    );
+    assert_eq!(run_files(dir.path()), files);
+
+    // Another simulator seed: the same file names, another capture each, and the reason.
+    let mut other = study.clone();
+    other.config.sim.seed += 1;
+    let third = run(&other);
+    for r in &third {
+        assert!(
+            matches!(&r.run, RunSource::Replaced(why) if why.contains("sim.seed")),
+            "{:?}",
+            r.run
+        );
+    }
+    assert!(first.iter().zip(&third).all(|(a, b)| a.median_error != b.median_error));
+    let after = run_files(dir.path());
+    assert!(after.iter().zip(&files).all(|(a, b)| a.0 == b.0 && a.1 > b.1), "{after:?}");
+
+    // An interrupted run is captured again; the complete ones are kept.
+    let stored = gonio::store::RunStore::open(&after[0].0).unwrap();
+    stored.set_status(RunStatus::Interrupted).unwrap();
+    drop(stored);
+    let fourth = run(&other);
+    let interrupted = fourth
+        .iter()
+        .filter(|r| matches!(&r.run, RunSource::Replaced(why) if why.contains("incomplete")));
+    assert_eq!(interrupted.count(), 1, "{fourth:?}");
+    assert_eq!(fourth.iter().filter(|r| r.run == RunSource::Kept).count(), 2, "{fourth:?}");
+    for (a, b) in third.iter().zip(&fourth).filter(|(_, b)| b.run == RunSource::Kept) {
+        assert_eq!(scored(a), scored(b));
+    }
+
+    // Budgets for a count the study does not run, or twice for one, are refused by name.
+    let mut bad = study.clone();
+    bad.cells_budgets = vec![(8, vec![300])];
+    let e = cells::run(&bad, &mut |_, _, _| {}).unwrap_err().to_string();
+    assert!(e.contains("--cells-budgets") && e.contains("8 cells"), "{e}");
+    bad.cells_budgets = vec![(1, vec![30]), (1, vec![60])];
+    let e = cells::run(&bad, &mut |_, _, _| {}).unwrap_err().to_string();
+    assert!(e.contains("named twice"), "{e}");
+}

@@ -1,10 +1,12 @@
 //! The cells study (issue 19, `gonio tradeoff --cells 1,4,8`): per material, rig geometry,
 //! strategy, cells per side and budget, capture on the simulator, make a MERL table of the
 //! samples (no fit) — binned, resampled to the bin centres, or both ([`TableKind`]) — and
-//! score it (`metric`). Owns that sequence; the reach and gains are
-//! `series`', the bounds `bound`'s, the files `report`'s, the capture `cell::capture_run`'s.
+//! score it (`metric`). Owns that sequence and the budgets per cells count; the reach and
+//! gains are `series`', the bounds `bound`'s, the files `report`'s, the capture
+//! `cell::capture_run`'s, reusing a kept run file `kept`'s.
 
 mod bound;
+mod kept;
 mod metric;
 mod report;
 mod series;
@@ -13,7 +15,7 @@ use std::path::PathBuf;
 
 use gonio_brdf::{Material, PatchGeometry, PatchWeight};
 
-use super::{budget::spec_for_budget, cell::capture_run, io_err, paused_runtime};
+use super::{budget::spec_for_budget, io_err, paused_runtime};
 use super::{StrategyKind, TradeoffError};
 use crate::accuracy::sample_error;
 use crate::config::RigConfig;
@@ -21,6 +23,7 @@ use crate::export::{merl_table, MerlBinning, MerlMethod, Resampling};
 use crate::plan::Planner;
 
 pub use bound::{coverage_needed, extrapolated_poses, resolution_floor, Bound, LEVELS};
+pub use kept::{kept_run, Captured, RunSource};
 pub use metric::{median_relative_error, table_score, validation_set, NearestBins, TableScore};
 pub use report::{header_text, row_text, summary_text};
 pub use series::{gain, gain_at, rig_time_to, series_of, CellsReach, Gain, Series};
@@ -88,8 +91,10 @@ pub struct CellsStudy {
     pub strategies: Vec<StrategyKind>,
     /// Cells per side compared (1 = one sample per pose).
     pub cells: Vec<u32>,
-    /// Budgets in poses.
+    /// Budgets in poses, of every cells count `cells_budgets` does not name.
     pub budgets: Vec<u32>,
+    /// Budgets of named cells counts (`--cells-budgets 1=10000,30000`), [`CellsStudy::budgets_of`].
+    pub cells_budgets: Vec<(u32, Vec<u32>)>,
     /// Patch edges and camera distances compared, mm (every pair of the two; empty: the
     /// config's), [`CellsStudy::rigs`].
     pub sample_mm: Vec<f64>,
@@ -122,6 +127,7 @@ impl CellsStudy {
             strategies: vec![StrategyKind::Grid, StrategyKind::Adaptive],
             cells: vec![1, 4, 8],
             budgets: vec![100, 300, 1000, 3000],
+            cells_budgets: Vec::new(),
             sample_mm: Vec::new(),
             camera_mm: Vec::new(),
             validation_poses: VALIDATION_POSES,
@@ -133,6 +139,20 @@ impl CellsStudy {
             keep_runs: true,
             chart_size: crate::chart::STUDY_CHART_SIZE,
         }
+    }
+
+    /// The budgets of `cells` per side: its own in `cells_budgets`, else `budgets`.
+    pub fn budgets_of(&self, cells: u32) -> &[u32] {
+        self.cells_budgets.iter().find(|(n, _)| *n == cells).map_or(&self.budgets, |(_, b)| b)
+    }
+
+    /// Every budget some cells count is captured at, in increasing order.
+    fn all_budgets(&self) -> Vec<u32> {
+        let mut all: Vec<u32> =
+            self.cells.iter().flat_map(|&n| self.budgets_of(n)).copied().collect();
+        all.sort_unstable();
+        all.dedup();
+        all
     }
 
     /// The rig geometries compared: every (patch edge, camera distance) pair of `sample_mm` ×
@@ -171,6 +191,8 @@ pub struct CellsRow {
     pub samples: usize,
     pub rig_s: f64,
     pub wall_s: f64,
+    /// Captured now or a kept run file rescored ([`RunSource`]).
+    pub run: RunSource,
     /// RMS relative error of the measured table (MERL bins from the samples, no fit) on the
     /// validation set, a hole counting 1 ([`TableScore::error`]).
     pub table_error: Option<f64>,
@@ -222,6 +244,33 @@ fn rig_configs(study: &CellsStudy) -> Result<Vec<(RigGeometry, RigConfig)>, Trad
     Ok(out)
 }
 
+/// Every named cells count of `cells_budgets` is one of the study's, named once, with at least
+/// one budget and no budget of 0 poses.
+fn check_budgets(study: &CellsStudy) -> Result<(), TradeoffError> {
+    let bad =
+        |message: String| TradeoffError::BadArgument { what: "--cells-budgets".into(), message };
+    for (k, (n, budgets)) in study.cells_budgets.iter().enumerate() {
+        if !study.cells.contains(n) {
+            return Err(bad(format!("{n} cells is not one of --cells ({:?})", study.cells)));
+        }
+        if study.cells_budgets[..k].iter().any(|(m, _)| m == n) {
+            return Err(bad(format!("{n} cells is named twice")));
+        }
+        if budgets.is_empty() || budgets.contains(&0) {
+            return Err(bad(format!(
+                "{n} cells: budgets must be at least 1 pose each ({budgets:?})"
+            )));
+        }
+    }
+    if let Some(&n) = study.cells.iter().find(|&&n| study.budgets_of(n).is_empty()) {
+        return Err(TradeoffError::BadArgument {
+            what: "--budgets".into(),
+            message: format!("no budget for {n} cells"),
+        });
+    }
+    Ok(())
+}
+
 /// The study's truths: (name, the `sim.material` spec, the material).
 fn truths(study: &CellsStudy) -> Result<Vec<(String, String, Material)>, TradeoffError> {
     let mut truths = Vec::new();
@@ -260,6 +309,7 @@ pub fn run(
             message: format!("{n} is outside 1…{}", crate::config::MAX_CELLS),
         });
     }
+    check_budgets(study)?;
     let rigs = rig_configs(study)?;
     let runs = study.out.join("runs");
     std::fs::create_dir_all(&runs).map_err(io_err(&runs))?;
@@ -278,12 +328,8 @@ pub fn run(
         .resampling
         .check()
         .map_err(|message| TradeoffError::BadArgument { what: "resampling".into(), message })?;
-    let total = truths.len()
-        * rigs.len()
-        * study.strategies.len()
-        * study.cells.len()
-        * study.budgets.len()
-        * study.tables.len();
+    let captures: usize = study.cells.iter().map(|&n| study.budgets_of(n).len()).sum();
+    let total = truths.len() * rigs.len() * study.strategies.len() * captures * study.tables.len();
     let mut rows = Vec::with_capacity(total);
     let mut floors = Vec::with_capacity(truths.len());
     for (name, spec, truth) in &truths {
@@ -291,11 +337,12 @@ pub fn run(
         for (rig, rig_config) in &rigs {
             let planner = Planner::new(rig_config);
             for &kind in &study.strategies {
-                for &budget in &study.budgets {
+                for budget in study.all_budgets() {
                     let plan = spec_for_budget(kind, budget, &planner)
                         .and_then(|s| Ok(planner.plan(&s)?))
                         .map_err(|e| e.to_string());
-                    for &n in &study.cells {
+                    for &n in study.cells.iter().filter(|&&n| study.budgets_of(n).contains(&budget))
+                    {
                         let row = CellsRow {
                             material: name.clone(),
                             rig: *rig,
@@ -317,8 +364,9 @@ pub fn run(
                                     kind.name()
                                 );
                                 let path = runs.join(file);
-                                let captured =
-                                    rt.block_on(capture_run(&config, plan, &path, name.clone()));
+                                let (captured, source) =
+                                    kept::capture_or_keep(&rt, &config, plan, &path, name);
+                                let row = CellsRow { run: source, ..row };
                                 let mut done = score(&row, captured, truth, &validation, study);
                                 if !study.keep_runs {
                                     if let Err(e) = crate::store::remove_run_files(&path) {
@@ -362,12 +410,12 @@ fn failed(study: &CellsStudy, row: &CellsRow, why: String) -> Vec<CellsRow> {
 /// and the samples against the truth.
 fn score(
     row: &CellsRow,
-    captured: Result<(crate::engine::Summary, Vec<crate::sample::Sample>), String>,
+    captured: Result<Captured, String>,
     truth: &Material,
     validation: &[crate::pose::Pose],
     study: &CellsStudy,
 ) -> Vec<CellsRow> {
-    let (summary, samples) = match captured {
+    let Captured { poses, rig_s, samples } = match captured {
         Err(e) => return failed(study, row, format!("capture failed: {e}")),
         Ok(x) => x,
     };
@@ -387,9 +435,9 @@ fn score(
             let score = table_score(&table, truth, validation);
             CellsRow {
                 table: kind.name().into(),
-                poses: summary.done,
+                poses,
                 samples: samples.len(),
-                rig_s: summary.rig_time_s,
+                rig_s,
                 table_error: score.error.is_finite().then_some(score.error),
                 score,
                 bins: match kind {

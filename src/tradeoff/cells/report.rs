@@ -1,7 +1,7 @@
 //! The cells study's files: cells.csv (a row per capture), the charts (rig time against table
-//! error; one per rig geometry when there are several) and cells.txt (the table, rig time and
-//! gain per error level, the bounds; also what the CLI prints). The columns are one list,
-//! `COLUMNS`, with CSV names and text labels; running the study is `cells`'.
+//! error; per rig geometry when there are several, per material and table too when one has
+//! more lines than colours) and cells.txt (table, rig time and gain per error level, bounds;
+//! what the CLI prints). Columns are one list, `COLUMNS`; running the study is `cells`'.
 
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -116,6 +116,7 @@ const COLUMNS: &[Column] = &[
         csv_value: |r| full(r.rig.camera_mm),
         text: text("camera", 6, |r| format!("{}", r.rig.camera_mm)),
     },
+    Column { csv: "run", csv_value: |r| r.run.text(), text: None },
     Column {
         csv: "status",
         csv_value: |r| r.status.clone(),
@@ -158,11 +159,15 @@ pub fn row_text(r: &CellsRow) -> String {
     text_line(|t| (t.value)(r))
 }
 
-/// The chart's rows: one series per (material, strategy, cells) of `rows`.
-fn chart_rows(rows: &[&CellsRow]) -> Vec<TradeoffRow> {
+/// Lines a chart tells apart by colour (`chart::series_color`'s palette); a chart of more
+/// is drawn again per material and table, each line its own colour.
+const DISTINCT_COLOURS: usize = 8;
+
+/// The chart's rows, a series per name `name` gives a row.
+fn chart_rows(rows: &[&CellsRow], name: impl Fn(&CellsRow) -> String) -> Vec<TradeoffRow> {
     rows.iter()
         .map(|r| TradeoffRow {
-            strategy: format!("{} {} {} ×{}", r.material, r.strategy, r.table, r.cells),
+            strategy: name(r),
             budget: r.budget,
             rig_s: r.rig_s,
             error: r.table_error,
@@ -170,30 +175,90 @@ fn chart_rows(rows: &[&CellsRow]) -> Vec<TradeoffRow> {
         .collect()
 }
 
-/// Draws the chart (rig time against table error) of `rows` to `path`.
+/// Draws the chart (rig time against table error) of `rows` to `path`, titled `title`, a
+/// series per `name`, coloured in `palette` order (empty: first seen).
 fn chart(
     study: &CellsStudy,
     rows: &[&CellsRow],
-    rig: Option<RigGeometry>,
+    title: &str,
+    palette: &[&str],
+    name: impl Fn(&CellsRow) -> String,
     path: &std::path::Path,
 ) -> Result<(), TradeoffError> {
-    let title = match rig {
-        None => "Rig time against the measured table's error, per material, strategy and cells"
-            .to_string(),
-        Some(rig) => format!(
-            "Rig time against the measured table's error: {} mm patch, camera at {} mm",
-            rig.sample_mm, rig.camera_mm
-        ),
-    };
-    let labels = (title.as_str(), "table error: RMS relative error, a hole counting 100 % (%)");
-    let style =
-        ChartStyle { size: study.chart_size, palette: &[], target: Some(study.target_error) };
-    tradeoff_chart_labelled(&chart_rows(rows), path, style, labels)?;
+    let labels = (title, "table error: RMS relative error, a hole counting 100 % (%)");
+    let style = ChartStyle { size: study.chart_size, palette, target: Some(study.target_error) };
+    tradeoff_chart_labelled(&chart_rows(rows, name), path, style, labels)?;
     Ok(())
 }
 
-/// cells.csv, the charts (cells.png for one rig geometry, cells-<rig>.png for each of
-/// several) and cells.txt in the study's directory.
+/// `s` fit for a file name: ASCII letters, digits, `-`, `_` and `.` kept, the rest `_`.
+fn file_tag(s: &str) -> String {
+    s.chars()
+        .map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' })
+        .collect()
+}
+
+/// The charts of one rig geometry's `rows` (`rig`: `None` when the study has one): the
+/// overview, every series (`cells.png`, `cells-<rig>.png`), and when it has more series than
+/// colours, one per material and table (`cells[-<rig>]-<material>-<table>.png`), a line per
+/// strategy and cells in the same colour on each. The paths written.
+fn charts(
+    study: &CellsStudy,
+    rows: &[&CellsRow],
+    rig: Option<RigGeometry>,
+) -> Result<Vec<PathBuf>, TradeoffError> {
+    let (stem, title) = match rig {
+        None => (
+            "cells".to_string(),
+            "Rig time against the measured table's error, per material, strategy and cells"
+                .to_string(),
+        ),
+        Some(rig) => (
+            format!("cells-{}", rig.tag()),
+            format!(
+                "Rig time against the measured table's error: {} mm patch, camera at {} mm",
+                rig.sample_mm, rig.camera_mm
+            ),
+        ),
+    };
+    let full = |r: &CellsRow| format!("{} {} {} ×{}", r.material, r.strategy, r.table, r.cells);
+    let png = study.out.join(format!("{stem}.png"));
+    chart(study, rows, &title, &[], full, &png)?;
+    let mut written = vec![png];
+    let mut names: Vec<String> = rows.iter().map(|r| full(r)).collect();
+    names.sort();
+    names.dedup();
+    if names.len() <= DISTINCT_COLOURS {
+        return Ok(written);
+    }
+    let line = |r: &CellsRow| format!("{} ×{}", r.strategy, r.cells);
+    let palette: Vec<String> = study
+        .strategies
+        .iter()
+        .flat_map(|s| study.cells.iter().map(move |n| format!("{} ×{n}", s.name())))
+        .collect();
+    let palette: Vec<&str> = palette.iter().map(String::as_str).collect();
+    for material in &study.materials {
+        for table in &study.tables {
+            let part: Vec<&CellsRow> = rows
+                .iter()
+                .copied()
+                .filter(|r| &r.material == material && r.table == table.name())
+                .collect();
+            if part.is_empty() {
+                continue;
+            }
+            let title = format!("{title} — {material}, {} table", table.name());
+            let png = study.out.join(format!("{stem}-{}-{}.png", file_tag(material), table.name()));
+            chart(study, &part, &title, &palette, line, &png)?;
+            written.push(png);
+        }
+    }
+    Ok(written)
+}
+
+/// cells.csv, the charts ([`charts`] of each rig geometry) and cells.txt in the study's
+/// directory.
 pub(super) fn write(
     study: &CellsStudy,
     outcome: &CellsOutcome,
@@ -209,15 +274,11 @@ pub(super) fn write(
     let mut written = vec![csv_path];
     let rigs = study.rigs();
     if rigs.len() == 1 {
-        let png = study.out.join("cells.png");
-        chart(study, &outcome.rows.iter().collect::<Vec<_>>(), None, &png)?;
-        written.push(png);
+        written.extend(charts(study, &outcome.rows.iter().collect::<Vec<_>>(), None)?);
     } else {
         for rig in rigs {
             let rows: Vec<&CellsRow> = outcome.rows.iter().filter(|r| r.rig == rig).collect();
-            let png = study.out.join(format!("cells-{}.png", rig.tag()));
-            chart(study, &rows, Some(rig), &png)?;
-            written.push(png);
+            written.extend(charts(study, &rows, Some(rig))?);
         }
     }
     let txt = study.out.join("cells.txt");
