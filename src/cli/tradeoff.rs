@@ -52,12 +52,13 @@ pub struct Args {
     /// per side, e.g. 1,4,8): the measured table's error, no fit (`gonio::tradeoff::cells`).
     #[arg(long, value_delimiter = ',')]
     pub cells: Vec<u32>,
-    /// The cells study's budgets of one cells count, CELLS=BUDGET,BUDGET,… (repeat the flag
-    /// for each count, e.g. --cells-budgets 1=10000,30000,100000 --cells-budgets 8=300,1000);
-    /// a count not named takes --budgets. A study re-run into the same --out rescores each
+    /// The cells study's budgets of one cells count, [STRATEGY:]CELLS=BUDGET,BUDGET,… (repeat
+    /// the flag for each count, e.g. --cells-budgets 1=10000,30000,100000 --cells-budgets
+    /// 8=300,1000 --cells-budgets adaptive:1=10000,20000); a strategy's own entry wins, a
+    /// count not named takes --budgets. A study re-run into the same --out rescores each
     /// kept run file that holds the same complete capture instead of capturing it again.
-    #[arg(long, value_parser = parse_cells_budgets)]
-    pub cells_budgets: Vec<(u32, Vec<u32>)>,
+    #[arg(long)]
+    pub cells_budgets: Vec<tradeoff::cells::CellsBudgets>,
     /// The cells study's materials (presets, files, or `glossy`: red-plastic at m = 0.1).
     #[arg(long, value_delimiter = ',', default_value = "glossy,red-plastic")]
     pub cells_materials: Vec<String>,
@@ -169,24 +170,6 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let bad = || format!("`{s}` is not WIDTHxHEIGHT in pixels (e.g. 1000x700)");
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
     Ok((w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?))
-}
-
-/// "8=300,1000,3000": a cells count and its budgets in poses.
-fn parse_cells_budgets(s: &str) -> Result<(u32, Vec<u32>), String> {
-    let (cells, budgets) = s
-        .split_once('=')
-        .ok_or_else(|| format!("`{s}` is not CELLS=BUDGET,BUDGET,… (e.g. 8=300,1000,3000)"))?;
-    let cells = cells
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}`: `{}` is not a cells count", cells.trim()))?;
-    let budgets = budgets
-        .split(',')
-        .map(|b| {
-            b.trim().parse().map_err(|_| format!("`{s}`: `{}` is not a budget in poses", b.trim()))
-        })
-        .collect::<Result<Vec<u32>, String>>()?;
-    Ok((cells, budgets))
 }
 
 fn parse_roughness(values: &[String]) -> anyhow::Result<Vec<f64>> {

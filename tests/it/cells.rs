@@ -382,7 +382,7 @@ fn a_rerun_rescores_kept_runs_and_captures_changed_or_incomplete_ones_afresh() {
     study.strategies = vec![StrategyKind::Grid];
     study.cells = vec![1, 2];
     study.budgets = vec![30];
-    study.cells_budgets = vec![(1, vec![30, 60])];
+    study.cells_budgets = vec!["1=30,60".parse().unwrap()];
     study.validation_poses = 500;
     study.chart_size = (320, 240);
     study.tables = vec![TableKind::Binned];
@@ -439,12 +439,32 @@ fn a_rerun_rescores_kept_runs_and_captures_changed_or_incomplete_ones_afresh() {
         assert_eq!(scored(a), scored(b));
     }
 
+    // A strategy's own budgets win over its cells count's, which win over the study's.
+    let mut both = study.clone();
+    both.strategies = vec![StrategyKind::Grid, StrategyKind::Adaptive];
+    both.cells_budgets.push("adaptive:1=10".parse().unwrap());
+    assert_eq!(both.budgets_of(StrategyKind::Grid, 1), [30, 60]);
+    assert_eq!(both.budgets_of(StrategyKind::Adaptive, 1), [10]);
+    assert_eq!(both.budgets_of(StrategyKind::Adaptive, 2), [30]);
+
     // Budgets for a count the study does not run, or twice for one, are refused by name.
     let mut bad = study.clone();
-    bad.cells_budgets = vec![(8, vec![300])];
+    bad.cells_budgets = vec!["8=300".parse().unwrap()];
     let e = cells::run(&bad, &mut |_, _, _| {}).unwrap_err().to_string();
     assert!(e.contains("--cells-budgets") && e.contains("8 cells"), "{e}");
-    bad.cells_budgets = vec![(1, vec![30]), (1, vec![60])];
+    bad.cells_budgets = vec!["grid:1=30".parse().unwrap(), "grid:1=60".parse().unwrap()];
     let e = cells::run(&bad, &mut |_, _, _| {}).unwrap_err().to_string();
-    assert!(e.contains("named twice"), "{e}");
+    assert!(e.contains("grid:1 cells is named twice"), "{e}");
+    bad.cells_budgets = vec!["adaptive:1=30".parse().unwrap()];
+    let e = cells::run(&bad, &mut |_, _, _| {}).unwrap_err().to_string();
+    assert!(e.contains("adaptive is not one of"), "{e}");
+    for (entry, why) in [
+        ("8", "is not [STRATEGY:]CELLS="),
+        ("x=3", "`x` is not a cells count"),
+        ("8=3,y", "`y` is not a budget"),
+        ("spiral:8=3", "unknown strategy"),
+    ] {
+        let e = entry.parse::<cells::CellsBudgets>().unwrap_err();
+        assert!(e.contains(why) && e.contains(entry), "{entry}: {e}");
+    }
 }

@@ -6,6 +6,7 @@
 //! `cell::capture_run`'s, reusing a kept run file `kept`'s.
 
 mod bound;
+mod budgets;
 mod kept;
 mod metric;
 mod report;
@@ -23,6 +24,7 @@ use crate::export::{merl_table, MerlBinning, MerlMethod, Resampling};
 use crate::plan::Planner;
 
 pub use bound::{coverage_needed, extrapolated_poses, resolution_floor, Bound, LEVELS};
+pub use budgets::CellsBudgets;
 pub use kept::{kept_run, Captured, RunSource};
 pub use metric::{median_relative_error, table_score, validation_set, NearestBins, TableScore};
 pub use report::{header_text, row_text, summary_text};
@@ -93,8 +95,9 @@ pub struct CellsStudy {
     pub cells: Vec<u32>,
     /// Budgets in poses, of every cells count `cells_budgets` does not name.
     pub budgets: Vec<u32>,
-    /// Budgets of named cells counts (`--cells-budgets 1=10000,30000`), [`CellsStudy::budgets_of`].
-    pub cells_budgets: Vec<(u32, Vec<u32>)>,
+    /// Budgets of named cells counts, of one strategy or all (`--cells-budgets
+    /// adaptive:1=10000,20000`), [`CellsStudy::budgets_of`].
+    pub cells_budgets: Vec<CellsBudgets>,
     /// Patch edges and camera distances compared, mm (every pair of the two; empty: the
     /// config's), [`CellsStudy::rigs`].
     pub sample_mm: Vec<f64>,
@@ -139,20 +142,6 @@ impl CellsStudy {
             keep_runs: true,
             chart_size: crate::chart::STUDY_CHART_SIZE,
         }
-    }
-
-    /// The budgets of `cells` per side: its own in `cells_budgets`, else `budgets`.
-    pub fn budgets_of(&self, cells: u32) -> &[u32] {
-        self.cells_budgets.iter().find(|(n, _)| *n == cells).map_or(&self.budgets, |(_, b)| b)
-    }
-
-    /// Every budget some cells count is captured at, in increasing order.
-    fn all_budgets(&self) -> Vec<u32> {
-        let mut all: Vec<u32> =
-            self.cells.iter().flat_map(|&n| self.budgets_of(n)).copied().collect();
-        all.sort_unstable();
-        all.dedup();
-        all
     }
 
     /// The rig geometries compared: every (patch edge, camera distance) pair of `sample_mm` ×
@@ -244,33 +233,6 @@ fn rig_configs(study: &CellsStudy) -> Result<Vec<(RigGeometry, RigConfig)>, Trad
     Ok(out)
 }
 
-/// Every named cells count of `cells_budgets` is one of the study's, named once, with at least
-/// one budget and no budget of 0 poses.
-fn check_budgets(study: &CellsStudy) -> Result<(), TradeoffError> {
-    let bad =
-        |message: String| TradeoffError::BadArgument { what: "--cells-budgets".into(), message };
-    for (k, (n, budgets)) in study.cells_budgets.iter().enumerate() {
-        if !study.cells.contains(n) {
-            return Err(bad(format!("{n} cells is not one of --cells ({:?})", study.cells)));
-        }
-        if study.cells_budgets[..k].iter().any(|(m, _)| m == n) {
-            return Err(bad(format!("{n} cells is named twice")));
-        }
-        if budgets.is_empty() || budgets.contains(&0) {
-            return Err(bad(format!(
-                "{n} cells: budgets must be at least 1 pose each ({budgets:?})"
-            )));
-        }
-    }
-    if let Some(&n) = study.cells.iter().find(|&&n| study.budgets_of(n).is_empty()) {
-        return Err(TradeoffError::BadArgument {
-            what: "--budgets".into(),
-            message: format!("no budget for {n} cells"),
-        });
-    }
-    Ok(())
-}
-
 /// The study's truths: (name, the `sim.material` spec, the material).
 fn truths(study: &CellsStudy) -> Result<Vec<(String, String, Material)>, TradeoffError> {
     let mut truths = Vec::new();
@@ -309,7 +271,7 @@ pub fn run(
             message: format!("{n} is outside 1…{}", crate::config::MAX_CELLS),
         });
     }
-    check_budgets(study)?;
+    budgets::check(study)?;
     let rigs = rig_configs(study)?;
     let runs = study.out.join("runs");
     std::fs::create_dir_all(&runs).map_err(io_err(&runs))?;
@@ -328,8 +290,7 @@ pub fn run(
         .resampling
         .check()
         .map_err(|message| TradeoffError::BadArgument { what: "resampling".into(), message })?;
-    let captures: usize = study.cells.iter().map(|&n| study.budgets_of(n).len()).sum();
-    let total = truths.len() * rigs.len() * study.strategies.len() * captures * study.tables.len();
+    let total = truths.len() * rigs.len() * study.captures() * study.tables.len();
     let mut rows = Vec::with_capacity(total);
     let mut floors = Vec::with_capacity(truths.len());
     for (name, spec, truth) in &truths {
@@ -337,11 +298,12 @@ pub fn run(
         for (rig, rig_config) in &rigs {
             let planner = Planner::new(rig_config);
             for &kind in &study.strategies {
-                for budget in study.all_budgets() {
+                for budget in study.budgets_of_strategy(kind) {
                     let plan = spec_for_budget(kind, budget, &planner)
                         .and_then(|s| Ok(planner.plan(&s)?))
                         .map_err(|e| e.to_string());
-                    for &n in study.cells.iter().filter(|&&n| study.budgets_of(n).contains(&budget))
+                    for &n in
+                        study.cells.iter().filter(|&&n| study.budgets_of(kind, n).contains(&budget))
                     {
                         let row = CellsRow {
                             material: name.clone(),
