@@ -8,6 +8,7 @@ use std::path::PathBuf;
 
 use super::{gain, gain_at, CellsOutcome, CellsRow, CellsStudy, Gain, RigGeometry, LEVELS};
 use crate::chart::{tradeoff_chart_labelled, ChartStyle, TradeoffRow};
+use crate::export::resample;
 use crate::tradeoff::{io_err, TradeoffError};
 
 /// One column of the study's table: its CSV name and value (full precision), and its text
@@ -307,8 +308,10 @@ pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
          the samples in it (neighbour radius {}); 'resampled': each bin the value at its \
          centre by a local quadratic in ln f through the {} nearest samples within {} bins, \
          filled where at least {} lie there and the estimate's effective sample count is at \
-         least {} (export::resample) — read as a \
-         MERL reader does (trilinear between the filled bins of a pose's 8-bin stencil). \
+         least {}; at the edge of the samples' reach (a sample within {} bins) the quadratic \
+         at an effective count of at least {}, else a local linear, else the weighted mean of \
+         the nearest {}; an estimate outside its neighbours' values ±{}σ refused or clamped \
+         (export::resample) — read as a MERL reader does (trilinear between the filled bins of a pose's 8-bin stencil). \
          Scored on {poses} validation poses the rig reaches (R3 sequence over θi, θo, φd): \
          'table err' is the RMS relative error of f·cos θi with every hole (a pose with no \
          filled bin in its stencil) counted as 1 — the figure the target applies to; 'covered' \
@@ -318,8 +321,12 @@ pub fn summary_text(study: &CellsStudy, outcome: &CellsOutcome) -> String {
         study.neighbour_radius,
         study.resampling.neighbours,
         study.resampling.radius_bins,
-        crate::export::resample::MIN_SAMPLES,
+        resample::MIN_SAMPLES,
         study.resampling.min_effective,
+        resample::EDGE_REACH_BINS,
+        resample::EDGE_MIN_EFFECTIVE,
+        resample::MEAN_NEIGHBOURS,
+        resample::RANGE_SIGMAS,
     );
     let _ = writeln!(s, "{}", header_text());
     for r in rows {
