@@ -1,9 +1,10 @@
 //! The `command` camera backend: an external program (gphoto2, libcamera-still, a vendor tool)
 //! run once per frame without a shell, with a timeout, writing a 16-bit PNG or TIFF that is read
 //! back with `image`, converted to RGB, checked against the sensor's full scale and cropped to the
-//! configured region of interest. Owns the per-session temporary directory; not the radiometry.
+//! configured region of interest. Owns running the program and reading its frame; not the
+//! session's temporary directory (`session`), not the radiometry.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Stdio;
 use std::time::Duration;
 
@@ -11,6 +12,7 @@ use image::DynamicImage;
 use serde::{Deserialize, Serialize};
 
 use super::argv::CommandTemplate;
+use super::session::{SessionDir, FILE_PREFIX};
 use super::{CameraError, CameraInfo, Frame, Roi};
 
 /// A command camera: its command line and its settings (TOML/JSON). In the rig config both are
@@ -217,7 +219,7 @@ impl CommandCamera {
         let out = self
             .dir
             .path
-            .join(format!("frame-{:06}.{}", self.frames, self.config.settings.extension));
+            .join(format!("{FILE_PREFIX}{:06}.{}", self.frames, self.config.settings.extension));
         // A leftover file would be mistaken for this frame's output.
         let _ = std::fs::remove_file(&out);
         let argv = self.template.render(exposure_us, &out);
@@ -359,49 +361,6 @@ pub fn crop(frame: &Frame, roi: Roi) -> Result<Frame, CameraError> {
         return Err(CameraError::RoiOutOfBounds { roi, width, height });
     }
     Ok(image::imageops::crop_imm(frame, roi.x, roi.y, roi.w, roi.h).to_image())
-}
-
-/// A private directory for one camera session's `{out}` files, removed with its contents on drop.
-struct SessionDir {
-    path: PathBuf,
-}
-
-impl SessionDir {
-    fn create() -> Result<Self, CameraError> {
-        use std::sync::atomic::{AtomicU64, Ordering};
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let base = std::env::temp_dir();
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0);
-        let mut last_err = None;
-        for _ in 0..16 {
-            let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-            let path = base.join(format!("gonio-camera-{}-{nanos:09}-{n}", std::process::id()));
-            let mut builder = std::fs::DirBuilder::new();
-            #[cfg(unix)]
-            std::os::unix::fs::DirBuilderExt::mode(&mut builder, 0o700);
-            match builder.create(&path) {
-                Ok(()) => return Ok(Self { path }),
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    last_err = Some((path, e))
-                }
-                Err(source) => return Err(CameraError::TempDir { path, source }),
-            }
-        }
-        let (path, source) =
-            last_err.unwrap_or_else(|| (base, std::io::Error::other("no attempt made")));
-        Err(CameraError::TempDir { path, source })
-    }
-}
-
-impl Drop for SessionDir {
-    fn drop(&mut self) {
-        if let Err(e) = std::fs::remove_dir_all(&self.path) {
-            tracing::warn!("could not remove camera temp dir {}: {e}", self.path.display());
-        }
-    }
 }
 
 #[cfg(test)]

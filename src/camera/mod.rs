@@ -5,6 +5,7 @@
 
 mod argv;
 pub mod command;
+pub mod session;
 pub mod sim;
 
 use std::path::PathBuf;

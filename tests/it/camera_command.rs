@@ -329,3 +329,162 @@ async fn sim_camera_program_delivers_the_sockets_pixels_exactly() {
     );
     sim.shutdown();
 }
+
+// ---- the session's temporary directory --------------------------------------------------------
+
+const SESSION_CHILD_ENV: &str = "GONIO_CAMERA_SESSION_CHILD";
+
+/// Child side of `a_process_that_exits_or_is_killed_holding_a_camera_leaves_no_session_dir`:
+/// opens a command camera (its session directory in `$TMPDIR`), prints the directory, hands the
+/// camera to a thread that is never joined (as the daemon's rig thread holds its rig), then
+/// returns (`exit`: the process exits with the camera never dropped) or waits to be killed
+/// (`hold`). Run only by that test (ignored otherwise).
+#[test]
+#[ignore = "child process of the session test; runs only when spawned by it"]
+fn session_child() {
+    let Some(mode) = std::env::var_os(SESSION_CHILD_ENV) else { return };
+    let cam =
+        gonio::camera::CommandCamera::new(CommandCameraConfig::new("true {exposure_us} {out}"))
+            .unwrap();
+    println!("\nGONIO_SESSION_DIR {}", cam.temp_dir().display());
+    std::thread::spawn(move || {
+        let _held = cam;
+        loop {
+            std::thread::park();
+        }
+    });
+    if mode == "hold" {
+        std::thread::sleep(std::time::Duration::from_secs(600));
+    }
+}
+
+/// Spawns `session_child` in `mode` with `$TMPDIR` = `tmp`; the child and its session directory.
+fn session_child_in(tmp: &Path, mode: &str) -> (std::process::Child, PathBuf) {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "camera_command::session_child", "--ignored", "--nocapture"])
+        .args(["--test-threads", "1"])
+        .env(SESSION_CHILD_ENV, mode)
+        .env("TMPDIR", tmp)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let dir = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .find_map(|l| l.strip_prefix("GONIO_SESSION_DIR ").map(PathBuf::from))
+        .expect("the child printed its session directory");
+    // The rest is read to the end: a closed pipe would fail the child's last lines.
+    std::thread::spawn(move || lines.for_each(drop));
+    (child, dir)
+}
+
+/// The session directories (`gonio-camera-*`) directly in `dir`.
+fn session_dirs(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("gonio-camera-"))
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// A process that exits while a thread still holds its command camera (the daemon on SIGTERM)
+/// leaves no session directory; one killed with SIGKILL leaves its own (named by its pid), and
+/// the next session's start removes it. Truth: the directory listing of the children's `$TMPDIR`.
+#[test]
+fn a_process_that_exits_or_is_killed_holding_a_camera_leaves_no_session_dir() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut child, dir) = session_child_in(tmp.path(), "exit");
+    assert!(child.wait().unwrap().success());
+    assert!(!dir.exists(), "{} left behind", dir.display());
+    assert_eq!(session_dirs(tmp.path()), Vec::<PathBuf>::new());
+
+    let (mut killed, dir) = session_child_in(tmp.path(), "hold");
+    let name = dir.file_name().unwrap().to_str().unwrap().to_string();
+    assert!(name.starts_with(&format!("gonio-camera-{}-", killed.id())), "{name}");
+    assert!(dir.is_dir());
+    killed.kill().unwrap(); // SIGKILL: no drop, no exit hook
+    killed.wait().unwrap();
+    assert_eq!(session_dirs(tmp.path()), std::slice::from_ref(&dir), "what a kill leaves");
+
+    let (mut next, next_dir) = session_child_in(tmp.path(), "exit");
+    assert!(next.wait().unwrap().success());
+    assert!(!dir.exists(), "the next session did not sweep {}", dir.display());
+    assert!(!next_dir.exists());
+    assert_eq!(session_dirs(tmp.path()), Vec::<PathBuf>::new());
+}
+
+/// The sweep removes a session directory only when its pid is dead and all of it is ours: an
+/// empty one and one of `frame-…` files go; a live process's, this process's, one with a file
+/// of another name, a subdirectory or a symlink inside, a symlink named like one (never
+/// followed), a name without a pid and (as root) another user's are kept exactly as they were.
+#[test]
+fn the_sweep_removes_only_dead_sessions_wholly_of_ours() {
+    use gonio::camera::session::sweep_stale;
+    let tmp = tempfile::tempdir().unwrap();
+    let base = tmp.path();
+    // pid_max is never a pid (they run 1 … pid_max − 1), so this one is dead for certain.
+    let dead: u32 =
+        std::fs::read_to_string("/proc/sys/kernel/pid_max").unwrap().trim().parse().unwrap();
+    let mut n = 0;
+    let mut session = |pid: u32, files: &[&str]| {
+        n += 1;
+        let dir = base.join(format!("gonio-camera-{pid}-{n:09}-0"));
+        std::fs::create_dir(&dir).unwrap();
+        for f in files {
+            std::fs::write(dir.join(f), "data").unwrap();
+        }
+        dir
+    };
+    let empty = session(dead, &[]);
+    let frames = session(dead, &["frame-000001.png", "frame-000002.png.tmp"]);
+    let mut alive = std::process::Command::new("sleep").arg("600").spawn().unwrap();
+    let live = session(alive.id(), &["frame-000001.png"]);
+    let own = session(std::process::id(), &[]);
+    let foreign = session(dead, &["frame-000001.png", "notes.txt"]);
+    let nested = session(dead, &[]);
+    std::fs::create_dir(nested.join("frame-dir")).unwrap();
+    let outside = base.join("outside");
+    std::fs::create_dir(&outside).unwrap();
+    std::fs::write(outside.join("frame-000001.png"), "keep").unwrap();
+    let link_inside = session(dead, &[]);
+    std::os::unix::fs::symlink(outside.join("frame-000001.png"), link_inside.join("frame-1.png"))
+        .unwrap();
+    let link_named = base.join(format!("gonio-camera-{dead}-link-0"));
+    std::os::unix::fs::symlink(&outside, &link_named).unwrap();
+    let unnamed = base.join(format!("gonio-camera-{dead}"));
+    std::fs::create_dir(&unnamed).unwrap();
+    // SAFETY: geteuid(2) takes nothing and cannot fail.
+    let root = unsafe { libc::geteuid() } == 0;
+    let other_user = root.then(|| {
+        let d = session(dead, &[]);
+        std::os::unix::fs::chown(&d, Some(4242), Some(4242)).unwrap();
+        d
+    });
+
+    let mut removed = sweep_stale(base);
+    removed.sort();
+    assert_eq!(removed, [empty.clone(), frames.clone()]);
+    assert!(!empty.exists() && !frames.exists());
+    for kept in [&live, &own, &foreign, &nested, &link_inside, &unnamed, &outside] {
+        assert!(kept.is_dir(), "{} was removed", kept.display());
+    }
+    assert!(live.join("frame-000001.png").is_file());
+    assert!(foreign.join("frame-000001.png").is_file() && foreign.join("notes.txt").is_file());
+    assert!(nested.join("frame-dir").is_dir());
+    assert!(std::fs::symlink_metadata(link_inside.join("frame-1.png")).unwrap().is_symlink());
+    assert!(std::fs::symlink_metadata(&link_named).unwrap().is_symlink());
+    assert_eq!(std::fs::read_to_string(outside.join("frame-000001.png")).unwrap(), "keep");
+    if let Some(d) = other_user {
+        assert!(d.is_dir(), "another user's directory was removed");
+    }
+    assert_eq!(sweep_stale(base), Vec::<PathBuf>::new(), "a second sweep finds nothing");
+    alive.kill().unwrap();
+    alive.wait().unwrap();
+}

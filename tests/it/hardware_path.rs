@@ -303,7 +303,12 @@ fn a_daemon_job_on_the_serial_port_waits_for_the_operator_and_completes_after_co
     let cfg = write_config(dir.path(), "rig.toml", &config);
     let cfg_s = cfg.display().to_string();
     let state = dir.path().join("state");
-    let d = Daemon::start(&state, &["--config", &cfg_s]);
+    // The daemon's own temp dir: where its command camera's session directory goes.
+    let tmp = dir.path().join("tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    let d = Daemon::start_cmd(&state, &["--config", &cfg_s], |cmd| {
+        cmd.env("TMPDIR", &tmp);
+    });
     let c = d.client();
     let job = crate::daemon_support::submit_strategy(
         &c,
@@ -339,6 +344,15 @@ fn a_daemon_job_on_the_serial_port_waits_for_the_operator_and_completes_after_co
     assert!(within >= 0.99, "only {:.1} % within 3σ", 100.0 * within);
     assert!(median < 0.002, "median relative error {:.3} %", 100.0 * median);
     assert_eq!(wrong, 0);
+    // Stopped as a lab stops it (SIGTERM), the daemon leaves no camera session directory,
+    // though its rig thread (which holds the camera) is never joined.
+    let (status, _) = d.terminate();
+    assert!(status.success(), "daemon exit status after SIGTERM: {status}");
+    let left: Vec<_> = std::fs::read_dir(&tmp).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(
+        !left.iter().any(|n| n.to_string_lossy().starts_with("gonio-camera-")),
+        "left in the daemon's TMPDIR: {left:?}"
+    );
 }
 
 /// Issue 18 on the hardware path: a four-axis rig (the sample rotation stage on ID 4) over the
