@@ -468,3 +468,56 @@ fn a_rerun_rescores_kept_runs_and_captures_changed_or_incomplete_ones_afresh() {
         assert!(e.contains(why) && e.contains(entry), "{entry}: {e}");
     }
 }
+
+/// A study of a user's material file (its label is the file's path): re-run, the kept run is
+/// rescored; with the file edited under the same path (roughness 0.2 → 0.3), the run is
+/// captured afresh, the reason naming the parameter, its old and its new value — the file's
+/// path, the label and the config being the same — and that capture is kept in turn.
+#[test]
+fn a_rerun_captures_afresh_when_a_material_file_was_edited_under_the_same_path() {
+    use gonio::tradeoff::cells::{self, CellsStudy, RunSource, TableKind};
+    use gonio::tradeoff::StrategyKind;
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sample.toml");
+    let material = |m: f64| {
+        let text = format!(
+            "model = \"cook-torrance\"\nkd = [0.5, 0.05, 0.04]\nks = [0.5, 0.5, 0.5]\nroughness = {m}\nior = 1.5\n"
+        );
+        std::fs::write(&file, text).unwrap();
+    };
+    material(0.2);
+    let mut study = CellsStudy::new(dir.path());
+    study.materials = vec![file.display().to_string()];
+    study.strategies = vec![StrategyKind::Grid];
+    study.cells = vec![1];
+    study.budgets = vec![30];
+    study.validation_poses = 500;
+    study.chart_size = (320, 240);
+    study.tables = vec![TableKind::Binned];
+    let run = |s: &CellsStudy| cells::run(s, &mut |_, _, _| {}).unwrap().rows;
+    let first = run(&study);
+    assert_eq!(first.len(), 1, "{first:?}");
+    assert!(first[0].status == "ok" && first[0].run == RunSource::Captured, "{first:?}");
+    // The run is named after the path, inside the study's `runs`.
+    let files = run_files(dir.path());
+    assert_eq!(files.len(), 1, "{files:?}");
+    let again = run(&study);
+    assert_eq!(again[0].run, RunSource::Kept, "{again:?}");
+    assert_eq!(run_files(dir.path()), files);
+
+    material(0.3);
+    let edited = run(&study);
+    let why = match &edited[0].run {
+        RunSource::Replaced(why) => why.clone(),
+        other => panic!("the edited material's run was not captured afresh: {other:?}"),
+    };
+    assert!(why.contains("of another material") && why.contains("roughness 0.2 → 0.3"), "{why}");
+    assert!(why.contains(&file.display().to_string()), "{why}");
+    assert!(!why.contains("config") && !why.contains("label"), "{why}");
+    assert_ne!(edited[0].median_error, first[0].median_error);
+    let after = run_files(dir.path());
+    assert!(after[0].0 == files[0].0 && after[0].1 > files[0].1, "{after:?}");
+    let kept = run(&study);
+    assert_eq!(kept[0].run, RunSource::Kept, "{kept:?}");
+    assert_eq!(scored(&kept[0]), scored(&edited[0]));
+}

@@ -1,15 +1,24 @@
 //! The cells study's kept run files: whether the run file at a capture's path is a complete
-//! capture of the same plan with the same rig config and label (material, cells, geometry,
-//! seed — whatever the file stores, compared as stored, never guessed from the file's name),
-//! so that a re-run into the same directory rescores it instead of capturing again. Owns that
-//! check and reading the kept run back; capturing is `cell::capture_run`'s, scoring `cells`'.
+//! capture of the same plan with the same rig config, label and material (its parameters as
+//! the capture recorded them in the run, so an edited material file under the same path is no
+//! match; cells, geometry, seed — whatever the file stores, compared as stored, never guessed
+//! from the file's name), so that a re-run into the same directory rescores it instead of
+//! capturing again. Owns that check, the material record and reading the kept run back;
+//! capturing is `cell::capture_run`'s, scoring `cells`'.
 
 use std::path::Path;
+
+use gonio_brdf::Material;
+use serde_json::{json, Value};
 
 use crate::config::RigConfig;
 use crate::plan::Plan;
 use crate::sample::Sample;
 use crate::store::{RunStatus, RunStore};
+
+/// The kind of the event that records, in a run the study captured, the material the
+/// simulator mounted: `{"spec": sim.material, "material": its parameters}`.
+pub const MATERIAL_EVENT: &str = "material";
 
 /// What a capture gave the study: its poses, rig time and samples (every cell).
 #[derive(Clone, Debug)]
@@ -43,21 +52,29 @@ impl RunSource {
     }
 }
 
-/// The kept run at `path` when it is a complete capture of `plan` with `config` and `label`
-/// (its samples and rig time); otherwise why not (`Err(None)`: no file there).
+/// The kept run at `path` when it is a complete capture of `plan` with `config`, `label` and
+/// `material` (what `config`'s `sim.material` resolves to now): its samples and rig time;
+/// otherwise why not (`Err(None)`: no file there).
 pub fn kept_run(
     path: &Path,
     config: &RigConfig,
     plan: &Plan,
     label: &str,
+    material: &Material,
 ) -> Result<Captured, Option<String>> {
     if !path.exists() {
         return Err(None);
     }
-    check(path, config, plan, label).map_err(|why| Some(format!("kept run {why}")))
+    check(path, config, plan, label, material).map_err(|why| Some(format!("kept run {why}")))
 }
 
-fn check(path: &Path, config: &RigConfig, plan: &Plan, label: &str) -> Result<Captured, String> {
+fn check(
+    path: &Path,
+    config: &RigConfig,
+    plan: &Plan,
+    label: &str,
+    material: &Material,
+) -> Result<Captured, String> {
     let store = RunStore::open(path).map_err(|e| format!("unreadable ({e})"))?;
     let info = store.info().map_err(|e| format!("unreadable ({e})"))?;
     if info.status != RunStatus::Completed {
@@ -69,6 +86,14 @@ fn check(path: &Path, config: &RigConfig, plan: &Plan, label: &str) -> Result<Ca
     let differs = config_differences(&info.config_toml, config)?;
     if !differs.is_empty() {
         return Err(format!("of another config ({})", differs.join(", ")));
+    }
+    let differs = material_differences(&store, material)?;
+    if !differs.is_empty() {
+        return Err(format!(
+            "of another material than sim.material = {:?} is now ({})",
+            config.sim.material,
+            differs.join(", ")
+        ));
     }
     let plan_json = store.plan_json().map_err(|e| format!("unreadable ({e})"))?;
     if plan_json != plan.to_json() {
@@ -108,28 +133,74 @@ fn config_differences(stored_toml: &str, config: &RigConfig) -> Result<Vec<Strin
     if stored == *config {
         return Ok(Vec::new());
     }
-    let table = |c: &RigConfig| toml::Table::try_from(c).map_err(|e| e.to_string());
-    let (old, new) = (table(&stored)?, table(config)?);
-    let mut out = Vec::new();
-    let keys = old.keys().chain(new.keys().filter(|k| !old.contains_key(*k)));
-    for k in keys {
-        match (old.get(k), new.get(k)) {
-            (Some(toml::Value::Table(a)), Some(toml::Value::Table(b))) => {
-                let inner = a.keys().chain(b.keys().filter(|x| !a.contains_key(*x)));
-                out.extend(inner.filter(|x| a.get(*x) != b.get(*x)).map(|x| format!("{k}.{x}")));
-            }
-            (a, b) if a != b => out.push(k.clone()),
-            _ => {}
-        }
-    }
+    let value = |c: &RigConfig| serde_json::to_value(c).map_err(|e| e.to_string());
+    let mut found = Vec::new();
+    differences("", &value(&stored)?, &value(config)?, &mut found);
+    let mut out: Vec<String> = found.into_iter().map(|d| d.key).collect();
     if out.is_empty() {
         out.push("a value".into());
     }
     Ok(out)
 }
 
+/// The parameters in which the material the run recorded ([`MATERIAL_EVENT`]) differs from
+/// `material`, each as `key old → new` (empty: the same material).
+fn material_differences(store: &RunStore, material: &Material) -> Result<Vec<String>, String> {
+    let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
+    let Some(record) = events.iter().rev().find(|e| e.kind == MATERIAL_EVENT) else {
+        return Err("without a record of its material's parameters".into());
+    };
+    let now = serde_json::to_value(material).map_err(|e| e.to_string())?;
+    let stored = &record.data["material"];
+    let mut found = Vec::new();
+    differences("", stored, &now, &mut found);
+    let text = |v: &Option<Value>| v.as_ref().map_or("(none)".to_string(), Value::to_string);
+    Ok(found.iter().map(|d| format!("{} {} → {}", d.key, text(&d.old), text(&d.new))).collect())
+}
+
+/// One key whose value differs between two JSON trees (`None`: absent on that side).
+struct Difference {
+    key: String,
+    old: Option<Value>,
+    new: Option<Value>,
+}
+
+/// Every key (dotted from `prefix`) whose value differs between `old` and `new`, descending
+/// into objects (an array or any other value differs as a whole).
+fn differences(prefix: &str, old: &Value, new: &Value, out: &mut Vec<Difference>) {
+    let key = |k: &str| if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") };
+    match (old, new) {
+        (Value::Object(a), Value::Object(b)) => {
+            for k in a.keys().chain(b.keys().filter(|k| !a.contains_key(*k))) {
+                match (a.get(k), b.get(k)) {
+                    (Some(x), Some(y)) => differences(&key(k), x, y, out),
+                    (x, y) => {
+                        out.push(Difference { key: key(k), old: x.cloned(), new: y.cloned() })
+                    }
+                }
+            }
+        }
+        (a, b) if a != b => out.push(Difference {
+            key: prefix.to_string(),
+            old: Some(a.clone()),
+            new: Some(b.clone()),
+        }),
+        _ => {}
+    }
+}
+
+/// Records in the run at `path` the material its capture mounted ([`MATERIAL_EVENT`]).
+fn record_material(path: &Path, config: &RigConfig, material: &Material) -> Result<(), String> {
+    let mut store = RunStore::open(path).map_err(|e| e.to_string())?;
+    store.lock_for_writing().map_err(|e| e.to_string())?;
+    let params = serde_json::to_value(material).map_err(|e| e.to_string())?;
+    let data = json!({"spec": config.sim.material, "material": params});
+    store.log_event(MATERIAL_EVENT, &config.sim.material, &data).map_err(|e| e.to_string())
+}
+
 /// The capture of `plan` with `config` into `path`: the kept run there when it is this
-/// capture's complete run, else captured afresh on the simulator (replacing the file) in `rt`.
+/// capture's complete run, else captured afresh on the simulator (replacing the file) in `rt`,
+/// with the material it mounted recorded in the run.
 pub(super) fn capture_or_keep(
     rt: &tokio::runtime::Runtime,
     config: &RigConfig,
@@ -137,7 +208,11 @@ pub(super) fn capture_or_keep(
     path: &Path,
     label: &str,
 ) -> (Result<Captured, String>, RunSource) {
-    let source = match kept_run(path, config, plan, label) {
+    let material = match Material::resolve(&config.sim.material) {
+        Ok(m) => m,
+        Err(e) => return (Err(format!("sim.material: {e}")), RunSource::Captured),
+    };
+    let source = match kept_run(path, config, plan, label, &material) {
         Ok(kept) => return (Ok(kept), RunSource::Kept),
         Err(None) => RunSource::Captured,
         Err(Some(why)) => RunSource::Replaced(why),
@@ -149,5 +224,11 @@ pub(super) fn capture_or_keep(
             rig_s: summary.rig_time_s,
             samples,
         });
+    if captured.is_ok() {
+        if let Err(e) = record_material(path, config, &material) {
+            // The run stays usable for this study; a re-run captures it afresh, saying why.
+            tracing::warn!("could not record the material in {}: {e}", path.display());
+        }
+    }
     (captured, source)
 }

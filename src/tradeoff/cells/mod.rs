@@ -320,8 +320,11 @@ pub fn run(
                                 let mut config = rig_config.clone();
                                 config.sim.material = spec.clone();
                                 config.measure.cells = n;
+                                // A material file's path names the run by its characters
+                                // ("/" and the like as "_"), inside `runs`.
                                 let file = format!(
-                                    "{name}-{}-{}-c{n}-b{budget}.gonio",
+                                    "{}-{}-{}-c{n}-b{budget}.gonio",
+                                    file_safe(name),
                                     rig.tag(),
                                     kind.name()
                                 );
@@ -357,6 +360,13 @@ pub fn run(
     let mut outcome = CellsOutcome { rows, reach, floors, bounds, written: Vec::new() };
     outcome.written = report::write(study, &outcome)?;
     Ok(outcome)
+}
+
+/// `name` with every character but ASCII letters, digits, `.`, `-` and `_` as `_`: one file
+/// name, whatever path it spells.
+fn file_safe(name: &str) -> String {
+    let keep = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_');
+    name.chars().map(|c| if keep(c) { c } else { '_' }).collect()
 }
 
 /// `row` once per table of the study, with the status `why`.
