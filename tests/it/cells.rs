@@ -472,7 +472,8 @@ fn a_rerun_rescores_kept_runs_and_captures_changed_or_incomplete_ones_afresh() {
 /// A study of a user's material file (its label is the file's path): re-run, the kept run is
 /// rescored; with the file edited under the same path (roughness 0.2 → 0.3), the run is
 /// captured afresh, the reason naming the parameter, its old and its new value — the file's
-/// path, the label and the config being the same — and that capture is kept in turn.
+/// path, the label and the config being the same — and that capture is kept in turn. A run
+/// without the material record (an earlier gonio's) is kept only while the file is older.
 #[test]
 fn a_rerun_captures_afresh_when_a_material_file_was_edited_under_the_same_path() {
     use gonio::tradeoff::cells::{self, CellsStudy, RunSource, TableKind};
@@ -520,4 +521,21 @@ fn a_rerun_captures_afresh_when_a_material_file_was_edited_under_the_same_path()
     let kept = run(&study);
     assert_eq!(kept[0].run, RunSource::Kept, "{kept:?}");
     assert_eq!(scored(&kept[0]), scored(&edited[0]));
+
+    // A run of an earlier gonio records no material: kept while its file is older than the
+    // run file, captured afresh once the file is written again.
+    let db = rusqlite::Connection::open(&files[0].0).unwrap();
+    db.execute("DELETE FROM events WHERE kind = 'material'", []).unwrap();
+    drop(db);
+    let legacy = run(&study);
+    assert_eq!(legacy[0].run, RunSource::Kept, "{legacy:?}");
+    material(0.3);
+    let rewritten = run(&study);
+    assert!(
+        matches!(&rewritten[0].run, RunSource::Replaced(why)
+            if why.contains("without a record of its material's parameters")
+                && why.contains("written since")),
+        "{:?}",
+        rewritten[0].run
+    );
 }

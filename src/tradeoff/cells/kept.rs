@@ -87,7 +87,7 @@ fn check(
     if !differs.is_empty() {
         return Err(format!("of another config ({})", differs.join(", ")));
     }
-    let differs = material_differences(&store, material)?;
+    let differs = material_differences(&store, path, &config.sim.material, material)?;
     if !differs.is_empty() {
         return Err(format!(
             "of another material than sim.material = {:?} is now ({})",
@@ -144,11 +144,25 @@ fn config_differences(stored_toml: &str, config: &RigConfig) -> Result<Vec<Strin
 }
 
 /// The parameters in which the material the run recorded ([`MATERIAL_EVENT`]) differs from
-/// `material`, each as `key old → new` (empty: the same material).
-fn material_differences(store: &RunStore, material: &Material) -> Result<Vec<String>, String> {
+/// `material`, each as `key old → new` (empty: the same material). A run of an earlier gonio
+/// records none: its material is taken as the same when `spec` names a preset (built in) or a
+/// file last written before the run file was, as the label check then did.
+fn material_differences(
+    store: &RunStore,
+    path: &Path,
+    spec: &str,
+    material: &Material,
+) -> Result<Vec<String>, String> {
     let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
     let Some(record) = events.iter().rev().find(|e| e.kind == MATERIAL_EVENT) else {
-        return Err("without a record of its material's parameters".into());
+        return match written_after(spec, path) {
+            Some(false) => Ok(Vec::new()),
+            Some(true) => Err(format!(
+                "without a record of its material's parameters, its material file {spec:?} \
+                 written since"
+            )),
+            None => Err("without a record of its material's parameters".into()),
+        };
     };
     let now = serde_json::to_value(material).map_err(|e| e.to_string())?;
     let stored = &record.data["material"];
@@ -156,6 +170,16 @@ fn material_differences(store: &RunStore, material: &Material) -> Result<Vec<Str
     differences("", stored, &now, &mut found);
     let text = |v: &Option<Value>| v.as_ref().map_or("(none)".to_string(), Value::to_string);
     Ok(found.iter().map(|d| format!("{} {} → {}", d.key, text(&d.old), text(&d.new))).collect())
+}
+
+/// Whether the material `spec` names was written after the run file `run` (`Some(false)` for
+/// a preset; `None` when a time cannot be read).
+fn written_after(spec: &str, run: &Path) -> Option<bool> {
+    if Material::preset_names().contains(&spec) {
+        return Some(false);
+    }
+    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    Some(modified(Path::new(spec))? > modified(run)?)
 }
 
 /// One key whose value differs between two JSON trees (`None`: absent on that side).

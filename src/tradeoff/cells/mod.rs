@@ -244,7 +244,11 @@ fn truths(study: &CellsStudy) -> Result<Vec<(String, String, Material)>, Tradeof
             let dir = study.out.join("materials");
             std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
             let path = dir.join("glossy.toml");
-            std::fs::write(&path, m.to_toml_string()?).map_err(io_err(&path))?;
+            // Written only when it changes, so a kept run of it is not newer than the file.
+            let text = m.to_toml_string()?;
+            if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+                std::fs::write(&path, text).map_err(io_err(&path))?;
+            }
             truths.push((name.clone(), path.display().to_string(), m));
         } else {
             truths.push((name.clone(), name.clone(), Material::resolve(name)?));
