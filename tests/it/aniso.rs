@@ -197,7 +197,6 @@ pub(crate) fn judge(samples: &[gonio::sample::Sample], truth: &Material) -> Judg
 /// the run (the patch forward model on its geometry) against the preset's (m_x, m_y, τ).
 #[tokio::test(start_paused = true)]
 async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
-    use gonio::engine::{capture, CaptureJob, JobControl};
     use gonio::plan::{ListSpec, Planner, StrategySpec};
     use gonio::store::RunStore;
 
@@ -210,17 +209,9 @@ async fn a_four_axis_capture_of_brushed_aluminium_matches_the_truth_and_fits() {
     let spec = StrategySpec::List(ListSpec { path: list.display().to_string(), isotropic: false });
     let plan = Planner::new(&config).plan(&spec).unwrap();
     assert_eq!(plan.poses.len(), 72, "every pose reachable: {:?}", plan.rejected);
-    let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-    let job = CaptureJob {
-        plan,
-        out: dir.path().join("run.gonio"),
-        label: "brushed-aluminium".into(),
-        resume: false,
-    };
-    let (tx, _rx) = tokio::sync::broadcast::channel(4096);
-    let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-    assert_eq!(summary.outcome, "completed");
-    let store = RunStore::open(&job.out).unwrap();
+    let out = dir.path().join("run.gonio");
+    let summary = crate::capture_support::Capture::new(&config, &plan, &out).run().await.summary;
+    let store = RunStore::open(&out).unwrap();
     let samples = store.samples().unwrap();
     let truth = Material::preset("brushed-aluminium").unwrap();
     let Judged { median, share, phi_i, values } = judge(&samples, &truth);

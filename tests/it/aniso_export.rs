@@ -31,7 +31,6 @@ fn turned_plan_csv() -> String {
 /// Captures `csv` as a list plan on `config` (material brushed-aluminium, noise on, paused
 /// clock) into `dir/name`.
 fn capture(config: RigConfig, csv: &str, dir: &Path, name: &str) -> PathBuf {
-    use gonio::engine::{capture, CaptureJob, JobControl};
     use gonio::plan::{ListSpec, Planner, StrategySpec};
     let list = dir.join(format!("{name}.csv"));
     std::fs::write(&list, csv).unwrap();
@@ -39,19 +38,7 @@ fn capture(config: RigConfig, csv: &str, dir: &Path, name: &str) -> PathBuf {
     let plan = Planner::new(&config).plan(&spec).unwrap();
     assert!(plan.rejected.is_empty(), "every pose reachable: {:?}", plan.rejected);
     let out = dir.join(format!("{name}.gonio"));
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .start_paused(true)
-        .build()
-        .unwrap();
-    rt.block_on(async {
-        let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-        let job =
-            CaptureJob { plan, out: out.clone(), label: "brushed-aluminium".into(), resume: false };
-        let (tx, _rx) = tokio::sync::broadcast::channel(4096);
-        let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-        assert_eq!(s.outcome, "completed");
-    });
+    crate::capture_support::Capture::new(&config, &plan, &out).run_paused();
     out
 }
 

@@ -6,7 +6,6 @@
 
 use glam::DVec3;
 use gonio::config::{RigConfig, SimNoise};
-use gonio::engine::{capture, CaptureJob, JobControl};
 use gonio::plan::{GridSpec, Plan, Planner, StrategySpec};
 use gonio::pose::Pose;
 use gonio::sample::{flags, Sample};
@@ -26,19 +25,7 @@ pub(crate) fn capture_run(
     std::fs::write(&file, material.to_toml_string().unwrap()).unwrap();
     config.sim.material = file.display().to_string();
     let out = dir.join(format!("s{}.gonio", config.sim.seed));
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .start_paused(true)
-        .build()
-        .unwrap();
-    rt.block_on(async {
-        let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-        let job =
-            CaptureJob { plan: plan.clone(), out: out.clone(), label: "t".into(), resume: false };
-        let (tx, _) = tokio::sync::broadcast::channel(64);
-        let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-        assert_eq!(s.done, plan.poses.len());
-    });
+    crate::capture_support::Capture::new(&config, plan, &out).label("t").run_paused();
     RunStore::open(&out).unwrap().samples_with_cells().unwrap()
 }
 

@@ -10,7 +10,6 @@ use std::sync::OnceLock;
 
 use glam::DVec3;
 use gonio::config::{RigConfig, SimNoise};
-use gonio::engine::{capture, CaptureJob, JobControl};
 use gonio::plan::{GridSpec, Plan, Planner, StrategySpec};
 use gonio::sample::Sample;
 use gonio::store::RunStore;
@@ -49,21 +48,13 @@ fn plan(config: &RigConfig) -> Plan {
 
 /// Captures `plan` with `config` into `out` on the simulator `config` describes, its sensor's
 /// region of interest `roi_px` a side.
-async fn capture_into(config: &RigConfig, plan: &Plan, out: &std::path::Path, roi_px: u32) {
-    let mut spec = gonio::sim_spec::sim_spec(config).unwrap();
-    assert_eq!(spec.sensor.roi_px, ROI_PX, "the default simulated camera");
-    spec.sensor.roi_px = roi_px;
-    let sim = gonio_sim::SimRig::start_scaled(spec, 1.0).unwrap();
-    let mut rig = gonio::rig::Rig::with_sim(config, sim, 1.0).unwrap();
-    let job = CaptureJob {
-        plan: plan.clone(),
-        out: out.to_path_buf(),
-        label: "red-plastic".into(),
-        resume: false,
-    };
-    let (tx, _) = tokio::sync::broadcast::channel(64);
-    let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-    assert_eq!((s.outcome.as_str(), s.done), ("completed", plan.poses.len()));
+fn capture_into(config: &RigConfig, plan: &Plan, out: &std::path::Path, roi_px: u32) {
+    crate::capture_support::Capture::new(config, plan, out)
+        .sim(|spec| {
+            assert_eq!(spec.sensor.roi_px, ROI_PX, "the default simulated camera");
+            spec.sensor.roi_px = roi_px;
+        })
+        .run_paused();
 }
 
 fn runs() -> &'static Runs {
@@ -72,17 +63,12 @@ fn runs() -> &'static Runs {
         let dir = tempfile::tempdir().unwrap();
         let config = RigConfig::default_rig();
         let plan = plan(&config);
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .start_paused(true)
-            .build()
-            .unwrap();
         let run = |name: &str, cells: u32, noise: SimNoise, roi_px: u32| {
             let mut c = config.clone();
             c.measure.cells = cells;
             c.sim.noise = noise;
             let out = dir.path().join(format!("{name}.gonio"));
-            rt.block_on(capture_into(&c, &plan, &out, roi_px));
+            capture_into(&c, &plan, &out, roi_px);
             out
         };
         let one = run("c1", 1, SimNoise::On, ROI_PX);

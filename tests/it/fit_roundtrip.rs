@@ -11,7 +11,6 @@
 use std::collections::BTreeMap;
 
 use gonio::config::RigConfig;
-use gonio::engine::{capture, CaptureJob, JobControl};
 use gonio::fit::{fit, fit_calibrated, FitModel, ModelChoice};
 use gonio::measure::Calibration;
 use gonio::plan::{GridSpec, Planner, StrategySpec};
@@ -37,17 +36,9 @@ pub(crate) async fn capture_grid(
         phi_i_step_deg: None,
     });
     let plan = Planner::new(&config).plan(&spec).unwrap();
-    let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-    let job = CaptureJob {
-        plan,
-        out: dir.path().join("run.gonio"),
-        label: material.into(),
-        resume: false,
-    };
-    let (tx, _rx) = tokio::sync::broadcast::channel(16);
-    let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-    assert_eq!(summary.outcome, "completed");
-    let store = RunStore::open(&job.out).unwrap();
+    let out = dir.path().join("run.gonio");
+    crate::capture_support::Capture::new(&config, &plan, &out).run().await;
+    let store = RunStore::open(&out).unwrap();
     (dir, store)
 }
 

@@ -1,6 +1,7 @@
 //! Integration tests of `gonio`: one test binary (one link of the crate and its
 //! dependencies) with a module per area; shared helpers are modules too.
 
+mod capture_support;
 mod daemon_support;
 mod sim_process;
 

@@ -6,7 +6,7 @@
 //! the trapezoid's end; a servo slower than the model polled until still, settled after it.
 
 use gonio::config::RigConfig;
-use gonio::engine::{capture, CaptureJob, JobControl, Summary};
+use gonio::engine::Summary;
 use gonio::plan::{GridSpec, Plan, Planner, StrategySpec};
 use gonio::rig::Rig;
 use gonio::sample::Sample;
@@ -30,23 +30,15 @@ async fn captured(
     plan: &Plan,
     overlapped: bool,
 ) -> (Summary, Vec<Sample>, gonio_sim::SimRig) {
-    let mut spec = gonio::sim_spec::sim_spec(config).unwrap();
-    spec.sensor.overlapped_exposure = overlapped;
-    let sim = gonio_sim::SimRig::start(spec).unwrap();
-    let mut rig = Rig::with_sim(config, sim.clone(), 1.0).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run.gonio");
-    let job = CaptureJob {
-        plan: plan.clone(),
-        out: out.clone(),
-        label: "red-plastic".into(),
-        resume: false,
-    };
-    let (tx, _rx) = tokio::sync::broadcast::channel(16);
-    let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
-    assert_eq!(summary.outcome, "completed");
+    let done = crate::capture_support::Capture::new(config, plan, &out)
+        .label("red-plastic")
+        .sim(|spec| spec.sensor.overlapped_exposure = overlapped)
+        .run()
+        .await;
     let samples = gonio::store::RunStore::open(&out).unwrap().samples().unwrap();
-    (summary, samples, sim)
+    (done.summary, samples, done.sim)
 }
 
 /// Every frame the simulator exposed while one of its axes was on a move had the light off (a
