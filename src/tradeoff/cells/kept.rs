@@ -53,14 +53,15 @@ impl RunSource {
 }
 
 /// The kept run at `path` when it is a complete capture of `plan` with `config`, `label` and
-/// `material` (what `config`'s `sim.material` resolves to now): its samples and rig time;
-/// otherwise why not (`Err(None)`: no file there).
+/// `material` (what `config`'s `sim.material` resolves to now; `built_in`: defined by gonio's
+/// code, a preset or the study's own glossy file): its samples and rig time; otherwise why not
+/// (`Err(None)`: no file there).
 pub fn kept_run(
     path: &Path,
     config: &RigConfig,
     plan: &Plan,
     label: &str,
-    material: &Material,
+    material: (&Material, bool),
 ) -> Result<Captured, Option<String>> {
     if !path.exists() {
         return Err(None);
@@ -73,7 +74,7 @@ fn check(
     config: &RigConfig,
     plan: &Plan,
     label: &str,
-    material: &Material,
+    (material, built_in): (&Material, bool),
 ) -> Result<Captured, String> {
     let store = RunStore::open(path).map_err(|e| format!("unreadable ({e})"))?;
     let info = store.info().map_err(|e| format!("unreadable ({e})"))?;
@@ -87,7 +88,7 @@ fn check(
     if !differs.is_empty() {
         return Err(format!("of another config ({})", differs.join(", ")));
     }
-    let differs = material_differences(&store, path, &config.sim.material, material)?;
+    let differs = material_differences(&store, path, &config.sim.material, material, built_in)?;
     if !differs.is_empty() {
         return Err(format!(
             "of another material than sim.material = {:?} is now ({})",
@@ -145,16 +146,21 @@ fn config_differences(stored_toml: &str, config: &RigConfig) -> Result<Vec<Strin
 
 /// The parameters in which the material the run recorded ([`MATERIAL_EVENT`]) differs from
 /// `material`, each as `key old → new` (empty: the same material). A run of an earlier gonio
-/// records none: its material is taken as the same when `spec` names a preset (built in) or a
-/// file last written before the run file was, as the label check then did.
+/// records none: its material is taken as the same when it is `built_in` (a preset or the
+/// study's glossy, defined by gonio's code) or a file last written before the run file was, as
+/// the label check then did.
 fn material_differences(
     store: &RunStore,
     path: &Path,
     spec: &str,
     material: &Material,
+    built_in: bool,
 ) -> Result<Vec<String>, String> {
     let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
     let Some(record) = events.iter().rev().find(|e| e.kind == MATERIAL_EVENT) else {
+        if built_in {
+            return Ok(Vec::new());
+        }
         return match written_after(spec, path) {
             Some(false) => Ok(Vec::new()),
             Some(true) => Err(format!(
@@ -172,12 +178,9 @@ fn material_differences(
     Ok(found.iter().map(|d| format!("{} {} → {}", d.key, text(&d.old), text(&d.new))).collect())
 }
 
-/// Whether the material `spec` names was written after the run file `run` (`Some(false)` for
-/// a preset; `None` when a time cannot be read).
+/// Whether the material file `spec` was written after the run file `run` (`None` when a time
+/// cannot be read).
 fn written_after(spec: &str, run: &Path) -> Option<bool> {
-    if Material::preset_names().contains(&spec) {
-        return Some(false);
-    }
     let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     Some(modified(Path::new(spec))? > modified(run)?)
 }
@@ -230,13 +233,13 @@ pub(super) fn capture_or_keep(
     config: &RigConfig,
     plan: &Plan,
     path: &Path,
-    label: &str,
+    (label, built_in): (&str, bool),
 ) -> (Result<Captured, String>, RunSource) {
     let material = match Material::resolve(&config.sim.material) {
         Ok(m) => m,
         Err(e) => return (Err(format!("sim.material: {e}")), RunSource::Captured),
     };
-    let source = match kept_run(path, config, plan, label, &material) {
+    let source = match kept_run(path, config, plan, label, (&material, built_in)) {
         Ok(kept) => return (Ok(kept), RunSource::Kept),
         Err(None) => RunSource::Captured,
         Err(Some(why)) => RunSource::Replaced(why),

@@ -233,8 +233,9 @@ fn rig_configs(study: &CellsStudy) -> Result<Vec<(RigGeometry, RigConfig)>, Trad
     Ok(out)
 }
 
-/// The study's truths: (name, the `sim.material` spec, the material).
-fn truths(study: &CellsStudy) -> Result<Vec<(String, String, Material)>, TradeoffError> {
+/// The study's truths: (name, the `sim.material` spec, the material, whether gonio's code
+/// defines it: a preset or the study's glossy).
+fn truths(study: &CellsStudy) -> Result<Vec<(String, String, Material, bool)>, TradeoffError> {
     let mut truths = Vec::new();
     for name in &study.materials {
         if name == GLOSSY {
@@ -249,9 +250,10 @@ fn truths(study: &CellsStudy) -> Result<Vec<(String, String, Material)>, Tradeof
             if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
                 std::fs::write(&path, text).map_err(io_err(&path))?;
             }
-            truths.push((name.clone(), path.display().to_string(), m));
+            truths.push((name.clone(), path.display().to_string(), m, true));
         } else {
-            truths.push((name.clone(), name.clone(), Material::resolve(name)?));
+            let preset = Material::preset_names().contains(&name.as_str());
+            truths.push((name.clone(), name.clone(), Material::resolve(name)?, preset));
         }
     }
     Ok(truths)
@@ -297,7 +299,7 @@ pub fn run(
     let total = truths.len() * rigs.len() * study.captures() * study.tables.len();
     let mut rows = Vec::with_capacity(total);
     let mut floors = Vec::with_capacity(truths.len());
-    for (name, spec, truth) in &truths {
+    for (name, spec, truth, built_in) in &truths {
         floors.push((name.clone(), resolution_floor(truth, &validation)));
         for (rig, rig_config) in &rigs {
             let planner = Planner::new(rig_config);
@@ -333,8 +335,13 @@ pub fn run(
                                     kind.name()
                                 );
                                 let path = runs.join(file);
-                                let (captured, source) =
-                                    kept::capture_or_keep(&rt, &config, plan, &path, name);
+                                let (captured, source) = kept::capture_or_keep(
+                                    &rt,
+                                    &config,
+                                    plan,
+                                    &path,
+                                    (name, *built_in),
+                                );
                                 let row = CellsRow { run: source, ..row };
                                 let mut done = score(&row, captured, truth, &validation, study);
                                 if !study.keep_runs {
