@@ -12,9 +12,14 @@ pub use crate::pose::{angle_problem, pose_problem, MAX_ABS_ANGLE_DEG};
 /// 1e-9° step would otherwise ask for 10¹⁰ poses).
 pub const MAX_POSES: usize = 1_000_000;
 
-/// Adaptive budget range: the refinement compares every pair of measured poses, so the budget
-/// is kept where a pass stays within seconds.
-pub const MAX_ADAPTIVE_BUDGET: u32 = 20_000;
+/// Most poses an adaptive plan may grow to: as many as any plan may hold. Its refinement
+/// passes find neighbours through a bucket index (`plan::adaptive::index`, not every pair), so
+/// a pass stays within seconds at this size (`benches/plan_scale.rs`).
+pub const MAX_ADAPTIVE_BUDGET: u32 = MAX_POSES as u32;
+
+/// Why the adaptive budget stops at `MAX_ADAPTIVE_BUDGET` (said with the error).
+pub const BUDGET_LIMIT_WHY: &str = "an adaptive plan grows to its budget, and a plan may hold \
+    at most that many poses (a memory and rig-time guard: `plan::bounds::MAX_POSES`)";
 
 /// Adaptive passes range (pass 1 is the coarse grid).
 pub const MAX_ADAPTIVE_PASSES: u32 = 1_000;

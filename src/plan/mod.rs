@@ -510,12 +510,25 @@ impl Planner {
         measured: &[Sample],
         remaining_budget: usize,
     ) -> Vec<Pose> {
+        self.next_pass_by(spec, measured, remaining_budget, adaptive::Search::Indexed)
+    }
+
+    /// [`Planner::next_pass`] with the refinement's neighbour search `search` (the same poses
+    /// either way; `adaptive::Search`).
+    pub fn next_pass_by(
+        &self,
+        spec: &StrategySpec,
+        measured: &[Sample],
+        remaining_budget: usize,
+        search: adaptive::Search,
+    ) -> Vec<Pose> {
         let StrategySpec::Adaptive(a) = spec else { return Vec::new() };
         let coarse = grid::poses(&a.coarse, self.config.max_theta_deg)
             .map(|c| c.iter().filter(|p| self.kinematics.check(p).is_ok()).count())
             .unwrap_or(0);
         let count = adaptive::pass_size(a, coarse).min(remaining_budget);
-        let fresh = adaptive::refine(measured, count, &self.kinematics, a.coarse.anisotropic());
+        let anisotropic = a.coarse.anisotropic();
+        let fresh = adaptive::refine_by(search, measured, count, &self.kinematics, anisotropic);
         let start = measured
             .last()
             .and_then(|s| self.kinematics.to_ticks(&s.measured, &self.kinematics.home_ticks()).ok())

@@ -40,6 +40,7 @@ mod plan;
 mod plan_adaptive_capture;
 mod plan_estimate;
 mod plan_four_axes;
+mod plan_scale;
 mod readout;
 mod resample;
 mod safety_bounds;
