@@ -14,7 +14,10 @@ pub const MAX_POSES: usize = 1_000_000;
 
 /// Most poses an adaptive plan may grow to: as many as any plan may hold. Its refinement
 /// passes find neighbours through a bucket index (`plan::adaptive::index`, not every pair), so
-/// a pass stays within seconds at this size (`benches/plan_scale.rs`).
+/// a 100,000-pose plan is made in seconds and this budget in under two minutes
+/// (`benches/plan_scale.rs`). Refinement keeps its poses `adaptive::MIN_SPACING_DEG` apart,
+/// so a plan ends below its budget where that spacing fills the reachable space (the
+/// bench's rig: at about 408,000 poses).
 pub const MAX_ADAPTIVE_BUDGET: u32 = MAX_POSES as u32;
 
 /// Why the adaptive budget stops at `MAX_ADAPTIVE_BUDGET` (said with the error).

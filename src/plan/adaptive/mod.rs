@@ -1,8 +1,9 @@
 //! The adaptive strategy's refinement: after a pass, propose poses midway between neighbouring
 //! measured poses whose values differ most (in log f, isotropic coordinates θi, θo, φd — with φi
-//! for an anisotropic plan), skipping
-//! unreachable ones and ones too close to a pose already taken. The coarse pass is a grid
-//! (`grid`); ordering and the pass loop's bookkeeping are `plan`'s and the engine's.
+//! for an anisotropic plan: `metric`), skipping unreachable ones and ones too close to a pose
+//! already taken; neighbours and spacing through a bucket index (`index`), exactly as comparing
+//! every pair would find them. The coarse pass is a grid (`grid`); ordering and the pass loop's
+//! bookkeeping are `plan`'s and the engine's.
 
 pub mod dry;
 mod index;
