@@ -118,7 +118,15 @@ impl Cells {
     ///   centre by the cell's local surface (`local::fit`: ln R a cubic over the window of 3 × 3
     ///   cells around it): r + (M(0) − M̄), M the surface, M̄ its mean over the cell. Without
     ///   it the mean of a cell spanning a curved lobe is off by ½ tr(H Σ) — 3 % at 4 cells on a
-    ///   40 mm patch at 200 mm, 15σ; the correction leaves ~10 % of that (noise off);
+    ///   40 mm patch at 200 mm, 15σ; the correction leaves ~10 % of that (noise off). Where
+    ///   that surface does not describe its window (a lobe's edge sweeping across it: at
+    ///   θi = θo = 80°, 10° off specular, ln R rises by ~9 over the 40 mm patch past a flat
+    ///   diffuse floor, and a cell's mean was 1.5–4.6× its centre's value), the narrower
+    ///   surfaces centred on the cell (`local::NARROW`: the cell alone, half of it, its central
+    ///   2 × 2 pixels, of falling order) are fitted, and of those that describe their pixels
+    ///   the one of least estimated error (its noise and its change at one order lower, in
+    ///   quadrature) is taken; the cell's σ keeps its mean's noise beside the surface's
+    ///   (conservative where the surface's value replaces the mean);
     /// - sensor noise: per-pixel variance V_cell = F + (V − F)⁺ · r / r̄ (photon noise grows with
     ///   the signal, read noise does not; V and F the region's, r̄ its mean rate), so
     ///   σ² = V_cell / n + var(dark level) + var(correction), n the cell's pixels;
@@ -129,9 +137,9 @@ impl Cells {
     /// - budget (`budget::of_value`): the patch part is what the correction still depends on,
     ///   |its change at one order lower| (a quadratic in ln R); the angle part uses the local
     ///   surface's slope at the centre; flags are the frame's (saturation, clipping, …) and the
-    ///   cell's own PATCH_MODEL: a surface that does not describe its window's pixels
-    ///   (χ²/dof beyond its spread), whose cell keeps its uncorrected mean and the correction
-    ///   as its patch part, an estimate and not a bound.
+    ///   cell's own PATCH_MODEL: no surface, wide or narrow, describes its window's pixels
+    ///   (χ²/dof beyond its spread), and the cell keeps its uncorrected mean and the wide
+    ///   surface's correction as its patch part, an estimate and not a bound.
     #[allow(clippy::too_many_arguments)]
     pub fn samples(
         &self,
@@ -254,15 +262,30 @@ impl Cells {
     }
 
     /// Channel `c` of `cell`'s local surface from the merged pixels (`local::fit`), each
-    /// pixel's variance by [`ChannelPixels::pixel_var`].
+    /// pixel's variance by [`ChannelPixels::pixel_var`]: the wide window's where it describes
+    /// its pixels, else of `local::NARROW`'s that do (with a positive value) the one of least
+    /// estimated error, else the wide one (misfit).
     fn local(&self, inputs: &BudgetInputs, cell: &CellRate, c: usize) -> Option<Local> {
         let p = &inputs.pixels.channels[c];
         let mean = p.mean();
         let var = |r: f64| p.pixel_var(r, mean);
         let (width, height) = inputs.roi_px;
         let px = local::Pixels { rate: &p.rate, width, height, var: &var };
-        local::fit(&px, local::Span { x: cell.x, y: cell.y }, cell.rate[c])
-            .filter(|l| l.correction.is_finite() && l.correction_std.is_finite())
+        let span = local::Span { x: cell.x, y: cell.y };
+        let ok = |l: &Local| l.correction.is_finite() && l.correction_std.is_finite();
+        let fit = |edge, order| local::fit(&px, span, cell.rate[c], edge, order).filter(ok);
+        let wide = fit(local::Edge::Cells(local::WINDOW_CELLS), local::ORDER);
+        if wide.is_some_and(|l| !l.misfit) {
+            return wide;
+        }
+        let error = |l: &Local| l.correction_std.hypot(l.lower_order_change);
+        local::NARROW
+            .iter()
+            .filter_map(|&(edge, order)| fit(edge, order))
+            // A value at or below 0 is the noise of a dim centre, not the centre's value.
+            .filter(|l| !l.misfit && cell.rate[c] + l.correction > 0.0)
+            .min_by(|a, b| error(a).total_cmp(&error(b)))
+            .or(wide)
     }
 }
 

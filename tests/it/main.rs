@@ -15,6 +15,7 @@ mod capture_crash;
 mod capture_e2e;
 mod capture_faults;
 mod cell_budget;
+mod cell_edge;
 mod cells;
 mod chart;
 mod config;

@@ -1,7 +1,9 @@
 //! A cell's local surface (`Cells::samples`): the region's pixels around one cell fitted by
 //! weighted least squares, and what the fit says of the cell's mean against the value at its
 //! centre — the correction to its stated angles, its noise, the slope, and how far a lower
-//! order would differ. Owns the fit; the cells' split and values are `cells`'.
+//! order would differ — over the window of 3 × 3 cells, or where that surface does not describe
+//! its pixels, over narrower windows centred on the cell ([`NARROW`]). Owns the fit and its
+//! windows; which one a cell takes, the cells' split and values are `cells`'.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -50,9 +52,42 @@ pub(super) const ORDER: u32 = 3;
 /// be made in ln R (whose noise is then σ/R); below it the surface is fitted in R.
 const LOG_MIN_SNR: f64 = 5.0;
 
-/// The window of `WINDOW_CELLS` cells of `len` a side around [a, b) in [0, full).
-fn window(a: u32, b: u32, full: u32) -> (u32, u32) {
-    let size = (WINDOW_CELLS * (b - a)).min(full);
+/// The edge of a window a cell's surface is fitted over, along each side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Edge {
+    /// This many cells, the cell in the middle (shifted inside the region at its edges).
+    Cells(u32),
+    /// Half the cell, about its centre.
+    HalfCell,
+    /// This many pixels about the cell's centre.
+    Pixels(u32),
+}
+
+impl Edge {
+    /// Pixels a side for a cell of `len` pixels in a region of `full`: at least 2, at most
+    /// `full`.
+    fn pixels(self, len: u32, full: u32) -> u32 {
+        let n = match self {
+            Edge::Cells(k) => k * len,
+            Edge::HalfCell => len / 2,
+            Edge::Pixels(n) => n,
+        };
+        n.clamp(2, full.max(2))
+    }
+}
+
+/// The surfaces a cell falls back to when the wide window's ([`WINDOW_CELLS`], [`ORDER`]) does
+/// not describe its pixels — a lobe's edge sweeping across the window (at grazing angles near
+/// specular on a 40 mm patch seen from 200 mm, ln R rises by ~9 over 10 mm past a flat
+/// diffuse floor), which no polynomial follows: each centred on the cell, smaller and of lower
+/// order (a window smaller than the cell: the value at the centre read off the surface itself,
+/// `fit`).
+pub(super) const NARROW: [(Edge, u32); 3] =
+    [(Edge::Cells(1), ORDER), (Edge::HalfCell, 2), (Edge::Pixels(2), 1)];
+
+/// The window of `size` pixels around [a, b) in [0, full), centred on it where it fits.
+fn window(a: u32, b: u32, full: u32, size: u32) -> (u32, u32) {
+    let size = size.min(full);
     let start = ((a + b).saturating_sub(size) / 2).min(full - size);
     (start, start + size)
 }
@@ -67,18 +102,33 @@ fn basis(order: u32, max_a: u32, max_b: u32, u: f64, v: f64, out: &mut Vec<f64>)
     }
 }
 
-/// Fits cell `cell`'s surface to `px` (see [`Local`]); `None` when the window holds too few
-/// pixels or the fit is singular.
+/// Fits cell `cell`'s surface of order `top` over the window of `edge` to `px` (see [`Local`]);
+/// `None` when the window holds too few pixels or the fit is singular.
 ///
-/// Model: y = Σ θ_ab uᵃvᵇ (a + b ≤ [`ORDER`]), u, v the pixel centre's offset from the cell's
+/// Model: y = Σ θ_ab uᵃvᵇ (a + b ≤ `top`), u, v the pixel centre's offset from the cell's
 /// centre in cell sides, y = ln R where every window pixel is clearly above its noise (weights
 /// R²/var(R)) and y = R otherwise (weights 1/var(R)). With M(u, v) the fitted surface in R
 /// (exp y or y), the cell's correction is M(0, 0) − mean over its pixels of M, scaled to the
 /// data's mean in ln R (R̄·(M(0,0)/M̄ − 1)), its variance JᵀG⁻¹J with G the weighted normal
-/// matrix and J the correction's gradient in θ. The same at one order lower gives
+/// matrix and J the correction's gradient in θ. A window smaller than the cell says nothing of
+/// the cell's far pixels: there the correction is M(0, 0) − R̄ (the value the surface itself
+/// gives at the centre), its variance from J = ∂M(0, 0)/∂θ. The same at one order lower gives
 /// `lower_order_change`.
-pub(super) fn fit(px: &Pixels<'_>, cell: Span, mean_rate: f64) -> Option<Local> {
-    let (wx, wy) = (window(cell.x.0, cell.x.1, px.width), window(cell.y.0, cell.y.1, px.height));
+pub(super) fn fit(
+    px: &Pixels<'_>,
+    cell: Span,
+    mean_rate: f64,
+    edge: Edge,
+    top: u32,
+) -> Option<Local> {
+    let len = (cell.x.1 - cell.x.0, cell.y.1 - cell.y.0);
+    let size = (edge.pixels(len.0, px.width), edge.pixels(len.1, px.height));
+    // A window smaller than the cell: its surface says nothing of the cell's far pixels.
+    let centre_only = size.0 < len.0 || size.1 < len.1;
+    let (wx, wy) = (
+        window(cell.x.0, cell.x.1, px.width, size.0),
+        window(cell.y.0, cell.y.1, px.height, size.1),
+    );
     let p = [f64::from(cell.x.1 - cell.x.0), f64::from(cell.y.1 - cell.y.0)];
     let centre = [f64::from(cell.x.0 + cell.x.1) / 2.0, f64::from(cell.y.0 + cell.y.1) / 2.0];
     let uv = |x: u32, y: u32| {
@@ -137,13 +187,21 @@ pub(super) fn fit(px: &Pixels<'_>, cell: Span, mean_rate: f64) -> Option<Local> 
         }
         let (m_bar, dm) = (m_sum / count, dm / count);
         // Basis index of u (a = 1, b = 0) and of v (a = 0, b = 1).
-        let iu = (order.min(max_b) + 1) as usize;
-        let iv = 1;
+        // (a constant has no slope: index 0, whose slope is not read below).
+        let iu = if k > 1 { (order.min(max_b) + 1) as usize } else { 0 };
+        let iv = usize::from(k > 1);
         let cov = |i: usize| chol.solve(&DVector::from_fn(k, |j, _| f64::from(u8::from(i == j))));
         let (cu, cv) = (cov(iu), cov(iv));
         let mut e0 = DVector::<f64>::zeros(k);
         e0[0] = 1.0;
-        let (correction, j) = if log {
+        let (correction, j) = if centre_only {
+            if log {
+                let m0 = theta[0].exp();
+                (m0 - mean_rate, e0 * m0)
+            } else {
+                (theta[0] - mean_rate, e0)
+            }
+        } else if log {
             // R̄ (M(0)/M̄ − 1); ∂ ln(M(0)/M̄)/∂θ = e₀ − ∂M̄/M̄.
             let ratio = theta[0].exp() / m_bar;
             (mean_rate * (ratio - 1.0), (e0 - dm / m_bar) * (mean_rate * ratio))
@@ -153,8 +211,14 @@ pub(super) fn fit(px: &Pixels<'_>, cell: Span, mean_rate: f64) -> Option<Local> 
         let var = j.dot(&chol.solve(&j)).max(0.0);
         // Slope of R at the centre, per pixel.
         let r0 = if log { mean_rate + correction } else { 1.0 };
-        let slope = [r0 * theta[iu] / p[0], r0 * theta[iv] / p[1]];
-        let slope_var = [r0 * r0 * cu[iu] / (p[0] * p[0]), r0 * r0 * cv[iv] / (p[1] * p[1])];
+        let (slope, slope_var) = if k > 1 {
+            (
+                [r0 * theta[iu] / p[0], r0 * theta[iv] / p[1]],
+                [r0 * r0 * cu[iu] / (p[0] * p[0]), r0 * r0 * cv[iv] / (p[1] * p[1])],
+            )
+        } else {
+            ([0.0; 2], [0.0; 2])
+        };
         Some(Local {
             correction,
             correction_std: var.sqrt(),
@@ -164,8 +228,8 @@ pub(super) fn fit(px: &Pixels<'_>, cell: Span, mean_rate: f64) -> Option<Local> 
             misfit,
         })
     };
-    let local = surface(ORDER)?;
-    let lower = surface(ORDER - 1).map_or(local.correction, |l| l.correction);
+    let local = surface(top)?;
+    let lower = surface(top.saturating_sub(1)).map_or(local.correction, |l| l.correction);
     Some(Local { lower_order_change: (local.correction - lower).abs(), ..local })
 }
 
@@ -192,7 +256,7 @@ mod tests {
         let cell = Span { x: (0, 8), y: (8, 16) };
         let mean: f64 =
             (8..16).flat_map(|y| (0..8).map(move |x| f(x.into(), y.into()))).sum::<f64>() / 64.0;
-        let l = fit(&px, cell, mean).unwrap();
+        let l = fit(&px, cell, mean, Edge::Cells(WINDOW_CELLS), ORDER).unwrap();
         // The cell's centre, pixel coordinates (3.5, 11.5).
         assert!((mean + l.correction - f(3.5, 11.5)).abs() < 1e-9, "{l:?}");
         let slope = 0.02 + 6e-3 * 3.5 - 3e-4 * 3.5 * 3.5;
@@ -209,9 +273,9 @@ mod tests {
 
     #[test]
     fn a_window_stays_inside_the_region() {
-        assert_eq!(window(0, 4, 32), (0, 12));
-        assert_eq!(window(28, 32, 32), (20, 32));
-        assert_eq!(window(12, 16, 32), (8, 20));
-        assert_eq!(window(0, 16, 32), (0, 32));
+        assert_eq!(window(0, 4, 32, 12), (0, 12));
+        assert_eq!(window(28, 32, 32, 12), (20, 32));
+        assert_eq!(window(12, 16, 32, 12), (8, 20));
+        assert_eq!(window(0, 16, 32, 48), (0, 32));
     }
 }
