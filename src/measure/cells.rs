@@ -121,7 +121,7 @@ impl Cells {
     ///   40 mm patch at 200 mm, 15σ; the correction leaves ~10 % of that (noise off). Where
     ///   that surface does not describe its window (a lobe's edge sweeping across it: at
     ///   θi = θo = 80°, 10° off specular, ln R rises by ~9 over the 40 mm patch past a flat
-    ///   diffuse floor, and a cell's mean was 1.5–4.6× its centre's value), the narrower
+    ///   diffuse floor, and a cell's mean was up to 4.6× its centre's value), the narrower
     ///   surfaces centred on the cell (`local::NARROW`: the cell alone, half of it, its central
     ///   2 × 2 pixels, of falling order) are fitted, and of those that describe their pixels
     ///   the one of least estimated error (its noise and its change at one order lower, in
