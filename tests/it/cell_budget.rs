@@ -105,6 +105,16 @@ pub(crate) fn pixel_rate(
     truth.eval(wi, wo).map(|f| f * wi.z / l.length_squared())
 }
 
+/// The strongly curved rig: a 40 mm patch seen from 200 mm, 4 cells a side, sensor noise on.
+pub(crate) fn curved_cells_rig() -> RigConfig {
+    let mut config = RigConfig::default_rig();
+    config.sample.size_mm = 40.0;
+    config.camera.distance_mm = 200.0;
+    config.measure.cells = 4;
+    config.sim.noise = SimNoise::On;
+    config
+}
+
 /// Seeds pooled per test (a run's values share one white calibration's error, so one run
 /// alone is too few for a share of 99 %).
 const SEEDS: u64 = 5;
@@ -118,11 +128,7 @@ const SEEDS: u64 = 5;
 /// 99.44–99.65 % within 3σ and spreads 0.971–1.005.
 #[test]
 fn cells_on_a_strongly_curved_lobe_are_corrected_to_their_angles_and_their_sigma_covers() {
-    let mut config = RigConfig::default_rig();
-    config.sample.size_mm = 40.0;
-    config.camera.distance_mm = 200.0;
-    config.measure.cells = 4;
-    config.sim.noise = SimNoise::On;
+    let mut config = curved_cells_rig();
     let spec = StrategySpec::Grid(GridSpec {
         theta_i_step_deg: 20.0,
         theta_o_step_deg: 10.0,

@@ -5,13 +5,12 @@
 //! Captured on the in-process simulator (noise on) and checked against the material at each
 //! cell's measured angles: the cells take a narrower surface and their σ covers the truth.
 
-use gonio::config::{RigConfig, SimNoise};
 use gonio::plan::Plan;
 use gonio::pose::Pose;
 use gonio::sample::flags;
 use gonio_brdf::{Brdf, Material};
 
-use crate::cell_budget::capture_run;
+use crate::cell_budget::{capture_run, curved_cells_rig};
 
 /// Seeds pooled (a run's values share one white calibration's error).
 const SEEDS: u64 = 3;
@@ -24,11 +23,7 @@ const SEEDS: u64 = 3;
 /// is its σ).
 #[test]
 fn cells_across_a_lobes_edge_take_a_narrower_surface_and_their_sigma_covers_the_truth() {
-    let mut config = RigConfig::default_rig();
-    config.sample.size_mm = 40.0;
-    config.camera.distance_mm = 200.0;
-    config.measure.cells = 4;
-    config.sim.noise = SimNoise::On;
+    let mut config = curved_cells_rig();
     let mut poses = Vec::new();
     for theta_i in [70.0, 80.0] {
         for theta_o in [60.0, 70.0, 80.0] {
