@@ -1,10 +1,14 @@
 //! Capture speed (DESIGN.md §8, issue 5): a 1,000-pose capture on the in-process simulated rig
 //! (paused clock) — its rig time against the plan's motion-limited lower bound (Σ slowest-axis
 //! trapezoid + settle + exposure), the controller's overhead in %, where the rest of the rig
-//! time goes, and wall time against rig time. Printed once as a table; then criterion times the
-//! wall clock of a 100-pose capture.
+//! time goes, and wall time against rig time. The same plan is then captured again with the
+//! store's `Durability::ProcessCrash` (synchronous=NORMAL: no fsync per commit), so that one run
+//! shows what the default's fsync per pose costs, and where each capture's wall time went (the
+//! engine's timers around its steps, `Summary::wall`). Printed once as a table; then criterion
+//! times the wall clock of a 100-pose capture.
 //!
-//! `cargo bench --features bench --bench capture` (add `-- --quick` for a shorter criterion run).
+//! `cargo bench --features bench --bench capture` (add `-- --quick` for a shorter criterion run;
+//! `target/release/deps/capture-* --bench nomatch` prints the table alone).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -14,6 +18,7 @@ use gonio::config::RigConfig;
 use gonio::engine::{capture, CaptureJob, JobControl, Summary};
 use gonio::plan::{GridSpec, Plan, Planner, StrategySpec};
 use gonio::rig::Rig;
+use gonio::store::Durability;
 
 /// The first `n` reachable poses of a dense full grid, ordered and estimated by the planner.
 fn plan_of(config: &RigConfig, n: usize) -> Plan {
@@ -33,14 +38,17 @@ fn plan_of(config: &RigConfig, n: usize) -> Plan {
     planner.plan_poses(StrategySpec::Poses, reachable).expect("plan")
 }
 
-/// One capture on a fresh simulated rig under a paused clock; the summary and the wall time.
-fn run(config: &RigConfig, plan: &Plan) -> (Summary, f64) {
+/// One capture on a fresh simulated rig under a paused clock, its run file in a temporary
+/// directory (the system's, on this disk) written with `durability`; the summary and the wall
+/// time.
+fn run(config: &RigConfig, plan: &Plan, durability: Durability) -> (Summary, f64) {
     let dir = tempfile::tempdir().expect("tempdir");
     let job = CaptureJob {
         plan: plan.clone(),
         out: dir.path().join("run.gonio"),
         label: "red-plastic".into(),
         resume: false,
+        durability,
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -59,7 +67,7 @@ fn run(config: &RigConfig, plan: &Plan) -> (Summary, f64) {
 fn study(config: &RigConfig) {
     let plan = plan_of(config, 1000);
     let est = plan.estimate.clone().expect("estimate");
-    let (s, wall) = run(config, &plan);
+    let (s, wall) = run(config, &plan, Durability::default());
     let n = s.done as f64;
     let setup_s = s.rig_time_s - s.motion_s - s.measure_s;
     let motion_bound = est.travel_s + est.settle_s;
@@ -148,6 +156,41 @@ fn study(config: &RigConfig) {
         s.rig_time_s / wall,
         1e3 * wall / n
     );
+    wall_split(&s, wall, Durability::default());
+    let (r, relaxed) = run(config, &plan, Durability::ProcessCrash);
+    println!(
+        "  the same plan again, durability {:?} (synchronous={}): wall time {relaxed:.2} s for \
+         {:.0} s of rig time: {:.0}× real time ({:.2} ms per pose)",
+        Durability::ProcessCrash,
+        Durability::ProcessCrash.synchronous(),
+        r.rig_time_s,
+        r.rig_time_s / relaxed,
+        1e3 * relaxed / r.done as f64
+    );
+    wall_split(&r, relaxed, Durability::ProcessCrash);
+    println!(
+        "  fsync cost per pose (synchronous=FULL − NORMAL): {:.3} ms of wall time, {:.3} ms of \
+         it in the store's commits",
+        1e3 * (wall / n - relaxed / r.done as f64),
+        1e3 * (s.wall.store_s / n - r.wall.store_s / r.done as f64)
+    );
+}
+
+/// Where one capture's wall time went, ms per pose, by the engine's timers (`Summary::wall`).
+fn wall_split(s: &Summary, wall: f64, durability: Durability) {
+    let w = &s.wall;
+    let per_pose = |x: f64| 1e3 * x / s.done as f64;
+    let rest = wall - w.motion_s - w.measure_s - w.value_s - w.store_s;
+    println!(
+        "    wall ms per pose, {durability:?}: moves {:.3} (bus + simulated servos), brackets \
+         {:.3} (light, frames: the simulator renders them, darks, merge), values {:.3} \
+         (calibration, budget), store {:.3} (commits), rest {:.3} (bring-up, white, loop)",
+        per_pose(w.motion_s),
+        per_pose(w.measure_s),
+        per_pose(w.value_s),
+        per_pose(w.store_s),
+        per_pose(rest)
+    );
 }
 
 fn bench(c: &mut Criterion) {
@@ -156,7 +199,9 @@ fn bench(c: &mut Criterion) {
     let plan = plan_of(&config, 100);
     let mut g = c.benchmark_group("capture");
     g.sample_size(10);
-    g.bench_function("100_poses_wall", |b| b.iter(|| black_box(run(&config, &plan))));
+    g.bench_function("100_poses_wall", |b| {
+        b.iter(|| black_box(run(&config, &plan, Durability::default())))
+    });
     g.finish();
 }
 

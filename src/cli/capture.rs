@@ -71,7 +71,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => Some(StoredCalibration::load(p)?),
         None => None,
     };
-    let job = CaptureJob { plan, out: args.out.clone(), label, resume: args.resume };
+    let job = CaptureJob {
+        plan,
+        out: args.out.clone(),
+        label,
+        resume: args.resume,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let how = How { calibration: calibration.as_ref(), ask_operator: args.ask_operator };
     let summary = run_job(&config, &job, &how, args.quiet)?;
     print_summary(&summary, &args.out);

@@ -63,8 +63,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         plan.estimate.as_ref().map_or("?".into(), |e| super::capture::hms(e.total_s))
     );
 
-    let job =
-        CaptureJob { plan, out: run_path.clone(), label: args.material.clone(), resume: false };
+    let job = CaptureJob {
+        plan,
+        out: run_path.clone(),
+        label: args.material.clone(),
+        resume: false,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let summary = super::capture::run_job(&config, &job, &Default::default(), false)?;
     if summary.outcome != Outcome::Completed {
         anyhow::bail!(

@@ -147,6 +147,7 @@ impl Backend for EngineBackend {
                 out: req.out.clone(),
                 label: req.label.clone(),
                 resume: req.resume && req.out.exists(),
+                durability: crate::store::Durability::PowerLoss,
             };
             let operator =
                 self.ask_operator.then(|| Box::new(req.operator.clone()) as Box<dyn Operator>);

@@ -133,7 +133,7 @@ mod stored;
 
 pub use crate::control::{Command, JobControl};
 pub use calibrate::{calibrate, combine, WHITE_POSE, WHITE_REPEATS};
-pub use report::{default_operator, EngineError, Setup, Summary};
+pub use report::{default_operator, EngineError, Setup, Summary, WallSplit};
 pub use run::{capture, capture_with, CaptureJob};
 pub use stored::{
     unix_now_s, CalibrationFile, Fingerprint, StoredCalibration, StoredError, CALIBRATION_FORMAT,

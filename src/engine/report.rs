@@ -1,6 +1,7 @@
 //! What a capture is given and gives back: its `Setup` (operator, stored calibration), the
-//! `Summary` of how it ended (whether the lamp's drift is corrected included) and the
-//! `EngineError` of why it failed. Owns these types; the loop that fills them is `run`.
+//! `Summary` of how it ended (whether the lamp's drift is corrected included, where its wall
+//! time went: `WallSplit`) and the `EngineError` of why it failed. Owns these types; the loop
+//! that fills them is `run`.
 
 use crate::bus::BusCounters;
 use crate::measure::{Calibration, MeasureError};
@@ -46,6 +47,24 @@ pub struct Summary {
     /// Whether the lamp's drift is corrected (the run's sentinels, the largest ratio change);
     /// its `Display` is the report line.
     pub drift: DriftStatus,
+    /// Where this session's wall time went, by the engine's steps.
+    pub wall: WallSplit,
+}
+
+/// A session's wall time (the process's, not the rig's) by the engine's steps, each timed
+/// around its calls, seconds. On the simulated rig the simulator answers inside them: its
+/// servos in `motion_s`, its camera (rendering the frames) in `measure_s`. The rest of
+/// `Summary::wall_time_s` is bring-up, calibration, sentinels, events and the loop itself.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct WallSplit {
+    /// Moves: goals out, polls until settled (the bus client and what answers it).
+    pub motion_s: f64,
+    /// Brackets: the light, lit and dark frames, their merge (`measure`).
+    pub measure_s: f64,
+    /// Values from a pose's measurement: calibration, uncertainty budget, cells.
+    pub value_s: f64,
+    /// Commits of poses to the run file (SQLite; its fsyncs under `Durability::PowerLoss`).
+    pub store_s: f64,
 }
 
 impl Summary {

@@ -1,9 +1,10 @@
 //! The capture loop of one run: open or resume the run store, check the whole plan (and a
 //! stored calibration, or that the operator can act) before any motion, calibrate once per run
 //! (or take the stored calibration), then per pose move → settle → expose → value → commit
-//! (the last frame reading out under the next move: `pose`), honouring pause/abort/e-stop
-//! between and during steps; adaptive plans get their later passes here. Owns the order of
-//! steps, not the steps themselves (rig, measure, store).
+//! (the last frame reading out under the next move: `pose`; value and commit, one
+//! transaction a pose: `commit`), honouring pause/abort/e-stop between and during steps;
+//! adaptive plans get their later passes here. Owns the order of steps, not the steps
+//! themselves (rig, measure, store).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -11,20 +12,21 @@ use std::time::Instant;
 use tokio::sync::broadcast;
 
 use super::open::open_store;
-use super::report::{default_operator, EngineError, Setup, Summary};
+use super::report::{default_operator, EngineError, Setup, Summary, WallSplit};
 use super::sentinel::{self, Sentinels};
 use super::stored::{unix_now_s, StoredCalibration};
 use super::{calibrate, Command, Event, JobControl, Outcome};
 
+mod commit;
 mod pose;
 use crate::bus::BusCounters;
-use crate::measure::{BracketPolicy, Calibration, DarkCache, PoseMeasurement};
+use crate::measure::{BracketPolicy, Calibration, DarkCache};
 use crate::operator::{Operator, Step};
 use crate::plan::{Plan, Planner, StrategySpec};
 use crate::rig::{Rig, RigError};
-use crate::sample::{flags, Sample};
-use crate::store::{RunStatus, RunStore};
-use pose::{finish_here, measure_index, Carried, Done};
+use crate::store::{Durability, RunStatus, RunStore};
+use commit::commit;
+use pose::{finish_here, measure_index, Carried};
 
 /// One capture job: a plan into a run file.
 #[derive(Clone, Debug)]
@@ -35,6 +37,11 @@ pub struct CaptureJob {
     pub label: String,
     /// Continue the run file at `out` from its first unmeasured plan index.
     pub resume: bool,
+    /// How durable each commit to the run file is: `PowerLoss` (the default, DESIGN §6) for
+    /// every run a user keeps; `ProcessCrash` for scratch runs (the trade-off study's), which
+    /// survive a kill but not a power cut and skip an fsync per pose. Logged with each
+    /// session (`session` event, read back from SQLite).
+    pub durability: Durability,
 }
 
 struct Session<'a> {
@@ -65,6 +72,8 @@ struct Session<'a> {
     cells: Option<crate::measure::cells::Cells>,
     /// The exposures of the pose committed last: the next bracket's guess (`pose`).
     guess: Vec<u32>,
+    /// Where this session's wall time goes (`WallSplit`).
+    wall: WallSplit,
 }
 
 impl Session<'_> {
@@ -75,9 +84,15 @@ impl Session<'_> {
         self.rig.now_s() - self.rig_start
     }
     fn log(&self, kind: &str, message: &str, data: serde_json::Value) {
-        if let Err(e) = self.store.log_event(kind, message, &data) {
-            tracing::warn!("could not log event {kind}: {e}");
-        }
+        log_to(&self.store, kind, message, &data);
+    }
+}
+
+/// Logs an event to the run (inside `RunStore::atomically`, with that step's writes); a log
+/// that fails is a warning, not the capture's error.
+fn log_to(store: &RunStore, kind: &str, message: &str, data: &serde_json::Value) {
+    if let Err(e) = store.log_event(kind, message, data) {
+        tracing::warn!("could not log event {kind}: {e}");
     }
 }
 
@@ -118,6 +133,7 @@ pub async fn capture_with(
         check_calibration(rig, &setup)?;
     }
     let (store, plan) = open_store(rig, job)?;
+    store.set_durability(job.durability)?;
     if job.resume {
         check_plan(rig, &plan)?;
         Sentinels::check(rig)?;
@@ -150,9 +166,25 @@ pub async fn capture_with(
         polls: 0,
         cells,
         guess: Vec::new(),
+        wall: WallSplit::default(),
     };
     s.done_before = s.store.measured_count()? as usize;
-    s.store.set_status(RunStatus::Running)?;
+    let durability = s.store.durability()?;
+    s.store.atomically(|store| {
+        store.set_status(RunStatus::Running)?;
+        let message = format!(
+            "session started; commits survive {} (synchronous={})",
+            durability.describe(),
+            durability.synchronous()
+        );
+        let data = serde_json::json!({
+            "durability": durability,
+            "synchronous": durability.synchronous(),
+            "done": s.done_before,
+        });
+        log_to(store, "session", &message, &data);
+        Ok(())
+    })?;
     let result = run_session(&mut s, plan).await;
     let outcome = match &result {
         Ok(o) => *o,
@@ -179,24 +211,25 @@ pub async fn capture_with(
     if let Err(e) = crate::measure::Light::set_on(&mut light, false).await {
         tracing::warn!("could not switch the light off: {e}");
     }
-    s.store.set_status(status)?;
     let done = s.store.measured_count()? as usize;
     let total = s.store.plan_len()? as usize;
     let bus = delta(s.rig.bus().counters(), s.bus_start);
     let rig_time_s = s.rig_time();
     let wall_time_s = s.wall_start.elapsed().as_secs_f64();
-    s.log(
-        "finished",
-        outcome.as_str(),
-        serde_json::json!({
+    // The status and the record of how the session ended commit together.
+    s.store.atomically(|store| {
+        store.set_status(status)?;
+        let data = serde_json::json!({
             "done": done,
             "total": total,
             "bus_retries": bus.retries,
             "bus_timeouts": bus.timeouts,
             "bus": bus,
             "rig_time_s": rig_time_s,
-        }),
-    );
+        });
+        log_to(store, "finished", outcome.as_str(), &data);
+        Ok(())
+    })?;
     s.emit(Event::Finished {
         outcome,
         done,
@@ -231,6 +264,7 @@ pub async fn capture_with(
         calibration,
         calibration_source: s.store.calibration_source()?.unwrap_or_default(),
         drift: crate::store::drift::DriftStatus::of(&s.store.sentinels()?),
+        wall: s.wall,
     })
 }
 
@@ -369,77 +403,6 @@ async fn run_session(s: &mut Session<'_>, plan: Plan) -> Result<Outcome, EngineE
     Ok(Outcome::Completed)
 }
 
-/// The sample of a measured pose, committed to the run file, with its events.
-fn commit(
-    s: &mut Session<'_>,
-    calibration: &Calibration,
-    next_exposure: &mut u32,
-    c: &Done,
-    m: PoseMeasurement,
-    total: usize,
-) -> Result<(), EngineError> {
-    let (index, pose, settled) = (c.index, &c.pose, &c.settled);
-    s.exposure_s += m.exposures_us.iter().map(|&t| f64::from(t) * 1e-6).sum::<f64>();
-    s.frames += m.frames;
-    s.dark_frames += m.dark_frames;
-    *next_exposure = m.next_start_us().unwrap_or(*next_exposure);
-    s.guess.clone_from(&m.exposures_us);
-    let mut f = [0.0; 3];
-    let mut budget = crate::measure::Budget::default();
-    let mut sample_flags = m.flags;
-    match calibration.brdf_at(&m, &settled.actual) {
-        Ok((v, _)) => {
-            f = v;
-            let angles = crate::measure::AngleModel::from_config(s.rig.config());
-            budget = crate::measure::budget::of(&m, calibration, &settled.actual, f, &angles);
-            sample_flags |= crate::measure::budget::flags(&m)
-                | crate::measure::budget::angle_flags(&angles, &settled.actual, f, &budget);
-        }
-        Err(e) => {
-            sample_flags |= flags::UNDER_NOISE;
-            s.log("warning", &format!("plan index {index}: {e}"), serde_json::Value::Null);
-        }
-    }
-    let sample = Sample {
-        plan_index: index as u32,
-        nominal: *pose,
-        measured: settled.actual,
-        brdf: f,
-        std: budget.independent(),
-        flags: sample_flags,
-        rig_time_s: s.rig_offset + s.rig_time(),
-        budget,
-    };
-    let cell_samples = match &s.cells {
-        Some(cells) => {
-            let angles = crate::measure::AngleModel::from_config(s.rig.config());
-            let t = sample.rig_time_s;
-            cells.samples(&m, calibration, index as u32, pose, &settled.actual, t, &angles)?
-        }
-        None => Vec::new(),
-    };
-    s.store.commit_pose(&sample, &cell_samples)?;
-    let pose_bus = delta(s.rig.bus().counters(), c.bus_before);
-    note_bus_trouble(s, index, pose_bus);
-    if sample_flags != 0 {
-        let message =
-            format!("plan index {index}: {}", crate::measure::describe_flags(sample_flags));
-        s.emit(Event::Warning { message });
-    }
-    let done = s.store.measured_count()? as usize;
-    let rig_time_s = s.rig_time();
-    let eta_rig_s = if done > 0 { rig_time_s / done as f64 * (total - done) as f64 } else { 0.0 };
-    s.emit(Event::Sample(sample));
-    s.emit(Event::Progress {
-        done,
-        total,
-        rig_time_s,
-        wall_time_s: s.wall_start.elapsed().as_secs_f64(),
-        eta_rig_s,
-    });
-    Ok(())
-}
-
 /// Takes a sentinel (`engine::sentinel`); `Some(outcome)` when stopped meanwhile.
 async fn take_sentinel(
     s: &mut Session<'_>,
@@ -486,24 +449,15 @@ async fn calibrate_run(s: &mut Session<'_>) -> Result<Calibration, EngineError> 
             (cal, serde_json::json!({"kind": "measured"}), "white reference measured".into())
         }
     };
-    s.store.set_calibration(&cal)?;
     let v = serde_json::to_value(&cal).map_err(|e| EngineError::Io(e.to_string()))?;
-    s.log("calibrated", &message, serde_json::json!({"source": source, "calibration": v}));
+    s.store.atomically(|store| {
+        store.set_calibration(&cal)?;
+        let data = serde_json::json!({"source": source, "calibration": v});
+        log_to(store, "calibrated", &message, &data);
+        Ok(())
+    })?;
     s.emit(Event::Calibrated { rig_constant: cal.rig_constant, source });
     Ok(cal)
-}
-
-/// Logs (and reports) the retries and timeouts one pose needed, when it needed any.
-fn note_bus_trouble(s: &mut Session<'_>, index: usize, d: BusCounters) {
-    if d.retries == 0 && d.timeouts == 0 {
-        return;
-    }
-    let message = format!(
-        "plan index {index}: {} bus retries ({} timeouts, {} CRC errors, {} other framing errors)",
-        d.retries, d.timeouts, d.crc_errors, d.decode_errors
-    );
-    s.log("bus_retry", &message, serde_json::json!({ "plan_index": index, "bus": d }));
-    s.emit(Event::Warning { message });
 }
 
 fn stopped(c: Command) -> Outcome {

@@ -137,27 +137,31 @@ impl Sentinels {
             std,
             flags,
         };
-        s.store.commit_sentinel(&sentinel)?;
-        let ratio = drift::ratios(&s.store.sentinels()?)
-            .into_iter()
-            .find(|r| r.seq == sentinel.seq)
-            .map_or([f64::NAN; 3], |r| r.ratio);
-        let message = format!(
-            "sentinel {} at {rig_time_s:.1} s: ratio [{:.5}, {:.5}, {:.5}]{}",
-            sentinel.seq,
-            ratio[0],
-            ratio[1],
-            ratio[2],
-            if flags != 0 { " (flagged: not used)" } else { "" }
-        );
-        let data = serde_json::json!({
-            "seq": sentinel.seq, "session": sentinel.session, "rig_time_s": rig_time_s,
-            "ratio": ratio.map(|r| if r.is_finite() { r } else { 0.0 }),
-            "value": value, "std": std, "flags": flags,
-        });
-        if let Err(e) = s.store.log_event("sentinel", &message, &data) {
-            tracing::warn!("could not log the sentinel event: {e}");
-        }
+        // The sentinel and its event commit together (one fsync).
+        let ratio = s.store.atomically(|store| {
+            store.commit_sentinel(&sentinel)?;
+            let ratio = drift::ratios(&store.sentinels()?)
+                .into_iter()
+                .find(|r| r.seq == sentinel.seq)
+                .map_or([f64::NAN; 3], |r| r.ratio);
+            let message = format!(
+                "sentinel {} at {rig_time_s:.1} s: ratio [{:.5}, {:.5}, {:.5}]{}",
+                sentinel.seq,
+                ratio[0],
+                ratio[1],
+                ratio[2],
+                if flags != 0 { " (flagged: not used)" } else { "" }
+            );
+            let data = serde_json::json!({
+                "seq": sentinel.seq, "session": sentinel.session, "rig_time_s": rig_time_s,
+                "ratio": ratio.map(|r| if r.is_finite() { r } else { 0.0 }),
+                "value": value, "std": std, "flags": flags,
+            });
+            if let Err(e) = store.log_event("sentinel", &message, &data) {
+                tracing::warn!("could not log the sentinel event: {e}");
+            }
+            Ok(ratio)
+        })?;
         let _ = s.events.send(Event::Sentinel { seq: sentinel.seq, rig_time_s, ratio, flags });
         self.next_seq += 1;
         self.last_s = Some(rig_time_s);

@@ -31,9 +31,9 @@ fn cells_table_sql() -> String {
 }
 
 impl RunStore {
-    /// Commits one measured pose and its cells durably in one transaction (both or neither):
-    /// the pose's sample as [`commit_sample`](Self::commit_sample) and every cell's, each with
-    /// the pose's plan index. Without cells it is `commit_sample`. A plan index measured
+    /// Commits one measured pose and its cells durably in one transaction (both or neither;
+    /// the cells table, on a run's first cells, too): the pose's sample as
+    /// [`commit_sample`](Self::commit_sample) and every cell's, each with the pose's plan index. Without cells it is `commit_sample`. A plan index measured
     /// before is `DuplicateSample`, a non-finite number `InvalidValue`; nothing changes then.
     pub fn commit_pose(&self, sample: &Sample, cells: &[CellSample]) -> Result<(), StoreError> {
         if cells.is_empty() {
@@ -49,26 +49,25 @@ impl RunStore {
                 });
             }
         }
-        self.conn
-            .execute_batch(&cells_table_sql())
-            .map_err(|e| self.err("creating the cells table", e))?;
-        let tx =
-            self.conn.unchecked_transaction().map_err(|e| self.err("starting a pose commit", e))?;
-        self.commit_sample(sample)?;
-        {
+        self.atomically(|store| {
+            store
+                .conn
+                .execute_batch(&cells_table_sql())
+                .map_err(|e| store.err("creating the cells table", e))?;
+            store.commit_sample(sample)?;
             let sql = cell_insert_sql();
-            let mut stmt = self
+            let mut stmt = store
                 .conn
                 .prepare_cached(&sql)
-                .map_err(|e| self.err("preparing a cell insert", e))?;
+                .map_err(|e| store.err("preparing a cell insert", e))?;
             for c in cells {
                 let mut params = sample_params(&c.sample);
                 params.push(rusqlite::types::Value::Integer(i64::from(c.cell)));
                 stmt.execute(rusqlite::params_from_iter(params))
-                    .map_err(|e| self.err("committing a cell", e))?;
+                    .map_err(|e| store.err("committing a cell", e))?;
             }
-        }
-        tx.commit().map_err(|e| self.err("committing a pose", e))
+            Ok(())
+        })
     }
 
     /// True when some pose of the run has cells.

@@ -1,8 +1,10 @@
 //! The run store (DESIGN §6): one SQLite file per run — config, plan, calibration, label, status,
 //! a row per measured pose (and its cells: `cells`), events, the sentinel series (samples come
-//! drift-corrected: `drift`) — WAL, synchronous=FULL: a committed sample survives a kill. Owns
-//! the file and its schema; formats out are `export`, the loop that feeds it `engine`.
+//! drift-corrected: `drift`) — WAL, synchronous=FULL by default: a committed sample survives a
+//! kill and a power cut (`atomic`: what commits together, how durably). Owns the file and its
+//! schema; formats out are `export`, the loop that feeds it `engine`.
 
+mod atomic;
 mod calibration_ref;
 mod cells;
 pub mod drift;
@@ -159,8 +161,9 @@ impl RunStore {
         .transpose()
     }
 
-    /// Commits one measured sample durably (its own transaction, fsynced by synchronous=FULL)
-    /// before returning. A second sample for the same plan index is refused with
+    /// Commits one measured sample durably (its own transaction, fsynced by synchronous=FULL;
+    /// inside [`atomically`](Self::atomically), with the rest of that transaction) before
+    /// returning. A second sample for the same plan index is refused with
     /// `DuplicateSample` and changes nothing; a non-finite number with `InvalidValue`.
     pub fn commit_sample(&self, sample: &Sample) -> Result<(), StoreError> {
         check_sample(&self.path, sample)?;
@@ -262,18 +265,6 @@ impl RunStore {
         Ok(first.and_then(|i| u32::try_from(i).ok()))
     }
 
-    /// Chooses how durable each commit is for this connection (default
-    /// [`Durability::PowerLoss`]; not stored in the file — every `open` starts at the default).
-    pub fn set_durability(&self, durability: Durability) -> Result<(), StoreError> {
-        let level = match durability {
-            Durability::PowerLoss => "FULL",
-            Durability::ProcessCrash => "NORMAL",
-        };
-        self.conn
-            .pragma_update(None, "synchronous", level)
-            .map_err(|e| self.err("setting the durability", e))
-    }
-
     /// Sets the run's status.
     pub fn set_status(&self, status: RunStatus) -> Result<(), StoreError> {
         self.conn
@@ -358,7 +349,7 @@ fn initialize(path: &Path, info: &RunInfo) -> Result<Connection, StoreError> {
     Ok(conn)
 }
 
-/// WAL journal, synchronous=FULL (every commit fsynced), busy timeout.
+/// WAL journal, synchronous=FULL (every commit fsynced: `Durability::PowerLoss`), busy timeout.
 fn configure(conn: &Connection, path: &Path) -> Result<(), StoreError> {
     conn.busy_timeout(BUSY_TIMEOUT).map_err(|e| sqlite(path, "setting the busy timeout", e))?;
     let mode: String = conn
@@ -370,7 +361,7 @@ fn configure(conn: &Connection, path: &Path) -> Result<(), StoreError> {
             reason: format!("SQLite refused WAL mode (journal_mode is {mode})"),
         });
     }
-    conn.pragma_update(None, "synchronous", "FULL")
+    conn.pragma_update(None, "synchronous", Durability::PowerLoss.synchronous())
         .map_err(|e| sqlite(path, "setting synchronous=FULL", e))?;
     Ok(())
 }

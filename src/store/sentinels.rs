@@ -54,8 +54,9 @@ pub struct Sentinel {
 }
 
 impl RunStore {
-    /// Commits one sentinel durably (its own transaction). A repeated `seq` or a non-finite
-    /// number is refused (`InvalidValue`), changing nothing.
+    /// Commits one sentinel durably (its own transaction, the side table created in it on the
+    /// first; inside [`atomically`](Self::atomically), with the rest of that one). A repeated
+    /// `seq` or a non-finite number is refused (`InvalidValue`), changing nothing.
     pub fn commit_sentinel(&self, s: &Sentinel) -> Result<(), StoreError> {
         let what = format!("sentinel {}", s.seq);
         check_pose(&self.path, &what, &s.nominal)?;
@@ -68,9 +69,17 @@ impl RunStore {
                 reason: format!("only finite numbers can be stored: {s:?}"),
             });
         }
-        self.conn
-            .execute_batch(SENTINELS_TABLE)
-            .map_err(|e| self.err("creating the sentinels table", e))?;
+        self.atomically(|store| {
+            store
+                .conn
+                .execute_batch(SENTINELS_TABLE)
+                .map_err(|e| store.err("creating the sentinels table", e))?;
+            store.insert_sentinel(s, what)
+        })
+    }
+
+    /// The sentinel's row, into the existing side table.
+    fn insert_sentinel(&self, s: &Sentinel, what: String) -> Result<(), StoreError> {
         let (n, m) = (&s.nominal, &s.measured);
         let sql = format!(
             "INSERT INTO sentinels ({COLUMNS}) VALUES \

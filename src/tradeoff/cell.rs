@@ -1,6 +1,7 @@
 //! One cell of the study: capture a plan on the in-process simulator (inside the study's paused
 //! runtime), fit the run, and measure the fit against the truth. Every failure — capture, store,
-//! fit — becomes the row's `fit_status`, never an error of the study. Choosing the plan is
+//! fit — becomes the row's `fit_status`, never an error of the study. Its run files are
+//! scratch: written to survive a kill, not a power cut (`capture_run`). Choosing the plan is
 //! `budget`'s; writing rows out is `report`'s.
 
 use std::path::{Path, PathBuf};
@@ -40,7 +41,10 @@ fn remove_run(path: &Path) -> Result<(), String> {
 }
 
 /// Captures `plan` on the in-process simulator `config` describes into `run_path` (replacing
-/// an earlier run there) and reads the samples back; every failure is a message.
+/// an earlier run there) and reads the samples back; every failure is a message. A scratch
+/// run: its commits survive a kill, not a power cut (`Durability::ProcessCrash`, no fsync per
+/// pose); a study killed mid-capture leaves the run `running`, which a re-run recaptures
+/// (`cells::kept` keeps completed runs only).
 pub(super) async fn capture_run(
     config: &RigConfig,
     plan: &Plan,
@@ -49,7 +53,13 @@ pub(super) async fn capture_run(
 ) -> Result<(Summary, Vec<Sample>), String> {
     remove_run(run_path)?;
     let mut rig = Rig::open(config).await.map_err(|e| format!("opening the rig: {e}"))?;
-    let job = CaptureJob { plan: plan.clone(), out: run_path.to_path_buf(), label, resume: false };
+    let job = CaptureJob {
+        plan: plan.clone(),
+        out: run_path.to_path_buf(),
+        label,
+        resume: false,
+        durability: crate::store::Durability::ProcessCrash,
+    };
     let (tx, _) = tokio::sync::broadcast::channel(16);
     let summary =
         capture(&mut rig, &job, &JobControl::new(), &tx).await.map_err(|e| e.to_string())?;

@@ -63,8 +63,13 @@ async fn capture_stored(
 ) -> (Result<engine::Summary, engine::EngineError>, bool) {
     let mut rig = Rig::open(config).await.unwrap();
     let mut op = engine::default_operator(&rig);
-    let job =
-        CaptureJob { plan: small_plan(config), out: out.into(), label: "x".into(), resume: false };
+    let job = CaptureJob {
+        plan: small_plan(config),
+        out: out.into(),
+        label: "x".into(),
+        resume: false,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let (tx, _rx) = tokio::sync::broadcast::channel(4096);
     let setup = Setup { operator: op.as_mut(), calibration: Some(stored) };
     let r = capture_with(&mut rig, &job, setup, &JobControl::new(), &tx).await;
@@ -102,8 +107,13 @@ async fn one_calibration_serves_two_captures_with_the_same_rig_constant_and_is_r
     let mut rig = Rig::open(&config).await.unwrap();
     let mut op = engine::default_operator(&rig);
     let out = dir.path().join("a.gonio");
-    let job =
-        CaptureJob { plan: small_plan(&config), out: out.clone(), label: "x".into(), resume: true };
+    let job = CaptureJob {
+        plan: small_plan(&config),
+        out: out.clone(),
+        label: "x".into(),
+        resume: true,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let (tx, _rx) = tokio::sync::broadcast::channel(4096);
     let setup = Setup { operator: op.as_mut(), calibration: Some(&stored) };
     let summary = capture_with(&mut rig, &job, setup, &JobControl::new(), &tx).await.unwrap();
@@ -166,6 +176,7 @@ async fn a_rig_without_an_operator_is_refused_before_anything_moves() {
         out: out.clone(),
         label: "x".into(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let (tx, _rx) = tokio::sync::broadcast::channel(64);
     let mut op = operator::Absent { why: "nobody is at the rig".into() };

@@ -244,7 +244,13 @@ async fn refused(plan: Plan) -> String {
     let config = RigConfig::default_rig();
     let mut rig = Rig::open(&config).await.unwrap();
     let out = dir.path().join("run.gonio");
-    let job = CaptureJob { plan, out: out.clone(), label: "red-plastic".into(), resume: false };
+    let job = CaptureJob {
+        plan,
+        out: out.clone(),
+        label: "red-plastic".into(),
+        resume: false,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let (tx, _rx) = tokio::sync::broadcast::channel(64);
     let err = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap_err().to_string();
     tokio::time::sleep(std::time::Duration::from_millis(10)).await;

@@ -9,19 +9,29 @@
 //! simulator with the arms at home; the rig re-prepares. Kills land 50–400 ms after the spawn —
 //! during start-up, run-file creation, calibration or the capture loop — and the upper bound is
 //! lowered as the run nears its end so that 20 kills always fit in one capture.
+//!
+//! The same over a capture whose job asks for `Durability::ProcessCrash` (a trade-off study's
+//! scratch run, no fsync per pose): the child is this test binary running the capture
+//! (`capture_crash::process_crash_child`), and every session's logged durability is NORMAL.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use gonio::config::RigConfig;
-use gonio::plan::{GridSpec, Planner, StrategySpec};
-use gonio::store::{RunStatus, RunStore};
+use gonio::engine::{capture, CaptureJob, JobControl};
+use gonio::plan::{GridSpec, Plan, Planner, StrategySpec};
+use gonio::store::{Durability, RunStatus, RunStore};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const KILLS: usize = 20;
 
+/// `process_crash_child`'s plan and run file.
+const CHILD_PLAN_ENV: &str = "GONIO_CAPTURE_CRASH_PLAN";
+const CHILD_OUT_ENV: &str = "GONIO_CAPTURE_CRASH_OUT";
+
+/// A child: `gonio capture` (resuming once the run file exists), the default durability.
 fn spawn(plan: &Path, out: &Path) -> std::process::Child {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_gonio"));
     cmd.arg("capture").arg("--plan").arg(plan).arg("--out").arg(out).arg("--quiet");
@@ -30,6 +40,48 @@ fn spawn(plan: &Path, out: &Path) -> std::process::Child {
     }
     cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
     cmd.spawn().expect("spawn gonio capture")
+}
+
+/// A child: this test binary's `process_crash_child`, capturing with `ProcessCrash`.
+fn spawn_process_crash(plan: &Path, out: &Path) -> std::process::Child {
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.args(["--exact", "capture_crash::process_crash_child", "--ignored", "--test-threads", "1"])
+        .env(CHILD_PLAN_ENV, plan)
+        .env(CHILD_OUT_ENV, out);
+    cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
+    cmd.spawn().expect("spawn the capture child")
+}
+
+/// Child side of `sigkill_a_process_crash_capture_…`: captures the plan into the run file as
+/// `gonio capture` does on the simulated rig (a paused clock; resuming once the file exists),
+/// with `Durability::ProcessCrash`. Run only by that test (ignored otherwise).
+#[test]
+#[ignore = "child process of the capture crash test; runs only when spawned by it"]
+fn process_crash_child() {
+    let (Some(plan), Some(out)) =
+        (std::env::var_os(CHILD_PLAN_ENV), std::env::var_os(CHILD_OUT_ENV))
+    else {
+        return;
+    };
+    let out = std::path::PathBuf::from(out);
+    let job = CaptureJob {
+        plan: Plan::load(plan).unwrap(),
+        resume: out.exists(),
+        out,
+        label: "red-plastic".into(),
+        durability: Durability::ProcessCrash,
+    };
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .start_paused(true)
+        .build()
+        .unwrap();
+    let summary = rt.block_on(async {
+        let mut rig = gonio::rig::Rig::open(&RigConfig::default_rig()).await.unwrap();
+        let (tx, _) = tokio::sync::broadcast::channel(16);
+        capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap()
+    });
+    assert_eq!(summary.outcome.as_str(), "completed");
 }
 
 /// The measured plan indices, which must always be 0..n (no gap) with n ≤ plan length.
@@ -50,6 +102,35 @@ fn measured_prefix(out: &Path, plan_len: usize) -> usize {
 #[test]
 fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
     let dir = tempfile::tempdir().unwrap();
+    let out = kill_and_resume(dir.path(), spawn, 0x5EED_0005);
+    assert!(sessions_durability(&out).iter().all(|s| s == "FULL"));
+}
+
+/// As above with `Durability::ProcessCrash`: a kill loses at most the pose in flight too, and
+/// every session logs that its commits were NORMAL (read back from SQLite).
+#[test]
+fn sigkill_a_process_crash_capture_then_resume_measures_every_index_exactly_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = kill_and_resume(dir.path(), spawn_process_crash, 0x5EED_0006);
+    let sessions = sessions_durability(&out);
+    assert!(!sessions.is_empty());
+    assert!(sessions.iter().all(|s| s == "NORMAL"), "{sessions:?}");
+}
+
+/// The `synchronous` level every capture session of the run logged (`session` events).
+fn sessions_durability(out: &Path) -> Vec<String> {
+    let events = RunStore::open(out).unwrap().events().unwrap();
+    let sessions = events.iter().filter(|e| e.kind == "session");
+    sessions.map(|e| e.data["synchronous"].as_str().unwrap().to_string()).collect()
+}
+
+/// SIGKILLs children of `spawn` at seeded random moments over one capture in `dir`, checking
+/// the run after each kill, then lets the last one finish and checks it whole; the run file.
+fn kill_and_resume(
+    dir: &Path,
+    spawn: fn(&Path, &Path) -> std::process::Child,
+    seed: u64,
+) -> std::path::PathBuf {
     let config = RigConfig::default_rig();
     let plan = Planner::new(&config)
         .plan(&StrategySpec::Grid(GridSpec {
@@ -63,11 +144,11 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
         .unwrap();
     let n = plan.poses.len();
     assert!(n >= 500, "{n}");
-    let plan_path = dir.path().join("plan.json");
+    let plan_path = dir.join("plan.json");
     plan.save(&plan_path).unwrap();
-    let out = dir.path().join("run.gonio");
+    let out = dir.join("run.gonio");
 
-    let mut rng = ChaCha8Rng::seed_from_u64(0x5EED_0005);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut kills, mut spawns, mut kills_mid_loop, mut restarts) = (0, 0, 0, 0);
     let mut done = 0;
     // Wall seconds per pose of a child, an upper bound learnt as we go (start-up included).
@@ -123,6 +204,7 @@ fn sigkill_at_random_moments_then_resume_measures_every_index_exactly_once() {
         "{kills} kills ({kills_mid_loop} mid-capture) over {spawns} spawns; {n} poses; \
          {restarts} runs finished inside a window and were started again"
     );
+    out
 }
 
 /// A run that a resume completed: every plan index exactly once, at its plan pose, with a

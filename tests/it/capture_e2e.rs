@@ -52,6 +52,7 @@ async fn in_plane_grid_on_red_plastic_matches_ground_truth() {
         out: dir.path().join("run.gonio"),
         label: "red-plastic".into(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let (tx, mut rx) = tokio::sync::broadcast::channel(4096);
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();

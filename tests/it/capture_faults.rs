@@ -54,6 +54,7 @@ async fn run(config: &RigConfig, plan: &Plan, dir: &std::path::Path, name: &str)
         out: out.clone(),
         label: "red-plastic".into(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let (tx, _rx) = tokio::sync::broadcast::channel(4096);
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await;
@@ -204,6 +205,7 @@ async fn an_overload_stops_the_job_and_the_run_resumes_after_reboot_on_the_right
         out: out.clone(),
         label: "red-plastic".into(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let (tx, _rx) = tokio::sync::broadcast::channel(4096);
     let err = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap_err().to_string();
@@ -259,7 +261,13 @@ async fn a_turntable_overload_names_it_and_the_resumed_run_keeps_the_cable_withi
     let config = config_with("overload=camera-turntable@4");
     let mut rig = Rig::open(&config).await.unwrap();
     let out = dir.path().join("run.gonio");
-    let job = CaptureJob { plan: plan.clone(), out, label: "red-plastic".into(), resume: false };
+    let job = CaptureJob {
+        plan: plan.clone(),
+        out,
+        label: "red-plastic".into(),
+        resume: false,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let (tx, _rx) = tokio::sync::broadcast::channel(4096);
     let err = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap_err().to_string();
     assert!(err.contains("camera-turntable") && err.contains("overload"), "{err}");
@@ -300,6 +308,7 @@ async fn estop_and_abort_mid_move_stop_the_arms_and_leave_the_run_resumable() {
             out: dir.path().join("run.gonio"),
             label: "red-plastic".into(),
             resume: false,
+            durability: gonio::store::Durability::PowerLoss,
         };
         let (tx, _keep) = tokio::sync::broadcast::channel(4096);
         let control = JobControl::new();
@@ -356,6 +365,7 @@ async fn a_restarted_controller_resumes_after_an_overload_on_the_right_turn() {
         out: out.clone(),
         label: "red-plastic".into(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let (tx, _rx) = tokio::sync::broadcast::channel(4096);
     let err = capture(&mut first, &job, &JobControl::new(), &tx).await.unwrap_err().to_string();

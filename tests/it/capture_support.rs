@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use gonio::config::RigConfig;
 use gonio::engine::{capture, CaptureJob, JobControl, Summary};
 use gonio::plan::Plan;
+use gonio::store::Durability;
 
 /// A change to the simulator's spec before it starts.
 type SpecChange<'a> = Box<dyn FnOnce(&mut gonio_sim::RigSpec) + 'a>;
@@ -20,6 +21,7 @@ pub struct Capture<'a> {
     out: PathBuf,
     label: String,
     spec: Option<SpecChange<'a>>,
+    durability: Durability,
 }
 
 /// What a completed capture gives: its summary and the simulator it ran on (ground truth).
@@ -31,7 +33,14 @@ pub struct Completed {
 impl<'a> Capture<'a> {
     pub fn new(config: &'a RigConfig, plan: &'a Plan, out: &Path) -> Self {
         let label = config.sim.material.clone();
-        Self { config, plan, out: out.to_path_buf(), label, spec: None }
+        let durability = Durability::default();
+        Self { config, plan, out: out.to_path_buf(), label, spec: None, durability }
+    }
+
+    /// The run file's durability (the job's; `PowerLoss` unless given).
+    pub fn durability(mut self, durability: Durability) -> Self {
+        self.durability = durability;
+        self
     }
 
     /// The run's material label.
@@ -56,8 +65,13 @@ impl<'a> Capture<'a> {
         }
         let sim = gonio_sim::SimRig::start(spec).unwrap();
         let mut rig = gonio::rig::Rig::with_sim(self.config, sim.clone(), 1.0).unwrap();
-        let job =
-            CaptureJob { plan: self.plan.clone(), out: self.out, label: self.label, resume: false };
+        let job = CaptureJob {
+            plan: self.plan.clone(),
+            out: self.out,
+            label: self.label,
+            resume: false,
+            durability: self.durability,
+        };
         let (tx, _) = tokio::sync::broadcast::channel(16);
         let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
         assert_eq!(

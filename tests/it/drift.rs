@@ -67,6 +67,7 @@ async fn run(config: &RigConfig, plan: &Plan, dir: &std::path::Path, name: &str)
         out: dir.join(name),
         label: "red-plastic".into(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let (tx, mut rx) = tokio::sync::broadcast::channel(8192);
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
@@ -246,8 +247,13 @@ async fn a_resumed_run_continues_the_series_and_draws_drift_png() {
     let plan = small_plan(&config);
     assert!(plan.poses.len() >= 8, "{}", plan.poses.len());
     let out = dir.path().join("run.gonio");
-    let job =
-        |resume| CaptureJob { plan: plan.clone(), out: out.clone(), label: "x".into(), resume };
+    let job = |resume| CaptureJob {
+        plan: plan.clone(),
+        out: out.clone(),
+        label: "x".into(),
+        resume,
+        durability: gonio::store::Durability::PowerLoss,
+    };
 
     // First session: aborted after the fourth sample.
     let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
@@ -335,7 +341,13 @@ async fn sentinels_every_so_many_minutes_follow_rig_time_and_an_unreachable_one_
     let plan = small_plan(&config);
     let estimate = plan.estimate.clone().unwrap();
     let out = dir.path().join("run.gonio");
-    let job = CaptureJob { plan: plan.clone(), out: out.clone(), label: "x".into(), resume: false };
+    let job = CaptureJob {
+        plan: plan.clone(),
+        out: out.clone(),
+        label: "x".into(),
+        resume: false,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
     let (tx, _rx) = tokio::sync::broadcast::channel(4096);
     let s = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();

@@ -13,6 +13,7 @@ mod calibration;
 mod camera_command;
 mod capture_bad_input;
 mod capture_crash;
+mod capture_durability;
 mod capture_e2e;
 mod capture_faults;
 mod cell_budget;

@@ -56,7 +56,13 @@ async fn adaptive_capture_of_glossy_black_concentrates_at_the_specular_peak() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("adaptive.gonio");
     let mut rig = gonio::rig::Rig::open(&config).await.unwrap();
-    let job = CaptureJob { plan, out: out.clone(), label: "glossy-black".into(), resume: false };
+    let job = CaptureJob {
+        plan,
+        out: out.clone(),
+        label: "glossy-black".into(),
+        resume: false,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let (tx, _rx) = tokio::sync::broadcast::channel(16);
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
     assert_eq!(summary.outcome, "completed");

@@ -23,6 +23,7 @@ pub(crate) async fn rig_time_vs_estimate_on(
         out: dir.path().join("run.gonio"),
         label: config.sim.material.clone(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let (tx, _rx) = tokio::sync::broadcast::channel(16);
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();

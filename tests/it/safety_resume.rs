@@ -33,7 +33,13 @@ async fn run(
     stop_on: fn(&Event) -> bool,
 ) -> (Result<Summary, EngineError>, u32) {
     let mut rig = Rig::open(config).await.unwrap();
-    let job = CaptureJob { plan, out: out.to_path_buf(), label: "red-plastic".into(), resume };
+    let job = CaptureJob {
+        plan,
+        out: out.to_path_buf(),
+        label: "red-plastic".into(),
+        resume,
+        durability: gonio::store::Durability::PowerLoss,
+    };
     let control = JobControl::new();
     let (tx, mut rx) = tokio::sync::broadcast::channel(4096);
     let c = control.clone();

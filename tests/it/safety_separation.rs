@@ -127,6 +127,7 @@ async fn no_pose_closer_than_the_separation_is_ever_reached() {
         out: dir.path().join("run.gonio"),
         label: "red-plastic".into(),
         resume: false,
+        durability: gonio::store::Durability::PowerLoss,
     };
     let summary = capture(&mut rig, &job, &JobControl::new(), &tx).await.unwrap();
     done.store(true, Ordering::SeqCst);

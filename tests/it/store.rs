@@ -247,6 +247,69 @@ fn run_store_is_send() {
     assert_send::<StoreError>();
 }
 
+/// `atomically`: one step's writes commit whole or not at all — a failing step, a failing
+/// nested step, a duplicate inside it and a panic leave nothing behind; a step that succeeds
+/// commits its sample and its event together.
+#[test]
+fn atomically_commits_a_step_whole_or_not_at_all() {
+    let dir = tmp();
+    let path = dir.path().join("run.gonio");
+    let store = RunStore::create(&path, &info(8)).unwrap();
+    let refused = |what: &str| StoreError::InvalidValue {
+        path: path.clone(),
+        what: what.into(),
+        reason: "refused by the test".into(),
+    };
+    let r = store.atomically(|st| {
+        st.commit_sample(&sample(0))?;
+        st.log_event("pose", "0", &json!({"i": 0}))?;
+        st.atomically(|inner| inner.commit_sample(&sample(1)))?;
+        Err::<(), _>(refused("step"))
+    });
+    assert!(r.unwrap_err().to_string().contains("refused by the test"));
+    let r = store.atomically(|st| {
+        st.commit_sample(&sample(2))?;
+        st.commit_sample(&sample(2))
+    });
+    assert!(matches!(r, Err(StoreError::DuplicateSample { plan_index: 2, .. })), "{r:?}");
+    let panicked = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        store.atomically(|st| -> Result<(), StoreError> {
+            st.commit_sample(&sample(3)).unwrap();
+            panic!("a step that panics");
+        })
+    }));
+    assert!(panicked.is_err());
+    store
+        .atomically(|st| {
+            st.commit_sample(&sample(4))?;
+            st.log_event("pose", "4", &json!({"i": 4}))
+        })
+        .unwrap();
+    drop(store);
+    // Another connection sees only what was committed.
+    let store = RunStore::open(&path).unwrap();
+    assert_eq!(store.measured_indices().unwrap(), vec![4]);
+    let events: Vec<_> = store.events().unwrap().into_iter().map(|e| e.message).collect();
+    assert_eq!(events, vec!["4"]);
+    store.integrity_check().unwrap();
+}
+
+/// The durability is SQLite's own `synchronous`, read back: FULL on every open, NORMAL once
+/// asked for, for that connection only.
+#[test]
+fn durability_is_read_back_from_sqlite_and_is_per_connection() {
+    let dir = tmp();
+    let path = dir.path().join("run.gonio");
+    let store = RunStore::create(&path, &info(2)).unwrap();
+    assert_eq!(store.durability().unwrap(), Durability::PowerLoss);
+    store.set_durability(Durability::ProcessCrash).unwrap();
+    assert_eq!(store.durability().unwrap(), Durability::ProcessCrash);
+    let other = RunStore::open(&path).unwrap();
+    assert_eq!(other.durability().unwrap(), Durability::PowerLoss);
+    store.set_durability(Durability::PowerLoss).unwrap();
+    assert_eq!(store.durability().unwrap(), Durability::PowerLoss);
+}
+
 // ---- crash test -------------------------------------------------------------------------------
 
 const CHILD_ENV: &str = "GONIO_STORE_CRASH_CHILD";

@@ -5,6 +5,8 @@
 //! that overlaps exposures). Owns the order of these steps; the steps are the rig's,
 //! `measure`'s and `commit`'s.
 
+use std::time::Instant;
+
 use tokio::sync::watch;
 
 use super::{commit, stopped, Session};
@@ -41,11 +43,13 @@ pub(super) async fn measure_index(
     let rx = s.control.subscribe();
     let bus_before = s.rig.bus().counters();
     let t_move = s.rig.now_s();
+    let wall = Instant::now();
     let moving = match s.rig.start_move(pose).await {
         Ok(m) => m,
         Err(RigError::Stopped) => return Ok(Some(stopped(s.control.current()))),
         Err(e) => return Err(e.into()),
     };
+    s.wall.motion_s += wall.elapsed().as_secs_f64();
     let mut redo = None;
     if let Some(c) = carry.take() {
         if moving.is_none() {
@@ -62,6 +66,7 @@ pub(super) async fn measure_index(
             }
         }
     }
+    let wall = Instant::now();
     let mut settled = match moving {
         Some(m) => match s.rig.finish_move(m, Some(&rx)).await {
             Ok(x) => x,
@@ -75,6 +80,7 @@ pub(super) async fn measure_index(
         },
     };
     s.motion_s += s.rig.now_s() - t_move;
+    s.wall.motion_s += wall.elapsed().as_secs_f64();
     s.polls += u64::from(settled.polls);
     if let Some(c) = redo {
         // The previous pose's bracket wanted more frames than predicted: measure it again
@@ -95,6 +101,7 @@ pub(super) async fn measure_index(
         };
     }
     let t_measure = s.rig.now_s();
+    let wall = Instant::now();
     let (camera, mut light) = s.rig.optics();
     let stage = crate::measure::measure_pose_overlapped(
         camera,
@@ -106,6 +113,7 @@ pub(super) async fn measure_index(
     )
     .await?;
     s.measure_s += s.rig.now_s() - t_measure;
+    s.wall.measure_s += wall.elapsed().as_secs_f64();
     // Counted now, not at its commit (which may come during the next move): the sentinel
     // due before the next pose sees it.
     s.sentinels.note_pose();
@@ -150,6 +158,7 @@ async fn finish_moving(
     let done = c.done();
     let mut rx = control.clone();
     let stop = |c: &Command| matches!(c, Command::Abort | Command::EStop);
+    let wall = Instant::now();
     let finished = {
         let (camera, mut light) = s.rig.optics();
         tokio::select! {
@@ -157,6 +166,7 @@ async fn finish_moving(
             _ = rx.wait_for(stop) => None,
         }
     };
+    s.wall.measure_s += wall.elapsed().as_secs_f64();
     match finished {
         None => {
             s.rig.stop_motion().await?;
@@ -180,6 +190,7 @@ pub(super) async fn finish_here(
 ) -> Result<(), EngineError> {
     let done = c.done();
     let t = s.rig.now_s();
+    let wall = Instant::now();
     let (camera, mut light) = s.rig.optics();
     let m = match c.unfinished.finish(camera, &mut light, &mut s.darks).await? {
         Some(m) => m,
@@ -195,6 +206,7 @@ pub(super) async fn finish_here(
         }
     };
     s.measure_s += s.rig.now_s() - t;
+    s.wall.measure_s += wall.elapsed().as_secs_f64();
     commit(s, calibration, next_exposure, &done, m, total)
 }
 
