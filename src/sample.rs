@@ -40,6 +40,43 @@ pub mod flags {
     /// (`measure::budget::angle_flags`). The value itself is measured as any other; a fit
     /// takes the slope from its own model (`fit::angles`). Never set on an exact drive.
     pub const ANGLE_UNBOUNDED: u32 = 1 << 8;
+    /// No BRDF value at all: the calibration refused to convert the rate (`Calibration::brdf`
+    /// → Err: cos θi ≤ 0 at the sample's measured angles, the light at or below the horizon
+    /// where this pose or cell looks). `brdf` and `std` hold 0 (the store keeps only finite
+    /// numbers), which is no measurement of f. Files written before this bit gave such a
+    /// sample UNDER_NOISE with value and σ exactly 0 ([`super::has_value`] knows them too).
+    pub const NO_VALUE: u32 = 1 << 9;
+
+    /// The flags whose sample carries no usable BRDF value ([`super::has_value`]'s rule):
+    /// - OCCLUDED: the light was blocked, the value is dark;
+    /// - SATURATED: the value is a lower bound, not an estimate of f (its σ does not cover);
+    /// - NO_VALUE: there is no value.
+    ///
+    /// Every other flag leaves a value and its σ: UNDER_NOISE is the merge's unbiased estimate
+    /// near zero (`measure::hdr`), FEW_FRAMES, CLIPPED and NONLINEAR a merge of the frames
+    /// that were valid, POSITION_WARNING a value at its measured angles, PATCH_MODEL and
+    /// ANGLE_UNBOUNDED a value whose σ misses a part (the flag says which).
+    pub const NOT_A_VALUE: u32 = OCCLUDED | SATURATED | NO_VALUE;
+}
+
+/// Whether a sample with these `flags`, value and σ carries a usable BRDF value: none of
+/// [`flags::NOT_A_VALUE`], and not a no-value sample of a file written before
+/// [`flags::NO_VALUE`] (UNDER_NOISE with value and σ exactly 0 in every channel — a measured
+/// value always has σ > 0: read noise alone gives it). The one rule every consumer of values
+/// uses (MERL tables binned and resampled, the table reader, the coverage study); the ones
+/// that also leave out UNDER_NOISE say so ([`is_detection`]).
+pub fn has_value(flags: u32, brdf: [f64; 3], std: [f64; 3]) -> bool {
+    let legacy_none = flags & flags::UNDER_NOISE != 0 && brdf.iter().chain(&std).all(|&v| v == 0.0);
+    flags & flags::NOT_A_VALUE == 0 && !legacy_none
+}
+
+/// [`has_value`] and not UNDER_NOISE: a value detected above the noise floor. For consumers
+/// that take f without its σ or on a log scale, where an estimate near zero (possibly
+/// negative) reads as a value it is not: the renderer and exchange formats written from
+/// samples (ASTM, PAB-Opto, RGL, whose gaps a reader interpolates or the fit fills) and the
+/// fit (`fit::problem`, which counts them apart).
+pub fn is_detection(flags: u32, brdf: [f64; 3], std: [f64; 3]) -> bool {
+    has_value(flags, brdf, std) && flags & flags::UNDER_NOISE == 0
 }
 
 /// One measured plan index.
@@ -66,6 +103,16 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// Whether this sample carries a usable BRDF value ([`has_value`]).
+    pub fn has_value(&self) -> bool {
+        has_value(self.flags, self.brdf, self.std)
+    }
+
+    /// Whether its value is detected above the noise floor ([`is_detection`]).
+    pub fn is_detection(&self) -> bool {
+        is_detection(self.flags, self.brdf, self.std)
+    }
+
     /// Standard error against absolute truth per channel, 1/sr (`std_total_*`): the budget's
     /// total (calibration included); `std` alone when the budget is unknown.
     pub fn std_total(&self) -> [f64; 3] {

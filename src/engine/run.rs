@@ -396,7 +396,7 @@ fn commit(
                 | crate::measure::budget::angle_flags(&angles, &settled.actual, f, &budget);
         }
         Err(e) => {
-            sample_flags |= flags::UNDER_NOISE;
+            sample_flags |= flags::NO_VALUE;
             s.log("warning", &format!("plan index {index}: {e}"), serde_json::Value::Null);
         }
     }

@@ -123,7 +123,7 @@ impl Sentinels {
         let m = combine(&ms).ok_or(EngineError::Measure(measure::MeasureError::NoFrames))?;
         let (value, std, flags) = match s.calibration.brdf_at(&m, &settled.actual) {
             Ok((v, e)) => (v, e, m.flags),
-            Err(_) => ([0.0; 3], [0.0; 3], m.flags | flags::UNDER_NOISE),
+            Err(_) => ([0.0; 3], [0.0; 3], m.flags | flags::NO_VALUE),
         };
         let rig_time_s = s.offset_s + s.rig.now_s() - s.start_s;
         let sentinel = Sentinel {

@@ -18,7 +18,7 @@ use super::isotropy::{self, folded_phi_i_deg, Azimuths};
 use super::resample::{merl_resampled, ResampleFill, Resampling};
 use super::ExportError;
 use super::{format_sidecar, pretty, sidecar_path, write_file, write_table};
-use crate::sample::{flags, Sample};
+use crate::sample::Sample;
 use crate::store::RunStore;
 
 /// How far a sample reaches in the table.
@@ -39,7 +39,8 @@ pub struct MerlBinning {
 pub struct MerlFill {
     /// Samples binned.
     pub samples_used: usize,
-    /// Samples left out: flagged OCCLUDED (no BRDF value) or with no half vector (ωi = −ωo).
+    /// Samples left out: no usable BRDF value (`Sample::has_value`: occluded, saturated, no
+    /// value) or no half vector (ωi = −ωo).
     pub samples_excluded: usize,
     /// Bins holding the mean of their own samples.
     pub bins_with_samples: usize,
@@ -113,7 +114,7 @@ pub fn merl_from_samples(samples: &[Sample], binning: MerlBinning) -> (MeasuredT
     for s in samples {
         let bin = MeasuredTable::bin_index_of(s.measured.wi(), s.measured.wo());
         match bin {
-            Some(idx) if s.flags & flags::OCCLUDED == 0 => {
+            Some(idx) if s.has_value() => {
                 let a = own.entry(idx).or_default();
                 for (c, v) in s.brdf.iter().enumerate() {
                     a.sum[c] += v;
@@ -277,7 +278,7 @@ pub fn isotropic_average(
     azimuths: Azimuths,
 ) -> IsotropicAverage {
     let mut bins: BTreeMap<usize, (usize, Vec<i64>, Vec<f64>)> = BTreeMap::new();
-    for s in samples.iter().filter(|s| s.flags & flags::OCCLUDED == 0) {
+    for s in samples.iter().filter(|s| s.has_value()) {
         let (wi, wo) = (s.measured.wi(), s.measured.wo());
         let (Some(idx), Some(hd)) = (MeasuredTable::bin_index_of(wi, wo), to_half_diff(wi, wo))
         else {
@@ -322,7 +323,8 @@ pub struct MerlWritten {
 
 /// The resampled table's rule, for its sidecar (`resample`'s module doc at length).
 const RESAMPLING_TEXT: &str = "each bin holds the value at its centre, estimated from the \
-    usable samples (not occluded, with a half vector) at their measured angles: the weighted \
+    usable samples (a value: not occluded, saturated or without one, under-noise estimates \
+    included; with a half vector) at their measured angles: the weighted \
     least-squares quadratic (tricube weights, bandwidth 1.1 x the farthest neighbour) in ln f \
     per channel (f where a neighbour is <= 0) through the `neighbours` nearest samples within \
     `radius_bins`, in the directions they spread in (along one where their standard deviation \
@@ -337,10 +339,14 @@ const RESAMPLING_TEXT: &str = "each bin holds the value at its centre, estimated
     neighbours' values widened by `range_sigmas` of their std is refused (quadratic: the next \
     order is tried) or clamped into them (linear), counted in resample_fill; the rest are -1, \
     as are bins whose centre is at or below the horizon; resample_fill counts the bins by the \
-    order that filled them; relative_sigma propagates each sample's independent std through \
+    order that filled them; a bin's sigma propagates each sample's independent std through \
     the estimate's weights and, for the linear and the mean, adds their bias in quadrature \
     (the linear's change to the mean of the same neighbours, the mean's weighted RMS spread \
-    of its neighbours)";
+    of its neighbours); relative_sigma summarizes it relative to the estimate (largest \
+    channel; of ln f where fitted in ln f) over the bins resolved from zero (the estimate \
+    above `resolved_sigmas` of its sigma in every channel), bins_not_resolved counts the rest \
+    and not_resolved_sigma gives their absolute sigma (1/sr, to first order where fitted in \
+    ln f; largest channel not resolved)";
 
 /// How to get an anisotropic run out whole, for the refusal.
 const MERL_WAYS_OUT: &str = "to bin it anyway, averaged over φh (the sample's rotation), give \
@@ -392,8 +398,9 @@ pub fn write_merl_from_run(
         MerlMethod::Binned(binning) => json!({
             "from": "samples",
             "method": "binned",
-            "binning": "each sample by its measured angles; phi_d folded into [0, 180) by \
-                        reciprocity; bins averaged per channel",
+            "binning": "each sample with a value (not occluded, saturated or without one; \
+                        under-noise estimates included) by its measured angles; phi_d folded \
+                        into [0, 180) by reciprocity; bins averaged per channel",
             "neighbour_radius_bins": binning.radius,
             "fill": fill,
         }),
@@ -412,6 +419,7 @@ pub fn write_merl_from_run(
             "mean_neighbours": super::resample::MEAN_NEIGHBOURS,
             "mean_min_samples": super::resample::MEAN_MIN_SAMPLES,
             "range_sigmas": super::resample::RANGE_SIGMAS,
+            "resolved_sigmas": super::resample::RESOLVED_SIGMAS,
             "fill": fill,
             "resample_fill": resampled,
         }),

@@ -139,7 +139,10 @@ pub fn run_metadata(store: &RunStore) -> Result<Value, ExportError> {
                       16 position warning, 32 clipped, 64 nonlinear, 128 patch model (the patch \
                       is not a quartic surface within its noise: the patch part is not bounded), \
                       256 angle unbounded (the value's slope lies where the patch does not \
-                      look: the angle part is not bounded)",
+                      look: the angle part is not bounded), 512 no value (the calibration \
+                      refused it: brdf and std are 0 and mean nothing; files before this bit \
+                      flag such a row 4 with brdf and std exactly 0); no value either: 8, and \
+                      2 (a lower bound)",
         }),
     );
     m.insert("uncertainty_budget".into(), budget_description());

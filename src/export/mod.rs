@@ -34,7 +34,7 @@ pub use table_in::{detect, read_table, Data, Table, TableFormat, TableInError, T
 use gonio_brdf::Material;
 use serde_json::json;
 
-use crate::sample;
+use crate::sample::Sample;
 use crate::store::RunStore;
 
 /// The formats `gonio export` writes (`--format`: the doc comments are its help).
@@ -304,13 +304,14 @@ pub fn write_rgl_from_run(
     Ok(RglReport { bytes: bytes.len(), resolution: res, layout, fill: Some(fill) })
 }
 
-/// Writes an ASTM E1392 table of the run's usable samples (measured angles) to `out`.
+/// Writes an ASTM E1392 table of the run's detected values (`Sample::is_detection`: a value,
+/// not under the noise floor — the format has no σ to say a value is 0 ± σ; measured angles) to
+/// `out`.
 pub fn write_astm_from_run(store: &RunStore, out: &Path) -> Result<usize, ExportError> {
-    let bad = sample::flags::OCCLUDED | sample::flags::SATURATED | sample::flags::UNDER_NOISE;
     let rows: Vec<astm::AstmRow> = store
         .samples()?
         .into_iter()
-        .filter(|s| s.flags & bad == 0)
+        .filter(Sample::is_detection)
         .map(|s| astm::AstmRow { pose: s.measured, brdf: s.brdf })
         .collect();
     let label = store.info()?.material_label;
@@ -320,7 +321,7 @@ pub fn write_astm_from_run(store: &RunStore, out: &Path) -> Result<usize, Export
         Some(store),
         "gonio-astm-metadata/1",
         "astm_source",
-        json!({"from": "samples", "rows": rows.len(), "angles": "measured", "left_out": "flagged occluded, saturated or under the noise floor"}),
+        json!({"from": "samples", "rows": rows.len(), "angles": "measured", "left_out": "samples without a value (occluded, saturated, none) or under the noise floor"}),
     )?;
     write_file(&sidecar_path(out), pretty(&meta).as_bytes())?;
     Ok(rows.len())
@@ -381,7 +382,8 @@ pub fn write_mitsuba_xml(material: &Material, out: &Path) -> Result<f64, ExportE
 }
 
 /// Writes PAB-Opto files (one per incidence direction, `pabopto::file_name`) into the directory
-/// `out` (created if missing): the run's usable samples (incidence: the nominal light
+/// `out` (created if missing): the run's detected values (`Sample::is_detection`, as ASTM's;
+/// incidence: the nominal light
 /// direction; rows: the measured camera angles), or with `material` its values on
 /// `astm::model_directions`. Returns the files written.
 pub fn write_pabopto(
@@ -400,12 +402,10 @@ pub fn write_pabopto(
             format!("gonio fit: {}", m.model_name()),
         ),
         (None, Some(store)) => {
-            let bad =
-                sample::flags::OCCLUDED | sample::flags::SATURATED | sample::flags::UNDER_NOISE;
             let e = store
                 .samples()?
                 .into_iter()
-                .filter(|s| s.flags & bad == 0)
+                .filter(Sample::is_detection)
                 .map(|s| {
                     let p = crate::pose::Pose::new(
                         s.nominal.theta_i_deg,

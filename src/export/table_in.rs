@@ -244,13 +244,10 @@ fn csv_entries(bytes: &[u8]) -> Result<Vec<Entry>, String> {
                 format!("line {line}: {} = `{text}` is not a finite number", want[k])
             })?;
         }
-        // Flagged rows (occluded, saturated, under the noise floor) carry no usable value.
-        if v[10] as u32
-            & (crate::sample::flags::OCCLUDED
-                | crate::sample::flags::SATURATED
-                | crate::sample::flags::UNDER_NOISE)
-            != 0
-        {
+        // Rows without a detected value (`sample::is_detection`: occluded, saturated, no
+        // value, or under the noise floor) are left out: the table's samples go on without
+        // flags, and a fit or comparison would take a near-zero estimate for a detection.
+        if !crate::sample::is_detection(v[10] as u32, [v[4], v[5], v[6]], [v[7], v[8], v[9]]) {
             continue;
         }
         out.push((Pose::new(v[0], v[1], v[2], v[3]), [v[4], v[5], v[6]], [v[7], v[8], v[9]]));

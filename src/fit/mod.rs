@@ -8,8 +8,9 @@
 //! Decisions, documented where a user meets them:
 //! - ks is one grey value (dielectric specular reflection is achromatic); kd is per channel;
 //!   m and n are shared. The fitted `Material` carries ks as [ks, ks, ks].
-//! - Samples flagged SATURATED, OCCLUDED or UNDER_NOISE are left out (censored values), and
-//!   counted in the report.
+//! - Samples without a detected value (`Sample::is_detection`: SATURATED, a lower bound;
+//!   OCCLUDED; NO_VALUE; and UNDER_NOISE, a near-zero estimate the tables keep) are left
+//!   out and counted in the report.
 //! - Samples in one plane of incidence only are fitted, not refused: for an isotropic model the
 //!   plane holds the lobe's width (m), the Fresnel rise towards grazing (n), and the levels kd
 //!   and ks; out-of-plane samples add redundancy, not parameters. Data that do not determine
@@ -91,8 +92,9 @@ pub enum FitError {
     NoSamples,
     #[error(
         "all {offered} samples are left out (saturated {}, occluded {}, under the noise floor {}, \
-         invalid {}): nothing to fit",
-        excluded.saturated, excluded.occluded, excluded.under_noise, excluded.invalid
+         no value {}, invalid {}): nothing to fit",
+        excluded.saturated, excluded.occluded, excluded.under_noise, excluded.no_value,
+        excluded.invalid
     )]
     AllExcluded { offered: usize, excluded: Excluded },
     #[error(

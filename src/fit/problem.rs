@@ -32,8 +32,13 @@ pub struct Excluded {
     pub saturated: usize,
     /// Flag OCCLUDED: the light was blocked.
     pub occluded: usize,
-    /// Flag UNDER_NOISE: the value is an upper bound.
+    /// Flag UNDER_NOISE: an estimate near zero with its σ, a value (`Sample::has_value`) the
+    /// fit leaves out all the same (see `Observations::from_samples`).
     pub under_noise: usize,
+    /// No value at all (`sample::flags::NO_VALUE`, or its form in older files: the
+    /// calibration refused it); counted under `under_noise` in fits made before it was kept.
+    #[serde(default)]
+    pub no_value: usize,
     /// A value or standard error not finite, a standard error ≤ 0, or a direction at or below
     /// the horizon.
     pub invalid: usize,
@@ -41,7 +46,7 @@ pub struct Excluded {
 
 impl Excluded {
     pub fn total(&self) -> usize {
-        self.saturated + self.occluded + self.under_noise + self.invalid
+        self.saturated + self.occluded + self.under_noise + self.no_value + self.invalid
     }
 }
 
@@ -69,23 +74,29 @@ pub struct Observations {
 }
 
 impl Observations {
-    /// Keeps every sample whose value is usable: not saturated, occluded or under the noise
-    /// floor (censored values would bias a least-squares fit), finite, with σ > 0, both
-    /// measured directions above the horizon. FEW_FRAMES and POSITION_WARNING samples stay
-    /// (their σ and measured angles already say what they are).
+    /// Keeps every sample with a detected value (`Sample::is_detection`): a value
+    /// (`Sample::has_value`: not saturated — a lower bound would bias a least-squares fit —,
+    /// occluded or without one) and, deliberately stricter than the tables, not under the
+    /// noise floor (kept as before the rule was one: the Gaussian residual below [`LOG_SNR`]
+    /// could take them at their σ, a change to every fit of a run with dark samples, not
+    /// made here); finite, with
+    /// σ > 0, both measured directions above the horizon. FEW_FRAMES and POSITION_WARNING
+    /// samples stay (their σ and measured angles already say what they are).
     pub fn from_samples(samples: &[Sample]) -> Self {
         let mut o = Observations { offered: samples.len(), ..Default::default() };
         for (k, s) in samples.iter().enumerate() {
-            if s.flags & flags::SATURATED != 0 {
-                o.excluded.saturated += 1;
-                continue;
-            }
-            if s.flags & flags::OCCLUDED != 0 {
-                o.excluded.occluded += 1;
-                continue;
-            }
-            if s.flags & flags::UNDER_NOISE != 0 {
-                o.excluded.under_noise += 1;
+            if !s.is_detection() {
+                let e = &mut o.excluded;
+                let count = if s.flags & flags::SATURATED != 0 {
+                    &mut e.saturated
+                } else if s.flags & flags::OCCLUDED != 0 {
+                    &mut e.occluded
+                } else if !s.has_value() {
+                    &mut e.no_value
+                } else {
+                    &mut e.under_noise
+                };
+                *count += 1;
                 continue;
             }
             let (wi, wo) = (s.measured.wi(), s.measured.wo());

@@ -234,6 +234,7 @@ pub fn describe_flags(bits: u32) -> String {
             "the angle errors' effect is not bounded (the value's slope lies where the patch \
              does not look: a grazing arm)",
         ),
+        (flags::NO_VALUE, "no value: the calibration refused it (light at or below the horizon)"),
     ];
     let parts: Vec<&str> = names.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
     if parts.is_empty() {

@@ -207,7 +207,8 @@ impl Cells {
                     let b = budget::of_value(&value, calibration, &pose, f, angles, geometry);
                     (f, b, own_flags | budget::angle_flags(angles, &pose, f, &b))
                 }
-                Err(_) => ([0.0; 3], Default::default(), flags::UNDER_NOISE),
+                // No value at all (cos θi ≤ 0 at the cell): 0 is stored, NO_VALUE says so.
+                Err(_) => ([0.0; 3], Default::default(), flags::NO_VALUE),
             };
             let sample = Sample {
                 plan_index,

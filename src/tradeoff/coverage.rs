@@ -15,11 +15,7 @@ use crate::config::{RigConfig, SimNoise};
 use crate::fit::{fit_run, FitOutcome};
 use crate::plan::{Planner, StrategySpec};
 use crate::pose::Pose;
-use crate::sample::{flags, Sample};
-
-/// Flags whose value is no measurement of f at all (dark or a lower bound): left out of the
-/// statistics (and counted).
-const NOT_A_VALUE: u32 = flags::OCCLUDED | flags::SATURATED;
+use crate::sample::Sample;
 
 /// One capture setup of the study: a material on a patch size with a plan.
 #[derive(Clone, Debug)]
@@ -166,7 +162,8 @@ pub struct CoverageRow {
     pub material: String,
     pub strategy: String,
     pub patch_mm: f64,
-    /// Samples that are values (not occluded, not saturated), over all seeds.
+    /// Samples that are values (`Sample::has_value`: not occluded, saturated or without a
+    /// value; under-noise estimates count), over all seeds.
     pub samples: usize,
     /// Of those, how many carry a flag.
     pub flagged: usize,
@@ -199,7 +196,7 @@ pub struct ZStats {
 }
 
 impl ZStats {
-    /// Adds every value of `samples` (not occluded or saturated): z = (v − t)/σ with t the
+    /// Adds every value of `samples` (`Sample::has_value`): z = (v − t)/σ with t the
     /// truth at the measured angles and σ = `sigma(sample)`, per channel (σ ≤ 0 skipped).
     pub fn add(
         &mut self,
@@ -207,7 +204,7 @@ impl ZStats {
         truth: &dyn Brdf,
         sigma: impl Fn(&Sample) -> [f64; 3],
     ) {
-        for s in samples.iter().filter(|s| s.flags & NOT_A_VALUE == 0) {
+        for s in samples.iter().filter(|s| s.has_value()) {
             self.samples += 1;
             self.flagged += usize::from(s.flags != 0);
             let t = truth.eval(s.measured.wi(), s.measured.wo());

@@ -205,12 +205,17 @@ fn merl_from_samples_bins_by_measured_angles_with_reciprocity() {
         sample(0, far, pose_at(1.225, 40.5, 60.5), [0.2, 0.4, 0.6]),
         // Reciprocal of the first (φd + 180°): same bin, averaged.
         sample(1, far, pose_at(1.225, 40.5, 240.5), [0.4, 0.8, 1.0]),
-        sample(2, far, pose_at(18.225, 20.5, 200.5), [1.5, 2.5, 3.5]),
-        // Occluded: no BRDF value, left out.
+        // FEW_FRAMES (`sample` gave it SATURATED): a value, binned.
+        Sample {
+            flags: flags::FEW_FRAMES,
+            ..sample(2, far, pose_at(18.225, 20.5, 200.5), [1.5, 2.5, 3.5])
+        },
+        // Occluded, saturated (a lower bound): no BRDF value, left out.
         Sample { flags: flags::OCCLUDED, ..sample(3, far, pose_at(30.0, 30.5, 90.5), [9.0; 3]) },
+        Sample { flags: flags::SATURATED, ..sample(5, far, pose_at(35.0, 30.5, 90.5), [9.0; 3]) },
     ];
     let (table, fill) = export::merl_from_samples(&samples, MerlBinning::default());
-    assert_eq!((fill.samples_used, fill.samples_excluded), (3, 1));
+    assert_eq!((fill.samples_used, fill.samples_excluded), (3, 2));
     assert_eq!((fill.bins_with_samples, fill.bins_from_neighbours, fill.filled_bins), (2, 0, 2));
     let close = |got: [f64; 3], want: [f64; 3]| {
         for c in 0..3 {
@@ -256,8 +261,8 @@ fn merl_file_from_samples_is_a_merl_file_with_its_sidecar() {
     assert_eq!(std::fs::metadata(&out).unwrap().len(), 34_992_012);
     let t = MeasuredTable::read_merl_path(&out).unwrap();
     assert_eq!(t.filled_bins(), fill.filled_bins);
-    // Every sample's measured pose finds a value in the file (negative means clamped to 0).
-    for s in store.samples().unwrap() {
+    // Every sample with a value finds one at its measured pose in the file, ≥ 0.
+    for s in store.samples().unwrap().into_iter().filter(Sample::has_value) {
         let got = t.lookup_nearest(s.measured.wi(), s.measured.wo()).unwrap();
         assert!(got.iter().all(|v| *v >= 0.0));
     }
@@ -265,7 +270,10 @@ fn merl_file_from_samples_is_a_merl_file_with_its_sidecar() {
         serde_json::from_str(&std::fs::read_to_string(export::sidecar_path(&out)).unwrap())
             .unwrap();
     assert_eq!(side["merl_source"]["from"], "samples");
-    assert_eq!(side["merl_source"]["fill"]["bins_clamped"], 1);
+    // The negative values are plan index 2's, flagged SATURATED (`sample`): a lower bound, no
+    // value, left out; the rest are ≥ 0.
+    assert_eq!(side["merl_source"]["fill"]["samples_excluded"], 1);
+    assert_eq!(side["merl_source"]["fill"]["bins_clamped"], 0);
 }
 
 fn gonio(args: &[&str]) -> std::process::Output {

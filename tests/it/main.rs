@@ -49,6 +49,7 @@ mod safety_bounds;
 mod safety_errors;
 mod safety_resume;
 mod safety_separation;
+mod sample_value;
 mod sdk_conformance;
 mod store;
 mod tradeoff;

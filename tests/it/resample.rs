@@ -16,7 +16,7 @@ use gonio_brdf::table::BINS;
 use gonio_brdf::{Brdf, Material, MeasuredTable};
 
 /// A seeded uniform generator in [0, 1).
-fn uniform(seed: u64) -> impl FnMut() -> f64 {
+pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
     let mut state = seed;
     move || {
         state =
@@ -27,7 +27,7 @@ fn uniform(seed: u64) -> impl FnMut() -> f64 {
 
 /// The direction pair at continuous bin coordinates `q` (√(θh°·90), θd°, φd°) and half-vector
 /// azimuth `phi_h` (radians; an isotropic BRDF does not see it).
-fn pair_at(q: [f64; 3], phi_h: f64) -> (DVec3, DVec3) {
+pub(crate) fn pair_at(q: [f64; 3], phi_h: f64) -> (DVec3, DVec3) {
     from_half_diff(HalfDiff {
         theta_h: (q[0] * q[0] / 90.0).to_radians(),
         phi_h,

@@ -38,6 +38,13 @@ pub const MEAN_MIN_SAMPLES: usize = 3;
 /// may lie and still be trusted.
 pub const RANGE_SIGMAS: f64 = 3.0;
 
+/// A filled bin's estimate is resolved from zero where it exceeds this many of its σ in every
+/// channel (in ln f: its relative σ is under 1/this); elsewhere — fitted in f near or across
+/// 0, or in ln f through neighbours barely above 0, whose σ/f is huge — its relative σ is
+/// relative to nearly nothing and the sidecar gives its absolute σ instead
+/// (`ResampleFill::not_resolved_sigma`).
+pub const RESOLVED_SIGMAS: f64 = 3.0;
+
 /// The order of the local polynomial that filled a bin, and under which conditions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Order {
@@ -95,9 +102,23 @@ pub(super) struct Estimate {
     pub(super) effective: f64,
     /// Relative σ, largest channel: noise and, for a lower order, its bias.
     pub(super) relative_sigma: f64,
+    /// Absolute σ per channel, 1/sr: the relative one times |value| (in ln f, to first
+    /// order).
+    pub(super) sigma: [f64; 3],
     /// Some channel fitted in f, not ln f.
     pub(super) in_f: bool,
     pub(super) order: Order,
+}
+
+impl Estimate {
+    /// `None` when the estimate exceeds [`RESOLVED_SIGMAS`] of its σ in every channel (resolved
+    /// from zero); else the largest absolute σ (1/sr) of the channels where it does not.
+    pub(super) fn not_resolved_sigma(&self) -> Option<f64> {
+        (0..3)
+            .filter(|&ch| self.value[ch] <= RESOLVED_SIGMAS * self.sigma[ch]) // finite: `fit`
+            .map(|ch| self.sigma[ch])
+            .reduce(f64::max)
+    }
 }
 
 /// Why a bin near samples holds no estimate.
@@ -173,9 +194,12 @@ pub(super) fn estimate_bin(
 /// A local fit's value at the centre and what the rule asks of it.
 struct Fitted {
     value: [f64; 3],
-    /// The noise's relative variance per channel, √(Σ lᵢ² (σᵢ/fᵢ)²)² (in f: relative to the
-    /// value).
+    /// The noise's relative variance per channel, √(Σ lᵢ² (σᵢ/fᵢ)²)² (in f: relative to
+    /// `unit`).
     noise_var: [f64; 3],
+    /// What a relative σ is relative to per channel, 1/sr: the value (in ln f), or its size
+    /// |value|, at least √`f64::MIN_POSITIVE` so that 0 keeps its σ (in f).
+    unit: [f64; 3],
     /// The weighted mean (the degree-0 estimate with the same weights) per channel.
     mean: [f64; 3],
     /// The weighted RMS spread of the neighbours about the value, relative (in ln f: of ln f).
@@ -193,25 +217,32 @@ impl Fitted {
     /// The estimate of this order, its σ the noise and `bias` (relative, per channel) in
     /// quadrature.
     fn estimate(&self, order: Order, bias: [f64; 3]) -> Estimate {
-        let relative_sigma = (0..3)
-            .map(|ch| (self.noise_var[ch] + bias[ch] * bias[ch]).sqrt())
-            .fold(0.0f64, f64::max);
+        let relative = [0, 1, 2].map(|ch| (self.noise_var[ch] + bias[ch] * bias[ch]).sqrt());
         Estimate {
             value: self.value,
             effective: self.effective,
-            relative_sigma,
+            relative_sigma: relative.iter().copied().fold(0.0f64, f64::max),
+            sigma: [0, 1, 2].map(|ch| relative[ch] * self.unit[ch]),
             in_f: self.in_ln.contains(&false),
             order,
         }
     }
 
-    /// The value moved into its neighbours' range, channel by channel.
+    /// The value moved into its neighbours' range, channel by channel (its noise's absolute
+    /// size kept: in f, the relative variance rescaled to the new `unit`).
     fn clamp_to_range(&mut self) {
         for ch in 0..3 {
             let (lo, hi) = self.range[ch];
             let v = self.value[ch];
-            self.value[ch] =
-                if self.in_ln[ch] { v.ln().max(lo).min(hi).exp() } else { v.max(lo).min(hi) };
+            if self.in_ln[ch] {
+                self.value[ch] = v.ln().max(lo).min(hi).exp();
+                self.unit[ch] = self.value[ch];
+            } else {
+                self.value[ch] = v.max(lo).min(hi);
+                let unit = self.value[ch].abs().max(f64::MIN_POSITIVE.sqrt());
+                self.noise_var[ch] *= (self.unit[ch] / unit).powi(2);
+                self.unit[ch] = unit;
+            }
         }
         self.in_range = true;
     }
@@ -224,7 +255,7 @@ impl Fitted {
             if self.in_ln[ch] {
                 (v.ln() - m.ln()).abs()
             } else {
-                (v - m).abs() / v.abs().max(f64::MIN_POSITIVE)
+                (v - m).abs() / self.unit[ch]
             }
         })
     }
@@ -271,6 +302,7 @@ fn fit(
     let mut out = Fitted {
         value: [0.0; 3],
         noise_var: [0.0; 3],
+        unit: [0.0; 3],
         mean: [0.0; 3],
         spread: [0.0; 3],
         effective: 1.0 / sum_l2,
@@ -308,12 +340,14 @@ fn fit(
         out.range[ch] = (lo, hi);
         if in_ln {
             out.value[ch] = est.exp();
+            out.unit[ch] = out.value[ch];
             out.noise_var[ch] = var;
             out.mean[ch] = mean.exp();
             out.spread[ch] = spread2.sqrt();
         } else {
             out.in_ln[ch] = false;
             let v2 = (est * est).max(f64::MIN_POSITIVE);
+            out.unit[ch] = v2.sqrt();
             out.value[ch] = est;
             out.noise_var[ch] = var / v2;
             out.mean[ch] = mean;

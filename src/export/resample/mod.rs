@@ -49,8 +49,12 @@
 //!   to all, is not averaged down); for a lower order its bias in quadrature: the linear's
 //!   change to the weighted mean of the same neighbours, the mean's weighted RMS spread of
 //!   its neighbours about it (the quadratic's bias is not included). Summarized in the
-//!   sidecar.
-//! - **Usable samples**: not flagged OCCLUDED, with a half vector (ωi ≠ −ωo), finite.
+//!   sidecar: relative over the bins resolved from zero (the estimate above
+//!   [`RESOLVED_SIGMAS`] of its σ in every channel), absolute (1/sr, to first order in ln f)
+//!   over the rest — an estimate near 0 has a relative σ of anything up to ∞.
+//! - **Usable samples**: with a value (`Sample::has_value`: not occluded, saturated or
+//!   without one; an under-noise estimate near zero is one, with its σ), with a half vector
+//!   (ωi ≠ −ωo), finite.
 
 mod estimate;
 mod local;
@@ -61,11 +65,11 @@ use gonio_brdf::table::BINS;
 use gonio_brdf::{MeasuredTable, HORIZON_COS};
 use serde::Serialize;
 
-use crate::sample::{flags, Sample};
+use crate::sample::Sample;
 use estimate::{Hole, Point, Work};
 pub use estimate::{
     Order, EDGE_MIN_EFFECTIVE, EDGE_REACH_BINS, LINEAR_MIN_EFFECTIVE, MEAN_MIN_SAMPLES,
-    MEAN_NEIGHBOURS, MIN_SAMPLES_LINEAR, RANGE_SIGMAS,
+    MEAN_NEIGHBOURS, MIN_SAMPLES_LINEAR, RANGE_SIGMAS, RESOLVED_SIGMAS,
 };
 use space::BucketGrid;
 
@@ -144,7 +148,7 @@ impl Spread {
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct ResampleFill {
     pub samples_used: usize,
-    /// Flagged OCCLUDED, no half vector, or not finite.
+    /// No value (`Sample::has_value`), no half vector, or not finite.
     pub samples_excluded: usize,
     /// Bins holding an estimate.
     pub filled_bins: usize,
@@ -173,9 +177,18 @@ pub struct ResampleFill {
     pub bins_clamped: usize,
     /// Effective sample count 1/Σ lᵢ² over filled bins.
     pub effective_samples: Spread,
-    /// The estimate's relative σ (largest channel) over filled bins: from the samples'
-    /// independent σ, and for a lower order its bias.
+    /// The estimate's relative σ (largest channel; of ln f where fitted in ln f) over the
+    /// filled bins resolved from zero (the estimate above [`RESOLVED_SIGMAS`] of its σ in
+    /// every channel; before the split, over all filled bins): from the samples' independent
+    /// σ, and for a lower order its bias.
     pub relative_sigma: Spread,
+    /// Filled bins whose estimate is not resolved from zero in some channel (at most
+    /// [`RESOLVED_SIGMAS`] of its σ: fitted in f near or across 0, often clamped, or in ln f
+    /// through neighbours barely above 0), whose relative σ would be relative to nearly
+    /// nothing.
+    pub bins_not_resolved: usize,
+    /// Their absolute σ, 1/sr (largest of the channels not resolved).
+    pub not_resolved_sigma: Spread,
 }
 
 /// The resampled MERL table of `samples` under `r` and its account (the module's rule).
@@ -188,7 +201,7 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
     for s in samples {
         let finite = s.brdf.iter().chain(&s.std).all(|v| v.is_finite());
         match space::coords_of(s.measured.wi(), s.measured.wo()) {
-            Some(q) if s.flags & flags::OCCLUDED == 0 && finite => {
+            Some(q) if s.has_value() && finite => {
                 points.push(q);
                 used.push(Point::new(s.brdf, s.std));
                 if let Some(idx) = MeasuredTable::bin_index_of(s.measured.wi(), s.measured.wo()) {
@@ -203,7 +216,7 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
     let rb = r.radius_bins;
     let near = grid.near_points([rb, rb, rb / PHI_D_SCALE_MIN]);
     let mut table = MeasuredTable::empty();
-    let (mut effective, mut sigma) = (Vec::new(), Vec::new());
+    let (mut effective, mut sigma, mut not_resolved) = (Vec::new(), Vec::new(), Vec::new());
     let mut work = Work::default();
     for (idx, &has_own) in own.iter().enumerate() {
         let c = space::centre(idx);
@@ -246,10 +259,15 @@ pub fn merl_resampled(samples: &[Sample], r: Resampling) -> (MeasuredTable, Resa
         fill.filled_bins += 1;
         fill.filled_with_own_samples += usize::from(has_own);
         effective.push(e.effective);
-        sigma.push(e.relative_sigma);
+        match e.not_resolved_sigma() {
+            None => sigma.push(e.relative_sigma),
+            Some(s) => not_resolved.push(s),
+        }
     }
     fill.effective_samples = Spread::of(effective);
     fill.relative_sigma = Spread::of(sigma);
+    fill.bins_not_resolved = not_resolved.len();
+    fill.not_resolved_sigma = Spread::of(not_resolved);
     (table, fill)
 }
 

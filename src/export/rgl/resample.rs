@@ -9,7 +9,7 @@ use gonio_brdf::coords::to_isotropic;
 use gonio_brdf::Brdf;
 use serde::Serialize;
 
-use crate::sample::{flags, Sample};
+use crate::sample::Sample;
 use gonio_brdf::rgl::Node;
 
 /// What went into a `.bsdf` made from a run (its sidecar's `rgl_source.fill`).
@@ -24,7 +24,8 @@ pub struct RglFill {
     pub nodes_from_samples: usize,
     /// Nodes filled from the fit (no sample within the radius): the gaps.
     pub nodes_from_fit: usize,
-    /// Samples offered / left out (occluded, saturated, under the noise floor, not finite).
+    /// Samples offered / left out (no detected value, `Sample::is_detection`: occluded,
+    /// saturated, no value, under the noise floor — the fit fills their nodes; not finite).
     pub samples_offered: usize,
     pub samples_excluded: usize,
     /// The matching radius, degrees in each of θi, θo, φd.
@@ -48,7 +49,7 @@ impl<'a> Index<'a> {
     fn new(samples: &'a [Sample], radius: f64, fill: &mut RglFill) -> Self {
         let mut ix = Index { cells: HashMap::new(), keys: vec![], samples: vec![], radius };
         for s in samples {
-            let bad = s.flags & (flags::OCCLUDED | flags::SATURATED | flags::UNDER_NOISE) != 0
+            let bad = !s.is_detection()
                 || !s.brdf.iter().all(|v| v.is_finite())
                 || !s.measured.is_finite();
             if bad {
