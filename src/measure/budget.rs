@@ -211,13 +211,16 @@ pub fn flags(m: &PoseMeasurement) -> u32 {
     flags_of(&Value { rate: m.signal_rate, std: m.std, inputs: &m.budget_inputs })
 }
 
+/// The patch estimate's bias dominates a value of sensor-noise error `std` (DN/s): clearly
+/// detected (|Δ| beyond [`PATCH_FLAG_SIGNIFICANCE`]·σ_Δ) and larger than `std`.
+pub fn patch_dominated(fit: &PatchFit, std: f64) -> bool {
+    fit.bias.abs() > PATCH_FLAG_SIGNIFICANCE * fit.bias_std && fit.bias.abs() > std
+}
+
 /// [`flags`] of any value (a pose's or a cell's).
 pub fn flags_of(m: &Value<'_>) -> u32 {
-    let dominated = (0..3).any(|c| {
-        m.inputs.patch[c].is_some_and(|fit| {
-            fit.bias.abs() > PATCH_FLAG_SIGNIFICANCE * fit.bias_std && fit.bias.abs() > m.std[c]
-        })
-    });
+    let dominated =
+        (0..3).any(|c| m.inputs.patch[c].is_some_and(|fit| patch_dominated(&fit, m.std[c])));
     if dominated {
         crate::sample::flags::PATCH_MODEL
     } else {

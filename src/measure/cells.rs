@@ -7,13 +7,12 @@
 use gonio_brdf::{PatchGeometry, PatchWeight};
 use serde::Serialize;
 
-mod local;
+pub(super) mod local;
 
 use local::Local;
 
 use super::budget::{self, AngleModel, BudgetInputs, Value};
 use super::calibration::Calibration;
-use super::patch::PatchFit;
 use super::{MeasureError, PoseMeasurement};
 use crate::config::RigConfig;
 use crate::pose::Pose;
@@ -48,12 +47,12 @@ pub struct PixelRates {
 impl ChannelPixels {
     /// Per-pixel variance of a pixel whose rate is `r`, (DN/s)²: F + (V − F)⁺ · r / r̄ (photon
     /// noise grows with the signal, read noise does not), r̄ = `mean` the region's mean rate.
-    fn pixel_var(&self, r: f64, mean: f64) -> f64 {
+    pub(super) fn pixel_var(&self, r: f64, mean: f64) -> f64 {
         let scale = if mean > 0.0 { (r / mean).max(0.0) } else { 1.0 };
         self.floor + (self.var - self.floor).max(0.0) * scale
     }
 
-    fn mean(&self) -> f64 {
+    pub(super) fn mean(&self) -> f64 {
         self.rate.iter().sum::<f64>() / self.rate.len() as f64
     }
 }
@@ -181,17 +180,9 @@ impl Cells {
                 };
                 rate[c] += correction;
                 std[c] = std[c].hypot(l.correction_std);
-                patch[c] = Some(PatchFit {
-                    slope_px: l.slope_px,
-                    slope_var: l.slope_var,
-                    // Corrected to the centre: no bias left to estimate, only the surface's
-                    // own model error, always counted (`budget::patch_part` takes the larger).
-                    bias: 0.0,
-                    bias_std: l.correction_std,
-                    lobe_bias: residual,
-                    lobe_misfit: false,
-                    misfit: l.misfit,
-                });
+                // Corrected to the centre: no bias left to estimate, only the surface's own
+                // model error, always counted (`budget::patch_part` takes the larger).
+                patch[c] = Some(l.patch_fit(residual));
             }
             let inputs = BudgetInputs {
                 dark_std: cell.dark_var.map(f64::sqrt),
@@ -266,26 +257,14 @@ impl Cells {
     /// its pixels, else of `local::NARROW`'s that do (with a positive value) the one of least
     /// estimated error, else the wide one (misfit).
     fn local(&self, inputs: &BudgetInputs, cell: &CellRate, c: usize) -> Option<Local> {
-        let p = &inputs.pixels.channels[c];
-        let mean = p.mean();
-        let var = |r: f64| p.pixel_var(r, mean);
-        let (width, height) = inputs.roi_px;
-        let px = local::Pixels { rate: &p.rate, width, height, var: &var };
+        let surfaces = local::Surfaces::new(&inputs.pixels.channels[c], inputs.roi_px);
         let span = local::Span { x: cell.x, y: cell.y };
-        let ok = |l: &Local| l.correction.is_finite() && l.correction_std.is_finite();
-        let fit = |edge, order| local::fit(&px, span, cell.rate[c], edge, order).filter(ok);
-        let wide = fit(local::Edge::Cells(local::WINDOW_CELLS), local::ORDER);
+        let wide =
+            surfaces.fit(span, cell.rate[c], local::Edge::Cells(local::WINDOW_CELLS), local::ORDER);
         if wide.is_some_and(|l| !l.misfit) {
             return wide;
         }
-        let error = |l: &Local| l.correction_std.hypot(l.lower_order_change);
-        local::NARROW
-            .iter()
-            .filter_map(|&(edge, order)| fit(edge, order))
-            // A value at or below 0 is the noise of a dim centre, not the centre's value.
-            .filter(|l| !l.misfit && cell.rate[c] + l.correction > 0.0)
-            .min_by(|a, b| error(a).total_cmp(&error(b)))
-            .or(wide)
+        surfaces.narrow(span, cell.rate[c], &local::NARROW).or(wide)
     }
 }
 

@@ -8,7 +8,7 @@ use super::cells::ChannelPixels;
 use super::dark::DarkFrame;
 use super::datacheck::{judge_bracket, pile_up_below, BracketJudgement};
 use super::noise::{pixel_noise_var_of, sample_var};
-use super::patch::{patch_fit, weights, PatchEstimate, PatchFit};
+use super::patch::{edge, patch_fit, weights, PatchEstimate, PatchFit};
 use super::MeasureError;
 use crate::camera::Frame;
 use crate::sample::flags;
@@ -210,7 +210,13 @@ pub fn merge_judged(
     out.inputs.roi_px = (w, h);
     let weights = Weights { c_p, sum_c2 };
     for c in 0..3 {
-        let ch = merge_channel(frames, &states, c, th, &weights, |k| noise_var(k, c))?;
+        let mut ch = merge_channel(frames, &states, c, th, &weights, |k| noise_var(k, c))?;
+        // A patch the quadratic does not describe: the centre value by a narrower surface.
+        let centre = th.estimate == PatchEstimate::Centre;
+        let narrowed = edge::narrowed(&ch.pixels, (w, h), ch.std, ch.fit.as_ref());
+        if let Some(n) = narrowed.filter(|_| centre) {
+            (ch.rate, ch.std, ch.fit) = (n.rate, n.std, Some(n.fit));
+        }
         out.signal_rate[c] = ch.rate;
         out.std[c] = ch.std;
         out.valid_frames[c] = ch.valid;

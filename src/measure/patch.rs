@@ -3,8 +3,10 @@
 //! least-squares quadratic surface — and the surface fits that judge that estimate's model
 //! error for the uncertainty budget (`PatchFit`). Owns the weights and fits (each ROI shape's
 //! least-squares set-up built once per process: `Surface::of`); merging is `hdr`; the lobe
-//! model that predicts the estimate's bias from the quadratic, and its check, are `lobe`'s.
+//! model that predicts the estimate's bias from the quadratic, and its check, are `lobe`'s; the
+//! narrower surfaces a patch the quadratic does not describe falls back to, `edge`'s.
 
+pub(super) mod edge;
 mod lobe;
 
 use std::collections::HashMap;

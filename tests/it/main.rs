@@ -37,6 +37,7 @@ mod kinematics;
 mod layers;
 mod measure;
 mod operator;
+mod patch_edge;
 mod patch_flank;
 mod plan;
 mod plan_adaptive_capture;

@@ -7,9 +7,12 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::ChannelPixels;
+use crate::measure::patch::PatchFit;
+
 /// One channel's pixels as the fit reads them: rates (DN/s, row-major, `width` a row) and the
 /// per-pixel noise variance as a function of the rate.
-pub(super) struct Pixels<'a> {
+pub(in crate::measure) struct Pixels<'a> {
     pub rate: &'a [f64],
     pub width: u32,
     pub height: u32,
@@ -19,14 +22,14 @@ pub(super) struct Pixels<'a> {
 
 /// A cell's pixels: columns [x0, x1), rows [y0, y1).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct Span {
+pub(in crate::measure) struct Span {
     pub x: (u32, u32),
     pub y: (u32, u32),
 }
 
 /// What the local fit says of one cell and channel (DN/s).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub(super) struct Local {
+pub(in crate::measure) struct Local {
     /// Value at the cell's centre minus the mean of its pixels, by the fitted surface (added to
     /// the mean, it gives the value at the cell's stated angles), and its standard deviation
     /// from the pixels' noise.
@@ -40,25 +43,51 @@ pub(super) struct Local {
     pub slope_var: [f64; 2],
     /// The surface leaves more than the pixels' noise: χ²/dof beyond 1 + 4·√(2/dof).
     pub misfit: bool,
+    /// The window is smaller than the cell: the corrected value is the surface's own at the
+    /// centre, M(0, 0), and `correction_std` is its whole noise (the cell's mean cancels).
+    pub centre_only: bool,
+}
+
+impl Local {
+    /// The estimated error of the corrected value by this surface, DN/s: its noise and its
+    /// change at one order lower, in quadrature (what a narrow surface is chosen by).
+    pub(in crate::measure) fn error(&self) -> f64 {
+        self.correction_std.hypot(self.lower_order_change)
+    }
+
+    /// The surface as the budget reads a patch fit (`budget::patch_part`, the angle part's
+    /// slope): the value is corrected to the centre, so no bias is left to estimate, only the
+    /// surface's own model error `residual` (DN/s), always counted, and its noise.
+    pub(in crate::measure) fn patch_fit(&self, residual: f64) -> PatchFit {
+        PatchFit {
+            slope_px: self.slope_px,
+            slope_var: self.slope_var,
+            bias: 0.0,
+            bias_std: self.correction_std,
+            lobe_bias: residual,
+            lobe_misfit: false,
+            misfit: self.misfit,
+        }
+    }
 }
 
 /// Cells a side of the window a cell's surface is fitted over (the cell in its middle, shifted
 /// inside the region at its edges; the whole region where that is smaller).
-pub(super) const WINDOW_CELLS: u32 = 3;
+pub(in crate::measure) const WINDOW_CELLS: u32 = 3;
 /// Order of the surface (in ln R: a lobe exp(quadratic) is exact at order 2, the cubic
 /// follows a lobe's changing curvature across the window).
-pub(super) const ORDER: u32 = 3;
+pub(in crate::measure) const ORDER: u32 = 3;
 /// A window pixel's rate must exceed this many of its own standard deviations for the fit to
 /// be made in ln R (whose noise is then σ/R); below it the surface is fitted in R.
 const LOG_MIN_SNR: f64 = 5.0;
 
 /// The edge of a window a cell's surface is fitted over, along each side.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum Edge {
+pub(in crate::measure) enum Edge {
     /// This many cells, the cell in the middle (shifted inside the region at its edges).
     Cells(u32),
-    /// Half the cell, about its centre.
-    HalfCell,
+    /// The cell's side divided by this, about its centre (2: half the cell).
+    Part(u32),
     /// This many pixels about the cell's centre.
     Pixels(u32),
 }
@@ -69,7 +98,7 @@ impl Edge {
     fn pixels(self, len: u32, full: u32) -> u32 {
         let n = match self {
             Edge::Cells(k) => k * len,
-            Edge::HalfCell => len / 2,
+            Edge::Part(k) => len / k.max(1),
             Edge::Pixels(n) => n,
         };
         n.clamp(2, full.max(2))
@@ -82,8 +111,8 @@ impl Edge {
 /// diffuse floor), which no polynomial follows: each centred on the cell, smaller and of lower
 /// order (a window smaller than the cell: the value at the centre read off the surface itself,
 /// `fit`).
-pub(super) const NARROW: [(Edge, u32); 3] =
-    [(Edge::Cells(1), ORDER), (Edge::HalfCell, 2), (Edge::Pixels(2), 1)];
+pub(in crate::measure) const NARROW: [(Edge, u32); 3] =
+    [(Edge::Cells(1), ORDER), (Edge::Part(2), 2), (Edge::Pixels(2), 1)];
 
 /// The window of `size` pixels around [a, b) in [0, full), centred on it where it fits.
 fn window(a: u32, b: u32, full: u32, size: u32) -> (u32, u32) {
@@ -114,7 +143,7 @@ fn basis(order: u32, max_a: u32, max_b: u32, u: f64, v: f64, out: &mut Vec<f64>)
 /// the cell's far pixels: there the correction is M(0, 0) − R̄ (the value the surface itself
 /// gives at the centre), its variance from J = ∂M(0, 0)/∂θ. The same at one order lower gives
 /// `lower_order_change`.
-pub(super) fn fit(
+pub(in crate::measure) fn fit(
     px: &Pixels<'_>,
     cell: Span,
     mean_rate: f64,
@@ -226,11 +255,59 @@ pub(super) fn fit(
             slope_px: slope,
             slope_var,
             misfit,
+            centre_only,
         })
     };
     let local = surface(top)?;
     let lower = surface(top.saturating_sub(1)).map_or(local.correction, |l| l.correction);
     Some(Local { lower_order_change: (local.correction - lower).abs(), ..local })
+}
+
+/// One channel's merged pixels ([`ChannelPixels`]) on a `roi` of (width, height) pixels, fitted
+/// with each pixel's variance by its noise model (`ChannelPixels::pixel_var`).
+pub(in crate::measure) struct Surfaces<'a> {
+    pixels: &'a ChannelPixels,
+    roi: (u32, u32),
+    mean: f64,
+}
+
+impl<'a> Surfaces<'a> {
+    pub(in crate::measure) fn new(pixels: &'a ChannelPixels, roi: (u32, u32)) -> Self {
+        Surfaces { pixels, roi, mean: pixels.mean() }
+    }
+
+    /// [`fit`] of `cell` (its pixels' mean `mean_rate`) over the window of `edge` at `order`,
+    /// where its correction and noise are finite.
+    pub(in crate::measure) fn fit(
+        &self,
+        cell: Span,
+        mean_rate: f64,
+        edge: Edge,
+        order: u32,
+    ) -> Option<Local> {
+        let var = |r: f64| self.pixels.pixel_var(r, self.mean);
+        let (width, height) = self.roi;
+        let px = Pixels { rate: &self.pixels.rate, width, height, var: &var };
+        let ok = |l: &Local| l.correction.is_finite() && l.correction_std.is_finite();
+        fit(&px, cell, mean_rate, edge, order).filter(ok)
+    }
+
+    /// Of the surfaces `narrow` (edge, order) centred on `cell`, those that describe their
+    /// pixels (not `misfit`) and give a positive value (`mean_rate` + correction > 0: a value
+    /// at or below 0 is the noise of a dim centre, not the centre's value), the one of least
+    /// [`Local::error`]; `None` when none does.
+    pub(in crate::measure) fn narrow(
+        &self,
+        cell: Span,
+        mean_rate: f64,
+        narrow: &[(Edge, u32)],
+    ) -> Option<Local> {
+        narrow
+            .iter()
+            .filter_map(|&(edge, order)| self.fit(cell, mean_rate, edge, order))
+            .filter(|l| !l.misfit && mean_rate + l.correction > 0.0)
+            .min_by(|a, b| a.error().total_cmp(&b.error()))
+    }
 }
 
 #[cfg(test)]
