@@ -27,15 +27,16 @@ pub(in crate::measure) struct Narrowed {
 
 /// The one-cell value of `pixels` on a `roi` of (width, height) where its estimate (noise
 /// `std`, patch fit `fit`: the quadratic's centre over the whole region) does not stand — the
-/// quartic does not describe the pixels (`PatchFit::misfit`) or the estimate's bias dominates
-/// (`budget::patch_dominated`), either of which flagged the sample PATCH_MODEL: of [`NARROW`],
-/// those that describe their pixels and give a positive value, the one of least estimated error
-/// (`Surfaces::narrow`: its noise and its change at one order lower, in quadrature), where that
-/// error is below the estimate's own (its noise and its bias estimate — the quartic's |Δ| or
-/// the budget's patch part, the larger — in quadrature). A narrow surface has fewer pixels: a
-/// patch flagged by a wrong noise model (correlated pixels, a noiseless simulation) rather than
-/// its shape keeps its estimate. Where the bias dominates (|Δ| > 3 σ_Δ ≈ 3.3 σ on a square
-/// region) the half region's centre (≈ 2 σ: a quarter of the pixels) is the better value.
+/// quartic does not describe the pixels (`PatchFit::misfit`, which flagged the sample
+/// PATCH_MODEL): of [`NARROW`], those that describe their pixels and give a positive value, the
+/// one of least estimated error (`Surfaces::narrow`: its noise and its change at one order
+/// lower, in quadrature), where that error is below the estimate's own (its noise and its bias
+/// estimate — the quartic's |Δ| or the budget's patch part, the larger — in quadrature). A
+/// narrow surface has fewer pixels: a patch flagged by a wrong noise model (correlated pixels,
+/// a noiseless simulation) rather than its shape keeps its estimate. A patch the quartic
+/// describes keeps its estimate even where its bias dominates (`budget::patch_dominated`, also
+/// PATCH_MODEL): the fit's patch forward model (`fit::patch`) predicts that estimate, bias and
+/// all (taking the narrow value there put a two-lobe fit's ks 16σ off).
 ///
 /// Its σ: the surface's own noise at the centre, JᵀG⁻¹J with J = ∂M(0, 0)/∂θ (the region's
 /// mean cancels: M(0, 0) is read off the surface), and the subtracted dark level's variance
@@ -48,7 +49,7 @@ pub(in crate::measure) fn narrowed(
     fit: Option<&PatchFit>,
 ) -> Option<Narrowed> {
     let fit = fit?;
-    if !(fit.misfit || budget::patch_dominated(fit, std)) {
+    if !fit.misfit {
         return None;
     }
     let (w, h) = roi;
