@@ -36,6 +36,15 @@ pub use policy::{BracketPolicy, PolicyError};
 
 use crate::camera::CameraError;
 
+/// The revision of gonio's measurement code: how a pose's frames become a sample's value, σ and
+/// flags. Bump it with any change to that (the merge, the patch estimate, the cells, the
+/// budget, a flag's rule), so that a sample kept from an earlier capture is known to be of
+/// other code: the trade-off study records it in each run it captures and captures a kept run
+/// of another revision afresh (`tradeoff::cells::kept`). History: 1 — the one-cell value's
+/// narrower-surface fallback across a lobe's edge and `NO_VALUE` (`measure::patch::edge`);
+/// runs before it record none.
+pub const REVISION: u32 = 1;
+
 /// The rig's light as the measurement needs it: on for lit frames, off for dark frames.
 /// The rig implements it over its light controller on the bus (ID 10 by default); the
 /// implementation waits for the light to settle before returning.

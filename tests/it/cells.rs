@@ -525,3 +525,77 @@ fn a_rerun_captures_afresh_when_a_material_file_was_edited_under_the_same_path()
         rewritten[0].run
     );
 }
+
+/// A small cells study of `material` into `out`: the grid strategy, 1 cell, one budget of 30
+/// poses, the binned table. (The two kept-run tests above set up the same study by hand.)
+fn one_cell_study(out: &std::path::Path, material: &str) -> gonio::tradeoff::cells::CellsStudy {
+    use gonio::tradeoff::cells::{CellsStudy, TableKind};
+    let mut study = CellsStudy::new(out);
+    study.materials = vec![material.into()];
+    study.strategies = vec![gonio::tradeoff::StrategyKind::Grid];
+    study.cells = vec![1];
+    study.budgets = vec![30];
+    study.validation_poses = 500;
+    study.chart_size = (320, 240);
+    study.tables = vec![TableKind::Binned];
+    study
+}
+
+/// The measurement code's revision (`measure::REVISION`) a study capture records in its run:
+/// a kept run recorded by another revision holds samples today's code would not make, so a
+/// re-run captures it afresh, the reason naming both revisions — and keeps that capture in
+/// turn; a run with no record (captured by gonio before the record existed) is kept, its row's
+/// source (the CSV's `run`) saying its revision is not recorded.
+#[test]
+fn a_rerun_captures_afresh_a_run_of_another_measurement_revision() {
+    use gonio::measure::REVISION;
+    use gonio::tradeoff::cells::{self, CellsStudy, RunSource};
+    let dir = tempfile::tempdir().unwrap();
+    let study = one_cell_study(dir.path(), "red-plastic");
+    let run = |s: &CellsStudy| cells::run(s, &mut |_, _, _| {}).unwrap().rows;
+    let first = run(&study);
+    assert!(first.len() == 1 && first[0].run == RunSource::Captured, "{first:?}");
+    let files = run_files(dir.path());
+    assert_eq!(files.len(), 1, "{files:?}");
+    let recorded = |path: &std::path::Path| -> Vec<serde_json::Value> {
+        let events = RunStore::open(path).unwrap().events().unwrap();
+        events.into_iter().filter(|e| e.kind == "measure_revision").map(|e| e.data).collect()
+    };
+    assert_eq!(recorded(&files[0].0), [serde_json::json!({ "revision": REVISION })]);
+
+    // The run as an earlier revision would have recorded it: captured afresh, saying why.
+    let db = rusqlite::Connection::open(&files[0].0).unwrap();
+    let older = serde_json::json!({ "revision": REVISION - 1 }).to_string();
+    let edited = db
+        .execute("UPDATE events SET data_json = ?1 WHERE kind = 'measure_revision'", [older])
+        .unwrap();
+    assert_eq!(edited, 1);
+    drop(db);
+    let stale = run(&study);
+    let why = match &stale[0].run {
+        RunSource::Replaced(why) => why.clone(),
+        other => panic!("the other revision's run was not captured afresh: {other:?}"),
+    };
+    let change = format!("measure::REVISION {} → {REVISION}", REVISION - 1);
+    assert!(why.contains("another revision of the measurement code") && why.contains(&change));
+    assert!(!why.contains("config") && !why.contains("material"), "{why}");
+    let after = run_files(dir.path());
+    assert!(after[0].0 == files[0].0 && after[0].1 > files[0].1, "{after:?}");
+    assert_eq!(recorded(&after[0].0), [serde_json::json!({ "revision": REVISION })]);
+    let kept = run(&study);
+    assert_eq!(kept[0].run, RunSource::Kept, "{kept:?}");
+    assert_eq!(scored(&kept[0]), scored(&stale[0]));
+
+    // A run without the record: kept, untouched, with the caveat in its source.
+    let db = rusqlite::Connection::open(&after[0].0).unwrap();
+    db.execute("DELETE FROM events WHERE kind = 'measure_revision'", []).unwrap();
+    drop(db);
+    let unrecorded_files = run_files(dir.path());
+    let unrecorded = run(&study);
+    assert_eq!(unrecorded[0].run, RunSource::KeptRevisionUnknown, "{unrecorded:?}");
+    assert_eq!(unrecorded[0].run.text(), "kept (revision not recorded)");
+    assert_eq!(scored(&unrecorded[0]), scored(&stale[0]));
+    assert_eq!(run_files(dir.path()), unrecorded_files);
+    let csv = std::fs::read_to_string(dir.path().join("cells.csv")).unwrap();
+    assert!(csv.contains("kept (revision not recorded)"), "{csv}");
+}

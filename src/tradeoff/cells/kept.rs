@@ -2,9 +2,10 @@
 //! capture of the same plan with the same rig config, label and material (its parameters as
 //! the capture recorded them in the run, so an edited material file under the same path is no
 //! match; cells, geometry, seed — whatever the file stores, compared as stored, never guessed
-//! from the file's name), so that a re-run into the same directory rescores it instead of
-//! capturing again. Owns that check, the material record and reading the kept run back;
-//! capturing is `cell::capture_run`'s, scoring `cells`'.
+//! from the file's name) and measured by the same revision of the measurement code
+//! (`measure::REVISION`), so that a re-run into the same directory rescores it instead of
+//! capturing again. Owns that check, the material and revision records and reading the kept
+//! run back; capturing is `cell::capture_run`'s, scoring `cells`'.
 
 use std::path::Path;
 
@@ -19,6 +20,10 @@ use crate::store::{RunStatus, RunStore};
 /// The kind of the event that records, in a run the study captured, the material the
 /// simulator mounted: `{"spec": sim.material, "material": its parameters}`.
 pub const MATERIAL_EVENT: &str = "material";
+
+/// The kind of the event that records, in a run the study captured, the revision of the
+/// measurement code that made its samples: `{"revision": measure::REVISION}`.
+pub const REVISION_EVENT: &str = "measure_revision";
 
 /// What a capture gave the study: its poses, rig time and samples (every cell).
 #[derive(Clone, Debug)]
@@ -36,17 +41,23 @@ pub enum RunSource {
     Captured,
     /// A kept run file of the same capture, rescored.
     Kept,
+    /// A kept run file of the same capture, rescored, that does not record the measurement
+    /// code's revision (captured by gonio before `measure::REVISION`): its samples may be of
+    /// older code.
+    KeptRevisionUnknown,
     /// Captured now, replacing the run file there, which was not this capture's complete
     /// run: why.
     Replaced(String),
 }
 
 impl RunSource {
-    /// "new", "kept" or "new: <why the kept run was not used>".
+    /// "new", "kept", "kept (revision not recorded)" or "new: <why the kept run was not
+    /// used>".
     pub fn text(&self) -> String {
         match self {
             RunSource::Captured => "new".into(),
             RunSource::Kept => "kept".into(),
+            RunSource::KeptRevisionUnknown => "kept (revision not recorded)".into(),
             RunSource::Replaced(why) => format!("new: {why}"),
         }
     }
@@ -54,15 +65,16 @@ impl RunSource {
 
 /// The kept run at `path` when it is a complete capture of `plan` with `config`, `label` and
 /// `material` (what `config`'s `sim.material` resolves to now; `built_in`: defined by gonio's
-/// code, a preset or the study's own glossy file): its samples and rig time; otherwise why not
-/// (`Err(None)`: no file there).
+/// code, a preset or the study's own glossy file) by this `measure::REVISION`: its samples and
+/// rig time, and whether it records its revision ([`RunSource::Kept`]) or not
+/// ([`RunSource::KeptRevisionUnknown`]); otherwise why not (`Err(None)`: no file there).
 pub fn kept_run(
     path: &Path,
     config: &RigConfig,
     plan: &Plan,
     label: &str,
     material: (&Material, bool),
-) -> Result<Captured, Option<String>> {
+) -> Result<(Captured, RunSource), Option<String>> {
     if !path.exists() {
         return Err(None);
     }
@@ -75,7 +87,7 @@ fn check(
     plan: &Plan,
     label: &str,
     (material, built_in): (&Material, bool),
-) -> Result<Captured, String> {
+) -> Result<(Captured, RunSource), String> {
     let store = RunStore::open(path).map_err(|e| format!("unreadable ({e})"))?;
     let info = store.info().map_err(|e| format!("unreadable ({e})"))?;
     if info.status != RunStatus::Completed {
@@ -100,13 +112,38 @@ fn check(
     if plan_json != plan.to_json() {
         return Err("of another plan".into());
     }
+    let source = match recorded_revision(&store)? {
+        Some(revision) if revision != crate::measure::REVISION => {
+            return Err(format!(
+                "measured by another revision of the measurement code (measure::REVISION \
+                 {revision} → {})",
+                crate::measure::REVISION
+            ))
+        }
+        Some(_) => RunSource::Kept,
+        None => RunSource::KeptRevisionUnknown,
+    };
     let done = store.measured_count().map_err(|e| format!("unreadable ({e})"))? as usize;
     let (poses, rig_s) = finished(&store)?;
     if poses != done {
         return Err(format!("inconsistent ({done} poses stored, {poses} finished)"));
     }
     let samples = store.samples().map_err(|e| format!("unreadable ({e})"))?;
-    Ok(Captured { poses, rig_s, samples })
+    Ok((Captured { poses, rig_s, samples }, source))
+}
+
+/// The measurement code's revision the run recorded ([`REVISION_EVENT`]; `None`: no record, a
+/// run of gonio before `measure::REVISION`).
+fn recorded_revision(store: &RunStore) -> Result<Option<u32>, String> {
+    let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
+    let Some(record) = events.iter().rev().find(|e| e.kind == REVISION_EVENT) else {
+        return Ok(None);
+    };
+    let revision = record.data.get("revision").and_then(Value::as_u64);
+    match revision.and_then(|r| u32::try_from(r).ok()) {
+        Some(r) => Ok(Some(r)),
+        None => Err(format!("with an unreadable {REVISION_EVENT} record ({})", record.data)),
+    }
 }
 
 /// The poses and rig time the capture's one session finished with (its "finished" event).
@@ -216,18 +253,26 @@ fn differences(prefix: &str, old: &Value, new: &Value, out: &mut Vec<Difference>
     }
 }
 
-/// Records in the run at `path` the material its capture mounted ([`MATERIAL_EVENT`]).
-fn record_material(path: &Path, config: &RigConfig, material: &Material) -> Result<(), String> {
+/// Records in the run at `path` the material its capture mounted ([`MATERIAL_EVENT`]) and the
+/// measurement code's revision ([`REVISION_EVENT`]), in one transaction.
+fn record_capture(path: &Path, config: &RigConfig, material: &Material) -> Result<(), String> {
     let mut store = RunStore::open(path).map_err(|e| e.to_string())?;
     store.lock_for_writing().map_err(|e| e.to_string())?;
     let params = serde_json::to_value(material).map_err(|e| e.to_string())?;
     let data = json!({"spec": config.sim.material, "material": params});
-    store.log_event(MATERIAL_EVENT, &config.sim.material, &data).map_err(|e| e.to_string())
+    let revision = crate::measure::REVISION;
+    store
+        .atomically(|s| {
+            s.log_event(MATERIAL_EVENT, &config.sim.material, &data)?;
+            let message = format!("measure::REVISION {revision}");
+            s.log_event(REVISION_EVENT, &message, &json!({ "revision": revision }))
+        })
+        .map_err(|e| e.to_string())
 }
 
 /// The capture of `plan` with `config` into `path`: the kept run there when it is this
 /// capture's complete run, else captured afresh on the simulator (replacing the file) in `rt`,
-/// with the material it mounted recorded in the run.
+/// with the material it mounted and the measurement code's revision recorded in the run.
 pub(super) fn capture_or_keep(
     rt: &tokio::runtime::Runtime,
     config: &RigConfig,
@@ -240,7 +285,7 @@ pub(super) fn capture_or_keep(
         Err(e) => return (Err(format!("sim.material: {e}")), RunSource::Captured),
     };
     let source = match kept_run(path, config, plan, label, (&material, built_in)) {
-        Ok(kept) => return (Ok(kept), RunSource::Kept),
+        Ok((kept, source)) => return (Ok(kept), source),
         Err(None) => RunSource::Captured,
         Err(Some(why)) => RunSource::Replaced(why),
     };
@@ -252,9 +297,10 @@ pub(super) fn capture_or_keep(
             samples,
         });
     if captured.is_ok() {
-        if let Err(e) = record_material(path, config, &material) {
-            // The run stays usable for this study; a re-run captures it afresh, saying why.
-            tracing::warn!("could not record the material in {}: {e}", path.display());
+        if let Err(e) = record_capture(path, config, &material) {
+            // The run stays usable for this study; a re-run captures it afresh, saying why, or
+            // (a built-in material) keeps it as of an unrecorded revision.
+            tracing::warn!("could not record the material and revision in {}: {e}", path.display());
         }
     }
     (captured, source)
