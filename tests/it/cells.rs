@@ -360,18 +360,12 @@ fn scored(r: &gonio::tradeoff::cells::CellsRow) -> gonio::tradeoff::cells::Cells
 #[test]
 fn a_rerun_rescores_kept_runs_and_captures_changed_or_incomplete_ones_afresh() {
     use gonio::store::RunStatus;
-    use gonio::tradeoff::cells::{self, CellsStudy, RunSource, TableKind};
+    use gonio::tradeoff::cells::{self, CellsStudy, RunSource};
     use gonio::tradeoff::StrategyKind;
     let dir = tempfile::tempdir().unwrap();
-    let mut study = CellsStudy::new(dir.path());
-    study.materials = vec!["red-plastic".into()];
-    study.strategies = vec![StrategyKind::Grid];
+    let mut study = one_cell_study(dir.path(), "red-plastic");
     study.cells = vec![1, 2];
-    study.budgets = vec![30];
     study.cells_budgets = vec!["1=30,60".parse().unwrap()];
-    study.validation_poses = 500;
-    study.chart_size = (320, 240);
-    study.tables = vec![TableKind::Binned];
     let mut sources = Vec::new();
     let mut run = |s: &CellsStudy| {
         sources.clear();
@@ -462,8 +456,7 @@ fn a_rerun_rescores_kept_runs_and_captures_changed_or_incomplete_ones_afresh() {
 /// without the material record (an earlier gonio's) is kept only while the file is older.
 #[test]
 fn a_rerun_captures_afresh_when_a_material_file_was_edited_under_the_same_path() {
-    use gonio::tradeoff::cells::{self, CellsStudy, RunSource, TableKind};
-    use gonio::tradeoff::StrategyKind;
+    use gonio::tradeoff::cells::{self, CellsStudy, RunSource};
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("sample.toml");
     let material = |m: f64| {
@@ -473,14 +466,7 @@ fn a_rerun_captures_afresh_when_a_material_file_was_edited_under_the_same_path()
         std::fs::write(&file, text).unwrap();
     };
     material(0.2);
-    let mut study = CellsStudy::new(dir.path());
-    study.materials = vec![file.display().to_string()];
-    study.strategies = vec![StrategyKind::Grid];
-    study.cells = vec![1];
-    study.budgets = vec![30];
-    study.validation_poses = 500;
-    study.chart_size = (320, 240);
-    study.tables = vec![TableKind::Binned];
+    let study = one_cell_study(dir.path(), &file.display().to_string());
     let run = |s: &CellsStudy| cells::run(s, &mut |_, _, _| {}).unwrap().rows;
     let first = run(&study);
     assert_eq!(first.len(), 1, "{first:?}");
@@ -527,7 +513,7 @@ fn a_rerun_captures_afresh_when_a_material_file_was_edited_under_the_same_path()
 }
 
 /// A small cells study of `material` into `out`: the grid strategy, 1 cell, one budget of 30
-/// poses, the binned table. (The two kept-run tests above set up the same study by hand.)
+/// poses, the binned table (the kept-run tests' study).
 fn one_cell_study(out: &std::path::Path, material: &str) -> gonio::tradeoff::cells::CellsStudy {
     use gonio::tradeoff::cells::{CellsStudy, TableKind};
     let mut study = CellsStudy::new(out);
