@@ -19,6 +19,7 @@ mod capture_faults;
 mod cell_budget;
 mod cell_edge;
 mod cells;
+mod cells_kept;
 mod chart;
 mod config;
 mod daemon_api;
