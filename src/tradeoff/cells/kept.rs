@@ -15,7 +15,7 @@ use serde_json::{json, Value};
 use crate::config::RigConfig;
 use crate::plan::Plan;
 use crate::sample::Sample;
-use crate::store::{RunStatus, RunStore};
+use crate::store::{RunStatus, RunStore, StoredEvent};
 
 /// The kind of the event that records, in a run the study captured, the material the
 /// simulator mounted: `{"spec": sim.material, "material": its parameters}`.
@@ -100,7 +100,8 @@ fn check(
     if !differs.is_empty() {
         return Err(format!("of another config ({})", differs.join(", ")));
     }
-    let differs = material_differences(&store, path, &config.sim.material, material, built_in)?;
+    let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
+    let differs = material_differences(&events, path, &config.sim.material, material, built_in)?;
     if !differs.is_empty() {
         return Err(format!(
             "of another material than sim.material = {:?} is now ({})",
@@ -112,7 +113,7 @@ fn check(
     if plan_json != plan.to_json() {
         return Err("of another plan".into());
     }
-    let source = match recorded_revision(&store)? {
+    let source = match recorded_revision(&events)? {
         Some(revision) if revision != crate::measure::REVISION => {
             return Err(format!(
                 "measured by another revision of the measurement code (measure::REVISION \
@@ -124,7 +125,7 @@ fn check(
         None => RunSource::KeptRevisionUnknown,
     };
     let done = store.measured_count().map_err(|e| format!("unreadable ({e})"))? as usize;
-    let (poses, rig_s) = finished(&store)?;
+    let (poses, rig_s) = finished(&events)?;
     if poses != done {
         return Err(format!("inconsistent ({done} poses stored, {poses} finished)"));
     }
@@ -134,8 +135,7 @@ fn check(
 
 /// The measurement code's revision the run recorded ([`REVISION_EVENT`]; `None`: no record, a
 /// run of gonio before `measure::REVISION`).
-fn recorded_revision(store: &RunStore) -> Result<Option<u32>, String> {
-    let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
+fn recorded_revision(events: &[StoredEvent]) -> Result<Option<u32>, String> {
     let Some(record) = events.iter().rev().find(|e| e.kind == REVISION_EVENT) else {
         return Ok(None);
     };
@@ -147,8 +147,7 @@ fn recorded_revision(store: &RunStore) -> Result<Option<u32>, String> {
 }
 
 /// The poses and rig time the capture's one session finished with (its "finished" event).
-fn finished(store: &RunStore) -> Result<(usize, f64), String> {
-    let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
+fn finished(events: &[StoredEvent]) -> Result<(usize, f64), String> {
     let mut ends = events.iter().filter(|e| e.kind == "finished");
     let end = match (ends.next(), ends.next()) {
         (Some(e), None) => e,
@@ -187,13 +186,12 @@ fn config_differences(stored_toml: &str, config: &RigConfig) -> Result<Vec<Strin
 /// study's glossy, defined by gonio's code) or a file last written before the run file was, as
 /// the label check then did.
 fn material_differences(
-    store: &RunStore,
+    events: &[StoredEvent],
     path: &Path,
     spec: &str,
     material: &Material,
     built_in: bool,
 ) -> Result<Vec<String>, String> {
-    let events = store.events().map_err(|e| format!("unreadable ({e})"))?;
     let Some(record) = events.iter().rev().find(|e| e.kind == MATERIAL_EVENT) else {
         if built_in {
             return Ok(Vec::new());
